@@ -1,0 +1,1 @@
+"""Fixed-point-transformation horizon optimiser and adaptive tracker (pure numpy/scipy)."""
