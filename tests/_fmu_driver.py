@@ -120,3 +120,22 @@ class Driver:
 
     def free(self) -> None:
         self.raw.freeInstance()
+
+
+def run_cs(driver: Driver, u_steps, dt: float = 1e-3, input_name: str = "u",
+           outputs: tuple[str, ...] = ("x", "v", "a")):
+    """Step an initialised driver through u_steps; outputs at t_0..t_n as arrays.
+
+    Row 0 is the state before the first step (read after setting u_0).
+    """
+    import numpy as np
+
+    n = len(u_steps)
+    out = np.empty((n + 1, len(outputs)))
+    for i in range(n):
+        driver.set(**{input_name: float(u_steps[i])})
+        if i == 0:
+            out[0] = driver.get(*outputs)
+        driver.step(dt)
+        out[i + 1] = driver.get(*outputs)
+    return out
