@@ -1,0 +1,224 @@
+"""plant_fmu's build step: cache, errors, generated files, rebuild from sources, CLI."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+import plant_fmu
+from cosim import cli
+from plant_fmu import BuildError, modeltable
+
+builder = sys.modules["plant_fmu.build"]  # the module (plant_fmu.build is the function)
+MODELS = Path(__file__).resolve().parent / "models"
+
+
+@pytest.fixture
+def compile_spy(monkeypatch):
+    """Counts real compilations (the compiler still runs)."""
+    calls = []
+    real = builder._compile
+
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(builder, "_compile", spy)
+    return calls
+
+
+def test_rebuild_with_unchanged_sources_does_not_recompile(tmp_path, compile_spy):
+    first = plant_fmu.build(2, tmp_path)
+    assert len(compile_spy) == 1
+    stamp = first.stat().st_mtime_ns
+    again = plant_fmu.build(2, tmp_path)
+    assert again == first and len(compile_spy) == 1
+    assert first.stat().st_mtime_ns == stamp
+    forced = plant_fmu.build(2, tmp_path, force=True)
+    assert forced == first and len(compile_spy) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == [first.name]  # no temp files left
+
+
+def test_fmi_versions_are_cached_separately(tmp_path, compile_spy):
+    assert plant_fmu.build(2, tmp_path) != plant_fmu.build(3, tmp_path)
+    assert len(compile_spy) == 2
+
+
+def test_a_changed_source_is_rebuilt(tmp_path, compile_spy):
+    model = tmp_path / "duffing"
+    shutil.copytree(MODELS / "duffing", model)
+    first = plant_fmu.build_model(model, 2, tmp_path / "out")
+    with open(model / "model.c", "a") as f:
+        f.write("\n/* an edit */\n")
+    second = plant_fmu.build_model(model, 2, tmp_path / "out")
+    assert second != first and len(compile_spy) == 2
+    assert plant_fmu.build_model(model, 2, tmp_path / "out") == second and len(compile_spy) == 2
+
+
+def test_default_cache_dir_honours_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("FPT_COSIM_CACHE", str(tmp_path / "c"))
+    assert plant_fmu.default_cache_dir() == tmp_path / "c"
+    path = plant_fmu.build(3)
+    assert path.parent == tmp_path / "c" and path.is_file()
+    monkeypatch.delenv("FPT_COSIM_CACHE")
+    assert plant_fmu.default_cache_dir() == Path.home() / ".cache" / "fpt-cosim"
+
+
+def test_missing_compiler_is_one_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", "no-such-compiler-anywhere")
+    with pytest.raises(BuildError, match="No C compiler found") as exc:
+        plant_fmu.build(2, tmp_path)
+    assert "apt-get install gcc" in str(exc.value)
+    monkeypatch.delenv("CC")
+    monkeypatch.setenv("PATH", str(tmp_path))  # nothing on PATH at all
+    with pytest.raises(BuildError, match="No C compiler found"):
+        plant_fmu.build(2, tmp_path)
+
+
+def test_compile_error_is_reported_with_the_compiler_output(tmp_path):
+    model = tmp_path / "broken"
+    shutil.copytree(MODELS / "msd_noacc", model)
+    (model / "model.c").write_text('#include "model.h"\nthis is not C;\n')
+    with pytest.raises(BuildError, match="compiling msd_noacc .* failed") as exc:
+        plant_fmu.build_model(model, 2, tmp_path / "out")
+    assert "model.c" in str(exc.value)
+
+
+def test_bad_version_and_bad_table_raise_build_error(tmp_path):
+    with pytest.raises(BuildError, match="2 or 3"):
+        plant_fmu.build(4, tmp_path)
+    model = tmp_path / "dup"
+    shutil.copytree(MODELS / "msd_noacc", model)
+    text = (model / "variables.toml").read_text().replace("vr = 11", "vr = 10")
+    (model / "variables.toml").write_text(text)
+    with pytest.raises(BuildError, match="duplicate value references"):
+        plant_fmu.build_model(model, 2, tmp_path / "out")
+    (model / "variables.toml").write_text(text.replace("vr = 10\n", "vr = 1\n", 1))
+    with pytest.raises(BuildError, match="vr must be"):
+        plant_fmu.build_model(model, 2, tmp_path / "out")
+
+
+# -- one table, generated files ------------------------------------------------
+
+
+def _read(fmu: Path, name: str) -> str:
+    with zipfile.ZipFile(fmu) as zf:
+        return zf.read(name).decode()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", ["vanderpol", "duffing", "msd_noacc", "faulty"])
+def test_header_and_model_description_come_from_one_table(fmu_paths, model, version):
+    fmu = fmu_paths[model, version]
+    md = read_model_description(str(fmu))
+    header = _read(fmu, "sources/model_variables.h")
+    table = modeltable.load_table(plant_fmu.VANDERPOL_DIR if model == "vanderpol" else MODELS / model)
+    enum = {m[0]: int(m[1]) for m in re.findall(r"^\s+vr_(\w+) = (\d+),$", header, re.M)}
+    xml = {modeltable.Variable(name=v.name, vr=0).c_name: v.valueReference for v in md.modelVariables}
+    assert enum == xml == {v.c_name: v.vr for v in table.variables}
+    starts = dict(re.findall(r"^\s+mv->(\w+) = ([^;]+);$", header, re.M))
+    for v in md.modelVariables:
+        if v.start is not None:
+            c_name = modeltable.Variable(name=v.name, vr=0).c_name
+            if v.type == "Boolean":
+                assert int(starts[c_name]) == (v.start in ("true", "1", True))
+            else:
+                assert float(starts[c_name]) == float(v.start)
+    token = md.guid if version == 2 else md.instantiationToken
+    assert f'#define MODEL_TOKEN "{token}"' in header
+    assert f"#define FMI_VERSION {version}" in header
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_holds_binary_and_complete_sources(fmu_paths, version):
+    import fmpy
+
+    fmu = fmu_paths["vanderpol", version]
+    md = read_model_description(str(fmu))
+    files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert files == ["fmi_glue.c", "model.c"]
+    with zipfile.ZipFile(fmu) as zf:
+        names = set(zf.namelist())
+    platform = fmpy.platform if version == 2 else fmpy.platform_tuple
+    assert f"binaries/{platform}/vanderpol.so" in names or sys.platform != "linux"
+    assert {f"sources/{f}" for f in files} | {"sources/model.h", "sources/model_variables.h"} <= names
+    assert ("sources/buildDescription.xml" in names) == (version == 3)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_sources_in_the_fmu_rebuild_an_identical_binary(fmu_paths, tmp_path, version):
+    """Compile only what the .fmu lists (plus the importer's FMI headers)."""
+    fmu = fmu_paths["vanderpol", version]
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path / "u")
+    src = tmp_path / "u" / "sources"
+    md = read_model_description(str(fmu))
+    files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    lib = next((tmp_path / "u" / "binaries").rglob("vanderpol.*"))
+    lib.unlink()
+    cc = builder.find_compiler()
+    subprocess.run(
+        [*cc, *builder.CFLAGS, "-I", str(src), "-I", str(builder.fmi_header_dir()),
+         *(str(src / f) for f in files), "-o", str(lib), "-lm"],
+        check=True,
+    )
+    rebuilt = tmp_path / "rebuilt.fmu"
+    builder._zip_tree(tmp_path / "u", rebuilt)
+    a = simulate_fmu(str(fmu), stop_time=0.5, start_values={"u": 300.0})
+    b = simulate_fmu(str(rebuilt), stop_time=0.5, start_values={"u": 300.0})
+    np.testing.assert_array_equal(a["x"], b["x"])
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_compile_rebuilds_the_binary(fmu_paths, tmp_path, version):
+    """`fmpy compile` (CMake) turns the sources in the .fmu into a working binary."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake is not installed, and `fmpy compile` needs it (pip install cmake)")
+    fmu = tmp_path / "v.fmu"
+    with zipfile.ZipFile(fmu_paths["vanderpol", version]) as zin, zipfile.ZipFile(fmu, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item))
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(fmu)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert validate_fmu(str(fmu)) == []
+    a = simulate_fmu(str(fmu_paths["vanderpol", version]), stop_time=0.5, start_values={"u": 300.0})
+    b = simulate_fmu(str(fmu), stop_time=0.5, start_values={"u": 300.0})
+    np.testing.assert_allclose(b["x"], a["x"], rtol=0, atol=1e-12)
+
+
+# -- command line --------------------------------------------------------------
+
+
+def test_cli_is_registered():
+    assert "plant_fmu.cli" in cli.COMMAND_MODULES
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_cli_build_plant_writes_the_named_file(monkeypatch, tmp_path, capsys, version):
+    monkeypatch.setenv("FPT_COSIM_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "dist" / f"plant{version}.fmu"
+    assert cli.main(["build-plant", "--fmi", str(version), "-o", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out)
+    assert validate_fmu(str(out)) == []
+    assert read_model_description(str(out)).fmiVersion == f"{version}.0"
+
+
+def test_cli_build_plant_into_a_folder_and_reports_errors(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("FPT_COSIM_CACHE", str(tmp_path / "cache"))
+    assert cli.main(["build-plant", "-o", str(tmp_path / "here")]) == 0
+    printed = Path(capsys.readouterr().out.strip())
+    assert printed.parent == tmp_path / "here" and printed.suffix == ".fmu" and printed.is_file()
+    monkeypatch.setenv("CC", "no-such-compiler-anywhere")
+    assert cli.main(["build-plant", "--force"]) != 0
+    err = capsys.readouterr().err
+    assert err.startswith("fpt-cosim: error: No C compiler found") and err.count("\n") == 1
