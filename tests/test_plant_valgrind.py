@@ -1,0 +1,63 @@
+"""valgrind memcheck over one full life cycle of the real plant binaries.
+
+A small C driver (tests/valgrind/fmu_cycle.c) dlopens the shared library from
+the built .fmu and runs instantiate / initialise / 100 steps / get, set and
+serialise the FMU state / rejected calls / reset / terminate / free, for
+Co-Simulation and Model Exchange. memcheck must report no errors and no
+definite, indirect or possible leaks.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from plant_fmu.build import find_compiler, fmi_header_dir
+
+DRIVER = Path(__file__).resolve().parent / "valgrind" / "fmu_cycle.c"
+
+
+def _valgrind() -> str:
+    exe = shutil.which("valgrind")
+    if exe is None:
+        message = "valgrind is not installed (apt-get install valgrind); .ci/run installs it"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+    return exe
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_lifecycle_is_clean_under_memcheck(fmu_paths, tmp_path, version):
+    valgrind = _valgrind()
+    fmu = fmu_paths["vanderpol", version]
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path / "u")
+    lib = next((tmp_path / "u" / "binaries").rglob("vanderpol.so"))
+    md = read_model_description(str(fmu))
+    token = md.guid if version == 2 else md.instantiationToken
+    exe = tmp_path / "fmu_cycle"
+    subprocess.run(
+        [*find_compiler(), "-g", "-O0", "-std=c99", "-Wall", "-Wextra", f"-DFMI_VERSION={version}",
+         "-I", str(fmi_header_dir()), str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
+        check=True,
+    )
+    proc = subprocess.run(
+        [valgrind, "--tool=memcheck", "--leak-check=full", "--track-origins=yes",
+         "--show-leak-kinds=definite,indirect,possible",
+         "--errors-for-leak-kinds=definite,indirect,possible", "--error-exitcode=99",
+         str(exe), str(lib), token],
+        capture_output=True, text=True, timeout=300,
+    )
+    report = proc.stderr
+    assert proc.returncode == 0, report[-4000:]
+    assert "ERROR SUMMARY: 0 errors" in report
+    assert "All heap blocks were freed" in report or "definitely lost: 0 bytes" in report
+    # the driver did reach the rejected calls (their messages went to the logger)
+    assert "unknown value reference 999" in report and "not finite" in report
