@@ -222,3 +222,10 @@ def test_cli_build_plant_into_a_folder_and_reports_errors(monkeypatch, tmp_path,
     assert cli.main(["build-plant", "--force"]) != 0
     err = capsys.readouterr().err
     assert err.startswith("fpt-cosim: error: No C compiler found") and err.count("\n") == 1
+
+
+def test_user_doc_lists_every_variable_with_its_value_reference():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "plant.md").read_text()
+    rows = dict(re.findall(r"^\| `([^`]+)` \| (\d+) \|", doc, re.M))
+    table = modeltable.load_table(plant_fmu.VANDERPOL_DIR)
+    assert rows == {v.name: str(v.vr) for v in table.variables}
