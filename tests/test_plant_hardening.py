@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from _fmu_driver import Driver
+from _vdp_reference import acceleration
 
 OK, DISCARD, ERROR = 0, 2, 3
 DT = 1e-3
@@ -411,3 +412,88 @@ def test_faulty_defaults_inject_nothing(unzipped, version):
         ref.step(DT)
     assert x == ref.get("x")[0]
     ref.free()
+
+
+# -- Model Exchange ------------------------------------------------------------
+
+
+def _me_instance(fmu):
+    d = Driver(fmu, kind="me")
+    d.initialize(x0=0.1)
+    if d.version == 2:
+        d.raw.newDiscreteStates()
+    else:
+        d.raw.updateDiscreteStates()
+    d.raw.enterContinuousTimeMode()
+    return d
+
+
+def _me_states(r: Raw, which, values, n=None):
+    n = len(values) if n is None else n
+    buf = None if values is None else (C.c_double * len(values))(*values)
+    fname = {("set", 2): "fmi2SetContinuousStates", ("set", 3): "fmi3SetContinuousStates",
+             ("der", 2): "fmi2GetDerivatives", ("der", 3): "fmi3GetContinuousStateDerivatives"}[which, r.v]
+    return r.fn(fname, C.c_void_p, C.c_void_p, C.c_size_t)(r.c, buf, n)
+
+
+def _set_time(r: Raw, t):
+    return r.fn(f"{r.p}SetTime", C.c_void_p, C.c_double)(r.c, t)
+
+
+def _completed_null(r: Raw):
+    f = r.fn(f"{r.p}CompletedIntegratorStep", C.c_void_p, C.c_int if r.v == 2 else C.c_bool, C.c_void_p, C.c_void_p)
+    return f(r.c, 1, None, None)
+
+
+def _event_indicators(r: Raw, n):
+    buf = (C.c_double * 4)()
+    return r.fn(f"{r.p}GetEventIndicators", C.c_void_p, C.c_void_p, C.c_size_t)(r.c, buf, n)
+
+
+def _discrete_update(r: Raw):
+    if r.v == 2:
+        info = (C.c_char * 64)()
+        return r.fn("fmi2NewDiscreteStates", C.c_void_p, C.c_void_p)(r.c, info)
+    flags = [C.c_bool() for _ in range(5)]
+    t = C.c_double()
+    f = r.fn("fmi3UpdateDiscreteStates", C.c_void_p, *([C.c_void_p] * 6))
+    return f(r.c, *(C.byref(b) for b in flags), C.byref(t))
+
+
+ME_CASES = [
+    ("set-time-nan", lambda r: _set_time(r, NAN), "not finite"),
+    ("set-states-nan", lambda r: _me_states(r, "set", [0.9, NAN]), "nothing was set"),
+    ("set-states-null", lambda r: _me_states(r, "set", None, 2), "null pointer"),
+    ("set-states-count", lambda r: _me_states(r, "set", [0.9]), "number of states"),
+    ("derivatives-null", lambda r: _me_states(r, "der", None, 2), "null pointer"),
+    ("completed-step-null", _completed_null, "null pointer"),
+    ("event-indicators-count", lambda r: _event_indicators(r, 1), "number of event indicators"),
+    ("do-step-on-me", lambda r: r.do_step(0.0, DT), "Model Exchange instance"),
+    ("tunable-in-continuous-time", lambda r: r.set_real([r.vr["m"]], [2.0]), "tunable parameter"),
+    ("continuous-mode-twice", lambda r: r.call0(f"{r.p}EnterContinuousTimeMode"), "not allowed in continuous-time mode"),
+    ("discrete-update-in-continuous-time", _discrete_update, "not allowed in continuous-time mode"),
+]
+
+
+@pytest.mark.parametrize(
+    "version,call,fragment",
+    [pytest.param(v, c, f, id=f"fmi{v}-{name}") for v in (2, 3) for name, c, f in ME_CASES],
+)
+def test_model_exchange_bad_call_is_rejected_and_harmless(unzipped, version, call, fragment):
+    d = _me_instance(unzipped["vanderpol", version])
+    r = Raw(d)
+    assert _me_states(r, "set", [0.3, -0.2]) == OK
+    before = len(d.log.records)
+    assert call(r) == ERROR
+    assert any(st == ERROR and fragment in msg for st, _, msg in d.log.records[before:]), d.log.records[before:]
+    # states and derivatives are as they were; the instance integrates on
+    x = (C.c_double * 2)()
+    f = r.fn(f"{r.p}GetContinuousStates", C.c_void_p, C.c_void_p, C.c_size_t)
+    assert f(r.c, x, 2) == OK and list(x) == [0.3, -0.2]
+    der = (C.c_double * 2)()
+    g = r.fn("fmi2GetDerivatives" if version == 2 else "fmi3GetContinuousStateDerivatives",
+             C.c_void_p, C.c_void_p, C.c_size_t)
+    assert g(r.c, der, 2) == OK
+    assert list(der) == [-0.2, acceleration(0.3, -0.2, 0.0)]
+    assert _set_time(r, 0.01) == OK
+    d.free()
