@@ -89,17 +89,20 @@ def build_model(
     headers = fmi_header_dir()
     key = cache_key(table, fmi_version, compiler, headers)
     out_dir = Path(out_dir) if out_dir is not None else default_cache_dir()
-    out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{table.name}-fmi{fmi_version}-{key[:16]}.fmu"
     if target.is_file() and not force:
         return target
-    with tempfile.TemporaryDirectory(prefix=f".{table.name}-build-", dir=out_dir) as tmp:
-        tree = Path(tmp) / "fmu"
-        _write_tree(table, fmi_version, tree, token=table.token(salt=key))
-        _compile(compiler, headers, table, fmi_version, tree)
-        partial = Path(tmp) / "out.fmu"
-        _zip_tree(tree, partial)
-        os.replace(partial, target)  # atomic: concurrent builds never see half a file
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=f".{table.name}-build-", dir=out_dir) as tmp:
+            tree = Path(tmp) / "fmu"
+            _write_tree(table, fmi_version, tree, token=table.token(salt=key))
+            _compile(compiler, headers, table, fmi_version, tree)
+            partial = Path(tmp) / "out.fmu"
+            _zip_tree(tree, partial)
+            os.replace(partial, target)  # atomic: concurrent builds never see half a file
+    except OSError as exc:
+        raise BuildError(f"cannot write the FMU to {out_dir}: {exc}") from None
     return target
 
 

@@ -84,6 +84,13 @@ def test_missing_compiler_is_one_clear_error(monkeypatch, tmp_path):
         plant_fmu.build(2, tmp_path)
 
 
+def test_unwritable_output_folder_is_a_build_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(BuildError, match="cannot write the FMU"):
+        plant_fmu.build(2, blocker / "sub")
+
+
 def test_compile_error_is_reported_with_the_compiler_output(tmp_path):
     model = tmp_path / "broken"
     shutil.copytree(MODELS / "msd_noacc", model)

@@ -403,6 +403,8 @@ def test_faulty_discard_at(unzipped, version):
 @pytest.mark.parametrize("version", [2, 3])
 def test_faulty_defaults_inject_nothing(unzipped, version):
     d = Driver(unzipped["faulty", version]).initialize(u=300.0)
+    assert list(d.raw.getBoolean([d.vr["fail_init"]])) == [False]
+    assert d.get("error_at", "discard_at") == [1e300, 1e300]
     for _ in range(1000):
         d.step(DT)
     x = d.get("x")[0]
