@@ -26,7 +26,7 @@ import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+from xml.sax.saxutils import quoteattr
 
 __all__ = [
     "DEFAULT_MAX_SUBSTEP",
