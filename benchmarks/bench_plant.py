@@ -8,6 +8,10 @@ and FMI 3 along three paths:
 * ``fmpy-bound``  the ctypes functions FMPy has already bound for the
                   instance (``fmu._functions[...]``), called with preallocated
                   arrays: the fastest way to drive an FMPy-loaded FMU.
+* ``fmpy-dll``    untyped function objects taken from the library FMPy
+                  loaded (``fmu.dll["fmi2DoStep"]``), arguments as in ``raw``:
+                  FMPy loads and instantiates, the loop bypasses ctypes'
+                  argument conversion. What a fast master should do.
 * ``raw-typed``   our own ctypes binding of the same library with argtypes
                   declared (what FMPy's binding does), preallocated arrays.
 * ``raw``         our own ctypes function objects without argtypes, every
@@ -132,14 +136,14 @@ def loop_fmpy_bound(p: Plant, n: int) -> float:
 class RawBinding:
     """Our own ctypes function objects for the same library and instance."""
 
-    def __init__(self, p: Plant, typed: bool) -> None:
-        lib = C.CDLL(p.library_path())  # same file: the same loaded library
+    def __init__(self, p: Plant, typed: bool, lib: C.CDLL | None = None) -> None:
+        lib = lib if lib is not None else C.CDLL(p.library_path())  # same file: same library
         pre = f"fmi{p.version}"
         vp, dp, up, sz = C.c_void_p, C.POINTER(C.c_double), C.POINTER(C.c_uint32), C.c_size_t
         bp = C.POINTER(C.c_bool)
 
         def bind(name, *argtypes):
-            fn = lib[pre + name]  # a fresh function object, not FMPy's
+            fn = lib[pre + name]  # indexing makes a fresh function object, not FMPy's
             fn.restype = C.c_int
             if typed:
                 fn.argtypes = argtypes
@@ -213,9 +217,11 @@ def loop_raw(p: Plant, n: int, raw: RawBinding) -> float:
 def measure(version: int, steps: int, repeats: int) -> dict[str, float]:
     p = Plant(version)
     typed, untyped = RawBinding(p, typed=True), RawBinding(p, typed=False)
+    via_fmpy = RawBinding(p, typed=False, lib=p.fmu.dll)
     loops = {
         "fmpy": lambda: loop_fmpy(p, steps),
         "fmpy-bound": lambda: loop_fmpy_bound(p, steps),
+        "fmpy-dll": lambda: loop_raw(p, steps, via_fmpy),
         "raw-typed": lambda: loop_raw_typed(p, steps, typed),
         "raw": lambda: loop_raw(p, steps, untyped),
     }
