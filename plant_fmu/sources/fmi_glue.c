@@ -652,7 +652,7 @@ static Status core_get_state_vector(Instance *inst, double out[], size_t nx, int
 {
     size_t i;
     CHECK_INSTANCE(inst);
-    CHECK_MODE(inst, which == 2 ? M_ANY & ~M_INSTANTIATED : M_READABLE, fname);
+    CHECK_MODE(inst, which == 2 ? M_ANY : M_READABLE, fname);
     CHECK_COUNT(inst, nx, MODEL_N_STATES, "the number of states", fname);
     if (nx == 0) return ST_OK;
     CHECK_NOT_NULL(inst, out, fname);
