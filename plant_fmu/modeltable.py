@@ -603,8 +603,8 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
     a("static const ModelVariableInfo MODEL_VARIABLE_INFO[MODEL_N_VARIABLES] = {")
     for v in table.variables:
         off = "0" if v.causality == "independent" else f"offsetof(ModelVariables, {v.c_name})"
-        lo = repr(float(v.min)) if v.min is not None else "-HUGE_VAL"
-        hi = repr(float(v.max)) if v.max is not None else "HUGE_VAL"
+        lo = repr(float(v.min)) if v.min is not None else "-DBL_MAX"
+        hi = repr(float(v.max)) if v.max is not None else "DBL_MAX"
         a(
             f"    {{{v.vr}u, {_C_KIND[v.type]}, CAUS_{v.causality.upper()}, "
             f"VARY_{v.variability.upper()}, {int(v.state)}, {off}, {lo}, {hi}, {_c_string(v.name)}}},"

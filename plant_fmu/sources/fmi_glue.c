@@ -21,6 +21,7 @@
  */
 #define MODEL_GLUE
 
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdbool.h>
