@@ -1,7 +1,7 @@
 """valgrind memcheck over one full life cycle of the real plant binaries.
 
-A small C driver (tests/valgrind/fmu_cycle.c) dlopens the shared library from
-the built .fmu and runs instantiate / initialise / 100 steps / get, set and
+A small C driver (tests/valgrind/fmu_cycle.c), compiled against the FMU's own
+generated header, dlopens the shared library from the built .fmu and runs instantiate / initialise / 100 steps / get, set and
 serialise the FMU state / rejected calls / reset / terminate / free, for
 Co-Simulation and Model Exchange. memcheck must report no errors and no
 definite, indirect or possible leaks.
@@ -16,8 +16,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from fmpy import read_model_description
-
 from plant_fmu.build import find_compiler, fmi_header_dir
 
 DRIVER = Path(__file__).resolve().parent / "valgrind" / "fmu_cycle.c"
@@ -40,19 +38,18 @@ def test_lifecycle_is_clean_under_memcheck(fmu_paths, tmp_path, version):
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(tmp_path / "u")
     lib = next((tmp_path / "u" / "binaries").rglob("vanderpol.so"))
-    md = read_model_description(str(fmu))
-    token = md.guid if version == 2 else md.instantiationToken
     exe = tmp_path / "fmu_cycle"
     subprocess.run(
-        [*find_compiler(), "-g", "-O0", "-std=c99", "-Wall", "-Wextra", f"-DFMI_VERSION={version}",
-         "-I", str(fmi_header_dir()), str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
+        [*find_compiler(), "-g", "-O0", "-std=c99", "-Wall", "-Wextra", "-Werror",
+         "-I", str(tmp_path / "u" / "sources"), "-I", str(fmi_header_dir()),
+         str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
         check=True,
     )
     proc = subprocess.run(
         [valgrind, "--tool=memcheck", "--leak-check=full", "--track-origins=yes",
          "--show-leak-kinds=definite,indirect,possible",
          "--errors-for-leak-kinds=definite,indirect,possible", "--error-exitcode=99",
-         str(exe), str(lib), token],
+         str(exe), str(lib)],
         capture_output=True, text=True, timeout=300,
     )
     report = proc.stderr

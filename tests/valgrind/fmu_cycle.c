@@ -4,8 +4,12 @@
  * a handful of rejected calls / reset / terminate / free, then a short Model
  * Exchange cycle. The library is dlopen'ed like an importer would.
  *
- * usage: fmu_cycle LIBRARY TOKEN   (exit 0 when every call returned as expected)
- * build: cc -DFMI_VERSION=2|3 -I<FMI headers> fmu_cycle.c -o fmu_cycle -ldl
+ * Value references and the instantiation token come from the FMU's own
+ * generated sources/model_variables.h, so the driver cannot drift from the
+ * variable table either.
+ *
+ * usage: fmu_cycle LIBRARY   (exit 0 when every call returned as expected)
+ * build: cc -I<FMU>/sources -I<FMI headers> fmu_cycle.c -o fmu_cycle -ldl
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -13,6 +17,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "model_variables.h" /* FMI_VERSION, MODEL_TOKEN, vr_* of the FMU */
 
 #if FMI_VERSION == 2
 #include "fmi2FunctionTypes.h"
@@ -44,7 +50,6 @@ static void *sym(const char *name)
 }
 #define F(name) ((name##TYPE *)sym(#name))
 
-enum { VR_M = 10, VR_X0 = 20, VR_U = 30, VR_X = 40, VR_V = 41, VR_A = 42 };
 
 #if FMI_VERSION == 2
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
@@ -69,15 +74,15 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
 
 int main(int argc, char **argv)
 {
-    const unsigned vr_u = VR_U, vr_x0 = VR_X0, vr_out[3] = {VR_X, VR_V, VR_A}, bad_vr = 999;
+    const unsigned vr_in = vr_u, vr_start = vr_x0, vr_out[3] = {vr_x, vr_v, vr_a}, bad_vr = 999;
     double out[3], value, t = 0.0, before[3], after[3];
     const double h = 1e-3, nan_value = NAN;
     int i;
     size_t size = 0;
     unsigned char *bytes;
 
-    if (argc != 3) {
-        fprintf(stderr, "usage: %s LIBRARY TOKEN\n", argv[0]);
+    if (argc != 2) {
+        fprintf(stderr, "usage: %s LIBRARY\n", argv[0]);
         return 2;
     }
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
@@ -89,7 +94,7 @@ int main(int argc, char **argv)
 #if FMI_VERSION == 2
     {
         fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-        fmi2Component c = F(fmi2Instantiate)("cycle", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
+        fmi2Component c = F(fmi2Instantiate)("cycle", fmi2CoSimulation, MODEL_TOKEN, "", &cb, fmi2False, fmi2False);
         fmi2FMUstate s1 = NULL, s2 = NULL;
         fmi2Real derivs[2], states[2] = {0.1, 0.2};
         fmi2Boolean enter_event, terminate;
@@ -98,12 +103,12 @@ int main(int argc, char **argv)
         EXPECT(F(fmi2SetDebugLogging)(c, fmi2True, 0, NULL), fmi2OK);
         EXPECT(F(fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
         value = 0.1;
-        EXPECT(F(fmi2SetReal)(c, &vr_x0, 1, &value), fmi2OK);
+        EXPECT(F(fmi2SetReal)(c, &vr_start, 1, &value), fmi2OK);
         EXPECT(F(fmi2EnterInitializationMode)(c), fmi2OK);
         EXPECT(F(fmi2ExitInitializationMode)(c), fmi2OK);
         for (i = 0; i < 100; i++) {
             value = 300.0;
-            EXPECT(F(fmi2SetReal)(c, &vr_u, 1, &value), fmi2OK);
+            EXPECT(F(fmi2SetReal)(c, &vr_in, 1, &value), fmi2OK);
             EXPECT(F(fmi2DoStep)(c, t, h, fmi2True), fmi2OK);
             t += h;
             EXPECT(F(fmi2GetReal)(c, vr_out, 3, out), fmi2OK);
@@ -127,7 +132,7 @@ int main(int argc, char **argv)
         /* rejected calls */
         EXPECT(F(fmi2GetReal)(c, NULL, 1, out), fmi2Error);
         EXPECT(F(fmi2GetReal)(c, &bad_vr, 1, out), fmi2Error);
-        EXPECT(F(fmi2SetReal)(c, &vr_u, 1, &nan_value), fmi2Error);
+        EXPECT(F(fmi2SetReal)(c, &vr_in, 1, &nan_value), fmi2Error);
         EXPECT(F(fmi2DoStep)(c, t + h, -h, fmi2True), fmi2Error);
         EXPECT(F(fmi2DoStep)(c, t + 1.0, h, fmi2True), fmi2Error);
         EXPECT(F(fmi2SetFMUstate)(c, NULL), fmi2Error);
@@ -143,7 +148,7 @@ int main(int argc, char **argv)
         F(fmi2FreeInstance)(NULL);
 
         /* Model Exchange */
-        c = F(fmi2Instantiate)("cycle-me", fmi2ModelExchange, argv[2], "", &cb, fmi2False, fmi2False);
+        c = F(fmi2Instantiate)("cycle-me", fmi2ModelExchange, MODEL_TOKEN, "", &cb, fmi2False, fmi2False);
         if (!c) return 3;
         EXPECT(F(fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
         EXPECT(F(fmi2EnterInitializationMode)(c), fmi2OK);
@@ -162,7 +167,7 @@ int main(int argc, char **argv)
     }
 #else
     {
-        fmi3Instance c = F(fmi3InstantiateCoSimulation)("cycle", argv[2], "", fmi3False, fmi3False, fmi3False,
+        fmi3Instance c = F(fmi3InstantiateCoSimulation)("cycle", MODEL_TOKEN, "", fmi3False, fmi3False, fmi3False,
                                                         fmi3False, NULL, 0, NULL, logger, NULL);
         fmi3FMUState s1 = NULL, s2 = NULL;
         fmi3Boolean ev, term, early, dsnu, nocs, vocs, netd;
@@ -170,12 +175,12 @@ int main(int argc, char **argv)
         if (!c) return 3;
         EXPECT(F(fmi3SetDebugLogging)(c, fmi3True, 0, NULL), fmi3OK);
         value = 0.1;
-        EXPECT(F(fmi3SetFloat64)(c, &vr_x0, 1, &value, 1), fmi3OK);
+        EXPECT(F(fmi3SetFloat64)(c, &vr_start, 1, &value, 1), fmi3OK);
         EXPECT(F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), fmi3OK);
         EXPECT(F(fmi3ExitInitializationMode)(c), fmi3OK);
         for (i = 0; i < 100; i++) {
             value = 300.0;
-            EXPECT(F(fmi3SetFloat64)(c, &vr_u, 1, &value, 1), fmi3OK);
+            EXPECT(F(fmi3SetFloat64)(c, &vr_in, 1, &value, 1), fmi3OK);
             EXPECT(F(fmi3DoStep)(c, t, h, fmi3True, &ev, &term, &early, &last), fmi3OK);
             t += h;
             EXPECT(F(fmi3GetFloat64)(c, vr_out, 3, out, 3), fmi3OK);
@@ -199,7 +204,7 @@ int main(int argc, char **argv)
         EXPECT(F(fmi3GetFloat64)(c, NULL, 1, out, 1), fmi3Error);
         EXPECT(F(fmi3GetFloat64)(c, &bad_vr, 1, out, 1), fmi3Error);
         EXPECT(F(fmi3GetFloat64)(c, vr_out, 3, out, 2), fmi3Error);
-        EXPECT(F(fmi3SetFloat64)(c, &vr_u, 1, &nan_value, 1), fmi3Error);
+        EXPECT(F(fmi3SetFloat64)(c, &vr_in, 1, &nan_value, 1), fmi3Error);
         EXPECT(F(fmi3DoStep)(c, t + h, 0.0, fmi3True, &ev, &term, &early, &last), fmi3Error);
         EXPECT(F(fmi3DoStep)(c, t + h, h, fmi3True, NULL, NULL, NULL, NULL), fmi3Error);
         EXPECT(F(fmi3SetFMUState)(c, NULL), fmi3Error);
@@ -212,7 +217,7 @@ int main(int argc, char **argv)
         F(fmi3FreeInstance)(c);
         F(fmi3FreeInstance)(NULL);
 
-        c = F(fmi3InstantiateModelExchange)("cycle-me", argv[2], "", fmi3False, fmi3False, NULL, logger);
+        c = F(fmi3InstantiateModelExchange)("cycle-me", MODEL_TOKEN, "", fmi3False, fmi3False, NULL, logger);
         if (!c) return 3;
         EXPECT(F(fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), fmi3OK);
         EXPECT(F(fmi3ExitInitializationMode)(c), fmi3OK);
