@@ -6,7 +6,9 @@ setFloat64, setupExperiment) so each test can run against both versions.
 
 from __future__ import annotations
 
+import atexit
 import itertools
+import shutil
 from pathlib import Path
 
 from fmpy import extract, read_model_description
@@ -55,6 +57,7 @@ class Unzipped:
         self.path = Path(path)
         self.md = read_model_description(str(path))
         self.dir = extract(str(path))
+        atexit.register(shutil.rmtree, self.dir, ignore_errors=True)
         self.version = 2 if self.md.fmiVersion == "2.0" else 3
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
 

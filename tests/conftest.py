@@ -31,11 +31,6 @@ def fmu_paths(fmu_build_dir) -> dict[tuple[str, int], Path]:
 @pytest.fixture(scope="session")
 def unzipped(fmu_paths):
     """(model name, FMI version) -> extracted FMU with its model description."""
-    import shutil
-
     from _fmu_driver import Unzipped
 
-    fmus = {key: Unzipped(path) for key, path in fmu_paths.items()}
-    yield fmus
-    for fmu in fmus.values():
-        shutil.rmtree(fmu.dir, ignore_errors=True)
+    return {key: Unzipped(path) for key, path in fmu_paths.items()}
