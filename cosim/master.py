@@ -1,0 +1,398 @@
+"""The co-simulation master: one fixed-step loop closing the controller around a plant.
+
+The master owns time: step ``k`` runs at ``t_k = t0 + k dt`` on an integer
+counter. Every ``R = horizon.replan_every`` steps it plans a horizon of G grid
+points (eq. (10a)) starting at the current grid index -- chained from the last
+plan (x_1, x_2 = the planned points at the new start) or from the plant's
+measured state -- warm-started from the previous plan. In each step it takes
+the planned position, velocity and acceleration at the step (finite differences
+on the planned grid), asks the adaptive tracker for the force, sets it on the
+plant, steps the plant by dt and reads its response.
+
+A run ends with a status: "ok"; "controller_diverged" (a horizon solve
+diverged or the force is not finite); "plant_diverged" (the plant's outputs are
+not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
+"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C); "setup_error".
+Whatever was recorded is written to the run folder in every case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import UserError
+from .plant import FMUError, FMUPlant, ModelPlant
+from .results import Recorder, package_versions, summarize, write_run
+from .scenario import Scenario, scenario_to_dict, scenario_to_toml
+
+__all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
+           "EXIT_CODES", "ProgressBar"]
+
+#: Process exit code of ``fpt-cosim run`` per run status.
+EXIT_CODES = {
+    "ok": 0, "setup_error": 2, "controller_diverged": 4, "plant_diverged": 4,
+    "fmu_discard": 3, "fmu_error": 3, "fmu_fatal": 3, "fmu_terminated": 3,
+    "fmu_init_failed": 3, "interrupted": 130,
+}
+
+_DEFAULT_PRESET = {"plant": "exact", "approx": "approx", "generator": "generator"}
+
+
+@dataclass
+class RunResult:
+    """Outcome of :func:`run`: recorded columns, summary metrics and status."""
+
+    status: str
+    message: str
+    steps: dict[str, np.ndarray]
+    horizons: dict[str, np.ndarray]
+    detail: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    scenario: Scenario
+    fmu: dict[str, Any] = field(default_factory=dict)
+    out_dir: Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES.get(self.status, 1)
+
+
+# --- building the parts -----------------------------------------------------------
+
+def resolve_model(spec: Any, role: str):
+    """A ``VanDerPol`` from a preset name or a parameter table (``models.<role>``)."""
+    from fpt_controller import VanDerPol, preset
+
+    key = f"models.{role}"
+    try:
+        if isinstance(spec, str):
+            return preset(spec)
+        table = dict(spec)
+        base = preset(table.pop("preset", _DEFAULT_PRESET[role]))
+        return dataclasses.replace(base, **{k: float(v) for k, v in table.items()})
+    except (ValueError, TypeError) as exc:
+        raise UserError(f"setting '{key}': {exc}") from None
+    except KeyError as exc:
+        raise UserError(f"setting '{key}': unknown preset {exc}") from None
+
+
+def _model_parameters(model) -> dict[str, float]:
+    return {n: float(getattr(model, n)) for n in ("m", "k", "b", "d", "c", "e")}
+
+
+def builtin_fmu(fmi_version: int) -> Path:
+    """The van der Pol plant FMU, built (and cached) on demand."""
+    try:
+        import plant_fmu
+    except ImportError as exc:  # pragma: no cover - broken installation
+        raise UserError(f"cannot import plant_fmu to build the plant FMU: {exc}") from None
+    try:
+        return Path(plant_fmu.build(fmi_version))
+    except plant_fmu.BuildError as exc:
+        raise UserError(f"cannot build the plant FMU: {exc}") from None
+
+
+def make_plant(s: Scenario):
+    """The plant the scenario names (an FMUPlant or a ModelPlant), not yet reset."""
+    p = s.plant
+    if p.kind == "model":
+        return ModelPlant(resolve_model(s.models.plant, "plant"), x0=p.x0, v0=p.v0)
+    if p.fmu:
+        path, params = Path(p.fmu), dict(p.parameters)
+    else:
+        path = builtin_fmu(p.fmi_version)
+        params = {**_model_parameters(resolve_model(s.models.plant, "plant")),
+                  "x0": p.x0, "v0": p.v0, **p.parameters}
+    return FMUPlant(path, p.map, params, interface=p.interface, me_substeps=p.me_substeps,
+                    v0=p.v0)
+
+
+def make_nominal(s: Scenario, n_points: int):
+    """The nominal trajectory on ``n_points`` grid points from t0."""
+    from fpt_controller import NominalTrajectory, generator_trajectory
+
+    dt, force = s.timing.dt, s.nominal.force
+    gen = resolve_model(s.models.generator, "generator")
+    if s.nominal.generator == "model":
+        pos = generator_trajectory(gen, force, dt, n_points - 1, s.plant.x0, s.plant.v0)
+    else:
+        params = {**_model_parameters(gen), "x0": s.plant.x0, "v0": s.plant.v0}
+        g = FMUPlant(builtin_fmu(s.plant.fmi_version), {}, params, instance_name="generator")
+        try:
+            g.reset(s.timing.t0)
+            pos = np.empty(n_points)
+            pos[0] = g.outputs()[0]
+            g.set_input(force)
+            t0 = s.timing.t0
+            for i in range(1, n_points):
+                g.step(t0 + (i - 1) * dt, dt)
+                pos[i] = g.outputs()[0]
+        finally:
+            g.close()
+    return NominalTrajectory(pos, dt, s.timing.t0)
+
+
+def _solver_options(s: Scenario):
+    from fpt_controller import FPTOptions, NewtonOptions
+
+    h = s.horizon
+    try:
+        if h.solver == "fpt":
+            return FPTOptions(a_opt=h.a_opt, iterations=h.iterations, tol=h.tol or None,
+                              xi_star=h.xi_star, preconditioner=h.preconditioner)
+        return NewtonOptions(tol=h.newton_tol)
+    except ValueError as exc:
+        raise UserError(f"horizon settings: {exc}") from None
+
+
+# --- progress ------------------------------------------------------------------------
+
+class ProgressBar:
+    """A one-line progress bar on a stream (stderr), drawn from ``delay`` s on."""
+
+    def __init__(self, stream=None, delay: float = 1.0, width: int = 30):
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay, self.width = delay, width
+        self.start = time.perf_counter()
+        self.last = -1.0
+        self.drawn = False
+
+    def __call__(self, k: int, n: int) -> None:
+        now = time.perf_counter()
+        elapsed = now - self.start
+        if elapsed < self.delay or now - self.last < 0.1:
+            return
+        self.last = now
+        frac = k / n if n else 1.0
+        bar = "#" * int(frac * self.width)
+        eta = elapsed * (1 - frac) / frac if frac > 0 else math.nan
+        self.stream.write(f"\r[{bar:<{self.width}}] {100 * frac:5.1f}%  {elapsed:6.1f} s"
+                          f"  eta {eta:5.1f} s ")
+        self.stream.flush()
+        self.drawn = True
+
+    def close(self) -> None:
+        if self.drawn:
+            self.stream.write("\r" + " " * (self.width + 40) + "\r")
+            self.stream.flush()
+
+
+def _progress(progress, s: Scenario):
+    if callable(progress):
+        return progress
+    if progress is None:
+        progress = {"auto": "auto", "on": True, "off": False}[s.output.progress]
+    if progress is False:
+        return None
+    return ProgressBar(delay=0.0 if progress is True else 1.0)
+
+
+# --- the loop ---------------------------------------------------------------------------
+
+def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
+        progress: bool | str | Callable[[int, int], None] | None = None) -> RunResult:
+    """Run ``scenario`` and return its :class:`RunResult`.
+
+    Parameters
+    ----------
+    scenario : the resolved scenario.
+    plant : a :class:`~cosim.plant.Plant` to drive instead of the scenario's own
+        (the caller keeps ownership; it is reset, not closed).
+    out_dir : write the run folder here (also after a failure).
+    progress : True / False / "auto" (a bar on stderr after ~1 s), a callable
+        ``progress(k, n_steps)``, or None for ``scenario.output.progress``.
+
+    Setup problems (bad FMU, mapping, settings) raise UserError after writing a
+    run folder with status "setup_error"; failures during the run (FMU status,
+    divergence, Ctrl-C) are returned as the result's status.
+    """
+    from fpt_controller import AdaptiveTracker, HorizonProblem, initial_guess, solve_horizon, \
+        warm_start
+
+    s = scenario
+    h, tm = s.horizon, s.timing
+    dt, t0, G, R = tm.dt, tm.t0, h.G, h.replan_every
+    n_steps = s.n_steps
+    n_h = -(-n_steps // R)
+    rec = Recorder(n_steps, n_h, G, h.iterations if h.solver == "fpt" else 100)
+    own_plant = plant is None
+    fmu_info: dict[str, Any] = {"path": None, "guid": None, "fmi_version": None}
+    status, message = "ok", "completed"
+    wall = 0.0
+    bar = None
+
+    def finish(status: str, message: str) -> RunResult:
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir)
+
+    try:
+        # --- setup -----------------------------------------------------------------
+        try:
+            approx = resolve_model(s.models.approx, "approx")
+            options = _solver_options(s)
+            try:
+                problem = HorizonProblem(approx, G=G, dt=dt, a_x=h.a_x, alpha_x=h.alpha_x,
+                                         a_u=h.a_u, alpha_u=h.alpha_u, b_u=h.b_u,
+                                         terminal_weight=h.terminal_weight)
+                tracker = AdaptiveTracker(approx, lambda_=s.tracker.lambda_, a_dc=s.tracker.a_dc,
+                                          enabled=s.tracker.adaptive, t_on=s.tracker.t_on,
+                                          deformation=s.tracker.deformation)
+            except ValueError as exc:
+                raise UserError(f"controller settings: {exc}") from None
+            nominal = make_nominal(s, n_steps + G)
+            if plant is None:
+                plant = make_plant(s)
+            fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
+        except FMUError as exc:
+            return finish(exc.status, str(exc))
+        except UserError as exc:
+            finish("setup_error", str(exc))
+            raise
+        try:
+            plant.reset(t0)
+        except FMUError as exc:
+            return finish(exc.status, str(exc))
+
+        # --- loop --------------------------------------------------------------------
+        bar = _progress(progress, s)
+        x_nom_all = nominal.positions
+        q, qd, _ = plant.outputs()
+        f_prev = None
+        plan = None
+        solver, eig = h.solver, h.eigenvalues
+        chained = h.start == "chained"
+        set_input, step, outputs = plant.set_input, plant.step, plant.outputs
+        tracker_step = tracker.step
+        record = rec.step
+        clock = time.perf_counter
+        isfinite = math.isfinite
+        inv_dt, inv_dt2 = 1.0 / dt, 1.0 / (dt * dt)
+        q_opt_l = qd_opt_l = qdd_opt_l = ()
+        hz = -1
+        k = 0
+        wall_start = clock()
+        try:
+            for k in range(n_steps):
+                t = t0 + k * dt
+                c0 = clock()
+                j = k % R
+                if j == 0:
+                    # re-plan from grid index k
+                    if plan is None:
+                        x1, x2 = s.plant.x0, s.plant.x0 + dt * s.plant.v0
+                        X0 = initial_guess(problem, x1, x2)
+                    else:
+                        if chained:
+                            x1, x2 = float(plan.x[R]), float(plan.x[R + 1])
+                        else:
+                            x1, x2 = q, q + dt * qd
+                        X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
+                    ts = clock()
+                    res = solve_horizon(problem, x1, x2, nominal.window(k, G), X0,
+                                        solver=solver, options=options, eigenvalues=eig)
+                    rec.horizon(t, res, clock() - ts)
+                    hz += 1
+                    if not res.success:
+                        status = "controller_diverged"
+                        message = (f"the horizon solve diverged at t = {t:.6g} s "
+                                   f"(horizon {hz}, {res.status}: {res.message})")
+                        break
+                    plan = res
+                    px = [float(v) for v in res.x]
+                    q_opt_l = px[:R]
+                    qd_opt_l = [(px[i + 1] - px[i]) * inv_dt for i in range(R)]
+                    qdd_opt_l = [(px[i + 2] - 2.0 * px[i + 1] + px[i]) * inv_dt2 for i in range(R)]
+                q_opt, qd_opt, qdd_opt = q_opt_l[j], qd_opt_l[j], qdd_opt_l[j]
+                u = tracker_step(t, q, qd, q_opt, qd_opt, qdd_opt, f_prev)
+                ctime = clock() - c0
+                if not isfinite(u):
+                    record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, math.nan,
+                            tracker.qdd_des, tracker.r, u, ctime, hz))
+                    status = "controller_diverged"
+                    message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
+                    break
+                set_input(u)
+                step(t, dt)
+                x, v, a = outputs()
+                record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, a,
+                        tracker.qdd_des, tracker.r, u, ctime, hz))
+                if not (isfinite(x) and isfinite(v)):
+                    status = "plant_diverged"
+                    message = f"the plant's outputs are not finite (x = {x}, v = {v}) at t = {t + dt:.6g} s"
+                    break
+                f_prev, q, qd = a, x, v
+                if bar is not None and not (k & 255):
+                    bar(k, n_steps)
+        except FMUError as exc:
+            status, message = exc.status, str(exc)
+        except KeyboardInterrupt:
+            status = "interrupted"
+            message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
+        wall = clock() - wall_start
+        if bar is not None:
+            bar(rec.k, n_steps)
+            if hasattr(bar, "close"):
+                bar.close()
+        return finish(status, message)
+    except KeyboardInterrupt:
+        return finish("interrupted", "interrupted (Ctrl-C) during setup")
+    finally:
+        if own_plant and plant is not None:
+            plant.close()
+
+
+def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
+            wall: float, out_dir) -> RunResult:
+    steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
+    summary = summarize(steps, horizons, detail, dt=s.timing.dt, wall_time=wall)
+    result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info)
+    if out_dir is not None:
+        meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
+                "fmu": fmu_info, "versions": package_versions(), "summary": summary}
+        result.out_dir = write_run(out_dir, rec, meta, scenario_to_toml(s))
+    return result
+
+
+def format_summary(r: RunResult) -> str:
+    """The one-screen summary ``fpt-cosim run`` prints."""
+    m, s = r.summary, r.scenario
+    dt = s.timing.dt
+    us = lambda v: f"{1e6 * v:8.1f} us" if math.isfinite(v) else "       n/a"  # noqa: E731
+    lines = [
+        f"status              {r.status}: {r.message}",
+        f"plant               {r.fmu.get('path') or 'in-process model'}"
+        + (f" (FMI {r.fmu.get('fmi_version')})" if r.fmu.get("fmi_version") else ""),
+        f"simulated           {m['simulated_time']:.3f} s in {m['n_steps']} steps of "
+        f"{1e3 * dt:g} ms, {m['n_horizons']} horizons (G = {s.horizon.G}, re-plan every "
+        f"{s.horizon.replan_every})",
+        "tracking (m)        rms        max",
+        f"  x - x_opt     {m['rms_track_err']:10.3e} {m['max_track_err']:10.3e}",
+        f"  x_opt - x_nom {m['rms_plan_err']:10.3e} {m['max_plan_err']:10.3e}",
+        f"  x - x_nom     {m['rms_nominal_err']:10.3e} {m['max_nominal_err']:10.3e}",
+        f"force               peak |u| {m['peak_force']:.4g} N, planned {m['peak_planned_u']:.4g} N",
+        f"optimiser ({s.horizon.solver})     ||grad Psi|| horizon 1: {m['grad_norm_first_h1']:.4g}"
+        f" -> {m['grad_norm_last_h1']:.4g}; median {m['grad_norm_first_median']:.4g} -> "
+        f"{m['grad_norm_last_median']:.4g}",
+        f"                    max |c_j| {m['residual_max']:.3e} m; converged "
+        f"{m['horizons_converged']}, max_iter {m['horizons_max_iter']}, diverged "
+        f"{m['horizons_diverged']}",
+        f"controller time     median {us(m['controller_time_median'])}, p99 "
+        f"{us(m['controller_time_p99'])}, max {us(m['controller_time_max'])} (dt = "
+        f"{1e6 * dt:g} us); deadline misses {m['deadline_misses']}",
+        f"wall time           {m['wall_time']:.3f} s, real-time factor "
+        f"{m['real_time_factor']:.1f}x",
+    ]
+    if r.out_dir is not None:
+        lines.append(f"results             {r.out_dir}")
+    return "\n".join(lines)

@@ -1,0 +1,692 @@
+"""Plants the master can drive: the :class:`Plant` protocol, :class:`FMUPlant`
+(any FMI 2.0 / 3.0 FMU through FMPy) and :class:`ModelPlant` (in-process).
+
+Roles
+-----
+The master knows a plant by four roles: ``u`` (the input force, N), ``x``
+(position, m), ``v`` (velocity, m/s) and ``a`` (acceleration, m/s^2). An FMU's
+variables are mapped to roles by name (``{"u": "F", "x": "pos"}``); roles not
+mapped fall back to a variable of the role's own name when the FMU has one.
+``u`` and ``x`` are required, ``v`` and ``a`` optional:
+
+* no velocity: v is the backward difference of the positions,
+  ``v_{k+1} = (x_{k+1} - x_k) / dt`` (starting from ``v0``);
+* no acceleration: a is the change of velocity over the last step,
+  ``a_k = (v_{k+1} - v_k) / dt`` -- the mean acceleration the input ``u_k``
+  produced (with estimated velocities, the second difference of positions).
+
+Timing of the outputs
+---------------------
+After ``set_input(u_k)`` and ``step(t_k, dt)``, :meth:`Plant.outputs` returns
+``(x_{k+1}, v_{k+1}, a_k)``: position and velocity at the new time, and the
+acceleration realised in response to ``u_k``. With an acceleration output the
+FMU's value is read right after ``u_k`` is set, at ``(x_k, v_k, u_k)`` -- the
+plant's instantaneous response -- so this needs an FMU whose acceleration output
+depends directly on its input (feed-through), as the van der Pol FMU's does.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import shutil
+import tempfile
+import zipfile
+from ctypes import byref, c_double, c_int, c_uint
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+from .errors import UserError
+
+__all__ = [
+    "Plant",
+    "FMUPlant",
+    "ModelPlant",
+    "FMUError",
+    "VariableInfo",
+    "describe_fmu",
+    "ROLES",
+]
+
+#: Roles in the order outputs are reported; u is the only input.
+ROLES = ("u", "x", "v", "a")
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class FMUError(UserError):
+    """An FMU call returned Discard, Error or Fatal (or asked to terminate).
+
+    ``status`` is the run status word: "fmu_discard", "fmu_error", "fmu_fatal",
+    "fmu_terminated" or "fmu_init_failed".
+    """
+
+    exit_code = 3
+
+    def __init__(self, message: str, status: str = "fmu_error"):
+        super().__init__(message)
+        self.status = status
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What the master needs from a plant.
+
+    ``reset(t0)`` (re)initialises at time t0 (state from the plant's start
+    values); ``set_input(u)`` sets the force for the coming step; ``step(t, dt)``
+    advances from t to t + dt; ``outputs()`` returns ``(x, v, a)`` as described
+    in the module docstring. ``close()`` releases resources.
+    """
+
+    def reset(self, t0: float = 0.0) -> None: ...
+    def set_input(self, u: float) -> None: ...
+    def step(self, t: float, dt: float) -> None: ...
+    def outputs(self) -> tuple[float, float, float]: ...
+    def close(self) -> None: ...
+
+
+# --- in-process plant -------------------------------------------------------------
+
+class ModelPlant:
+    """A second-order model ``xdd = model.f(x, xd, u)`` integrated in Python with
+    ``substeps`` classical RK4 steps per communication step (the same scheme as
+    the van der Pol FMU's internal integrator)."""
+
+    def __init__(self, model: Any, x0: float = 0.0, v0: float = 0.0, substeps: int = 10):
+        self.model = model
+        self.x0, self.v0 = float(x0), float(v0)
+        self.substeps = int(substeps)
+        self.fmu_info = {"path": None, "guid": None, "fmi_version": None, "kind": "model"}
+        self.reset()
+
+    def reset(self, t0: float = 0.0) -> None:
+        self._x, self._v, self._u = self.x0, self.v0, 0.0
+        self._a = float(self.model.f(self._x, self._v, 0.0))
+
+    def set_input(self, u: float) -> None:
+        self._u = u
+        self._a = float(self.model.f(self._x, self._v, u))
+
+    def step(self, t: float, dt: float) -> None:
+        f, u = self.model.f, self._u
+        x, v = self._x, self._v
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            a1 = f(x, v, u)
+            x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
+            a2 = f(x2, v2, u)
+            x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
+            a3 = f(x3, v3, u)
+            x4, v4 = x + h * v3, v + h * a3
+            a4 = f(x4, v4, u)
+            x += h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self._x, self._v = float(x), float(v)
+
+    def outputs(self) -> tuple[float, float, float]:
+        return self._x, self._v, self._a
+
+    def close(self) -> None:
+        pass
+
+
+# --- model description ---------------------------------------------------------------
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """One FMU variable as ``fpt-cosim inspect`` lists it."""
+
+    name: str
+    causality: str
+    variability: str
+    type: str
+    unit: str
+    start: str
+    description: str
+    value_reference: int
+
+
+def _fail(msg: str) -> UserError:
+    return UserError(msg)
+
+
+def _read_description(path: Path):
+    """The FMU's model description, or UserError saying why there is none."""
+    from fmpy import read_model_description
+
+    if not path.exists():
+        raise _fail(f"FMU {str(path)!r} does not exist")
+    if path.is_dir():
+        raise _fail(f"{str(path)!r} is a folder, not an FMU file")
+    if not zipfile.is_zipfile(path):
+        raise _fail(f"{str(path)!r} is not an FMU: it is not a zip archive")
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+    if "modelDescription.xml" not in names:
+        raise _fail(f"{str(path)!r} is not an FMU: the archive has no modelDescription.xml")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # lxml, schema or attribute errors all mean "malformed"
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise _fail(f"{str(path)!r} has a malformed modelDescription.xml: {text}") from None
+    if md.fmiVersion not in ("2.0",) and not str(md.fmiVersion).startswith("3."):
+        raise _fail(f"{str(path)!r} is an FMI {md.fmiVersion} FMU; fpt-cosim supports FMI 2.0 "
+                    "and 3.0")
+    return md, names
+
+
+def _var_type(v) -> str:
+    return str(v.type)
+
+
+def _unit(v) -> str:
+    if getattr(v, "unit", None):
+        return str(v.unit)
+    dt = getattr(v, "declaredType", None)
+    if dt is not None and getattr(dt, "unit", None):
+        return str(dt.unit)
+    return ""
+
+
+def describe_fmu(fmu_path: str | Path) -> tuple[Any, list[VariableInfo]]:
+    """``(model_description, variables)`` of an FMU (for ``fpt-cosim inspect``)."""
+    md, _ = _read_description(Path(fmu_path))
+    out = []
+    for v in md.modelVariables:
+        out.append(VariableInfo(
+            name=v.name, causality=str(v.causality), variability=str(v.variability),
+            type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
+            description=v.description or "", value_reference=int(v.valueReference)))
+    return md, out
+
+
+_REAL = {"Real", "Float64"}
+
+
+def _candidates(variables, role: str) -> list[str]:
+    want = ("input",) if role == "u" else ("output", "local")
+    return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
+            for v in variables if _var_type(v) in _REAL and v.causality in want]
+
+
+def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:
+    """Role -> model variable, checked; one UserError listing the candidates."""
+    unknown_roles = set(mapping) - set(ROLES)
+    if unknown_roles:
+        raise _fail(f"unknown role(s) {', '.join(sorted(unknown_roles))} in the mapping "
+                    "(roles: u=input force, x=position, v=velocity, a=acceleration)")
+    by_name = {v.name: v for v in md.modelVariables}
+    real_inputs = [v for v in md.modelVariables if _var_type(v) in _REAL and v.causality == "input"]
+    if not real_inputs:
+        inputs = [f"{v.name} ({_var_type(v)})" for v in md.modelVariables if v.causality == "input"]
+        raise _fail(f"FMU {path.name!r} has no real input variable to drive with the force "
+                    f"(its inputs: {', '.join(inputs) or 'none'})")
+    problems = []
+    chosen: dict[str, Any] = {}
+    for role in ROLES:
+        name = mapping.get(role)
+        if name is None:
+            v = by_name.get(role)
+            ok = v is not None and _var_type(v) in _REAL and (
+                v.causality == "input" if role == "u" else v.causality in ("output", "local"))
+            if ok:
+                chosen[role] = v
+            elif role in ("u", "x"):
+                problems.append(f"role {role} is not mapped and the FMU has no suitable "
+                                f"variable named {role!r}")
+            continue
+        v = by_name.get(name)
+        if v is None:
+            problems.append(f"{role}={name}: the FMU has no variable {name!r}")
+        elif _var_type(v) not in _REAL:
+            problems.append(f"{role}={name}: {name!r} is of type {_var_type(v)}, not a real")
+        elif role == "u" and v.causality != "input":
+            problems.append(f"u={name}: {name!r} has causality {v.causality!r}, not 'input'")
+        elif role != "u" and v.causality not in ("output", "local"):
+            problems.append(f"{role}={name}: {name!r} has causality {v.causality!r}, "
+                            "not 'output'")
+        else:
+            chosen[role] = v
+    if problems:
+        lines = [f"cannot map the roles onto FMU {path.name!r}:"]
+        lines += [f"  {p}" for p in problems]
+        lines.append(f"  inputs that can take u: {', '.join(_candidates(md.modelVariables, 'u'))}")
+        lines.append("  outputs that can serve x, v, a: "
+                     f"{', '.join(_candidates(md.modelVariables, 'x')) or 'none'}")
+        lines.append("  map them with --map u=NAME,x=NAME[,v=NAME][,a=NAME]")
+        raise _fail("\n".join(lines))
+    return chosen
+
+
+# --- FMU plant ---------------------------------------------------------------------
+
+class FMUPlant:
+    """Any FMI 2.0 or 3.0 FMU as a :class:`Plant`, through FMPy.
+
+    Co-Simulation FMUs are stepped with doStep; Model Exchange FMUs (when
+    ``interface="me"`` or the FMU offers nothing else) are integrated by the
+    master with ``me_substeps`` fixed RK4 steps per communication step (state
+    events are not located). Every FMI call's status is checked: Warning is
+    tolerated (counted in ``warnings``), Discard, Error and Fatal raise
+    :class:`FMUError`.
+
+    Parameters
+    ----------
+    fmu_path : path of the ``.fmu``.
+    mapping : role -> variable name (see the module docstring).
+    parameters : variable name -> start value set before initialisation.
+    unzipdir : where to extract the FMU (default: a temporary folder removed by
+        :meth:`close`).
+    interface : "auto" (Co-Simulation when offered), "cs" or "me".
+    me_substeps : RK4 steps per communication step for Model Exchange.
+    v0 : initial velocity of the velocity estimate when the FMU has no velocity.
+    instance_name : FMI instance name.
+    """
+
+    def __init__(self, fmu_path: str | Path, mapping: Mapping[str, str] | None = None,
+                 parameters: Mapping[str, Any] | None = None, unzipdir: str | Path | None = None,
+                 *, interface: str = "auto", me_substeps: int = 10, v0: float = 0.0,
+                 instance_name: str = "plant"):
+        import fmpy
+
+        self.path = Path(fmu_path)
+        md, names = _read_description(self.path)
+        self.md = md
+        self.fmi3 = str(md.fmiVersion).startswith("3.")
+        self.roles = _resolve_mapping(md, dict(mapping or {}), self.path)
+        self.parameters = self._check_parameters(dict(parameters or {}))
+        if interface == "auto":
+            interface = "cs" if md.coSimulation is not None else "me"
+        if interface == "cs" and md.coSimulation is None:
+            raise _fail(f"FMU {self.path.name!r} has no Co-Simulation interface (try "
+                        "plant.interface=me)")
+        if interface == "me" and md.modelExchange is None:
+            raise _fail(f"FMU {self.path.name!r} has no Model Exchange interface")
+        self.interface = interface
+        self.me_substeps = int(me_substeps)
+        iface = md.coSimulation if interface == "cs" else md.modelExchange
+        plat = fmpy.platform_tuple if self.fmi3 else fmpy.platform
+        lib = f"binaries/{plat}/{iface.modelIdentifier}{fmpy.sharedLibraryExtension}"
+        if lib not in names:
+            have = sorted({n.split("/")[1] for n in names
+                           if n.startswith("binaries/") and n.count("/") >= 2})
+            raise _fail(f"FMU {self.path.name!r} has no binary for this platform ({plat}: "
+                        f"missing {lib}); it has binaries for: {', '.join(have) or 'none'}")
+        self._own_unzipdir = unzipdir is None
+        self.unzipdir = Path(unzipdir) if unzipdir else Path(tempfile.mkdtemp(prefix="fpt-cosim-fmu-"))
+        try:
+            fmpy.extract(str(self.path), str(self.unzipdir))
+        except Exception as exc:
+            self._cleanup_dir()
+            raise _fail(f"cannot extract FMU {self.path.name!r}: {exc}") from None
+        self.guid = md.guid if not self.fmi3 else md.instantiationToken
+        self.fmu_info = {"path": str(self.path.resolve()), "guid": self.guid,
+                         "fmi_version": md.fmiVersion, "interface": interface,
+                         "model_name": md.modelName,
+                         "mapping": {r: v.name for r, v in self.roles.items()}}
+        self.v0 = float(v0)
+        self.warnings = 0
+        self.log: list[str] = []
+        self._fmu = None
+        self._instantiated = False
+        self._load(iface.modelIdentifier, instance_name)
+        self._prepare_buffers()
+
+    # --- setup -------------------------------------------------------------------
+
+    def _check_parameters(self, params: dict[str, Any]) -> dict[str, Any]:
+        by_name = {v.name: v for v in self.md.modelVariables}
+        bad = []
+        for name, value in params.items():
+            v = by_name.get(name)
+            if v is None:
+                bad.append(f"{name!r} is not a variable of the FMU")
+            elif v.variability == "constant" or v.causality in ("output", "independent"):
+                bad.append(f"{name!r} ({v.causality}, {v.variability}) cannot be set")
+            elif (_var_type(v) == "Boolean") != isinstance(value, bool) or \
+                    not isinstance(value, (bool, int, float)):
+                bad.append(f"{name!r} is of type {_var_type(v)}, got {value!r}")
+        if bad:
+            params_ = [v.name for v in self.md.modelVariables
+                       if v.causality in ("parameter", "input") and v.variability != "constant"]
+            raise _fail(f"cannot set parameters of FMU {self.path.name!r}: {'; '.join(bad)} "
+                        f"(settable: {', '.join(params_) or 'none'})")
+        return params
+
+    def _load(self, model_identifier: str, instance_name: str) -> None:
+        from fmpy import fmi2, fmi3
+
+        kwargs = dict(guid=self.guid, modelIdentifier=model_identifier,
+                      unzipDirectory=str(self.unzipdir), instanceName=instance_name)
+        try:
+            if self.fmi3:
+                cls = fmi3.FMU3Slave if self.interface == "cs" else fmi3.FMU3Model
+            else:
+                cls = fmi2.FMU2Slave if self.interface == "cs" else fmi2.FMU2Model
+            self._fmu = cls(**kwargs)
+        except Exception as exc:
+            self._cleanup_dir()
+            raise _fail(f"cannot load the shared library of FMU {self.path.name!r}: {exc}") from None
+        self._fn = self._fmu._functions
+
+    def _logger2(self, component, instance_name, status, category, message) -> None:
+        self._log(status, category, message)
+
+    def _logger3(self, env, status, category, message) -> None:
+        self._log(status, category, message)
+
+    def _log(self, status, category, message) -> None:
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.log.append(f"[{_STATUS.get(status, status)}] {text}")
+        del self.log[:-20]
+
+    def _instantiate(self) -> None:
+        from fmpy import fmi2
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        fmu = self._fmu
+        try:
+            if self.fmi3:
+                if self.interface == "cs":
+                    fmu.instantiate(logMessage=self._logger3)
+                else:
+                    fmu.instantiate(logMessage=self._logger3)
+            else:
+                cb = fmi2CallbackFunctions()
+                cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
+                cb.allocateMemory = fmi2.defaultCallbacks.allocateMemory
+                cb.freeMemory = fmi2.defaultCallbacks.freeMemory
+                try:
+                    from fmpy.logging import addLoggerProxy
+                    addLoggerProxy(byref(cb))
+                except Exception:
+                    pass
+                self._callbacks = cb
+                fmu.instantiate(callbacks=cb)
+        except Exception as exc:
+            raise FMUError(f"FMU {self.path.name!r} failed to instantiate: {exc}{self._last_log()}",
+                           "fmu_init_failed") from None
+        self._comp = fmu.component
+        self._instantiated = True
+
+    def _prepare_buffers(self) -> None:
+        r = self.roles
+        self._u_vr = (c_uint * 1)(r["u"].valueReference)
+        self._u_buf = (c_double * 1)()
+        self._has_v = "v" in r
+        self._has_a = "a" in r
+        out = [r["x"]] + ([r["v"]] if self._has_v else [])
+        self._out_vr = (c_uint * len(out))(*[v.valueReference for v in out])
+        self._out_buf = (c_double * len(out))()
+        self._n_out = len(out)
+        if self._has_a:
+            self._a_vr = (c_uint * 1)(r["a"].valueReference)
+            self._a_buf = (c_double * 1)()
+        if self.fmi3:
+            self._set = self._fn["fmi3SetFloat64"]
+            self._get = self._fn["fmi3GetFloat64"]
+            self._evt, self._term = ctypes.c_bool(), ctypes.c_bool()
+            self._early, self._last = ctypes.c_bool(), c_double()
+            self._do_step_args = (byref(self._evt), byref(self._term), byref(self._early),
+                                  byref(self._last))
+        else:
+            self._set = self._fn["fmi2SetReal"]
+            self._get = self._fn["fmi2GetReal"]
+
+    def _last_log(self) -> str:
+        msgs = [m for m in self.log if not m.startswith("[OK]")]
+        return f" (FMU log: {msgs[-1]})" if msgs else ""
+
+    def _check(self, status: int, function: str, t: float | None = None) -> None:
+        """Raise FMUError for Discard/Error/Fatal; count Warning."""
+        if status == 1:
+            self.warnings += 1
+            return
+        if status == 0:
+            return
+        label = _STATUS.get(status, f"illegal status {status}")
+        when = f" at t = {t:.6g} s" if t is not None else ""
+        kind = {2: "fmu_discard", 3: "fmu_error", 4: "fmu_fatal"}.get(status, "fmu_error")
+        raise FMUError(f"FMU {self.path.name!r}: {function} returned {label}{when}"
+                       f"{self._last_log()}", kind)
+
+    def _set_start_values(self) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        by_name = {v.name: v for v in self.md.modelVariables}
+        fmu = self._fmu
+        for name, value in self.parameters.items():
+            v = by_name[name]
+            tp = _var_type(v)
+            try:
+                if self.fmi3:
+                    if tp == "Boolean":
+                        fmu.setBoolean([v.valueReference], [bool(value)])
+                    elif tp.startswith("Float"):
+                        getattr(fmu, "set" + tp)([v.valueReference], [float(value)])
+                    else:
+                        getattr(fmu, "set" + tp)([v.valueReference], [int(value)])
+                else:
+                    if tp == "Boolean":
+                        fmu.setBoolean([v.valueReference], [bool(value)])
+                    elif tp == "Integer" or tp == "Enumeration":
+                        fmu.setInteger([v.valueReference], [int(value)])
+                    else:
+                        fmu.setReal([v.valueReference], [float(value)])
+            except FMICallException as exc:
+                raise FMUError(f"FMU {self.path.name!r} rejected parameter {name} = {value!r}: "
+                               f"{exc}{self._last_log()}", "fmu_init_failed") from None
+
+    # --- Plant protocol ------------------------------------------------------------
+
+    def reset(self, t0: float = 0.0) -> None:
+        """Instantiate (or reset) the FMU, set start values and initialise at t0."""
+        from fmpy.fmi1 import FMICallException
+
+        if not self._instantiated:
+            self._instantiate()
+        else:
+            self._check(self._fn["fmi3Reset" if self.fmi3 else "fmi2Reset"](self._comp),
+                        "Reset")
+        fmu = self._fmu
+        self._t = float(t0)
+        step = "initialisation"
+        try:
+            if not self.fmi3:
+                step = "fmi2SetupExperiment"
+                fmu.setupExperiment(startTime=t0)
+            self._set_start_values()
+            step = "EnterInitializationMode"
+            fmu.enterInitializationMode(**({"startTime": t0} if self.fmi3 else {}))
+            step = "ExitInitializationMode"
+            fmu.exitInitializationMode()
+            if self.interface == "me":
+                step = "event iteration after initialisation"
+                self._me_settle()
+        except FMICallException as exc:
+            raise FMUError(f"FMU {self.path.name!r} failed to initialise: {exc.function} "
+                           f"returned {_STATUS.get(exc.status, exc.status)}{self._last_log()}",
+                           "fmu_init_failed") from None
+        except FMUError:
+            raise
+        except Exception as exc:
+            raise FMUError(f"FMU {self.path.name!r} failed to initialise ({step}): {exc}"
+                           f"{self._last_log()}", "fmu_init_failed") from None
+        if self.interface == "me":
+            self._me_prepare()
+        self._read_outputs(None)
+        if not self._has_v:
+            self._v = self.v0
+        self._a = math.nan
+        if self._has_a:
+            self._check(self._get(self._comp, self._a_vr, 1, self._a_buf), "GetReal", t0)
+            self._a = self._a_buf[0]
+
+    def set_input(self, u: float) -> None:
+        self._u_buf[0] = u
+        st = self._set(self._comp, self._u_vr, 1, self._u_buf) if not self.fmi3 else \
+            self._set(self._comp, self._u_vr, 1, self._u_buf, 1)
+        if st:
+            self._check(st, "SetReal", self._t)
+        if self._has_a:
+            st = self._get(self._comp, self._a_vr, 1, self._a_buf) if not self.fmi3 else \
+                self._get(self._comp, self._a_vr, 1, self._a_buf, 1)
+            if st:
+                self._check(st, "GetReal", self._t)
+            self._a = self._a_buf[0]
+
+    def step(self, t: float, dt: float) -> None:
+        if self.interface == "cs":
+            if self.fmi3:
+                st = self._fn["fmi3DoStep"](self._comp, t, dt, True, *self._do_step_args)
+                if st:
+                    self._check(st, "fmi3DoStep", t)
+                if self._term.value:
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                                   f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+            else:
+                st = self._fn["fmi2DoStep"](self._comp, t, dt, 1)
+                if st:
+                    self._check(st, "fmi2DoStep", t)
+        else:
+            self._me_step(t, dt)
+        self._t = t + dt
+        self._read_outputs(dt)
+
+    def _read_outputs(self, dt: float | None) -> None:
+        st = self._get(self._comp, self._out_vr, self._n_out, self._out_buf) if not self.fmi3 else \
+            self._get(self._comp, self._out_vr, self._n_out, self._out_buf, self._n_out)
+        if st:
+            self._check(st, "GetReal", self._t)
+        x = self._out_buf[0]
+        if dt is None:  # at reset
+            self._x = x
+            if self._has_v:
+                self._v = self._out_buf[1]
+            return
+        v_old = self._v
+        v = self._out_buf[1] if self._has_v else (x - self._x) / dt
+        if not self._has_a:
+            self._a = (v - v_old) / dt
+        self._x, self._v = x, v
+
+    def outputs(self) -> tuple[float, float, float]:
+        return self._x, self._v, self._a
+
+    def close(self) -> None:
+        """Terminate and free the instance, unload the library, remove the extraction."""
+        fmu, self._fmu = self._fmu, None
+        if fmu is not None:
+            try:
+                if self._instantiated:
+                    try:
+                        fmu.terminate()
+                    except Exception:
+                        pass
+                    fmu.freeInstance()
+                else:
+                    fmu.freeLibrary()
+            except Exception:
+                pass
+        self._instantiated = False
+        self._cleanup_dir()
+
+    def _cleanup_dir(self) -> None:
+        if getattr(self, "_own_unzipdir", False):
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # --- Model Exchange ---------------------------------------------------------------
+
+    def _me_settle(self) -> None:
+        """Event iteration after initialisation, then continuous-time mode."""
+        fmu = self._fmu
+        if self.fmi3:
+            for _ in range(100):
+                need, terminate, *_ = fmu.updateDiscreteStates()
+                if terminate:
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
+                                   "initialisation", "fmu_init_failed")
+                if not need:
+                    break
+        else:
+            for _ in range(100):
+                info = fmu.newDiscreteStates()
+                if info[1]:
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
+                                   "initialisation", "fmu_init_failed")
+                if not info[0]:
+                    break
+        fmu.enterContinuousTimeMode()
+
+    def _me_prepare(self) -> None:
+        n = int(self.md.numberOfContinuousStates)
+        if n < 1:
+            raise _fail(f"FMU {self.path.name!r} (Model Exchange) has no continuous states")
+        self._nx = n
+        self._xs = (c_double * n)()
+        self._dx = (c_double * n)()
+        p = "fmi3" if self.fmi3 else "fmi2"
+        self._f_set_time = self._fn[p + "SetTime"]
+        self._f_set_states = self._fn[p + "SetContinuousStates"]
+        self._f_get_der = self._fn[p + "GetDerivatives" if not self.fmi3
+                                   else "fmi3GetContinuousStateDerivatives"]
+        self._f_completed = self._fn[p + "CompletedIntegratorStep"]
+        self._enter_event = (ctypes.c_bool if self.fmi3 else c_int)()
+        self._terminate = (ctypes.c_bool if self.fmi3 else c_int)()
+        st = self._fn[p + "GetContinuousStates"](self._comp, self._xs, n)
+        self._check(st, "GetContinuousStates", self._t)
+
+    def _me_derivatives(self, t: float, states: list[float]) -> list[float]:
+        xs, n, comp = self._xs, self._nx, self._comp
+        for i in range(n):
+            xs[i] = states[i]
+        st = self._f_set_time(comp, t)
+        if st:
+            self._check(st, "SetTime", t)
+        st = self._f_set_states(comp, xs, n)
+        if st:
+            self._check(st, "SetContinuousStates", t)
+        st = self._f_get_der(comp, self._dx, n)
+        if st:
+            self._check(st, "GetDerivatives", t)
+        return self._dx[:n]
+
+    def _me_step(self, t: float, dt: float) -> None:
+        n = self._nx
+        y = self._xs[:n]
+        h = dt / self.me_substeps
+        der = self._me_derivatives
+        for s in range(self.me_substeps):
+            ts = t + s * h
+            k1 = der(ts, y)
+            k2 = der(ts + h / 2, [y[i] + h / 2 * k1[i] for i in range(n)])
+            k3 = der(ts + h / 2, [y[i] + h / 2 * k2[i] for i in range(n)])
+            k4 = der(ts + h, [y[i] + h * k3[i] for i in range(n)])
+            y = [y[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(n)]
+        xs = self._xs
+        for i in range(n):
+            xs[i] = y[i]
+        self._check(self._f_set_time(self._comp, t + dt), "SetTime", t + dt)
+        self._check(self._f_set_states(self._comp, xs, n), "SetContinuousStates", t + dt)
+        if self.fmi3:
+            st = self._f_completed(self._comp, True, byref(self._enter_event),
+                                   byref(self._terminate))
+        else:
+            st = self._f_completed(self._comp, 1, byref(self._enter_event), byref(self._terminate))
+        self._check(st, "CompletedIntegratorStep", t + dt)
+        if self._terminate.value:
+            raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                           f"t = {t + dt:.6g} s{self._last_log()}", "fmu_terminated")

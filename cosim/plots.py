@@ -1,0 +1,176 @@
+"""The paper's Figs 2-7 from a run folder, as PNG (the only importer of matplotlib).
+
+===========================  ==========================================================
+file                         content
+===========================  ==========================================================
+fig2_trajectories.png        nominal, optimised and realised position over time
+fig3_grad_norm.png           ||grad Psi|| at the start and end of each horizon, and the
+                             iteration history of the first and a median horizon
+fig4_realised_vs_optimised   realised against optimised position and their difference
+                             (the adaptivity-off picture of the paper's Fig. 4)
+fig5_accelerations.png       desired, realised and deformed second derivatives
+fig6_eigenvalues.png         min / max eigenvalue of J^T J per horizon
+fig7_multipliers_controls    planned Lagrange multipliers and controls, applied force
+===========================  ==========================================================
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .results import RunData, load_run
+
+__all__ = ["plot_run", "FIGURES"]
+
+FIGURES = ("fig2_trajectories.png", "fig3_grad_norm.png", "fig4_realised_vs_optimised.png",
+           "fig5_accelerations.png", "fig6_eigenvalues.png", "fig7_multipliers_controls.png")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _title(run: RunData) -> str:
+    sc = run.meta.get("scenario", {})
+    h, tr = sc.get("horizon", {}), sc.get("tracker", {})
+    parts = []
+    if h:
+        parts.append(f"{h.get('solver', '?')}, A_opt = {h.get('a_opt', '?'):g}, G = {h.get('G')}")
+    if tr:
+        parts.append("adaptivity " + ("on" if tr.get("adaptive", True) else "off"))
+    status = run.meta.get("status")
+    if status and status != "ok":
+        parts.append(f"status {status}")
+    return "; ".join(parts)
+
+
+def _plan_times(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """Grid times of every planned point: (n_horizons x n) times for u/lambda."""
+    t_start = run.horizons["t_start"]
+    dt = float(run.meta.get("scenario", {}).get("timing", {}).get("dt", 1e-3))
+    u = run.detail.get("u", np.empty((0, 0)))
+    n = u.shape[1] if u.ndim == 2 else 0
+    return t_start[:, None] + dt * np.arange(n)[None, :], u
+
+
+def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> list[Path]:
+    """Draw Figs 2-7 of ``run`` (a run folder or :class:`RunData`) into ``out_dir``
+    (default: the run folder) and return the PNG paths."""
+    data = run if isinstance(run, RunData) else load_run(run)
+    out = Path(out_dir) if out_dir is not None else data.path
+    out.mkdir(parents=True, exist_ok=True)
+    plt = _pyplot()
+    st, hz, det = data.steps, data.horizons, data.detail
+    t = st["time"]
+    title = _title(data)
+    paths = []
+
+    def save(fig, name):
+        fig.suptitle(title, fontsize=9)
+        fig.tight_layout()
+        p = out / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+
+    # Fig. 2: trajectories
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax1.plot(t, st["x_nom"], "k--", lw=1.2, label="nominal $x^N$")
+    ax1.plot(t, st["x_opt"], "b-", lw=1.0, label="optimised $x^{opt}$")
+    ax1.plot(t, st["x"], "r:", lw=1.2, label="realised $x$")
+    ax1.set_ylabel("position (m)")
+    ax1.legend(loc="best", fontsize=8)
+    ax1.set_title("Fig. 2/3: nominal, optimised and realised trajectories", fontsize=10)
+    ax2.plot(t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
+    ax2.plot(t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("error (m)")
+    ax2.legend(loc="best", fontsize=8)
+    save(fig, FIGURES[0])
+
+    # Fig. 3: ||grad Psi||
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ts = hz["t_start"]
+    ax1.semilogy(ts, np.abs(hz["grad_norm_first"]), "k.", ms=3, label="first iteration")
+    ax1.semilogy(ts, np.abs(hz["grad_norm_last"]), "b.", ms=3, label="last iteration")
+    ax1.set_xlabel("horizon start time (s)")
+    ax1.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
+    ax1.legend(loc="best", fontsize=8)
+    ax1.set_title("per horizon", fontsize=10)
+    gn = det.get("grad_norm", np.empty((0, 0)))
+    if gn.size:
+        it = np.arange(gn.shape[1])
+        ax2.semilogy(it, np.abs(gn[0]), "k-", label="horizon 1")
+        med = int(np.argsort(np.nan_to_num(hz["grad_norm_last"]))[len(hz["grad_norm_last"]) // 2])
+        ax2.semilogy(it, np.abs(gn[med]), "b-", label=f"horizon {med + 1} (median final)")
+        ax2.legend(loc="best", fontsize=8)
+    ax2.set_xlabel("iteration (1)")
+    ax2.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
+    ax2.set_title("iteration history", fontsize=10)
+    save(fig, FIGURES[1])
+
+    # Fig. 4: realised vs optimised
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax1.plot(t, st["x_opt"], "b-", lw=1.0, label="optimised $x^{opt}$")
+    ax1.plot(t, st["x"], "r:", lw=1.2, label="realised $x$")
+    ax1.set_ylabel("position (m)")
+    ax1.legend(loc="best", fontsize=8)
+    ax1.set_title("Fig. 4: realised vs optimised trajectory", fontsize=10)
+    ax2.plot(t, st["x"] - st["x_opt"], "r-", lw=1.0)
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("$x - x^{opt}$ (m)")
+    save(fig, FIGURES[2])
+
+    # Fig. 5: accelerations
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(t, st["xdd_des"], "k-", lw=1.0, label=r"desired $\ddot q^{Des}$")
+    ax.plot(t, st["xdd"], "r:", lw=1.2, label=r"realised $\ddot q$")
+    ax.plot(t, st["r"], "g-", lw=0.8, alpha=0.8, label="deformed $r$")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("acceleration (m/s$^2$)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Fig. 5: desired, realised and deformed second derivatives", fontsize=10)
+    save(fig, FIGURES[3])
+
+    # Fig. 6: eigenvalues of J^T J
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    lo, hi = hz["eig_min"], hz["eig_max"]
+    if np.isfinite(lo).any() or np.isfinite(hi).any():
+        ax.plot(ts, lo, "b.", ms=3, label=r"min eigenvalue of $J^TJ$")
+        ax.plot(ts, hi, "r.", ms=3, label=r"max eigenvalue of $J^TJ$")
+        if np.nanmin(np.where(np.isfinite(lo), lo, np.nan)) > 0:
+            ax.set_yscale("log")
+        else:
+            ax.set_yscale("symlog", linthresh=1e-12)
+        ax.legend(loc="best", fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "eigenvalues not computed\n(run with --eigenvalues)",
+                ha="center", va="center", transform=ax.transAxes)
+    ax.set_xlabel("horizon start time (s)")
+    ax.set_ylabel("eigenvalue (1)")
+    ax.set_title(r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)",
+                 fontsize=10)
+    save(fig, FIGURES[4])
+
+    # Fig. 7: multipliers and controls
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    tp, u = _plan_times(data)
+    lam = det.get("lambda_", np.empty((0, 0)))
+    if u.size:
+        ax1.plot(tp.ravel(), lam.ravel(), "m.", ms=2)
+        ax2.plot(tp.ravel(), u.ravel(), "b.", ms=2)
+    ax1.set_ylabel(r"$\lambda_j$ (1)")
+    ax1.set_title("Fig. 7: Lagrange multipliers and control signals", fontsize=10)
+    ax2.set_ylabel("planned $u_j$ (N)")
+    ax3.plot(t, st["u"], "r-", lw=0.8)
+    ax3.set_ylabel("applied force $u$ (N)")
+    ax3.set_xlabel("time (s)")
+    save(fig, FIGURES[5])
+    return paths

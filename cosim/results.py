@@ -1,0 +1,322 @@
+"""The recorder of a run and the run folder it writes (the only writer of result files).
+
+A run folder holds:
+
+``steps.csv``
+    one row per communication step, first column ``time`` (s); see
+    :data:`STEP_COLUMNS`. Plain comma-separated floats with one header line, so
+    ``fmpy.util.read_csv`` and ``pandas.read_csv`` both read it.
+``horizons.csv``
+    one row per planned horizon; see :data:`HORIZON_COLUMNS`.
+``horizons_detail.npz``
+    per horizon the planned ``u`` and ``lambda_`` (n_horizons x G-2), ``x_plan``
+    (n_horizons x G), ``grad_norm``, ``eig_min``, ``eig_max`` (n_horizons x
+    iterations+1, NaN where not computed or after an early stop).
+``run.json``
+    the resolved scenario, status and message, the FMU, package versions and the
+    summary metrics (:func:`summarize`).
+``scenario.toml``
+    the resolved scenario, readable by ``fpt-cosim run --config``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .errors import UserError
+
+__all__ = [
+    "STEP_COLUMNS",
+    "HORIZON_COLUMNS",
+    "Recorder",
+    "RunData",
+    "summarize",
+    "write_run",
+    "load_run",
+    "package_versions",
+]
+
+#: Per-step signals, all SI: time (s); nominal, planned ("optimised") and realised
+#: position (m), velocity (m/s), acceleration (m/s^2); desired acceleration
+#: xdd_des and deformed signal r (m/s^2); force u (N); controller_time (s):
+#: the controller's compute time in this step (re-planning included);
+#: horizon: index of the plan the step executes.
+STEP_COLUMNS = (
+    "time", "x_nom", "x_opt", "xd_opt", "xdd_opt", "x", "xd", "xdd", "xdd_des", "r", "u",
+    "controller_time", "horizon",
+)
+
+#: Per-horizon diagnostics. status is a word ("converged", "max_iter",
+#: "diverged", "singular"); residual_max is max |c_j| of the plan's dynamics
+#: residuals (m); eig_* of J^T J (NaN when not computed); solve_time (s).
+HORIZON_COLUMNS = (
+    "index", "t_start", "status", "iterations", "grad_norm_first", "grad_norm_last",
+    "residual_max", "eig_min", "eig_max", "solve_time", "psi", "lambda_max_abs", "u_max_abs",
+)
+
+_NUMERIC_H = tuple(c for c in HORIZON_COLUMNS if c != "status")
+
+
+class Recorder:
+    """Preallocated arrays for every per-step and per-horizon signal of one run.
+
+    The master writes step ``k`` with :meth:`step` and horizon ``h`` with
+    :meth:`horizon`; only the rows written so far are exported.
+    """
+
+    def __init__(self, n_steps: int, n_horizons: int, G: int, iterations: int):
+        self.n_steps = n_steps
+        self.n_horizons = n_horizons
+        self.G = G
+        self.steps = np.full((n_steps, len(STEP_COLUMNS)), np.nan)
+        self.h_numeric = np.full((n_horizons, len(_NUMERIC_H)), np.nan)
+        self.h_status = [""] * n_horizons
+        self.u = np.full((n_horizons, G - 2), np.nan)
+        self.lambda_ = np.full((n_horizons, G - 2), np.nan)
+        self.x_plan = np.full((n_horizons, G), np.nan)
+        self.grad_norm = np.full((n_horizons, iterations + 1), np.nan)
+        self.eig_min = np.full((n_horizons, iterations + 1), np.nan)
+        self.eig_max = np.full((n_horizons, iterations + 1), np.nan)
+        self.k = 0  # steps recorded
+        self.h = 0  # horizons recorded
+
+    def step(self, row: tuple) -> None:
+        """Record the next step: ``row`` holds the values of :data:`STEP_COLUMNS`."""
+        self.steps[self.k] = row
+        self.k += 1
+
+    def horizon(self, t_start: float, result: Any, solve_time: float) -> None:
+        """Record the next horizon from a ``fpt_controller.HorizonResult``."""
+        h = self.h
+        gn = np.asarray(result.grad_norm, dtype=float).ravel()
+        n = min(gn.size, self.grad_norm.shape[1])
+        self.grad_norm[h, :n] = gn[:n]
+        eig_lo = eig_hi = math.nan
+        if result.eig_min is not None:
+            e = np.asarray(result.eig_min, dtype=float).ravel()[: self.eig_min.shape[1]]
+            self.eig_min[h, : e.size] = e
+            eig_lo = float(np.nanmin(e)) if e.size and np.isfinite(e).any() else math.nan
+        if result.eig_max is not None:
+            e = np.asarray(result.eig_max, dtype=float).ravel()[: self.eig_max.shape[1]]
+            self.eig_max[h, : e.size] = e
+            eig_hi = float(np.nanmax(e)) if e.size and np.isfinite(e).any() else math.nan
+        u = np.asarray(result.u, dtype=float)
+        lam = np.asarray(result.lambda_, dtype=float)
+        self.u[h] = u
+        self.lambda_[h] = lam
+        self.x_plan[h] = np.asarray(result.x, dtype=float)
+        res = np.asarray(result.residuals, dtype=float)
+        self.h_numeric[h] = (
+            h, t_start, result.iterations,
+            gn[0] if gn.size else math.nan, gn[-1] if gn.size else math.nan,
+            _absmax(res), eig_lo, eig_hi, solve_time, float(result.psi),
+            _absmax(lam), _absmax(u),
+        )
+        self.h_status[h] = str(result.status)
+        self.h += 1
+
+    # --- views of what was recorded ------------------------------------------
+
+    def step_columns(self) -> dict[str, np.ndarray]:
+        return {c: self.steps[: self.k, i] for i, c in enumerate(STEP_COLUMNS)}
+
+    def horizon_columns(self) -> dict[str, np.ndarray]:
+        cols = {c: self.h_numeric[: self.h, i] for i, c in enumerate(_NUMERIC_H)}
+        cols["status"] = np.array(self.h_status[: self.h], dtype=str)
+        return {c: cols[c] for c in HORIZON_COLUMNS}
+
+    def detail(self) -> dict[str, np.ndarray]:
+        h = self.h
+        return {"u": self.u[:h], "lambda_": self.lambda_[:h], "x_plan": self.x_plan[:h],
+                "grad_norm": self.grad_norm[:h], "eig_min": self.eig_min[:h],
+                "eig_max": self.eig_max[:h]}
+
+
+def _absmax(a: np.ndarray) -> float:
+    return float(np.max(np.abs(a))) if a.size else math.nan
+
+
+def _nan(f, a) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(f(a)) if a.size else math.nan
+
+
+def summarize(steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarray],
+              detail: Mapping[str, np.ndarray], *, dt: float, wall_time: float) -> dict:
+    """The summary metrics of run.json (keys fixed by the project's contract).
+
+    Errors are over the recorded steps: track = x - x_opt, plan = x_opt - x_nom,
+    nominal = x - x_nom (m). Controller times (s) are per step, deadline misses
+    count steps whose controller time exceeded dt. NaN where nothing was recorded.
+    """
+    x, x_opt, x_nom = steps["x"], steps["x_opt"], steps["x_nom"]
+    track, plan, nominal = x - x_opt, x_opt - x_nom, x - x_nom
+    rms = lambda e: float(np.sqrt(np.mean(e**2))) if e.size else math.nan  # noqa: E731
+    amax = lambda e: float(np.max(np.abs(e))) if e.size else math.nan  # noqa: E731
+    ct = steps["controller_time"]
+    n_steps = int(x.size)
+    gn_first, gn_last = horizons["grad_norm_first"], horizons["grad_norm_last"]
+    status = list(horizons["status"])
+    simulated = n_steps * dt
+    return {
+        "rms_track_err": rms(track), "max_track_err": amax(track),
+        "rms_plan_err": rms(plan), "max_plan_err": amax(plan),
+        "rms_nominal_err": rms(nominal), "max_nominal_err": amax(nominal),
+        "peak_force": amax(steps["u"]),
+        "peak_planned_u": _nan(lambda a: np.max(np.abs(a)), detail["u"]),
+        "peak_lambda": _nan(lambda a: np.max(np.abs(a)), detail["lambda_"]),
+        "grad_norm_first_h1": float(gn_first[0]) if gn_first.size else math.nan,
+        "grad_norm_last_h1": float(gn_last[0]) if gn_last.size else math.nan,
+        "grad_norm_first_median": _nan(np.median, gn_first),
+        "grad_norm_last_median": _nan(np.median, gn_last),
+        "residual_max": _nan(np.max, horizons["residual_max"]),
+        "eig_min_min": _nan(np.min, horizons["eig_min"]),
+        "eig_max_max": _nan(np.max, horizons["eig_max"]),
+        "solve_time_median": _nan(np.median, horizons["solve_time"]),
+        "controller_time_median": _nan(np.median, ct),
+        "controller_time_p99": _nan(lambda a: np.percentile(a, 99), ct),
+        "controller_time_max": _nan(np.max, ct),
+        "deadline_misses": int(np.sum(ct > dt)),
+        "real_time_factor": simulated / wall_time if wall_time > 0 else math.nan,
+        "wall_time": float(wall_time),
+        "simulated_time": simulated,
+        "dt": dt,
+        "n_steps": n_steps,
+        "n_horizons": len(status),
+        "horizons_converged": status.count("converged"),
+        "horizons_max_iter": status.count("max_iter"),
+        "horizons_diverged": status.count("diverged"),
+        "horizons_singular": status.count("singular"),
+    }
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a run depends on."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in ("fpt-cosim", "numpy", "scipy", "fmpy", "numba", "matplotlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
+              scenario_toml: str | None = None) -> Path:
+    """Write the run folder (see the module docstring) and return its path.
+
+    ``meta`` becomes run.json; it should hold the keys ``scenario``, ``status``,
+    ``message``, ``fmu``, ``versions`` and ``summary``.
+    """
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create the output folder {str(out)!r}: {exc.strerror}") from None
+    steps = recorder.step_columns()
+    table = np.column_stack([steps[c] for c in STEP_COLUMNS]) if recorder.k else \
+        np.empty((0, len(STEP_COLUMNS)))
+    with open(out / "steps.csv", "w", encoding="ascii", newline="\n") as f:
+        f.write(",".join(STEP_COLUMNS) + "\n")
+        np.savetxt(f, table, delimiter=",", fmt="%.17g")
+    hz = recorder.horizon_columns()
+    with open(out / "horizons.csv", "w", encoding="ascii", newline="\n") as f:
+        f.write(",".join(HORIZON_COLUMNS) + "\n")
+        for i in range(recorder.h):
+            cells = []
+            for c in HORIZON_COLUMNS:
+                v = hz[c][i]
+                if c == "status":
+                    cells.append(str(v))
+                elif c in ("index", "iterations"):
+                    cells.append(str(int(v)) if np.isfinite(v) else "nan")
+                else:
+                    cells.append(_fmt(v))
+            f.write(",".join(cells) + "\n")
+    np.savez_compressed(out / "horizons_detail.npz", **recorder.detail())
+    with open(out / "run.json", "w", encoding="utf-8") as f:
+        json.dump(dict(meta), f, indent=2, default=_json_default)
+        f.write("\n")
+    if scenario_toml is not None:
+        (out / "scenario.toml").write_text(scenario_toml, encoding="utf-8")
+    return out
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+@dataclass
+class RunData:
+    """A run folder read back: ``steps`` and ``horizons`` as dicts of column
+    arrays (horizons' ``status`` as strings), ``detail`` the npz arrays, ``meta``
+    the run.json dict."""
+
+    path: Path
+    steps: dict[str, np.ndarray]
+    horizons: dict[str, np.ndarray]
+    detail: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return self.meta.get("summary", {})
+
+
+def load_run(path: str | Path) -> RunData:
+    """Read the run folder ``path`` written by :func:`write_run`."""
+    p = Path(path)
+    if not (p / "steps.csv").is_file():
+        raise UserError(f"{str(p)!r} is not a run folder (no steps.csv)")
+    steps = _read_numeric_csv(p / "steps.csv")
+    horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
+    if (p / "horizons.csv").is_file():
+        horizons = _read_horizons(p / "horizons.csv")
+    detail = {}
+    if (p / "horizons_detail.npz").is_file():
+        with np.load(p / "horizons_detail.npz") as z:
+            detail = {k: z[k] for k in z.files}
+    meta = {}
+    if (p / "run.json").is_file():
+        meta = json.loads((p / "run.json").read_text(encoding="utf-8"))
+    return RunData(p, steps, horizons, detail, meta)
+
+
+def _read_numeric_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, encoding="ascii") as f:
+        names = f.readline().strip().split(",")
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    if data.size == 0:
+        data = np.empty((0, len(names)))
+    return {n: data[:, i].copy() for i, n in enumerate(names)}
+
+
+def _read_horizons(path: Path) -> dict[str, np.ndarray]:
+    with open(path, encoding="ascii") as f:
+        names = f.readline().strip().split(",")
+        rows = [line.rstrip("\n").split(",") for line in f if line.strip()]
+    out = {}
+    for i, n in enumerate(names):
+        col = [r[i] for r in rows]
+        out[n] = np.array(col, dtype=str) if n == "status" else np.array(col, dtype=float)
+    return out
