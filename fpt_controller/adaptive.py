@@ -1,0 +1,176 @@
+"""The fixed-point adaptive tracker of section 4 (Fig. 1 of the paper).
+
+Each control step ``n``:
+
+1. Kinematic block, PD kind (``Lambda > 0``)::
+
+       qdd_des,n = qdd_opt + 2 Lambda (qd_opt - qd) + Lambda^2 (q_opt - q)
+
+2. Deformation of the control signal.  With ``h = f_{n-1} - qdd_des,n``
+   (``f_{n-1}`` the plant's realised acceleration in response to ``r_{n-1}``):
+
+   * ``"fpt"`` -- eq. (8a) in one dimension, the same function the optimiser
+     uses (:func:`fpt_controller.fixed_point.fpt_step`)::
+
+         r_n = r_{n-1} + [phi(A_dc |h| + xi*) - xi*] sign(h)
+
+     With the paper's linear phi this is ``r_{n-1} + (A_dc/2) h``; it converges
+     while ``|1 + A_dc/2 * df/dr| < 1`` (``df/dr`` the sensitivity of the
+     realised to the deformed acceleration, 8/3 for exact plant / approx
+     model of Table 1: contraction factor 1/3 with ``A_dc = -0.5``).
+   * ``"tanh"`` -- the robust fixed point transformation of Tar et al.::
+
+         r_n = (r_{n-1} + K) (1 + B tanh(A h)) - K
+
+     whose fixed point is also ``h = 0``; near it the contraction factor is
+     ``1 + (r + K) B A df/dr``.  Defaults ``K = 1e4, B = -1, A = 2.5e-5`` give
+     about 1/3 for Table 1 (``|r| << K``).
+
+   Without adaptivity (``enabled=False``, ``t < t_on``, or on the first step)
+   ``r_n = qdd_des,n``.
+
+3. The force is the approximate model's inverse dynamics
+   ``u_n = g(q, qd, r_n)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from .fixed_point import PAPER_PHI, check_fixed_point, fpt_step
+
+__all__ = ["AdaptiveTracker", "DEFORMATIONS"]
+
+#: Names of the available deformations.
+DEFORMATIONS = ("fpt", "tanh")
+
+
+def _real(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    value = float(value)
+    if math.isnan(value):
+        raise ValueError(f"{name} must not be NaN")
+    return value
+
+
+class AdaptiveTracker:
+    """Fixed-point adaptive tracking of a planned trajectory.
+
+    Parameters
+    ----------
+    model : SecondOrderModel
+        The approximate model; only ``inverse(x, xd, xdd)`` is used.
+    lambda_ : float
+        PD time-exponent ``Lambda`` (1/s), > 0 (paper: 2).
+    a_dc : float
+        ``A_dc`` of the ``"fpt"`` deformation (paper: -0.5), finite.
+    enabled : bool
+        Adaptivity on (True) or off (``r = qdd_des``).
+    t_on : float
+        Adaptivity acts only from this time on (s); the paper switches it on at
+        the start of the 2nd horizon.  ``-inf`` is allowed (always).
+    deformation : str
+        ``"fpt"`` (eq. 8a) or ``"tanh"`` (robust FPT of Tar et al.).
+    phi, xi_star
+        Deformation function of ``"fpt"`` and its fixed point.
+    tanh_k, tanh_b, tanh_a : float
+        ``K`` (nonzero), ``B`` (in [-1, 1], nonzero) and ``A`` of ``"tanh"``.
+
+    Attributes
+    ----------
+    qdd_des : float
+        This step's desired acceleration (NaN before the first step).
+    r : float
+        This step's deformed signal (NaN before the first step).
+    u : float
+        This step's force.
+    """
+
+    def __init__(self, model, lambda_: float = 2.0, a_dc: float = -0.5, enabled: bool = True,
+                 t_on: float = 0.0, deformation: str = "fpt", phi: Callable = PAPER_PHI,
+                 xi_star: float = 0.6, tanh_k: float = 1e4, tanh_b: float = -1.0,
+                 tanh_a: float = 2.5e-5) -> None:
+        if not callable(getattr(model, "inverse", None)):
+            raise ValueError("model must provide inverse(x, xd, xdd)")
+        self.model = model
+        self.lambda_ = _real("lambda_", lambda_)
+        if not math.isfinite(self.lambda_) or self.lambda_ <= 0.0:
+            raise ValueError(f"lambda_ must be finite and > 0, got {lambda_!r}")
+        self.a_dc = _real("a_dc", a_dc)
+        if not math.isfinite(self.a_dc):
+            raise ValueError(f"a_dc must be finite, got {a_dc!r}")
+        self.enabled = bool(enabled)
+        self.t_on = _real("t_on", t_on)
+        if self.t_on == math.inf:
+            raise ValueError("t_on must be < inf (use enabled=False to switch adaptivity off)")
+        if deformation not in DEFORMATIONS:
+            raise ValueError(f"deformation must be one of {', '.join(DEFORMATIONS)}, got {deformation!r}")
+        self.deformation = deformation
+        if not callable(phi):
+            raise ValueError("phi must be callable")
+        self.xi_star = _real("xi_star", xi_star)
+        check_fixed_point(phi, self.xi_star)
+        self.phi = phi
+        self.tanh_k = _real("tanh_k", tanh_k)
+        self.tanh_b = _real("tanh_b", tanh_b)
+        self.tanh_a = _real("tanh_a", tanh_a)
+        for name in ("tanh_k", "tanh_b", "tanh_a"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite")
+        if self.tanh_k == 0.0:
+            raise ValueError("tanh_k must be nonzero")
+        if not 0.0 < abs(self.tanh_b) <= 1.0:
+            raise ValueError(f"tanh_b must be in [-1, 1] and nonzero, got {tanh_b!r}")
+        self._inverse = model.inverse
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous deformed signal (start of a run)."""
+        self._r_prev = None
+        self.qdd_des = math.nan
+        self.r = math.nan
+        self.u = math.nan
+
+    def active(self, t: float) -> bool:
+        """Whether the deformation acts at time ``t``."""
+        return self.enabled and t >= self.t_on
+
+    def step(self, t: float, q: float, qd: float, q_opt: float, qd_opt: float,
+             qdd_opt: float, f_prev: float | None) -> float:
+        """The force ``u`` (N) for this step.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        q, qd : float
+            Measured position (m) and velocity (m/s) of the plant.
+        q_opt, qd_opt, qdd_opt : float
+            Planned position, velocity and acceleration at ``t``.
+        f_prev : float or None
+            The plant's realised acceleration (m/s^2) in response to the
+            previous step's deformed signal; None on the first step.
+        """
+        lam = self.lambda_
+        qdd_des = qdd_opt + 2.0 * lam * (qd_opt - qd) + lam * lam * (q_opt - q)
+        r_prev = self._r_prev
+        if f_prev is None or r_prev is None or not self.enabled or t < self.t_on:
+            r = qdd_des
+        else:
+            h = float(f_prev) - qdd_des
+            if self.deformation == "fpt":
+                r = fpt_step(r_prev, h, self.a_dc, self.phi, self.xi_star)
+            else:
+                k = self.tanh_k
+                r = (r_prev + k) * (1.0 + self.tanh_b * math.tanh(self.tanh_a * h)) - k
+        u = self._inverse(q, qd, r)
+        self._r_prev = r
+        self.qdd_des = qdd_des
+        self.r = r
+        self.u = u
+        return u

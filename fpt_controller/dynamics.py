@@ -1,0 +1,177 @@
+"""Second-order plant models ``xdd = f(x, xd, u)`` with the partials the optimiser needs.
+
+A model used by :mod:`fpt_controller.horizon` or :mod:`fpt_controller.adaptive`
+provides (scalars or numpy arrays, broadcast elementwise):
+
+* ``f(x, xd, u)``: the acceleration;
+* first partials ``f_x, f_xd, f_u``;
+* second partials ``f_xx, f_xxd, f_xu, f_xdxd, f_xdu, f_uu``;
+* ``inverse(x, xd, xdd)``: the force ``u`` with ``f(x, xd, u) = xdd``.
+
+Optionally ``derivatives(x, xd, u)`` returns all ten values at once (faster);
+:func:`model_derivatives` uses it when present.
+
+:class:`VanDerPol` is eq. (9) of the paper; :data:`PRESETS` holds Table 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["SecondOrderModel", "VanDerPol", "PRESETS", "preset", "model_derivatives"]
+
+
+@runtime_checkable
+class SecondOrderModel(Protocol):
+    """What the optimiser and the tracker need from a model ``xdd = f(x, xd, u)``."""
+
+    def f(self, x, xd, u): ...
+    def f_x(self, x, xd, u): ...
+    def f_xd(self, x, xd, u): ...
+    def f_u(self, x, xd, u): ...
+    def f_xx(self, x, xd, u): ...
+    def f_xxd(self, x, xd, u): ...
+    def f_xu(self, x, xd, u): ...
+    def f_xdxd(self, x, xd, u): ...
+    def f_xdu(self, x, xd, u): ...
+    def f_uu(self, x, xd, u): ...
+    def inverse(self, x, xd, xdd): ...
+
+
+def model_derivatives(model, x, xd, u):
+    """``(f, f_x, f_xd, f_u, f_xx, f_xxd, f_xu, f_xdxd, f_xdu, f_uu)`` as float arrays.
+
+    Uses ``model.derivatives`` when the model provides it, else the ten methods.
+    Every entry is broadcast to the common shape of the inputs.
+    """
+    x, xd, u = np.broadcast_arrays(
+        np.asarray(x, dtype=float), np.asarray(xd, dtype=float), np.asarray(u, dtype=float)
+    )
+    get = getattr(model, "derivatives", None)
+    if get is not None:
+        values = get(x, xd, u)
+    else:
+        values = (
+            model.f(x, xd, u), model.f_x(x, xd, u), model.f_xd(x, xd, u), model.f_u(x, xd, u),
+            model.f_xx(x, xd, u), model.f_xxd(x, xd, u), model.f_xu(x, xd, u),
+            model.f_xdxd(x, xd, u), model.f_xdu(x, xd, u), model.f_uu(x, xd, u),
+        )
+    return tuple(np.broadcast_to(np.asarray(v, dtype=float), x.shape) for v in values)
+
+
+@dataclass(frozen=True)
+class VanDerPol:
+    """The forced van der Pol oscillator of eq. (9).
+
+    ``m xdd = -k x - b (x^2 - d) xd - c x^3 + e u``
+
+    Attributes
+    ----------
+    m : float
+        Mass (kg), nonzero.
+    k : float
+        Linear spring constant (N/m).
+    b : float
+        Nonlinear damping coefficient (N s/m^3).
+    d : float
+        Damping threshold (m^2): excitation while ``x^2 < d``.
+    c : float
+        Cubic spring constant (N/m^3).
+    e : float
+        Input gain (dimensionless), nonzero.
+    """
+
+    m: float
+    k: float
+    b: float
+    d: float
+    c: float
+    e: float
+
+    def __post_init__(self) -> None:
+        for fld in fields(self):
+            value = getattr(self, fld.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"VanDerPol parameter {fld.name} must be a finite number, got {value!r}")
+            object.__setattr__(self, fld.name, float(value))
+        if self.m == 0.0:
+            raise ValueError("VanDerPol parameter m must be nonzero")
+        if self.e == 0.0:
+            raise ValueError("VanDerPol parameter e must be nonzero (the input must act)")
+
+    @property
+    def params(self) -> tuple[float, float, float, float, float, float]:
+        """``(m, k, b, d, c, e)`` as plain floats (for the compiled kernels)."""
+        return (self.m, self.k, self.b, self.d, self.c, self.e)
+
+    def f(self, x, xd, u):
+        """Acceleration ``xdd`` (m/s^2)."""
+        return (-self.k * x - self.b * (x * x - self.d) * xd - self.c * x * x * x + self.e * u) / self.m
+
+    def f_x(self, x, xd, u):
+        return (-self.k - 2.0 * self.b * x * xd - 3.0 * self.c * x * x) / self.m
+
+    def f_xd(self, x, xd, u):
+        return -self.b * (x * x - self.d) / self.m + 0.0 * xd
+
+    def f_u(self, x, xd, u):
+        return self.e / self.m + 0.0 * u
+
+    def f_xx(self, x, xd, u):
+        return (-2.0 * self.b * xd - 6.0 * self.c * x) / self.m
+
+    def f_xxd(self, x, xd, u):
+        return -2.0 * self.b * x / self.m + 0.0 * xd
+
+    def f_xu(self, x, xd, u):
+        return 0.0 * x
+
+    def f_xdxd(self, x, xd, u):
+        return 0.0 * xd
+
+    def f_xdu(self, x, xd, u):
+        return 0.0 * u
+
+    def f_uu(self, x, xd, u):
+        return 0.0 * u
+
+    def derivatives(self, x, xd, u):
+        """All ten values of :func:`model_derivatives` in one pass."""
+        m = self.m
+        zero = np.zeros(np.shape(x))
+        f = (-self.k * x - self.b * (x * x - self.d) * xd - self.c * x * x * x + self.e * u) / m
+        return (
+            f,
+            (-self.k - 2.0 * self.b * x * xd - 3.0 * self.c * x * x) / m,
+            -self.b * (x * x - self.d) / m,
+            np.full(np.shape(x), self.e / m),
+            (-2.0 * self.b * xd - 6.0 * self.c * x) / m,
+            -2.0 * self.b * x / m,
+            zero, zero, zero, zero,
+        )
+
+    def inverse(self, x, xd, xdd):
+        """Force ``u`` (N) that produces ``xdd`` at state ``(x, xd)``."""
+        return (self.m * xdd + self.k * x + self.b * (x * x - self.d) * xd + self.c * x * x * x) / self.e
+
+
+#: Table 1 of the paper.
+PRESETS: dict[str, VanDerPol] = {
+    "exact": VanDerPol(m=1.0, k=100.0, b=1.2, d=1.0, c=0.5, e=2.0),
+    "approx": VanDerPol(m=2.0, k=130.0, b=1.5, d=1.3, c=0.8, e=1.5),
+    "generator": VanDerPol(m=3.0, k=140.0, b=2.0, d=3.0, c=0.6, e=1.0),
+}
+
+
+def preset(name: str) -> VanDerPol:
+    """The Table 1 parameter set ``name`` ("exact", "approx" or "generator")."""
+    try:
+        return PRESETS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown van der Pol preset {name!r}; choose one of {', '.join(sorted(PRESETS))}"
+        ) from None
