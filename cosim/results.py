@@ -305,8 +305,10 @@ def load_run(path: str | Path) -> RunData:
 def _read_numeric_csv(path: Path) -> dict[str, np.ndarray]:
     with open(path, encoding="ascii") as f:
         names = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    if data.size == 0:
+        body = f.read()
+    if body.strip():
+        data = np.loadtxt(body.splitlines(), delimiter=",", ndmin=2)
+    else:
         data = np.empty((0, len(names)))
     return {n: data[:, i].copy() for i, n in enumerate(names)}
 

@@ -1,0 +1,95 @@
+"""The recorder and the run folder: columns, round trips, partial runs."""
+
+import json
+import math
+
+import fmpy.util
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.master import run
+from cosim.results import HORIZON_COLUMNS, STEP_COLUMNS, Recorder, load_run, write_run
+from cosim.scenario import load_scenario
+
+CONTRACT_STEPS = ["time", "x_nom", "x_opt", "xd_opt", "xdd_opt", "x", "xd", "xdd", "xdd_des",
+                  "r", "u", "controller_time"]
+CONTRACT_SUMMARY = [
+    "rms_track_err", "max_track_err", "rms_plan_err", "max_plan_err", "rms_nominal_err",
+    "peak_force", "peak_planned_u", "peak_lambda", "grad_norm_first_h1", "grad_norm_last_h1",
+    "grad_norm_first_median", "grad_norm_last_median", "residual_max", "eig_min_min",
+    "eig_max_max", "solve_time_median", "controller_time_median", "controller_time_p99",
+    "controller_time_max", "deadline_misses", "real_time_factor", "wall_time", "n_steps",
+    "n_horizons"]
+
+
+@pytest.fixture(scope="module")
+def model_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    s = load_scenario(None, ["plant.kind=model", "timing.t_end=0.1", "horizon.eigenvalues=true"])
+    return run(s, out_dir=out, progress=False), out
+
+
+def test_columns_are_the_contract(model_run):
+    assert list(STEP_COLUMNS[:len(CONTRACT_STEPS)]) == CONTRACT_STEPS
+    result, out = model_run
+    header = (out / "steps.csv").read_text().splitlines()[0].split(",")
+    assert header[:len(CONTRACT_STEPS)] == CONTRACT_STEPS
+    assert (out / "horizons.csv").read_text().splitlines()[0].split(",") == list(HORIZON_COLUMNS)
+
+
+def test_steps_csv_round_trips_through_fmpy_and_pandas(model_run):
+    result, out = model_run
+    traj = fmpy.util.read_csv(out / "steps.csv")
+    df = pd.read_csv(out / "steps.csv")
+    assert traj.dtype.names[0] == "time" and list(df.columns) == list(STEP_COLUMNS)
+    assert len(traj) == len(df) == result.summary["n_steps"] == 100
+    for c in STEP_COLUMNS:
+        np.testing.assert_array_equal(traj[c], result.steps[c])  # %.17g: exact
+        np.testing.assert_array_equal(df[c].to_numpy(), result.steps[c])
+    np.testing.assert_allclose(np.diff(df["time"]), 1e-3, rtol=1e-9)
+    assert df["time"].iloc[0] == 0.0 and df["time"].iloc[-1] == pytest.approx(0.099, abs=1e-15)
+
+
+def test_load_run_and_meta(model_run):
+    result, out = model_run
+    data = load_run(out)
+    assert set(CONTRACT_SUMMARY) <= set(data.summary)
+    meta = json.loads((out / "run.json").read_text())
+    assert {"scenario", "status", "message", "fmu", "versions", "summary"} <= set(meta)
+    assert meta["status"] == "ok" and meta["scenario"]["timing"]["t_end"] == 0.1
+    assert {"path", "guid", "fmi_version"} <= set(meta["fmu"])
+    assert data.horizons["status"].dtype.kind == "U"
+    n_h = result.summary["n_horizons"]
+    assert n_h == 13 and data.horizons["index"].tolist() == list(range(n_h))
+    assert data.detail["u"].shape == (n_h, 8) and data.detail["lambda_"].shape == (n_h, 8)
+    assert data.detail["x_plan"].shape == (n_h, 10)
+    assert data.detail["grad_norm"].shape == (n_h, 101)
+    assert np.isfinite(data.horizons["eig_min"]).all()  # asked for
+    assert np.isfinite(data.detail["eig_max"][:, :100]).all()
+    np.testing.assert_array_equal(data.steps["x"], result.steps["x"])
+    assert (out / "scenario.toml").is_file()
+    assert load_scenario(out / "scenario.toml") == result.scenario
+
+
+def test_partial_recorder_writes_only_recorded_rows(tmp_path):
+    rec = Recorder(n_steps=10, n_horizons=2, G=10, iterations=5)
+    for k in range(3):
+        rec.step(tuple(float(k) for _ in STEP_COLUMNS))
+    write_run(tmp_path, rec, {"status": "interrupted", "summary": {}})
+    data = load_run(tmp_path)
+    assert data.steps["time"].tolist() == [0.0, 1.0, 2.0]
+    assert data.horizons["index"].size == 0 and data.detail["u"].shape == (0, 8)
+    # nothing recorded at all still gives readable files
+    write_run(tmp_path / "empty", Recorder(5, 1, 10, 5), {"status": "setup_error"})
+    empty = load_run(tmp_path / "empty")
+    assert empty.steps["time"].size == 0 and list(empty.steps) == list(STEP_COLUMNS)
+    assert len(pd.read_csv(tmp_path / "empty" / "steps.csv")) == 0
+
+
+def test_nan_survives(tmp_path):
+    rec = Recorder(2, 1, 10, 5)
+    rec.step(tuple([0.0] * 7 + [math.nan] + [0.0] * 5))
+    write_run(tmp_path, rec, {"summary": {"x": math.nan}})
+    assert math.isnan(load_run(tmp_path).steps["xdd"][0])
+    assert math.isnan(pd.read_csv(tmp_path / "steps.csv")["xdd"][0])

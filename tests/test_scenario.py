@@ -1,0 +1,98 @@
+"""The scenario tree: paper defaults, TOML loading, overrides, errors naming the key."""
+
+import dataclasses
+
+import pytest
+
+from cosim.errors import UserError
+from cosim.scenario import (PAPER_SCENARIO, apply_overrides, load_scenario, parse_override,
+                            scenario_from_dict, scenario_to_dict, scenario_to_toml)
+
+
+def test_paper_defaults():
+    s = PAPER_SCENARIO
+    assert (s.horizon.G, s.horizon.iterations, s.horizon.a_opt) == (10, 100, -1e-2)
+    assert s.horizon.replan_every == s.horizon.G - 2 and s.horizon.start == "chained"
+    assert (s.horizon.a_x, s.horizon.alpha_x, s.horizon.a_u, s.horizon.alpha_u, s.horizon.b_u) \
+        == (0.5, 6.1, 100.0, 8.0, 100.0)
+    assert (s.tracker.lambda_, s.tracker.a_dc, s.tracker.adaptive) == (2.0, -0.5, True)
+    assert (s.timing.dt, s.timing.t_end, s.nominal.force) == (1e-3, 5.0, 300.0)
+    assert (s.models.plant, s.models.approx, s.models.generator) == ("exact", "approx", "generator")
+    assert s.n_steps == 5000
+    assert load_scenario() == PAPER_SCENARIO
+
+
+def test_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PAPER_SCENARIO.horizon.G = 3
+
+
+def test_toml_file_partial_and_round_trip(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[horizon]\na_opt = -1e-5\nG = 12\n[plant]\nmap = { u = "F", x = "pos" }\n'
+                 '[models]\nplant = { preset = "exact", k = 120 }\n')
+    s = load_scenario(f)
+    assert s.horizon.a_opt == -1e-5 and s.horizon.G == 12 and s.horizon.iterations == 100
+    assert s.plant.map == {"u": "F", "x": "pos"}
+    assert s.models.plant == {"preset": "exact", "k": 120}
+    g = tmp_path / "back.toml"
+    g.write_text(scenario_to_toml(s))
+    assert load_scenario(g) == s
+    assert scenario_from_dict(scenario_to_dict(s)) == s
+
+
+@pytest.mark.parametrize("text, key, value", [
+    ("horizon.a_opt=-1e-5", "horizon.a_opt", -1e-5),
+    ("tracker.adaptive=false", "tracker.adaptive", False),
+    ("plant.fmu=my plant.fmu", "plant.fmu", "my plant.fmu"),
+    ("horizon.solver=newton", "horizon.solver", "newton"),
+    ('plant.fmu="/a/b.fmu"', "plant.fmu", "/a/b.fmu"),
+])
+def test_parse_override(text, key, value):
+    assert parse_override(text) == (key, value)
+
+
+def test_overrides_strings_and_mapping():
+    s = load_scenario(None, ["horizon.G=20", "horizon.replan_every=18", "plant.map.u=F",
+                             "models.approx.k=150", "timing.t_end=1"])
+    assert s.horizon.G == 20 and s.horizon.replan_every == 18
+    assert s.plant.map == {"u": "F"}
+    assert s.models.approx == {"preset": "approx", "k": 150}
+    assert s.timing.t_end == 1.0 and isinstance(s.timing.t_end, float)
+    s2 = apply_overrides(s, {"horizon.start": "measured", "tracker.a_dc": -0.3})
+    assert s2.horizon.start == "measured" and s2.tracker.a_dc == -0.3 and s2.horizon.G == 20
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("horizon.nope=1", "'horizon.nope'"),
+    ("nope.G=1", "'nope.G'"),
+    ("horizon.G=abc", "'horizon.G' must be an integer"),
+    ("horizon.G=2.5", "'horizon.G' must be an integer"),
+    ("horizon.a_opt=fast", "'horizon.a_opt' must be a number"),
+    ("tracker.adaptive=3", "'tracker.adaptive' must be true or false"),
+    ("horizon.solver=lbfgs", "'horizon.solver' must be one of"),
+    ("horizon.replan_every=9", "'horizon.replan_every'"),
+    ("timing.dt=0", "'timing.dt'"),
+    ("plant.map.q=z", "'plant.map.q'"),
+    ("models.plant.zz=1", "'models.plant.zz'"),
+    ("horizon", "KEY=VALUE"),
+])
+def test_bad_overrides_name_the_key(override, needle):
+    with pytest.raises(UserError, match=None) as exc:
+        load_scenario(None, [override])
+    assert needle in str(exc.value)
+
+
+def test_bad_toml_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[horizon]\nG = 'ten'\n")
+    with pytest.raises(UserError, match="'horizon.G' must be an integer"):
+        load_scenario(f)
+    f.write_text("[tracker]\nspeed = 1\n")
+    with pytest.raises(UserError, match="'tracker.speed'"):
+        load_scenario(f)
+    f.write_text("[horizon\n")
+    with pytest.raises(UserError, match="not valid TOML"):
+        load_scenario(f)
+    with pytest.raises(UserError, match="does not exist"):
+        load_scenario(tmp_path / "missing.toml")
