@@ -226,6 +226,8 @@ def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, An
     chosen: dict[str, Any] = {}
     for role in ROLES:
         name = mapping.get(role)
+        if name == "" and role in ("v", "a"):
+            continue  # explicitly not read: estimated
         if name is None:
             v = by_name.get(role)
             ok = v is not None and _var_type(v) in _REAL and (
@@ -274,7 +276,8 @@ class FMUPlant:
     Parameters
     ----------
     fmu_path : path of the ``.fmu``.
-    mapping : role -> variable name (see the module docstring).
+    mapping : role -> variable name (see the module docstring); "" for v or a
+        ignores the FMU's variable and estimates the role.
     parameters : variable name -> start value set before initialisation.
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
