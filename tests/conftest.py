@@ -1,33 +1,50 @@
-"""Shared fixtures of the master's tests: the real compiled FMUs, built once per session.
+"""Shared fixtures: the plant and test-model FMUs, built once per session."""
 
-The FMUs come from ``plant_fmu.build`` (the van der Pol plant) and
-``plant_fmu.build_model`` (the test models in ``tests/models/``), cached by the
-build step; nothing here stands in for an FMU.
-"""
+from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
 
-MODELS = Path(__file__).resolve().parent / "models"
+import plant_fmu
+
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+TEST_MODELS = ("duffing", "msd_noacc", "faulty")
 
 
 @pytest.fixture(scope="session")
-def build_fmu():
-    """``build_fmu(name, fmi_version)``: the path of a built FMU ("vanderpol" or a
-    test model under tests/models/)."""
-    import plant_fmu
+def fmu_build_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fmus")
 
-    cache = {}
+
+@pytest.fixture(scope="session")
+def fmu_paths(fmu_build_dir) -> dict[tuple[str, int], Path]:
+    """(model name, FMI version) -> compiled .fmu, for the plant and the test models."""
+    paths = {}
+    for version in (2, 3):
+        paths["vanderpol", version] = plant_fmu.build(version, fmu_build_dir)
+        for name in TEST_MODELS:
+            paths[name, version] = plant_fmu.build_model(MODELS_DIR / name, version, fmu_build_dir)
+    return paths
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmu_paths):
+    """(model name, FMI version) -> extracted FMU with its model description."""
+    from _fmu_driver import Unzipped
+
+    return {key: Unzipped(path) for key, path in fmu_paths.items()}
+
+
+# --- the master's tests (cosim) ----------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def build_fmu(fmu_paths):
+    """``build_fmu(name, fmi_version)``: the compiled FMU of the van der Pol plant
+    ("vanderpol") or of a test model under tests/models/ (real FMUs, no stand-ins)."""
 
     def build(name: str = "vanderpol", fmi_version: int = 2) -> Path:
-        key = (name, fmi_version)
-        if key not in cache:
-            if name == "vanderpol":
-                cache[key] = Path(plant_fmu.build(fmi_version))
-            else:
-                cache[key] = Path(plant_fmu.build_model(MODELS / name, fmi_version))
-        return cache[key]
+        return Path(fmu_paths[name, fmi_version])
 
     return build
 
