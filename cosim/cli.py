@@ -14,11 +14,8 @@ from .errors import UserError
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: list[str] = [
-<<<<<<< HEAD
     "cosim.commands",
-=======
     "plant_fmu.cli",
->>>>>>> plant
 ]
 
 

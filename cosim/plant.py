@@ -523,7 +523,8 @@ class FMUPlant:
             self._v = self.v0
         self._a = math.nan
         if self._has_a:
-            self._check(self._get(self._comp, self._a_vr, 1, self._a_buf), "GetReal", t0)
+            args = (self._comp, self._a_vr, 1, self._a_buf) + ((1,) if self.fmi3 else ())
+            self._check(self._get(*args), "GetReal", t0)
             self._a = self._a_buf[0]
 
     def set_input(self, u: float) -> None:
