@@ -1,0 +1,169 @@
+"""The master loop end to end, against the real compiled FMUs.
+
+Measured on this machine (0.2 s of the paper scenario, FMU or ModelPlant, both
+FMI versions giving the same numbers): with adaptivity on max |x - x_opt| =
+6.7e-3 m (rms 2.5e-3 m); with it off max |x - x_opt| = 2.3 m (rms 0.98 m), the
+plant running away from the plan. The tests assert < 0.01 m and > 0.5 m.
+FMUPlant and ModelPlant trajectories agree to 1e-15 m (same RK4 scheme and
+sub-step); the tests allow 1e-9 m.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from cosim.errors import UserError
+from cosim.master import run
+from cosim.plant import FMUPlant, ModelPlant
+from cosim.scenario import load_scenario
+
+SHORT = ["timing.t_end=0.2", "output.progress=off"]
+
+
+def scenario(*overrides):
+    return load_scenario(None, SHORT + list(overrides))
+
+
+@pytest.fixture(scope="module")
+def model_runs():
+    return {ad: run(scenario("plant.kind=model", f"tracker.adaptive={ad}"))
+            for ad in ("true", "false")}
+
+
+def test_tracks_with_adaptivity_and_not_without(vdp_fmu, tmp_path, model_runs):
+    on = run(scenario(f"plant.fmu={vdp_fmu}"), out_dir=tmp_path / "on")
+    off = run(scenario(f"plant.fmu={vdp_fmu}", "tracker.adaptive=false"), out_dir=tmp_path / "off")
+    assert on.status == off.status == "ok"
+    assert on.summary["n_steps"] == 200 and on.summary["n_horizons"] == 25
+    assert on.summary["max_track_err"] < 0.01
+    assert off.summary["max_track_err"] > 0.5
+    # the plan itself does not depend on the plant (chained horizons): same in both runs
+    np.testing.assert_array_equal(on.steps["x_opt"], off.steps["x_opt"])
+    # FMUPlant and ModelPlant: the same trajectories (same RK4 scheme and sub-step)
+    for ad, r in (("true", on), ("false", off)):
+        ref = model_runs[ad]
+        for col in ("x", "xd", "x_opt"):
+            np.testing.assert_allclose(r.steps[col], ref.steps[col], rtol=0, atol=1e-9)
+    meta = json.loads((tmp_path / "on" / "run.json").read_text())
+    assert meta["fmu"]["guid"] and meta["fmu"]["path"].endswith(".fmu")
+
+
+def test_integer_clock_and_replan_rhythm():
+    r = run(scenario("plant.kind=model", "timing.t_end=0.05", "horizon.replan_every=3"))
+    t = r.steps["time"]
+    np.testing.assert_array_equal(t, np.arange(50) * 1e-3)
+    assert r.summary["n_horizons"] == 17  # ceil(50 / 3)
+    np.testing.assert_array_equal(r.steps["horizon"], np.arange(50) // 3)
+    np.testing.assert_allclose(r.horizons["t_start"], np.arange(17) * 3e-3)
+
+
+def test_chained_plan_continues_the_previous_one():
+    r = run(scenario("plant.kind=model", "timing.t_end=0.05"))
+    xp = r.detail["x_plan"]
+    # x_1, x_2 of each horizon are the previous plan's points at the new start
+    np.testing.assert_array_equal(xp[1:, 0], xp[:-1, 8])
+    np.testing.assert_array_equal(xp[1:, 1], xp[:-1, 9])
+
+
+def test_measured_start_uses_the_plant_state():
+    r = run(scenario("plant.kind=model", "timing.t_end=0.05", "horizon.start=measured"))
+    xp, x, xd = r.detail["x_plan"], r.steps["x"], r.steps["xd"]
+    np.testing.assert_allclose(xp[1:, 0], x[8::8][: len(xp) - 1])
+    np.testing.assert_allclose(xp[1:, 1], (x + 1e-3 * xd)[8::8][: len(xp) - 1])
+
+
+def test_replan_every_step_and_generator_fmu(vdp_fmu, fmi_version):
+    r = run(scenario(f"plant.fmu={vdp_fmu}", "horizon.replan_every=1", "timing.t_end=0.03",
+                     "nominal.generator=fmu", f"plant.fmi_version={fmi_version}"))
+    ref = run(scenario("plant.kind=model", "horizon.replan_every=1", "timing.t_end=0.03"))
+    assert r.status == "ok" and r.summary["n_horizons"] == 30
+    # the generator FMU (RK4, 10 sub-steps) and the in-process generator (RK4, 4 sub-steps)
+    np.testing.assert_allclose(r.steps["x_nom"], ref.steps["x_nom"], rtol=1e-9, atol=1e-12)
+
+
+def test_model_exchange_interface(vdp_fmu, model_runs):
+    r = run(scenario(f"plant.fmu={vdp_fmu}", "plant.interface=me", "plant.me_substeps=10"))
+    assert r.status == "ok" and r.fmu["interface"] == "me"
+    np.testing.assert_allclose(r.steps["x"], model_runs["true"].steps["x"], rtol=0, atol=1e-9)
+
+
+def test_swap_in_duffing_by_map_only(build_fmu, fmi_version, tmp_path):
+    f = build_fmu("duffing", fmi_version)
+    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="F",x="pos",v="vel",a="acc"}'),
+            out_dir=tmp_path)
+    assert r.status == "ok" and r.summary["n_steps"] == 200
+    assert r.fmu["mapping"] == {"u": "F", "x": "pos", "v": "vel", "a": "acc"}
+    assert np.isfinite(r.steps["x"]).all() and np.abs(r.steps["x"]).max() > 0
+    assert json.loads((tmp_path / "run.json").read_text())["fmu"]["model_name"] == "duffing"
+
+
+def test_no_acceleration_output_uses_the_estimate(build_fmu, fmi_version):
+    f = build_fmu("msd_noacc", fmi_version)
+    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="force_in",x="y",v="ydot"}'))
+    assert r.status == "ok" and "a" not in r.fmu["mapping"]
+    xd, xdd = r.steps["xd"], r.steps["xdd"]
+    # xdd at step k is the mean acceleration of that step: (v_{k+1} - v_k) / dt
+    np.testing.assert_allclose(xdd[:-1], np.diff(xd) / 1e-3, rtol=1e-9, atol=1e-9)
+    assert np.abs(xdd).max() > 0
+
+
+def test_given_plant_is_reset_not_closed():
+    from fpt_controller import preset
+
+    p = ModelPlant(preset("exact"))
+    a = run(scenario("timing.t_end=0.02"), plant=p)
+    b = run(scenario("timing.t_end=0.02"), plant=p)
+    np.testing.assert_array_equal(a.steps["x"], b.steps["x"])
+
+
+# --- failures: status, message, partial results ---------------------------------------------
+
+def _meta(d):
+    return json.loads((d / "run.json").read_text())
+
+
+def test_fmu_fails_to_initialise(build_fmu, fmi_version, tmp_path):
+    f = build_fmu("faulty", fmi_version)
+    r = run(scenario(f"plant.fmu={f}", "plant.parameters={fail_init=true}"), out_dir=tmp_path)
+    assert r.status == "fmu_init_failed" and r.exit_code != 0
+    assert "failed to initialise" in r.message and "fail_init" in r.message
+    m = _meta(tmp_path)
+    assert m["status"] == "fmu_init_failed" and m["message"] == r.message
+    assert m["summary"]["n_steps"] == 0 and (tmp_path / "steps.csv").is_file()
+
+
+@pytest.mark.parametrize("param, status, word", [("error_at", "fmu_error", "Error"),
+                                                  ("discard_at", "fmu_discard", "Discard")])
+def test_fmu_error_or_discard_mid_run(build_fmu, fmi_version, tmp_path, param, status, word):
+    f = build_fmu("faulty", fmi_version)
+    r = run(scenario(f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}"), out_dir=tmp_path)
+    assert r.status == status and f"returned {word} at t = 0.05 s" in r.message
+    m = _meta(tmp_path)
+    assert m["status"] == status and m["summary"]["n_steps"] == 50
+    steps = np.loadtxt(tmp_path / "steps.csv", delimiter=",", skiprows=1)
+    assert steps.shape[0] == 50 and np.isfinite(steps[:, :12]).all()
+
+
+def test_controller_diverges(tmp_path):
+    # |A_opt| far beyond the stability limit of the fixed-step iteration
+    r = run(scenario("plant.kind=model", "horizon.a_opt=-1e3"), out_dir=tmp_path)
+    assert r.status == "controller_diverged" and "diverged" in r.message
+    assert _meta(tmp_path)["status"] == "controller_diverged"
+    assert r.exit_code != 0
+
+
+def test_plant_runaway_is_reported(tmp_path):
+    # a deformation gain of the wrong sign drives the force, then the plant, to overflow
+    r = run(scenario("plant.kind=model", "tracker.a_dc=5", "timing.t_end=0.5"), out_dir=tmp_path)
+    assert r.status in ("plant_diverged", "controller_diverged")
+    assert "not finite" in r.message
+    m = _meta(tmp_path)
+    assert m["status"] == r.status and 0 < m["summary"]["n_steps"] < 500
+
+
+def test_setup_errors_raise_and_still_write(tmp_path):
+    with pytest.raises(UserError, match="does not exist"):
+        run(scenario(f"plant.fmu={tmp_path / 'nope.fmu'}"), out_dir=tmp_path / "out")
+    m = _meta(tmp_path / "out")
+    assert m["status"] == "setup_error" and "does not exist" in m["message"]
