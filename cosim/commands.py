@@ -42,7 +42,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", metavar="DIR", help="run folder (default: output.dir = ./results)")
     p.add_argument("--t-end", type=float, metavar="S", help="end time (s)")
     p.add_argument("--solver", choices=("fpt", "newton"), help="horizon solver")
-    p.add_argument("--a-opt", type=float, metavar="A", help="A_opt of the FPT solver")
+    p.add_argument("--a-opt", type=float, metavar="A",
+                   help="A_opt of the FPT solver (negative: write --a-opt=-1e-5)")
     p.add_argument("--iterations", type=int, metavar="N", help="FPT iterations per horizon")
     p.add_argument("--replan-every", type=int, metavar="R", help="steps per plan (1..G-2)")
     p.add_argument("--start", choices=("chained", "measured"), help="start of each horizon")
