@@ -236,7 +236,7 @@ class HorizonProblem:
         xs = np.concatenate(([float(x1), float(x2)], X[:m]))
         a, b, c = xs[:m], xs[1:m + 1], xs[2:]
         f = np.asarray(self.model.f(a, (b - a) / self.dt, X[m:2 * m]), dtype=float)
-        return c - 2.0 * b + a - self.dt ** 2 * f
+        return ((c - b) - (b - a)) - self.dt ** 2 * f
 
     def cost_terms(self, X, x_nom) -> tuple[float, float]:
         """``(tracking, control)`` terms of Psi (tracking includes the terminal weight)."""
@@ -261,15 +261,41 @@ class HorizonProblem:
         m, dt = self.m, self.dt
         xs, u, lam, (f, fx, fxd, fu, *_rest) = self._local(X, x1, x2)
         e = (x_nom[2:] - xs[2:]) / self.a_x
+        # x-rows: tracking + lambda_k dc_k/dx_k + lambda_{k-1} dc_{k-1}/dx_k + lambda_{k-2};
+        # the O(lambda) part 1, -2, 1 is summed as a second difference of lambda
+        # (exact for neighbouring values), which keeps the round-off of the
+        # gradient at eps * |result| rather than eps * |lambda|.
         gx = np.zeros(self.G)
-        gx[2:] = -self._weights() * self.alpha_x / self.a_x * np.sign(e) * np.abs(e) ** (self.alpha_x - 1.0)
-        gx[:m] += lam * (1.0 - dt * dt * fx + dt * fxd)
-        gx[1:m + 1] += lam * (-2.0 - dt * fxd)
-        gx[2:] += lam
+        gx[:m] += lam * (-dt * dt * fx + dt * fxd)
+        gx[1:m + 1] += lam * (-dt * fxd)
+        gx[2:] += -self._weights() * self.alpha_x / self.a_x * np.sign(e) * np.abs(e) ** (self.alpha_x - 1.0)
+        L = np.concatenate((lam, [0.0, 0.0]))
+        gx[2:] += (L[2:] - L[1:-1]) - (L[1:-1] - L[:-2])
         s = u / self.a_u
         gu = self.b_u * self.alpha_u / self.a_u * np.sign(s) * np.abs(s) ** (self.alpha_u - 1.0) - lam * dt * dt * fu
-        c = xs[2:] - 2.0 * xs[1:m + 1] + xs[:m] - dt * dt * f
+        c = ((xs[2:] - xs[1:m + 1]) - (xs[1:m + 1] - xs[:m])) - dt * dt * f
         return np.concatenate((gx[2:], gu, c))
+
+    def gradient_floor(self, X, x1: float, x2: float, x_nom) -> float:
+        """Estimate of the round-off floor of ``||grad Psi||`` at ``X``.
+
+        ``eps`` times the 2-norm of the per-row sums of the absolute values of
+        the terms of each gradient row: below this, a computed gradient (and
+        the spacing of representable ``X`` around a solution) cannot resolve
+        the residual.
+        """
+        x1, x2, x_nom = self._check_inputs(x1, x2, x_nom)
+        m, dt = self.m, self.dt
+        xs, u, lam, (f, fx, fxd, fu, *_rest) = self._local(X, x1, x2)
+        e = np.abs((x_nom[2:] - xs[2:]) / self.a_x)
+        s = np.abs(u / self.a_u)
+        rx = np.zeros(self.G)
+        rx[:m] += np.abs(lam * (1.0 - dt * dt * fx + dt * fxd))
+        rx[1:m + 1] += np.abs(lam * (2.0 + dt * fxd))
+        rx[2:] += np.abs(lam) + self._weights() * self.alpha_x / self.a_x * e ** (self.alpha_x - 1.0)
+        ru = self.b_u * self.alpha_u / self.a_u * s ** (self.alpha_u - 1.0) + np.abs(lam * dt * dt * fu)
+        rc = np.abs(xs[2:]) + 2.0 * np.abs(xs[1:m + 1]) + np.abs(xs[:m]) + dt * dt * np.abs(f)
+        return float(np.finfo(float).eps * np.sqrt(np.sum(rx[2:] ** 2) + np.sum(ru ** 2) + np.sum(rc ** 2)))
 
     def hessian_entries(self, X, x1: float, x2: float, x_nom):
         """The Hessian as triplets ``(rows, cols, values)`` in the layout of ``X``.
@@ -441,6 +467,13 @@ class NewtonOptions:
     divergence_factor : float
         Stop as "diverged" when ``||grad Psi||`` exceeds this factor times its
         initial value or becomes non-finite.
+    roundoff_floor : bool
+        When progress stalls (a step reduces ``||grad Psi||`` by less than half,
+        or no step reduces it) while ``||grad Psi||`` is below
+        :meth:`HorizonProblem.gradient_floor` (what float64 can resolve, about
+        ``eps |lambda|`` per row), stop with status "converged" and say so in
+        the message, instead of grinding on.  Large multipliers (``|lambda|``
+        ~ 1e7 on long horizons) make a ``tol`` of 1e-9 unreachable.
     """
 
     tol: float = 1e-9
@@ -449,6 +482,7 @@ class NewtonOptions:
     min_step: float = 1e-10
     regularization: tuple = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
     divergence_factor: float = 1e6
+    roundoff_floor: bool = True
 
     def __post_init__(self) -> None:
         if _finite("tol", self.tol) < 0.0:
@@ -491,8 +525,8 @@ class HorizonResult:
     grad_norm : ndarray, shape (iterations + 1,)
         ``||grad Psi||`` history, ``[0]`` initial, ``[-1]`` final.
     eig_min, eig_max : ndarray or None
-        Min / max eigenvalue of ``J^T J`` at each iterate where a step was
-        computed (length ``iterations``), when requested.
+        Min / max eigenvalue of ``J^T J`` at each iterate, aligned with
+        ``grad_norm`` (length ``iterations + 1``), when requested.
     status : str
         "converged", "max_iter", "diverged" or "singular".
     message : str
@@ -543,9 +577,10 @@ def _make_result(problem, X, x1, x2, x_nom, history, eig, status, message, solve
         tracking, control = problem.cost_terms(X, x_nom)
         psi = tracking + control + float(np.dot(X[2 * m:], res))
     emin = emax = None
-    if eig is not None:
-        emin = np.array([e[0] for e in eig], dtype=float)
-        emax = np.array([e[1] for e in eig], dtype=float)
+    if eig is not None:          # the iterates; eigenvalues at each of them
+        ext = [_jtj_extremes(problem.hessian(Xi, x1, x2, x_nom)) for Xi in eig]
+        emin = np.array([e[0] for e in ext], dtype=float)
+        emax = np.array([e[1] for e in ext], dtype=float)
     return HorizonResult(
         x=problem.positions(X, x1, x2), u=X[m:2 * m].copy(), lambda_=X[2 * m:].copy(), X=X,
         psi=psi, cost_tracking=tracking, cost_control=control, residuals=res,
@@ -593,7 +628,7 @@ def _solve_fpt(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
     g = problem.gradient(X, x1, x2, x_nom)
     g0 = float(np.linalg.norm(g))
     history = [g0]
-    eig = [] if eigenvalues else None
+    eig = [X.copy()] if eigenvalues else None
     status, message = "max_iter", f"ran {options.iterations} iterations"
     pre = options.preconditioner
     if not math.isfinite(g0):
@@ -605,8 +640,6 @@ def _solve_fpt(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
     limit = options.divergence_factor * max(g0, 1e-300)
     for k in range(options.iterations):
         H = problem.hessian(X, x1, x2, x_nom)
-        if eig is not None:
-            eig.append(_jtj_extremes(H))
         if isinstance(pre, str):
             h = H.T @ g if pre == "jacobian_t" else g
         elif callable(pre):
@@ -618,6 +651,8 @@ def _solve_fpt(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
             g = problem.gradient(X, x1, x2, x_nom)
             gn = float(np.linalg.norm(g))
         history.append(gn)
+        if eig is not None:
+            eig.append(X.copy())
         if not math.isfinite(gn):
             status, message = "diverged", f"non-finite ||grad Psi|| at iteration {k + 1}"
             break
@@ -662,7 +697,7 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
     g = problem.gradient(X, x1, x2, x_nom)
     gn = float(np.linalg.norm(g))
     history = [gn]
-    eig = [] if eigenvalues else None
+    eig = [X.copy()] if eigenvalues else None
     if not math.isfinite(gn):
         return _make_result(problem, X, x1, x2, x_nom, history, eig, "diverged",
                             "non-finite gradient at the start", "newton", "numpy", t0)
@@ -673,8 +708,6 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
             status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {k} iterations"
             break
         ab = problem.hessian_banded(X, x1, x2, x_nom)
-        if eig is not None:
-            eig.append(_jtj_extremes(problem.hessian(X, x1, x2, x_nom)))
         gp = np.empty(n)
         gp[perm] = g
         accepted = False
@@ -704,14 +737,28 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
             if accepted:
                 break
         if not accepted:
-            status, message = "singular", (f"no Newton or regularised step reduces ||grad Psi|| "
-                                           f"(= {gn:.3g}) at iteration {k + 1}")
+            floor = problem.gradient_floor(X, x1, x2, x_nom)
+            if options.roundoff_floor and gn <= floor:
+                status, message = "converged", (f"stalled at the round-off floor: ||grad Psi|| = "
+                                                f"{gn:.3g} <= {floor:.3g} (tol {options.tol:g} not reachable)")
+            else:
+                status, message = "singular", (f"no Newton or regularised step reduces ||grad Psi|| "
+                                               f"(= {gn:.3g}) at iteration {k + 1}")
             break
+        slow = gtn > 0.5 * gn
         X, g, gn = Xt, gt, gtn
         history.append(gn)
+        if eig is not None:
+            eig.append(X.copy())
         if gn > limit:
             status, message = "diverged", f"||grad Psi|| grew to {gn:.3g}"
             break
+        if slow and options.roundoff_floor and gn > options.tol:
+            floor = problem.gradient_floor(X, x1, x2, x_nom)
+            if gn <= floor:
+                status, message = "converged", (f"stalled at the round-off floor: ||grad Psi|| = "
+                                                f"{gn:.3g} <= {floor:.3g} (tol {options.tol:g} not reachable)")
+                break
     else:
         if gn <= options.tol:
             status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {options.max_iter} iterations"
@@ -743,7 +790,8 @@ def solve_horizon(problem: HorizonProblem, x1: float, x2: float, x_nom, X0=None,
     options : FPTOptions, NewtonOptions, mapping or None
         The solver's options (a mapping is passed to the options class).
     eigenvalues : bool
-        Record min/max eigenvalues of ``J^T J`` per iteration (costly).
+        Record min/max eigenvalues of ``J^T J`` at every iterate (costly: a
+        dense symmetric eigenvalue problem per iterate).
     backend : str
         "auto" (compiled kernel when available), "numba" or "numpy" (reference).
     """

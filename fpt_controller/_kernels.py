@@ -1,0 +1,555 @@
+"""Compiled (numba) kernels for the van der Pol horizon problem.
+
+Why numba: it is already a core dependency, needs no compiler at install time
+(the C toolchain is only needed for the plant FMU), compiles these loops to
+within a small factor of hand-written C, and caches the machine code on disk
+(``cache=True``), so only the first run after an install pays the compile
+(a few seconds).  Nothing is compiled at import: this module is imported by
+:mod:`fpt_controller.horizon` only when a compiled path is first needed.
+
+The kernels implement exactly the formulas of
+:class:`fpt_controller.horizon.HorizonProblem` (which remains the reference;
+the tests compare both) for the model of eq. (9), whose second partials other
+than ``f_xx`` and ``f_xxd`` vanish.  The unknown vector uses the block layout
+``(x_3..x_G, u_1..u_{G-2}, lambda_1..lambda_{G-2})``; the Newton kernel works
+on the per-grid-point order ``(u_j, lambda_j, x_{j+2})`` with a banded LU
+factorisation with partial pivoting (5 sub- and 5 super-diagonals, 5 more for
+fill-in), so each iteration costs O(G).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .horizon import BANDWIDTH, _jtj_extremes
+
+CONVERGED, MAX_ITER, DIVERGED, SINGULAR, FLOOR = 0, 1, 2, 3, 4
+_STATUS = ("converged", "max_iter", "diverged", "singular", "converged")
+
+KL = BANDWIDTH
+KU = BANDWIDTH
+WIDTH = 2 * KL + KU + 1          # row-wise band storage incl. fill-in of pivoting
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=False)
+
+
+@_jit
+def _spow(x, p):
+    """``sign(x) |x|^p`` (0 at x = 0)."""
+    if x == 0.0:
+        return 0.0
+    if x > 0.0:
+        return x ** p
+    return -((-x) ** p)
+
+
+@_jit
+def _apow2(x, alpha):
+    """``|x|^(alpha - 2)`` with the reference's convention at x = 0."""
+    if x == 0.0:
+        return 1.0 if alpha == 2.0 else 0.0
+    return abs(x) ** (alpha - 2.0)
+
+
+@_jit
+def _gradient(X, x1, x2, xn, cfg, g):
+    """``grad Psi`` into ``g``; returns its 2-norm."""
+    n = X.shape[0]
+    m = n // 3
+    dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    dt2 = dt * dt
+    for i in range(m):
+        g[i] = 0.0
+    for j in range(m):
+        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
+        b = x2 if j == 0 else X[j - 1]
+        c = X[j]
+        u = X[m + j]
+        lam = X[2 * m + j]
+        v = (b - a) / dt
+        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
+        fxd = -B * (a * a - D) / M
+        if j >= 2:
+            g[j - 2] += lam * (-dt2 * fx + dt * fxd)
+        if j >= 1:
+            g[j - 1] += lam * (-dt * fxd)
+        s = u / au
+        g[m + j] = bu * alu / au * _spow(s, alu - 1.0) - lam * dt2 * E / M
+        g[2 * m + j] = ((c - b) - (b - a)) - dt2 * f
+    # tracking, then the 1, -2, 1 part as a second difference of lambda (see horizon.py)
+    for i in range(m):
+        e = (xn[i + 2] - X[i]) / ax
+        w = 1.0 + wt if i == m - 1 else 1.0
+        g[i] += -w * alx / ax * _spow(e, alx - 1.0)
+        l2 = X[2 * m + i + 2] if i + 2 < m else 0.0
+        l1 = X[2 * m + i + 1] if i + 1 < m else 0.0
+        l0 = X[2 * m + i]
+        g[i] += (l2 - l1) - (l1 - l0)
+    acc = 0.0
+    for i in range(n):
+        acc += g[i] * g[i]
+    return math.sqrt(acc)
+
+
+@_jit
+def _floor(X, x1, x2, xn, cfg):
+    """Round-off floor of ``||grad Psi||`` (see HorizonProblem.gradient_floor)."""
+    n = X.shape[0]
+    m = n // 3
+    dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    dt2 = dt * dt
+    rx = np.zeros(m)
+    acc = 0.0
+    for j in range(m):
+        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
+        b = x2 if j == 0 else X[j - 1]
+        c = X[j]
+        u = X[m + j]
+        lam = X[2 * m + j]
+        v = (b - a) / dt
+        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
+        fxd = -B * (a * a - D) / M
+        if j >= 2:
+            rx[j - 2] += abs(lam * (1.0 - dt2 * fx + dt * fxd))
+        if j >= 1:
+            rx[j - 1] += abs(lam * (2.0 + dt * fxd))
+        w = 1.0 + wt if j == m - 1 else 1.0
+        rx[j] += abs(lam) + w * alx / ax * abs((xn[j + 2] - c) / ax) ** (alx - 1.0)
+        ru = bu * alu / au * abs(u / au) ** (alu - 1.0) + abs(lam * dt2 * E / M)
+        rc = abs(c) + 2.0 * abs(b) + abs(a) + dt2 * abs(f)
+        acc += ru * ru + rc * rc
+    for j in range(m):
+        acc += rx[j] * rx[j]
+    return 2.220446049250313e-16 * math.sqrt(acc)
+
+
+@_jit
+def _coefficients(X, x1, x2, xn, cfg, co):
+    """Per-constraint Hessian coefficients into ``co`` (shape (6, m)).
+
+    Rows: tracking curvature at x_{j+2}, control curvature at u_j,
+    dc_j/dx_j, dc_j/dx_{j+1}, lambda_j d2c_j/dx_j^2, lambda_j d2c_j/dx_j dx_{j+1}.
+    """
+    m = X.shape[0] // 3
+    dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    M, K, B, D, C = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11]
+    dt2 = dt * dt
+    for j in range(m):
+        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
+        b = x2 if j == 0 else X[j - 1]
+        lam = X[2 * m + j]
+        v = (b - a) / dt
+        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
+        fxd = -B * (a * a - D) / M
+        fxx = (-2.0 * B * v - 6.0 * C * a) / M
+        fxxd = -2.0 * B * a / M
+        w = 1.0 + wt if j == m - 1 else 1.0
+        co[0, j] = w * alx * (alx - 1.0) / (ax * ax) * _apow2((xn[j + 2] - X[j]) / ax, alx)
+        co[1, j] = bu * alu * (alu - 1.0) / (au * au) * _apow2(X[m + j] / au, alu)
+        co[2, j] = 1.0 - dt2 * fx + dt * fxd
+        co[3, j] = -2.0 - dt * fxd
+        co[4, j] = lam * (-dt2 * fxx + 2.0 * dt * fxxd)
+        co[5, j] = lam * (-dt * fxxd)
+
+
+@_jit
+def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
+    """:func:`_gradient` and :func:`_coefficients` in one pass (one power per cost term)."""
+    n = X.shape[0]
+    m = n // 3
+    dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    dt2 = dt * dt
+    cx = alx * (alx - 1.0) / (ax * ax)
+    cu = bu * alu * (alu - 1.0) / (au * au)
+    for i in range(m):
+        g[i] = 0.0
+    for j in range(m):
+        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
+        b = x2 if j == 0 else X[j - 1]
+        c = X[j]
+        u = X[m + j]
+        lam = X[2 * m + j]
+        v = (b - a) / dt
+        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
+        fxd = -B * (a * a - D) / M
+        fxx = (-2.0 * B * v - 6.0 * C * a) / M
+        fxxd = -2.0 * B * a / M
+        if j >= 2:
+            g[j - 2] += lam * (-dt2 * fx + dt * fxd)
+        if j >= 1:
+            g[j - 1] += lam * (-dt * fxd)
+        s = u / au
+        ps = _apow2(s, alu)
+        g[m + j] = bu * alu / au * (s * ps) - lam * dt2 * E / M
+        g[2 * m + j] = ((c - b) - (b - a)) - dt2 * f
+        w = 1.0 + wt if j == m - 1 else 1.0
+        e = (xn[j + 2] - c) / ax
+        pe = _apow2(e, alx)
+        g[j] += -w * alx / ax * (e * pe)
+        co[0, j] = w * cx * pe
+        co[1, j] = cu * ps
+        co[2, j] = 1.0 - dt2 * fx + dt * fxd
+        co[3, j] = -2.0 - dt * fxd
+        co[4, j] = lam * (-dt2 * fxx + 2.0 * dt * fxxd)
+        co[5, j] = lam * (-dt * fxxd)
+    for i in range(m):
+        l2 = X[2 * m + i + 2] if i + 2 < m else 0.0
+        l1 = X[2 * m + i + 1] if i + 1 < m else 0.0
+        g[i] += (l2 - l1) - (l1 - X[2 * m + i])
+    acc = 0.0
+    for i in range(n):
+        acc += g[i] * g[i]
+    return math.sqrt(acc)
+
+
+@_jit
+def _hess_vec(m, co, cu, y, out):
+    """``out = J y`` from the coefficients (block layout)."""
+    for i in range(3 * m):
+        out[i] = 0.0
+    for j in range(m):
+        ia = j - 2
+        ib = j - 1
+        ic = j
+        iu = m + j
+        il = 2 * m + j
+        out[ic] += co[0, j] * y[ic] + y[il]
+        out[il] += y[ic] + cu * y[iu]
+        out[iu] += co[1, j] * y[iu] + cu * y[il]
+        if ib >= 0:
+            out[ib] += co[3, j] * y[il]
+            out[il] += co[3, j] * y[ib]
+        if ia >= 0:
+            out[ia] += co[4, j] * y[ia] + co[5, j] * y[ib] + co[2, j] * y[il]
+            out[ib] += co[5, j] * y[ia]
+            out[il] += co[2, j] * y[ia]
+
+
+@_jit
+def _finish(X, x1, x2, xn, cfg, res):
+    """Residuals into ``res``; returns ``(tracking, control, lambda . c)``."""
+    m = X.shape[0] // 3
+    dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    tracking = 0.0
+    control = 0.0
+    lc = 0.0
+    for j in range(m):
+        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
+        b = x2 if j == 0 else X[j - 1]
+        c = X[j]
+        u = X[m + j]
+        v = (b - a) / dt
+        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+        res[j] = ((c - b) - (b - a)) - dt * dt * f
+        w = 1.0 + wt if j == m - 1 else 1.0
+        tracking += w * abs((xn[j + 2] - c) / ax) ** alx
+        control += abs(u / au) ** alu
+        lc += X[2 * m + j] * res[j]
+    return tracking, bu * control, lc
+
+
+@_jit
+def _fpt(X, x1, x2, xn, cfg, a_opt, slope, offset, xi, iters, tol, precond,
+         div_factor, hist, xhist, record):
+    """Eq. (8a) on ``h = J^T g`` (precond 0) or ``h = g`` (precond 1), in place on X."""
+    n = X.shape[0]
+    m = n // 3
+    cu = -cfg[0] * cfg[0] * cfg[12] / cfg[7]
+    g = np.empty(n)
+    h = np.empty(n)
+    co = np.empty((6, m))
+    gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+    hist[0] = gn
+    if record:
+        xhist[0, :] = X
+    if not math.isfinite(gn):
+        return 0, DIVERGED
+    if tol >= 0.0 and gn <= tol:
+        return 0, CONVERGED
+    limit = div_factor * max(gn, 1e-300)
+    for k in range(iters):
+        if precond == 0:
+            _hess_vec(m, co, cu, g, h)
+        else:
+            for i in range(n):
+                h[i] = g[i]
+        acc = 0.0
+        for i in range(n):
+            acc += h[i] * h[i]
+        hn = math.sqrt(acc)
+        if hn > 0.0:
+            s = ((slope * (a_opt * hn + xi) + offset) - xi) / hn
+            for i in range(n):
+                X[i] += s * h[i]
+        gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+        hist[k + 1] = gn
+        if record:
+            xhist[k + 1, :] = X
+        if not math.isfinite(gn) or gn > limit:
+            return k + 1, DIVERGED
+        if tol >= 0.0 and gn <= tol:
+            return k + 1, CONVERGED
+    return iters, MAX_ITER
+
+
+# --------------------------------------------------------------------- Newton
+@_jit
+def _band_add(Bm, r, c, v):
+    Bm[r, c - r + KL] += v
+
+
+@_jit
+def _assemble(X, co, cu, m, Bm):
+    """KKT matrix in per-grid-point order into row-wise band storage ``Bm``."""
+    Bm[:, :] = 0.0
+    for j in range(m):
+        pu = 3 * j
+        pl = 3 * j + 1
+        pc = 3 * j + 2
+        _band_add(Bm, pc, pc, co[0, j])
+        _band_add(Bm, pu, pu, co[1, j])
+        _band_add(Bm, pl, pc, 1.0)
+        _band_add(Bm, pc, pl, 1.0)
+        _band_add(Bm, pl, pu, cu)
+        _band_add(Bm, pu, pl, cu)
+        if j >= 1:
+            pb = 3 * (j - 1) + 2
+            _band_add(Bm, pl, pb, co[3, j])
+            _band_add(Bm, pb, pl, co[3, j])
+        if j >= 2:
+            pa = 3 * (j - 2) + 2
+            pb = 3 * (j - 1) + 2
+            _band_add(Bm, pa, pa, co[4, j])
+            _band_add(Bm, pa, pb, co[5, j])
+            _band_add(Bm, pb, pa, co[5, j])
+            _band_add(Bm, pl, pa, co[2, j])
+            _band_add(Bm, pa, pl, co[2, j])
+
+
+@_jit
+def _band_solve(Bm, rhs, x):
+    """Solve the banded system in place (LU with partial pivoting); False if singular."""
+    n = rhs.shape[0]
+    for k in range(n):
+        last = min(n - 1, k + KL)
+        p = k
+        best = abs(Bm[k, KL])
+        for i in range(k + 1, last + 1):
+            val = abs(Bm[i, k - i + KL])
+            if val > best:
+                best = val
+                p = i
+        if not (best > 0.0) or not math.isfinite(best):
+            return False
+        jmax = min(n - 1, k + KL + KU)
+        if p != k:
+            for j in range(k, jmax + 1):
+                t = Bm[k, j - k + KL]
+                Bm[k, j - k + KL] = Bm[p, j - p + KL]
+                Bm[p, j - p + KL] = t
+            t = rhs[k]
+            rhs[k] = rhs[p]
+            rhs[p] = t
+        piv = Bm[k, KL]
+        for i in range(k + 1, last + 1):
+            l = Bm[i, k - i + KL] / piv
+            if l != 0.0:
+                Bm[i, k - i + KL] = 0.0
+                for j in range(k + 1, jmax + 1):
+                    Bm[i, j - i + KL] -= l * Bm[k, j - k + KL]
+                rhs[i] -= l * rhs[k]
+    for k in range(n - 1, -1, -1):
+        acc = rhs[k]
+        jmax = min(n - 1, k + KL + KU)
+        for j in range(k + 1, jmax + 1):
+            acc -= Bm[k, j - k + KL] * x[j]
+        x[k] = acc / Bm[k, KL]
+    return True
+
+
+@_jit
+def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_factor,
+            use_floor, hist, xhist, record):
+    """Damped Newton on grad Psi = 0, in place on X; returns (iterations, status)."""
+    n = X.shape[0]
+    m = n // 3
+    cu = -cfg[0] * cfg[0] * cfg[12] / cfg[7]
+    g = np.empty(n)
+    gt = np.empty(n)
+    Xt = np.empty(n)
+    co = np.empty((6, m))
+    Bm = np.empty((n, WIDTH))
+    Bw = np.empty((n, WIDTH))
+    rhs = np.empty(n)
+    dp = np.empty(n)
+    sign = np.empty(n)
+    for j in range(m):
+        sign[3 * j] = 1.0
+        sign[3 * j + 1] = -1.0
+        sign[3 * j + 2] = 1.0
+    gn = _gradient(X, x1, x2, xn, cfg, g)
+    hist[0] = gn
+    if record:
+        xhist[0, :] = X
+    if not math.isfinite(gn):
+        return 0, DIVERGED
+    limit = div_factor * max(gn, 1e-300)
+    for k in range(max_iter):
+        if gn <= tol:
+            return k, CONVERGED
+        _coefficients(X, x1, x2, xn, cfg, co)
+        _assemble(X, co, cu, m, Bm)
+        accepted = False
+        gtn = 0.0
+        for r in range(regs.shape[0] + 1):
+            delta = 0.0 if r == 0 else regs[r - 1]
+            Bw[:, :] = Bm
+            if delta != 0.0:
+                for i in range(n):
+                    Bw[i, KL] += delta * sign[i]
+            # rhs = -g in banded order
+            for i in range(m):
+                rhs[3 * i + 2] = -g[i]
+                rhs[3 * i] = -g[m + i]
+                rhs[3 * i + 1] = -g[2 * m + i]
+            if not _band_solve(Bw, rhs, dp):
+                continue
+            finite = True
+            for i in range(n):
+                if not math.isfinite(dp[i]):
+                    finite = False
+                    break
+            if not finite:
+                continue
+            t = 1.0
+            while t >= min_step:
+                for i in range(m):
+                    Xt[i] = X[i] + t * dp[3 * i + 2]
+                    Xt[m + i] = X[m + i] + t * dp[3 * i]
+                    Xt[2 * m + i] = X[2 * m + i] + t * dp[3 * i + 1]
+                gtn = _gradient(Xt, x1, x2, xn, cfg, gt)
+                if math.isfinite(gtn) and gtn * gtn <= (1.0 - 2.0 * armijo * t) * gn * gn:
+                    accepted = True
+                    break
+                t *= 0.5
+            if accepted:
+                break
+        if not accepted:
+            if use_floor and gn <= _floor(X, x1, x2, xn, cfg):
+                return k, FLOOR
+            return k, SINGULAR
+        slow = gtn > 0.5 * gn
+        for i in range(n):
+            X[i] = Xt[i]
+            g[i] = gt[i]
+        gn = gtn
+        hist[k + 1] = gn
+        if record:
+            xhist[k + 1, :] = X
+        if gn > limit:
+            return k + 1, DIVERGED
+        if slow and use_floor and gn > tol and gn <= _floor(X, x1, x2, xn, cfg):
+            return k + 1, FLOOR
+    if gn <= tol:
+        return max_iter, CONVERGED
+    return max_iter, MAX_ITER
+
+
+# ------------------------------------------------------------------ wrappers
+def _config(problem) -> np.ndarray:
+    return np.array((problem.dt, problem.a_x, problem.alpha_x, problem.a_u, problem.alpha_u,
+                     problem.b_u, problem.terminal_weight) + problem.model.params)
+
+
+def _result(problem, X, x1, x2, x_nom, cfg, hist, k, code, xhist, solver, message, t0):
+    from .horizon import HorizonResult
+
+    m = problem.m
+    res = np.empty(m)
+    tracking, control, lc = _finish(X, x1, x2, x_nom, cfg, res)
+    emin = emax = None
+    if xhist is not None:
+        ext = [_jtj_extremes(problem.hessian(xhist[i], x1, x2, x_nom)) for i in range(k + 1)]
+        emin = np.array([e[0] for e in ext])
+        emax = np.array([e[1] for e in ext])
+    x = np.empty(problem.G)
+    x[0] = x1
+    x[1] = x2
+    x[2:] = X[:m]
+    return HorizonResult(
+        x=x, u=X[m:2 * m].copy(), lambda_=X[2 * m:].copy(), X=X, psi=tracking + control + lc,
+        cost_tracking=tracking, cost_control=control, residuals=res, iterations=k,
+        grad_norm=hist[:k + 1], eig_min=emin, eig_max=emax, status=_STATUS[code],
+        message=message, solver=solver, backend="numba", solve_time=0.0,
+    )
+
+
+def solve_fpt(problem, x1, x2, x_nom, X0, options, eigenvalues, t0):
+    import time
+
+    cfg = _config(problem)
+    X = np.array(X0, dtype=float)
+    iters = options.iterations
+    hist = np.empty(iters + 1)
+    xhist = np.empty((iters + 1, X.size)) if eigenvalues else np.empty((1, 1))
+    tol = -1.0 if options.tol is None else float(options.tol)
+    precond = 0 if options.preconditioner == "jacobian_t" else 1
+    phi = options.phi
+    k, code = _fpt(X, x1, x2, x_nom, cfg, float(options.a_opt), phi.slope, phi.offset,
+                   float(options.xi_star), iters, tol, precond, float(options.divergence_factor),
+                   hist, xhist, bool(eigenvalues))
+    if code == MAX_ITER:
+        message = f"ran {iters} iterations"
+    elif code == CONVERGED:
+        message = f"||grad Psi|| <= {tol:g} after {k} iterations"
+    elif k == 0:
+        message = "non-finite gradient at the start"
+    else:
+        message = f"||grad Psi|| grew from {hist[0]:.3g} to {hist[k]:.3g} at iteration {k}"
+    result = _result(problem, X, x1, x2, x_nom, cfg, hist, k, code,
+                     xhist if eigenvalues else None, "fpt", message, t0)
+    object.__setattr__(result, "solve_time", time.perf_counter() - t0)
+    return result
+
+
+def solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, t0):
+    import time
+
+    cfg = _config(problem)
+    X = np.array(X0, dtype=float)
+    hist = np.empty(options.max_iter + 1)
+    xhist = np.empty((options.max_iter + 1, X.size)) if eigenvalues else np.empty((1, 1))
+    regs = np.asarray(options.regularization, dtype=float)
+    k, code = _newton(X, x1, x2, x_nom, cfg, float(options.tol), options.max_iter,
+                      float(options.armijo), float(options.min_step), regs,
+                      float(options.divergence_factor), bool(options.roundoff_floor),
+                      hist, xhist, bool(eigenvalues))
+    if code == FLOOR:
+        floor = _floor(X, x1, x2, x_nom, cfg)
+        message = (f"stalled at the round-off floor: ||grad Psi|| = {hist[k]:.3g} <= {floor:.3g} "
+                   f"(tol {options.tol:g} not reachable)")
+    elif code == CONVERGED:
+        message = f"||grad Psi|| <= {options.tol:g} after {k} iterations"
+    elif code == MAX_ITER:
+        message = f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
+    elif code == SINGULAR:
+        message = (f"no Newton or regularised step reduces ||grad Psi|| (= {hist[k]:.3g}) "
+                   f"at iteration {k + 1}")
+    elif k == 0:
+        message = "non-finite gradient at the start"
+    else:
+        message = f"||grad Psi|| grew to {hist[k]:.3g}"
+    result = _result(problem, X, x1, x2, x_nom, cfg, hist, k, code,
+                     xhist if eigenvalues else None, "newton", message, t0)
+    object.__setattr__(result, "solve_time", time.perf_counter() - t0)
+    return result
