@@ -266,7 +266,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
 
         # --- loop --------------------------------------------------------------------
         bar = _progress(progress, s)
-        x_nom_all = nominal.positions
+        x_nom_all = nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
         q, qd, _ = plant.outputs()
         f_prev = None
         plan = None
@@ -299,7 +299,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                             x1, x2 = q, q + dt * qd
                         X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
                     ts = clock()
-                    res = solve_horizon(problem, x1, x2, nominal.window(k, G), X0,
+                    res = solve_horizon(problem, x1, x2, x_nom_all[k:k + G], X0,
                                         solver=solver, options=options, eigenvalues=eig)
                     rec.horizon(t, res, clock() - ts)
                     hz += 1
@@ -309,7 +309,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                                    f"(horizon {hz}, {res.status}: {res.message})")
                         break
                     plan = res
-                    px = [float(v) for v in res.x]
+                    px = res.x.tolist()
                     q_opt_l = px[:R]
                     qd_opt_l = [(px[i + 1] - px[i]) * inv_dt for i in range(R)]
                     qdd_opt_l = [(px[i + 2] - 2.0 * px[i + 1] + px[i]) * inv_dt2 for i in range(R)]

@@ -10,7 +10,8 @@ A run folder holds:
     one row per planned horizon; see :data:`HORIZON_COLUMNS`.
 ``horizons_detail.npz``
     per horizon the planned ``u`` and ``lambda_`` (n_horizons x G-2), ``x_plan``
-    (n_horizons x G), ``grad_norm``, ``eig_min``, ``eig_max`` (n_horizons x
+    (n_horizons x G), ``residuals`` (n_horizons x G-2, the plan's dynamics
+    residuals c_j), ``grad_norm``, ``eig_min``, ``eig_max`` (n_horizons x
     iterations+1, NaN where not computed or after an early stop).
 ``run.json``
     the resolved scenario, status and message, the FMU, package versions and the
@@ -24,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -61,7 +63,6 @@ HORIZON_COLUMNS = (
     "residual_max", "eig_min", "eig_max", "solve_time", "psi", "lambda_max_abs", "u_max_abs",
 )
 
-_NUMERIC_H = tuple(c for c in HORIZON_COLUMNS if c != "status")
 
 
 class Recorder:
@@ -76,8 +77,10 @@ class Recorder:
         self.n_horizons = n_horizons
         self.G = G
         self.steps = np.full((n_steps, len(STEP_COLUMNS)), np.nan)
-        self.h_numeric = np.full((n_horizons, len(_NUMERIC_H)), np.nan)
+        self.h_scalars = np.full((n_horizons, 4), np.nan)  # t_start, iterations, solve_time, psi
         self.h_status = [""] * n_horizons
+        self.n_grad = np.zeros(n_horizons, dtype=int)
+        self.residuals = np.full((n_horizons, G - 2), np.nan)
         self.u = np.full((n_horizons, G - 2), np.nan)
         self.lambda_ = np.full((n_horizons, G - 2), np.nan)
         self.x_plan = np.full((n_horizons, G), np.nan)
@@ -93,33 +96,28 @@ class Recorder:
         self.k += 1
 
     def horizon(self, t_start: float, result: Any, solve_time: float) -> None:
-        """Record the next horizon from a ``fpt_controller.HorizonResult``."""
+        """Record the next horizon from a ``fpt_controller.HorizonResult``.
+
+        Only copies (this runs once per re-plan inside the controller's time);
+        the derived columns of horizons.csv are computed on export.
+        """
         h = self.h
-        gn = np.asarray(result.grad_norm, dtype=float).ravel()
-        n = min(gn.size, self.grad_norm.shape[1])
+        gn = result.grad_norm
+        n = min(len(gn), self.grad_norm.shape[1])
         self.grad_norm[h, :n] = gn[:n]
-        eig_lo = eig_hi = math.nan
+        self.n_grad[h] = n
         if result.eig_min is not None:
-            e = np.asarray(result.eig_min, dtype=float).ravel()[: self.eig_min.shape[1]]
-            self.eig_min[h, : e.size] = e
-            eig_lo = float(np.nanmin(e)) if e.size and np.isfinite(e).any() else math.nan
+            e = result.eig_min[: self.eig_min.shape[1]]
+            self.eig_min[h, : len(e)] = e
         if result.eig_max is not None:
-            e = np.asarray(result.eig_max, dtype=float).ravel()[: self.eig_max.shape[1]]
-            self.eig_max[h, : e.size] = e
-            eig_hi = float(np.nanmax(e)) if e.size and np.isfinite(e).any() else math.nan
-        u = np.asarray(result.u, dtype=float)
-        lam = np.asarray(result.lambda_, dtype=float)
-        self.u[h] = u
-        self.lambda_[h] = lam
-        self.x_plan[h] = np.asarray(result.x, dtype=float)
-        res = np.asarray(result.residuals, dtype=float)
-        self.h_numeric[h] = (
-            h, t_start, result.iterations,
-            gn[0] if gn.size else math.nan, gn[-1] if gn.size else math.nan,
-            _absmax(res), eig_lo, eig_hi, solve_time, float(result.psi),
-            _absmax(lam), _absmax(u),
-        )
-        self.h_status[h] = str(result.status)
+            e = result.eig_max[: self.eig_max.shape[1]]
+            self.eig_max[h, : len(e)] = e
+        self.u[h] = result.u
+        self.lambda_[h] = result.lambda_
+        self.x_plan[h] = result.x
+        self.residuals[h] = result.residuals
+        self.h_scalars[h] = (t_start, result.iterations, solve_time, result.psi)
+        self.h_status[h] = result.status
         self.h += 1
 
     # --- views of what was recorded ------------------------------------------
@@ -128,15 +126,34 @@ class Recorder:
         return {c: self.steps[: self.k, i] for i, c in enumerate(STEP_COLUMNS)}
 
     def horizon_columns(self) -> dict[str, np.ndarray]:
-        cols = {c: self.h_numeric[: self.h, i] for i, c in enumerate(_NUMERIC_H)}
-        cols["status"] = np.array(self.h_status[: self.h], dtype=str)
+        h = self.h
+        sc = self.h_scalars[:h]
+        gn = self.grad_norm[:h]
+        last = np.maximum(self.n_grad[:h] - 1, 0)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            eig_lo = np.nanmin(self.eig_min[:h], axis=1) if h else np.empty(0)
+            eig_hi = np.nanmax(self.eig_max[:h], axis=1) if h else np.empty(0)
+        cols = {
+            "index": np.arange(h, dtype=float), "t_start": sc[:, 0],
+            "status": np.array(self.h_status[:h], dtype=str), "iterations": sc[:, 1],
+            "grad_norm_first": gn[:, 0] if h else np.empty(0),
+            "grad_norm_last": gn[np.arange(h), last] if h else np.empty(0),
+            "residual_max": _rowmax(self.residuals[:h]), "eig_min": eig_lo, "eig_max": eig_hi,
+            "solve_time": sc[:, 2], "psi": sc[:, 3],
+            "lambda_max_abs": _rowmax(self.lambda_[:h]), "u_max_abs": _rowmax(self.u[:h]),
+        }
         return {c: cols[c] for c in HORIZON_COLUMNS}
 
     def detail(self) -> dict[str, np.ndarray]:
         h = self.h
         return {"u": self.u[:h], "lambda_": self.lambda_[:h], "x_plan": self.x_plan[:h],
                 "grad_norm": self.grad_norm[:h], "eig_min": self.eig_min[:h],
-                "eig_max": self.eig_max[:h]}
+                "eig_max": self.eig_max[:h], "residuals": self.residuals[:h]}
+
+
+def _rowmax(a: np.ndarray) -> np.ndarray:
+    return np.max(np.abs(a), axis=1) if a.size else np.full(a.shape[0], np.nan)
 
 
 def _absmax(a: np.ndarray) -> float:
