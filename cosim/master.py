@@ -12,13 +12,15 @@ plant, steps the plant by dt and reads its response.
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
-"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C); "setup_error".
+"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C); "setup_error";
+"internal_error" (an unexpected exception, re-raised after writing).
 Whatever was recorded is written to the run folder in every case.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import sys
 import time
@@ -251,6 +253,9 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
             except ValueError as exc:
                 raise UserError(f"controller settings: {exc}") from None
             nominal = make_nominal(s, n_steps + G)
+            # one solve before the clock starts: compiles (or loads) the solver's kernels
+            solve_horizon(problem, 0.0, 0.0, np.zeros(G), solver=h.solver, options=options,
+                          eigenvalues=h.eigenvalues)
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
@@ -281,6 +286,8 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         q_opt_l = qd_opt_l = qdd_opt_l = ()
         hz = -1
         k = 0
+        gc_was_enabled = gc.isenabled()
+        gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
         wall_start = clock()
         try:
             for k in range(n_steps):
@@ -339,6 +346,13 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         except KeyboardInterrupt:
             status = "interrupted"
             message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
+        except Exception as exc:  # a bug: keep what was recorded, then let it surface
+            wall = clock() - wall_start
+            finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
+            raise
+        finally:
+            if gc_was_enabled:
+                gc.enable()
         wall = clock() - wall_start
         if bar is not None:
             bar(rec.k, n_steps)
