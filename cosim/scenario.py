@@ -66,9 +66,10 @@ class PlantSettings:
     parameters: dict[str, Any] = field(default_factory=dict)
     """FMU variable name -> start value, set before initialisation."""
     x0: float = 0.0
-    """Initial position (m) of the plant and of the plan."""
+    """Initial position (m) of the first plan, the generator and the built-in plant
+    (a user FMU starts from its own start values: set them in ``parameters``)."""
     v0: float = 0.0
-    """Initial velocity (m/s) of the plant and of the plan."""
+    """Initial velocity (m/s), as x0; also the start of a velocity estimate."""
 
 
 @dataclass(frozen=True)
