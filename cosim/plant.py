@@ -90,13 +90,18 @@ class Plant(Protocol):
 
 class ModelPlant:
     """A second-order model ``xdd = model.f(x, xd, u)`` integrated in Python with
-    ``substeps`` classical RK4 steps per communication step (the same scheme as
-    the van der Pol FMU's internal integrator)."""
+    classical RK4, ``ceil(dt / max_substep)`` equal sub-steps per communication
+    step: the same scheme and default sub-step as the van der Pol FMU's internal
+    integrator, so both give the same trajectories to round-off."""
 
-    def __init__(self, model: Any, x0: float = 0.0, v0: float = 0.0, substeps: int = 10):
+    def __init__(self, model: Any, x0: float = 0.0, v0: float = 0.0,
+                 max_substep: float = 1e-4):
         self.model = model
         self.x0, self.v0 = float(x0), float(v0)
-        self.substeps = int(substeps)
+        if not max_substep > 0:
+            raise ValueError(f"max_substep must be > 0, got {max_substep!r}")
+        self.max_substep = float(max_substep)
+        self._dt = None
         self.fmu_info = {"path": None, "guid": None, "fmi_version": None, "kind": "model"}
         self.reset()
 
@@ -111,8 +116,12 @@ class ModelPlant:
     def step(self, t: float, dt: float) -> None:
         f, u = self.model.f, self._u
         x, v = self._x, self._v
-        h = dt / self.substeps
-        for _ in range(self.substeps):
+        if dt != self._dt:
+            self._dt = dt
+            self._n = max(1, math.ceil(dt / self.max_substep - 1e-9))
+        n = self._n
+        h = dt / n
+        for _ in range(n):
             a1 = f(x, v, u)
             x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
             a2 = f(x2, v2, u)
@@ -314,8 +323,12 @@ class FMUPlant:
         if lib not in names:
             have = sorted({n.split("/")[1] for n in names
                            if n.startswith("binaries/") and n.count("/") >= 2})
+            hint = ""
+            if any(n.startswith("sources/") for n in names):
+                hint = (f"; it ships C sources: add a binary with 'python -m fmpy compile "
+                        f"{self.path}'")
             raise _fail(f"FMU {self.path.name!r} has no binary for this platform ({plat}: "
-                        f"missing {lib}); it has binaries for: {', '.join(have) or 'none'}")
+                        f"missing {lib}); it has binaries for: {', '.join(have) or 'none'}{hint}")
         self._own_unzipdir = unzipdir is None
         self.unzipdir = Path(unzipdir) if unzipdir else Path(tempfile.mkdtemp(prefix="fpt-cosim-fmu-"))
         try:

@@ -20,12 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import RunData, load_run
+from .results import FIGURE_FILES, RunData, load_run
 
 __all__ = ["plot_run", "FIGURES"]
 
-FIGURES = ("fig2_trajectories.png", "fig3_grad_norm.png", "fig4_realised_vs_optimised.png",
-           "fig5_accelerations.png", "fig6_eigenvalues.png", "fig7_multipliers_controls.png")
+FIGURES = FIGURE_FILES
 
 
 def _pyplot():

@@ -37,6 +37,7 @@ from .errors import UserError
 __all__ = [
     "STEP_COLUMNS",
     "HORIZON_COLUMNS",
+    "FIGURE_FILES",
     "Recorder",
     "RunData",
     "summarize",
@@ -61,6 +62,13 @@ STEP_COLUMNS = (
 HORIZON_COLUMNS = (
     "index", "t_start", "status", "iterations", "grad_norm_first", "grad_norm_last",
     "residual_max", "eig_min", "eig_max", "solve_time", "psi", "lambda_max_abs", "u_max_abs",
+)
+
+#: The figures :mod:`cosim.plots` draws into a run folder (removed by
+#: :func:`write_run`, so a folder never shows figures of an earlier run).
+FIGURE_FILES = (
+    "fig2_trajectories.png", "fig3_grad_norm.png", "fig4_realised_vs_optimised.png",
+    "fig5_accelerations.png", "fig6_eigenvalues.png", "fig7_multipliers_controls.png",
 )
 
 
@@ -244,6 +252,8 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create the output folder {str(out)!r}: {exc.strerror}") from None
+    for name in FIGURE_FILES:
+        (out / name).unlink(missing_ok=True)
     steps = recorder.step_columns()
     table = np.column_stack([steps[c] for c in STEP_COLUMNS]) if recorder.k else \
         np.empty((0, len(STEP_COLUMNS)))

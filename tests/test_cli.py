@@ -138,3 +138,13 @@ def test_ctrl_c_writes_partial_results(vdp_fmu, tmp_path):
     assert meta["status"] == "interrupted" and "Ctrl-C" in meta["message"]
     n = meta["summary"]["n_steps"]
     assert 0 < n < 60000 and len(pd.read_csv(out / "steps.csv")) == n
+
+
+def test_failed_rerun_leaves_no_stale_figures(build_fmu, tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "--model-plant", "--t-end", "0.02", "--out", str(out), "--quiet"]) == 0
+    assert all((out / f).is_file() for f in FIGURES)
+    rc = main(["run", "--plant", str(build_fmu("faulty", 2)), "--param", "error_at=0.01",
+               "--t-end", "0.02", "--out", str(out), "--quiet"])
+    assert rc == 3 and not any((out / f).exists() for f in FIGURES)
+    assert json.loads((out / "run.json").read_text())["status"] == "fmu_error"
