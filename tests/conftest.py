@@ -1,0 +1,85 @@
+"""Shared fixtures: the paper's scenario (nominal, horizon problem, chained horizons)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from fpt_controller import (
+    FPTOptions, HorizonProblem, NewtonOptions, NominalTrajectory, initial_guess, preset,
+    solve_horizon, warm_start,
+)
+
+DT = 1e-3
+
+
+@dataclass
+class Horizon:
+    """One horizon of a chained run: its inputs, start and the solution found."""
+
+    x1: float
+    x2: float
+    x_nom: np.ndarray
+    X0: np.ndarray
+    result: object
+
+
+def chain(problem, nominal, solver, options, n_horizons, replan=8):
+    """Chained horizons as the master runs them (PAPER.md reading choices 2-3)."""
+    x1 = x2 = 0.0
+    prev = None
+    out = []
+    for k in range(n_horizons):
+        x_nom = nominal.window(k * replan, problem.G)
+        X0 = initial_guess(problem, x1, x2) if prev is None else warm_start(problem, prev, x1, x2, 0)
+        r = solve_horizon(problem, x1, x2, x_nom, X0=X0, solver=solver, options=options)
+        out.append(Horizon(x1, x2, x_nom, X0, r))
+        x1, x2 = float(r.x[replan]), float(r.x[replan + 1])
+        prev = r
+    return out
+
+
+@pytest.fixture(scope="session")
+def nominal():
+    return NominalTrajectory.from_model(preset("generator"), 300.0, DT, 3.0)
+
+
+@pytest.fixture(scope="session")
+def problem():
+    return HorizonProblem(preset("approx"))
+
+
+@pytest.fixture(scope="session")
+def fpt_chain(problem, nominal):
+    """60 chained horizons (0.48 s) of the paper's fpt with A_opt = -1e-2."""
+    return chain(problem, nominal, "fpt", FPTOptions(a_opt=-1e-2), 60)
+
+
+@pytest.fixture(scope="session")
+def newton_chain(problem, nominal):
+    """60 chained horizons with exact (Newton) solutions of each horizon."""
+    return chain(problem, nominal, "newton", NewtonOptions(), 60)
+
+
+class RK4Plant:
+    """In-process plant ``xdd = f(x, xd, u)``, RK4 with u held over the step."""
+
+    def __init__(self, model, x0=0.0, v0=0.0):
+        self.f = model.f
+        self.x, self.v = x0, v0
+
+    def acceleration(self, u):
+        return self.f(self.x, self.v, u)
+
+    def step(self, u, dt):
+        f, x, v = self.f, self.x, self.v
+        a1 = f(x, v, u)
+        a2 = f(x + 0.5 * dt * v, v + 0.5 * dt * a1, u)
+        a3 = f(x + 0.5 * dt * (v + 0.5 * dt * a1), v + 0.5 * dt * a2, u)
+        a4 = f(x + dt * (v + 0.5 * dt * a2), v + dt * a3, u)
+        self.x = x + dt * (v + dt * (a1 + a2 + a3) / 6.0)
+        self.v = v + dt * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+        return math.isfinite(self.x) and abs(self.x) < 1e3
