@@ -380,12 +380,12 @@ class HorizonProblem:
         if u.size != self.m:
             raise ValueError(f"u must have G-2 = {self.m} entries, got {u.size}")
         dt, f = self.dt, self.model.f
-        xs = np.empty(self.G)
-        xs[0], xs[1] = x1, x2
-        for j in range(self.m):
+        dt2 = dt * dt
+        xs = [float(x1), float(x2)]           # plain floats: much faster than numpy scalars
+        for j, uj in enumerate(u.tolist()):
             a, b = xs[j], xs[j + 1]
-            xs[j + 2] = 2.0 * b - a + dt * dt * float(f(a, (b - a) / dt, u[j]))
-        return xs[2:]
+            xs.append((b + (b - a)) + dt2 * float(f(a, (b - a) / dt, uj)))
+        return np.array(xs[2:])
 
 
 # ---------------------------------------------------------------------------
