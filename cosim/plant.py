@@ -214,9 +214,13 @@ _REAL = {"Real", "Float64"}
 
 
 def _candidates(variables, role: str) -> list[str]:
-    want = ("input",) if role == "u" else ("output", "local")
-    return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
-            for v in variables if _var_type(v) in _REAL and v.causality in want]
+    """Real inputs (for u) or real outputs (x, v, a; locals when there are no outputs)."""
+    def pick(causality):
+        return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
+                for v in variables if _var_type(v) in _REAL and v.causality == causality]
+    if role == "u":
+        return pick("input")
+    return pick("output") or pick("local")
 
 
 def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:

@@ -148,3 +148,54 @@ def test_failed_rerun_leaves_no_stale_figures(build_fmu, tmp_path):
                "--t-end", "0.02", "--out", str(out), "--quiet"])
     assert rc == 3 and not any((out / f).exists() for f in FIGURES)
     assert json.loads((out / "run.json").read_text())["status"] == "fmu_error"
+
+
+# --- every bad input and fault through the command line ---------------------------------------
+
+def _case_fmu(case, build_fmu, tmp_path):
+    """The FMU file and extra arguments of one bad-input case."""
+    from _fmu_files import (malformed, not_a_zip, without_binaries, without_inputs,
+                            zip_without_model_description)
+
+    vdp, faulty = build_fmu("vanderpol", 2), build_fmu("faulty", 3)
+    return {
+        "nonexistent": (tmp_path / "missing.fmu", []),
+        "not_a_zip": (not_a_zip(tmp_path / "a.fmu"), []),
+        "zip_not_fmu": (zip_without_model_description(tmp_path / "b.fmu"), []),
+        "malformed": (malformed(vdp, tmp_path / "c.fmu"), []),
+        "no_binary": (without_binaries(vdp, tmp_path / "d.fmu"), []),
+        "missing_variable": (vdp, ["--map", "u=force,x=x"]),
+        "no_real_input": (without_inputs(vdp, tmp_path / "e.fmu"), []),
+        "fail_init": (faulty, ["--param", "fail_init=true"]),
+        "error_mid_run": (faulty, ["--param", "error_at=0.02"]),
+        "discard_mid_run": (faulty, ["--param", "discard_at=0.02"]),
+        "controller_nan": (vdp, ["--a-opt=-1e3"]),
+    }[case]
+
+
+@pytest.mark.parametrize("case, needle, status, code, n_steps", [
+    ("nonexistent", "does not exist", "setup_error", 2, 0),
+    ("not_a_zip", "not a zip archive", "setup_error", 2, 0),
+    ("zip_not_fmu", "no modelDescription.xml", "setup_error", 2, 0),
+    ("malformed", "malformed modelDescription.xml", "setup_error", 2, 0),
+    ("no_binary", "no binary for this platform", "setup_error", 2, 0),
+    ("missing_variable", "no variable 'force'", "setup_error", 2, 0),
+    ("no_real_input", "no real input variable", "setup_error", 2, 0),
+    ("fail_init", "failed to initialise", "fmu_init_failed", 3, 0),
+    ("error_mid_run", "returned Error at t = 0.02 s", "fmu_error", 3, 20),
+    ("discard_mid_run", "returned Discard at t = 0.02 s", "fmu_discard", 3, 20),
+    ("controller_nan", "diverged", "controller_diverged", 4, 0),
+])
+def test_bad_input_and_faults(case, needle, status, code, n_steps, build_fmu, tmp_path, capsys):
+    fmu, extra = _case_fmu(case, build_fmu, tmp_path)
+    out = tmp_path / "out"
+    rc = main(["run", "--plant", str(fmu), "--t-end", "0.05", "--out", str(out), "--quiet"]
+              + extra)
+    err = capsys.readouterr().err
+    assert rc == code
+    assert err.startswith("fpt-cosim: error:") and err.count("fpt-cosim: error:") == 1
+    assert needle in err and "Traceback" not in err
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == status and needle in meta["message"]
+    assert meta["summary"]["n_steps"] == n_steps
+    assert len(pd.read_csv(out / "steps.csv")) == n_steps

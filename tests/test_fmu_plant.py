@@ -3,28 +3,14 @@
 Every bad-input case must end in one UserError whose message names the cause.
 """
 
-import shutil
-import zipfile
-
 import numpy as np
 import pytest
 
 from cosim.errors import UserError
 from cosim.plant import FMUError, FMUPlant, ModelPlant, Plant, describe_fmu
 
-
-def _rezip(src, dst, drop=(), replace=None):
-    """A copy of the FMU ``src`` without the members starting with ``drop`` and with
-    modelDescription.xml passed through ``replace``."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for item in zin.infolist():
-            if any(item.filename.startswith(d) for d in drop):
-                continue
-            data = zin.read(item)
-            if item.filename == "modelDescription.xml" and replace is not None:
-                data = replace(data.decode()).encode()
-            zout.writestr(item, data)
-    return dst
+from _fmu_files import malformed, not_a_zip, without_binaries, without_inputs, \
+    zip_without_model_description
 
 
 def test_protocol_and_steps(vdp_fmu):
@@ -86,30 +72,23 @@ def test_nonexistent_path(tmp_path):
 
 
 def test_not_a_zip(tmp_path):
-    f = tmp_path / "plain.fmu"
-    f.write_text("this is not an FMU")
     with pytest.raises(UserError, match="not a zip archive"):
-        FMUPlant(f)
+        FMUPlant(not_a_zip(tmp_path / "plain.fmu"))
 
 
 def test_zip_without_model_description(tmp_path):
-    f = tmp_path / "other.fmu"
-    with zipfile.ZipFile(f, "w") as z:
-        z.writestr("readme.txt", "hello")
     with pytest.raises(UserError, match="no modelDescription.xml"):
-        FMUPlant(f)
+        FMUPlant(zip_without_model_description(tmp_path / "other.fmu"))
 
 
 def test_malformed_model_description(vdp_fmu, tmp_path):
-    f = _rezip(vdp_fmu, tmp_path / "bad.fmu", replace=lambda xml: xml[: len(xml) // 2])
     with pytest.raises(UserError, match="malformed modelDescription.xml"):
-        FMUPlant(f)
+        FMUPlant(malformed(vdp_fmu, tmp_path / "bad.fmu"))
 
 
 def test_no_binary_for_this_platform(vdp_fmu, tmp_path):
-    f = _rezip(vdp_fmu, tmp_path / "nobin.fmu", drop=("binaries/",))
     with pytest.raises(UserError, match="no binary for this platform"):
-        FMUPlant(f)
+        FMUPlant(without_binaries(vdp_fmu, tmp_path / "nobin.fmu"))
 
 
 def test_mapping_to_missing_variable_lists_candidates(vdp_fmu):
@@ -128,11 +107,8 @@ def test_mapping_wrong_causality(vdp_fmu):
 
 
 def test_no_real_input(vdp_fmu, tmp_path):
-    def no_inputs(xml):
-        return xml.replace('causality="input"', 'causality="local"')
-    f = _rezip(vdp_fmu, tmp_path / "noinput.fmu", replace=no_inputs)
     with pytest.raises(UserError, match="no real input variable"):
-        FMUPlant(f)
+        FMUPlant(without_inputs(vdp_fmu, tmp_path / "noinput.fmu"))
 
 
 def test_unknown_parameter(vdp_fmu):
