@@ -160,4 +160,26 @@ def cmd_inspect(args) -> int:
     print()
     print(f"real inputs (role u):        {', '.join(ins) or 'none'}")
     print(f"real outputs (roles x, v, a): {', '.join(outs) or 'none'}")
+    guess = suggest_map(ins, outs)
+    if guess:
+        print(f"suggested mapping (check it): --map {guess}")
     return 0
+
+
+_ROLE_NAMES = {
+    "x": ("x", "pos", "position", "y", "q", "s", "displacement"),
+    "v": ("v", "vel", "velocity", "xd", "xdot", "ydot", "qd", "speed"),
+    "a": ("a", "acc", "accel", "acceleration", "xdd", "xddot", "yddot", "qdd"),
+}
+
+
+def suggest_map(inputs: list[str], outputs: list[str]) -> str:
+    """A --map guess from variable names (first real input; usual output names)."""
+    if not inputs:
+        return ""
+    parts = [f"u={inputs[0]}"]
+    for role, names in _ROLE_NAMES.items():
+        hit = next((o for o in outputs if o.lower().split(".")[-1] in names), None)
+        if hit:
+            parts.append(f"{role}={hit}")
+    return ",".join(parts)

@@ -70,6 +70,7 @@ def test_inspect(build_fmu, fmi_version, capsys):
     assert main(["inspect", str(build_fmu("duffing", fmi_version))]) == 0
     out = capsys.readouterr().out
     assert "real inputs (role u):        F" in out
+    assert "--map u=F,x=pos,v=vel,a=acc" in out
     for name in ("pos", "vel", "acc"):
         assert name in out
 
