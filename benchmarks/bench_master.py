@@ -1,6 +1,9 @@
 """Benchmark of the co-simulation master (not a test; prints figures against targets).
 
-    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH]
+    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH] [--repeats 3]
+
+Each configuration runs ``--repeats`` times and the fastest run is reported
+(the machine may be shared; all repeats' real-time factors are printed too).
 
 For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
 (FPT, G = 10, 100 iterations per horizon):
@@ -91,6 +94,8 @@ def main() -> int:
     ap.add_argument("--t-end", type=float, default=10.0)
     ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
     ap.add_argument("--fmu", help="plant FMU (default: build the van der Pol FMU)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="runs per configuration; the fastest is reported (default 3)")
     args = ap.parse_args()
     if args.fmu:
         fmu = Path(args.fmu)
@@ -106,14 +111,19 @@ def main() -> int:
 
     rows = []
     for R, target in ((8, 50.0), (1, 10.0)):
-        r = run(load_scenario(None, base + [f"horizon.replan_every={R}"]))
+        runs = [run(load_scenario(None, base + [f"horizon.replan_every={R}"]))
+                for _ in range(args.repeats)]
+        runs.sort(key=lambda r: r.summary["wall_time"])
+        r = runs[0]  # the least disturbed of the repeats
         m = r.summary
         n = m["n_steps"]
         overhead = (m["wall_time"] - float(r.steps["controller_time"].sum())) / n
         rows.append((R, r, overhead))
+        rtfs = sorted(x.summary["real_time_factor"] for x in runs)
         print(f"\nre-plan every {R} step(s): status {r.status}")
         print(f"  wall time {m['wall_time']:.3f} s, real-time factor {m['real_time_factor']:.1f}x "
-              f"(target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'})")
+              f"(target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'}); "
+              f"all {args.repeats} repeats: {', '.join(f'{x:.1f}x' for x in rtfs)}")
         print(f"  controller time per step: median {1e6 * m['controller_time_median']:.1f} us, "
               f"p99 {1e6 * m['controller_time_p99']:.1f} us, max "
               f"{1e6 * m['controller_time_max']:.1f} us; deadline misses {m['deadline_misses']}"
@@ -121,8 +131,8 @@ def main() -> int:
         print(f"  master overhead excluding the controller: {1e6 * overhead:.2f} us/step")
 
     n = int(round(args.t_end / 1e-3))
-    bare = min(bare_fmpy_loop(fmu, n) for _ in range(3))
-    plant = min(plant_loop(fmu, n) for _ in range(3))
+    bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
+    plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
     overhead = min(o for _, _, o in rows)
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
