@@ -167,3 +167,12 @@ def test_setup_errors_raise_and_still_write(tmp_path):
         run(scenario(f"plant.fmu={tmp_path / 'nope.fmu'}"), out_dir=tmp_path / "out")
     m = _meta(tmp_path / "out")
     assert m["status"] == "setup_error" and "does not exist" in m["message"]
+
+
+def test_fmu_plant_reused_across_runs(vdp_fmu):
+    params = {"m": 1.0, "k": 100.0, "b": 1.2, "d": 1.0, "c": 0.5, "e": 2.0}
+    with FMUPlant(vdp_fmu, parameters=params) as p:
+        a = run(scenario("timing.t_end=0.05"), plant=p)
+        b = run(scenario("timing.t_end=0.05"), plant=p)
+    assert a.status == b.status == "ok" and a.fmu["guid"] == b.fmu["guid"]
+    np.testing.assert_array_equal(a.steps["x"], b.steps["x"])
