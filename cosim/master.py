@@ -179,9 +179,9 @@ class ProgressBar:
         self.last = now
         frac = k / n if n else 1.0
         bar = "#" * int(frac * self.width)
-        eta = elapsed * (1 - frac) / frac if frac > 0 else math.nan
+        eta = f"{elapsed * (1 - frac) / frac:5.1f} s" if frac > 0 else "    ?  "
         self.stream.write(f"\r[{bar:<{self.width}}] {100 * frac:5.1f}%  {elapsed:6.1f} s"
-                          f"  eta {eta:5.1f} s ")
+                          f"  eta {eta} ")
         self.stream.flush()
         self.drawn = True
 
@@ -254,8 +254,9 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 raise UserError(f"controller settings: {exc}") from None
             nominal = make_nominal(s, n_steps + G)
             # one solve before the clock starts: compiles (or loads) the solver's kernels
-            solve_horizon(problem, 0.0, 0.0, np.zeros(G), solver=h.solver, options=options,
-                          eigenvalues=h.eigenvalues)
+            # (a nominal ramp, so that every code path of the solver is taken)
+            solve_horizon(problem, 0.0, 0.0, np.linspace(0.0, 0.05, G), solver=h.solver,
+                          options=options, eigenvalues=h.eigenvalues)
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))

@@ -176,3 +176,32 @@ def test_fmu_plant_reused_across_runs(vdp_fmu):
         b = run(scenario("timing.t_end=0.05"), plant=p)
     assert a.status == b.status == "ok" and a.fmu["guid"] == b.fmu["guid"]
     np.testing.assert_array_equal(a.steps["x"], b.steps["x"])
+
+
+class _NaNAccelerationPlant(ModelPlant):
+    """The in-process plant, but its acceleration reading turns NaN after 20 ms
+    (a broken sensor): the adaptive deformation then produces a NaN force."""
+
+    def __init__(self):
+        from fpt_controller import preset
+
+        super().__init__(preset("exact"))
+        self.inputs = []
+
+    def set_input(self, u):
+        self.inputs.append(u)
+        super().set_input(u)
+
+    def outputs(self):
+        x, v, a = super().outputs()
+        return x, v, (float("nan") if len(self.inputs) > 20 else a)
+
+
+def test_nan_force_stops_before_reaching_the_plant(tmp_path):
+    p = _NaNAccelerationPlant()
+    r = run(scenario("timing.t_end=0.1"), plant=p, out_dir=tmp_path)
+    assert r.status == "controller_diverged" and "not finite" in r.message
+    assert np.isfinite(p.inputs).all()  # the NaN force was never set
+    m = _meta(tmp_path)
+    assert m["status"] == "controller_diverged" and m["summary"]["n_steps"] == 22
+    assert np.isnan(r.steps["u"][-1]) and np.isfinite(r.steps["u"][:-1]).all()
