@@ -378,9 +378,57 @@ def _band_solve(Bm, rhs, x):
 
 
 @_jit
+def _polish(X, g, gn, x1, x2, xn, cfg, co, Xp, gp, diag, off, rhs, cap):
+    """Newton step in the positions alone (see horizon._polish_positions).
+
+    On success X, g are overwritten and the new norm returned; else ``gn``.
+    """
+    n = X.shape[0]
+    m = n // 3
+    for i in range(m):
+        diag[i] = co[0, i] + (co[4, i + 2] if i + 2 < m else 0.0)
+        off[i] = co[5, i + 2] if i + 2 < m else 0.0
+        rhs[i] = -g[i]
+    # Thomas algorithm; a zero pivot means no polish
+    for i in range(1, m):
+        if diag[i - 1] == 0.0:
+            return gn
+        w = off[i - 1] / diag[i - 1]
+        diag[i] -= w * off[i - 1]
+        rhs[i] -= w * rhs[i - 1]
+    if diag[m - 1] == 0.0:
+        return gn
+    rhs[m - 1] /= diag[m - 1]
+    for i in range(m - 2, -1, -1):
+        rhs[i] = (rhs[i] - off[i] * rhs[i + 1]) / diag[i]
+    for i in range(n):
+        Xp[i] = X[i]
+    for i in range(m):
+        if not math.isfinite(rhs[i]):
+            return gn
+        Xp[i] += rhs[i]
+    gpn = _gradient(Xp, x1, x2, xn, cfg, gp)
+    cmax_old = 0.0
+    cmax_new = 0.0
+    for j in range(m):
+        cmax_old = max(cmax_old, abs(g[2 * m + j]))
+        cmax_new = max(cmax_new, abs(gp[2 * m + j]))
+    if math.isfinite(gpn) and gpn < gn and cmax_new <= max(cmax_old, cap):
+        for i in range(n):
+            X[i] = Xp[i]
+            g[i] = gp[i]
+        return gpn
+    return gn
+
+
+@_jit
 def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_factor,
-            use_floor, hist, xhist, record):
-    """Damped Newton on grad Psi = 0, in place on X; returns (iterations, status)."""
+            use_polish, polish_cap, use_floor, hist, xhist, record):
+    """Damped Newton on grad Psi = 0, in place on X; returns (iterations, status).
+
+    ``hist`` and ``xhist`` need room for ``2 max_iter + 1`` entries (a
+    Newton step and a polishing step may both be accepted in one iteration).
+    """
     n = X.shape[0]
     m = n // 3
     cu = -cfg[0] * cfg[0] * cfg[12] / cfg[7]
@@ -393,11 +441,14 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
     rhs = np.empty(n)
     dp = np.empty(n)
     sign = np.empty(n)
+    diag = np.empty(m)
+    off = np.empty(m)
     for j in range(m):
         sign[3 * j] = 1.0
         sign[3 * j + 1] = -1.0
         sign[3 * j + 2] = 1.0
     gn = _gradient(X, x1, x2, xn, cfg, g)
+    it = 0
     hist[0] = gn
     if record:
         xhist[0, :] = X
@@ -406,8 +457,8 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
     limit = div_factor * max(gn, 1e-300)
     for k in range(max_iter):
         if gn <= tol:
-            return k, CONVERGED
-        _coefficients(X, x1, x2, xn, cfg, co)
+            return it, CONVERGED
+        _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
         _assemble(X, co, cu, m, Bm)
         accepted = False
         gtn = 0.0
@@ -444,25 +495,37 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
                 t *= 0.5
             if accepted:
                 break
+        if accepted:
+            slow = gtn > 0.5 * gn
+            for i in range(n):
+                X[i] = Xt[i]
+                g[i] = gt[i]
+            gn = gtn
+            it += 1
+            hist[it] = gn
+            if record:
+                xhist[it, :] = X
+            if gn > limit:
+                return it, DIVERGED
+            if not slow or gn <= tol:
+                continue
+        if use_polish and gn <= _floor(X, x1, x2, xn, cfg):
+            _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+            gpn = _polish(X, g, gn, x1, x2, xn, cfg, co, Xt, gt, diag, off, rhs, polish_cap)
+            if gpn < 0.5 * gn:
+                gn = gpn
+                it += 1
+                hist[it] = gn
+                if record:
+                    xhist[it, :] = X
+                continue
+        if use_floor and gn <= _floor(X, x1, x2, xn, cfg):
+            return it, FLOOR
         if not accepted:
-            if use_floor and gn <= _floor(X, x1, x2, xn, cfg):
-                return k, FLOOR
-            return k, SINGULAR
-        slow = gtn > 0.5 * gn
-        for i in range(n):
-            X[i] = Xt[i]
-            g[i] = gt[i]
-        gn = gtn
-        hist[k + 1] = gn
-        if record:
-            xhist[k + 1, :] = X
-        if gn > limit:
-            return k + 1, DIVERGED
-        if slow and use_floor and gn > tol and gn <= _floor(X, x1, x2, xn, cfg):
-            return k + 1, FLOOR
+            return it, SINGULAR
     if gn <= tol:
-        return max_iter, CONVERGED
-    return max_iter, MAX_ITER
+        return it, CONVERGED
+    return it, MAX_ITER
 
 
 # ------------------------------------------------------------------ wrappers
@@ -527,13 +590,14 @@ def solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, t0):
 
     cfg = _config(problem)
     X = np.array(X0, dtype=float)
-    hist = np.empty(options.max_iter + 1)
-    xhist = np.empty((options.max_iter + 1, X.size)) if eigenvalues else np.empty((1, 1))
+    hist = np.empty(2 * options.max_iter + 1)
+    xhist = np.empty((2 * options.max_iter + 1, X.size)) if eigenvalues else np.empty((1, 1))
     regs = np.asarray(options.regularization, dtype=float)
     k, code = _newton(X, x1, x2, x_nom, cfg, float(options.tol), options.max_iter,
                       float(options.armijo), float(options.min_step), regs,
-                      float(options.divergence_factor), bool(options.roundoff_floor),
-                      hist, xhist, bool(eigenvalues))
+                      float(options.divergence_factor), bool(options.polish),
+                      float(options.polish_residual_cap),
+                      bool(options.roundoff_floor), hist, xhist, bool(eigenvalues))
     if code == FLOOR:
         floor = _floor(X, x1, x2, x_nom, cfg)
         message = (f"stalled at the round-off floor: ||grad Psi|| = {hist[k]:.3g} <= {floor:.3g} "

@@ -467,6 +467,16 @@ class NewtonOptions:
     divergence_factor : float
         Stop as "diverged" when ``||grad Psi||`` exceeds this factor times its
         initial value or becomes non-finite.
+    polish : bool
+        When progress stalls below :meth:`HorizonProblem.gradient_floor`, try
+        a Newton step in the positions alone (``H_xx dx = -g_x``): near a
+        solution with large multipliers the residual sits in the position
+        rows, as the multipliers cannot move by less than their float64
+        spacing while the positions can (by ulps).  Accepted only if it
+        reduces ``||grad Psi||`` by half and keeps every dynamics residual
+        below ``max(its previous value, polish_residual_cap)``.
+    polish_residual_cap : float
+        See ``polish`` (m).
     roundoff_floor : bool
         When progress stalls (a step reduces ``||grad Psi||`` by less than half,
         or no step reduces it) while ``||grad Psi||`` is below
@@ -482,6 +492,8 @@ class NewtonOptions:
     min_step: float = 1e-10
     regularization: tuple = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
     divergence_factor: float = 1e6
+    polish: bool = True
+    polish_residual_cap: float = 1e-11
     roundoff_floor: bool = True
 
     def __post_init__(self) -> None:
@@ -500,6 +512,8 @@ class NewtonOptions:
         object.__setattr__(self, "regularization", reg)
         if _finite("divergence_factor", self.divergence_factor) <= 1.0:
             raise ValueError(f"divergence_factor must be > 1, got {self.divergence_factor!r}")
+        if _finite("polish_residual_cap", self.polish_residual_cap) < 0.0:
+            raise ValueError(f"polish_residual_cap must be >= 0, got {self.polish_residual_cap!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -521,7 +535,8 @@ class HorizonResult:
     residuals : ndarray, shape (G-2,)
         Dynamics residuals ``c_j`` (m) at ``X``.
     iterations : int
-        Iterations performed.
+        Iterations performed (accepted steps; for ``newton`` also the
+        position-polishing steps).
     grad_norm : ndarray, shape (iterations + 1,)
         ``||grad Psi||`` history, ``[0]`` initial, ``[-1]`` final.
     eig_min, eig_max : ndarray or None
@@ -705,7 +720,7 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
     status, message = "max_iter", f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
     for k in range(options.max_iter):
         if gn <= options.tol:
-            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {k} iterations"
+            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {len(history) - 1} iterations"
             break
         ab = problem.hessian_banded(X, x1, x2, x_nom)
         gp = np.empty(n)
@@ -736,33 +751,80 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
                 t *= 0.5
             if accepted:
                 break
-        if not accepted:
-            floor = problem.gradient_floor(X, x1, x2, x_nom)
-            if options.roundoff_floor and gn <= floor:
-                status, message = "converged", (f"stalled at the round-off floor: ||grad Psi|| = "
-                                                f"{gn:.3g} <= {floor:.3g} (tol {options.tol:g} not reachable)")
-            else:
-                status, message = "singular", (f"no Newton or regularised step reduces ||grad Psi|| "
-                                               f"(= {gn:.3g}) at iteration {k + 1}")
-            break
-        slow = gtn > 0.5 * gn
-        X, g, gn = Xt, gt, gtn
-        history.append(gn)
-        if eig is not None:
-            eig.append(X.copy())
-        if gn > limit:
-            status, message = "diverged", f"||grad Psi|| grew to {gn:.3g}"
-            break
-        if slow and options.roundoff_floor and gn > options.tol:
-            floor = problem.gradient_floor(X, x1, x2, x_nom)
-            if gn <= floor:
-                status, message = "converged", (f"stalled at the round-off floor: ||grad Psi|| = "
-                                                f"{gn:.3g} <= {floor:.3g} (tol {options.tol:g} not reachable)")
+        slow = True
+        if accepted:
+            slow = gtn > 0.5 * gn
+            X, g, gn = Xt, gt, gtn
+            history.append(gn)
+            if eig is not None:
+                eig.append(X.copy())
+            if gn > limit:
+                status, message = "diverged", f"||grad Psi|| grew to {gn:.3g}"
                 break
+            if not slow or gn <= options.tol:
+                continue
+        # stalled: no step, or a step that gained less than half.  Polish the
+        # positions alone (the multipliers sit on their float64 grid; the
+        # position rows can still be fixed by moving x by a few ulps).
+        if options.polish and gn <= problem.gradient_floor(X, x1, x2, x_nom):
+            Xp, gpol, gpn = _polish_positions(problem, X, g, gn, x1, x2, x_nom,
+                                              options.polish_residual_cap)
+            if gpn < 0.5 * gn:
+                X, g, gn = Xp, gpol, gpn
+                history.append(gn)
+                if eig is not None:
+                    eig.append(X.copy())
+                continue
+        floor = problem.gradient_floor(X, x1, x2, x_nom)
+        if options.roundoff_floor and gn <= floor:
+            status, message = "converged", (f"stalled at the round-off floor: ||grad Psi|| = "
+                                            f"{gn:.3g} <= {floor:.3g} (tol {options.tol:g} not reachable)")
+            break
+        if not accepted:
+            status, message = "singular", (f"no Newton or regularised step reduces ||grad Psi|| "
+                                           f"(= {gn:.3g}) at iteration {k + 1}")
+            break
     else:
         if gn <= options.tol:
             status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {options.max_iter} iterations"
     return _make_result(problem, X, x1, x2, x_nom, history, eig, status, message, "newton", "numpy", t0)
+
+
+def _polish_positions(problem, X, g, gn, x1, x2, x_nom, cap):
+    """One Newton step on the position rows in the positions alone.
+
+    Solves ``H_xx dx = -g_x`` (tridiagonal for eq. 10a) and returns
+    ``(X + dx, gradient, norm)`` if that reduces ``||grad Psi||`` while the
+    largest dynamics residual stays below ``max(its old value, cap)``; else
+    ``(X, g, gn)``.  Near a solution with large multipliers the residual sits
+    in the position rows: the multipliers cannot move by less than their
+    float64 spacing (``eps |lambda|``), while the positions can move by ulps;
+    the price is a dynamics residual of order ``|dx|``.
+    """
+    from scipy.linalg import solve_banded
+
+    m = problem.m
+    r, c, v = problem.hessian_entries(X, x1, x2, x_nom)
+    keep = (r < m) & (c < m)
+    ab = np.zeros((3, m))
+    np.add.at(ab, (1 + r[keep] - c[keep], c[keep]), v[keep])
+    try:
+        with np.errstate(all="ignore"):
+            dx = solve_banded((1, 1), ab, -g[:m], check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return X, g, gn
+    if not np.all(np.isfinite(dx)):
+        return X, g, gn
+    Xp = X.copy()
+    Xp[:m] += dx
+    with np.errstate(all="ignore"):
+        gp = problem.gradient(Xp, x1, x2, x_nom)
+        gpn = float(np.linalg.norm(gp))
+    c_old = float(np.max(np.abs(g[2 * m:])))
+    c_new = float(np.max(np.abs(gp[2 * m:])))
+    if math.isfinite(gpn) and gpn < gn and c_new <= max(c_old, cap):
+        return Xp, gp, gpn
+    return X, g, gn
 
 
 #: Solvers by name: ``solver(problem, x1, x2, x_nom, X0, options, eigenvalues, backend)``.
