@@ -82,7 +82,8 @@ def bench_solver(label, G, solver, options, n, n_ref, target, nominal):
         floor = sum("round-off floor" in r.message for r in res)
         extra = (f"iters median {np.median(its):.0f} max {its.max()}; ||grad Psi|| < 1e-9 on "
                  f"{np.mean(g < 1e-9) * 100:.0f}% ({floor} stopped at the float64 floor, "
-                 f"max {g.max():.1e}); statuses {sorted(set(r.status for r in res))}")
+                 f"max {g.max():.1e}); max |c_j| {max(r.residual_max for r in res):.1e} m; "
+                 f"statuses {sorted(set(r.status for r in res))}")
     else:
         ratio = np.array([r.grad_norm[-1] / max(r.grad_norm[0], 1e-300) for r in res])
         extra = (f"||grad Psi|| last/first median {np.median(ratio):.3f}; "

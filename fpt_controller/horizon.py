@@ -493,7 +493,7 @@ class NewtonOptions:
     regularization: tuple = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
     divergence_factor: float = 1e6
     polish: bool = True
-    polish_residual_cap: float = 1e-11
+    polish_residual_cap: float = 1e-10
     roundoff_floor: bool = True
 
     def __post_init__(self) -> None:
