@@ -426,8 +426,8 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
             use_polish, polish_cap, use_floor, hist, xhist, record):
     """Damped Newton on grad Psi = 0, in place on X; returns (iterations, status).
 
-    ``hist`` and ``xhist`` need room for ``2 max_iter + 1`` entries (a
-    Newton step and a polishing step may both be accepted in one iteration).
+    ``hist`` and ``xhist`` need room for ``max_iter + 1`` entries; Newton and
+    polishing steps both count as iterations.
     """
     n = X.shape[0]
     m = n // 3
@@ -455,7 +455,7 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
     if not math.isfinite(gn):
         return 0, DIVERGED
     limit = div_factor * max(gn, 1e-300)
-    for k in range(max_iter):
+    while it < max_iter:         # every pass accepts a step or returns
         if gn <= tol:
             return it, CONVERGED
         _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
@@ -507,7 +507,7 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
                 xhist[it, :] = X
             if gn > limit:
                 return it, DIVERGED
-            if not slow or gn <= tol:
+            if not slow or gn <= tol or it >= max_iter:
                 continue
         if use_polish and gn <= _floor(X, x1, x2, xn, cfg):
             _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
@@ -590,8 +590,8 @@ def solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, t0):
 
     cfg = _config(problem)
     X = np.array(X0, dtype=float)
-    hist = np.empty(2 * options.max_iter + 1)
-    xhist = np.empty((2 * options.max_iter + 1, X.size)) if eigenvalues else np.empty((1, 1))
+    hist = np.empty(options.max_iter + 1)
+    xhist = np.empty((options.max_iter + 1, X.size)) if eigenvalues else np.empty((1, 1))
     regs = np.asarray(options.regularization, dtype=float)
     k, code = _newton(X, x1, x2, x_nom, cfg, float(options.tol), options.max_iter,
                       float(options.armijo), float(options.min_step), regs,

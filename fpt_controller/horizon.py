@@ -718,9 +718,10 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
                             "non-finite gradient at the start", "newton", "numpy", t0)
     limit = options.divergence_factor * max(gn, 1e-300)
     status, message = "max_iter", f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
-    for k in range(options.max_iter):
+    while len(history) <= options.max_iter:      # every pass accepts a step or stops
+        k = len(history) - 1
         if gn <= options.tol:
-            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {len(history) - 1} iterations"
+            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {k} iterations"
             break
         ab = problem.hessian_banded(X, x1, x2, x_nom)
         gp = np.empty(n)
@@ -761,7 +762,7 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
             if gn > limit:
                 status, message = "diverged", f"||grad Psi|| grew to {gn:.3g}"
                 break
-            if not slow or gn <= options.tol:
+            if not slow or gn <= options.tol or len(history) > options.max_iter:
                 continue
         # stalled: no step, or a step that gained less than half.  Polish the
         # positions alone (the multipliers sit on their float64 grid; the
