@@ -84,6 +84,13 @@ def test_missing_compiler_is_one_clear_error(monkeypatch, tmp_path):
         plant_fmu.build(2, tmp_path)
 
 
+def test_unwritable_output_folder_is_a_build_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(BuildError, match="cannot write the FMU"):
+        plant_fmu.build(2, blocker / "sub")
+
+
 def test_compile_error_is_reported_with_the_compiler_output(tmp_path):
     model = tmp_path / "broken"
     shutil.copytree(MODELS / "msd_noacc", model)
@@ -222,3 +229,10 @@ def test_cli_build_plant_into_a_folder_and_reports_errors(monkeypatch, tmp_path,
     assert cli.main(["build-plant", "--force"]) != 0
     err = capsys.readouterr().err
     assert err.startswith("fpt-cosim: error: No C compiler found") and err.count("\n") == 1
+
+
+def test_user_doc_lists_every_variable_with_its_value_reference():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "plant.md").read_text()
+    rows = dict(re.findall(r"^\| `([^`]+)` \| (\d+) \|", doc, re.M))
+    table = modeltable.load_table(plant_fmu.VANDERPOL_DIR)
+    assert rows == {v.name: str(v.vr) for v in table.variables}
