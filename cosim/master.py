@@ -75,7 +75,7 @@ class RunResult:
 
 def resolve_model(spec: Any, role: str):
     """A ``VanDerPol`` from a preset name or a parameter table (``models.<role>``)."""
-    from fpt_controller import VanDerPol, preset
+    from fpt_controller import preset
 
     key = f"models.{role}"
     try:

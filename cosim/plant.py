@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import shutil
 import tempfile
 import zipfile
@@ -408,10 +407,7 @@ class FMUPlant:
         fmu = self._fmu
         try:
             if self.fmi3:
-                if self.interface == "cs":
-                    fmu.instantiate(logMessage=self._logger3)
-                else:
-                    fmu.instantiate(logMessage=self._logger3)
+                fmu.instantiate(logMessage=self._logger3)
             else:
                 cb = fmi2CallbackFunctions()
                 cb.logger = fmi2CallbackLoggerTYPE(self._logger2)

@@ -224,12 +224,11 @@ def _coerce(key: str, value: Any, tp) -> Any:
     """``value`` converted to the field type ``tp``, or UserError naming ``key``."""
     origin = typing.get_origin(tp)
     if origin in (Union, types.UnionType):
-        errors = []
         for alt in typing.get_args(tp):
             try:
                 return _coerce(key, value, alt)
-            except UserError as exc:
-                errors.append(exc)
+            except UserError:
+                pass
         raise UserError(f"setting '{key}' must be a preset name or a parameter table, "
                         f"got {value!r}")
     if origin is dict:
