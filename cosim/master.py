@@ -230,7 +230,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     n_h = -(-n_steps // R)
     rec = Recorder(n_steps, n_h, G, h.iterations if h.solver == "fpt" else 100)
     own_plant = plant is None
-    fmu_info: dict[str, Any] = {"path": None, "guid": None, "fmi_version": None}
+    fmu_info: dict[str, Any] = {"path": s.plant.fmu or None, "guid": None, "fmi_version": None}
     status, message = "ok", "completed"
     wall = 0.0
     bar = None
@@ -252,14 +252,14 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                                           deformation=s.tracker.deformation)
             except ValueError as exc:
                 raise UserError(f"controller settings: {exc}") from None
+            if plant is None:
+                plant = make_plant(s)
+            fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
             nominal = make_nominal(s, n_steps + G)
             # one solve before the clock starts: compiles (or loads) the solver's kernels
             # (a nominal ramp, so that every code path of the solver is taken)
             solve_horizon(problem, 0.0, 0.0, np.linspace(0.0, 0.05, G), solver=h.solver,
                           options=options, eigenvalues=h.eigenvalues)
-            if plant is None:
-                plant = make_plant(s)
-            fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
         except FMUError as exc:
             return finish(exc.status, str(exc))
         except UserError as exc:
