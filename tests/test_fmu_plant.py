@@ -106,6 +106,11 @@ def test_mapping_wrong_causality(vdp_fmu):
         FMUPlant(vdp_fmu, mapping={"x": "u"})
 
 
+def test_mapping_wrong_type(build_fmu, fmi_version):
+    with pytest.raises(UserError, match="'fail_init' is of type Boolean, not a real"):
+        FMUPlant(build_fmu("faulty", fmi_version), mapping={"x": "fail_init"})
+
+
 def test_no_real_input(vdp_fmu, tmp_path):
     with pytest.raises(UserError, match="no real input variable"):
         FMUPlant(without_inputs(vdp_fmu, tmp_path / "noinput.fmu"))
