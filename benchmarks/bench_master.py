@@ -14,8 +14,8 @@ For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
    the controller's own measured compute time, per step;
 3. the same FMU stepped in a bare FMPy loop in this process (FMU2Slave /
    FMU3Slave's setReal/getReal/doStep, the same four calls per step the master
-   makes), and the raw ctypes cost of those calls with preallocated arrays; the
-   ratio master overhead / bare loop (target <= 1.5).
+   makes), FMUPlant alone, and the raw ctypes cost of those four calls with
+   preallocated arrays; the ratio master overhead / bare loop (target <= 1.5).
 """
 
 from __future__ import annotations
@@ -72,6 +72,32 @@ def bare_fmpy_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
         return per
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def raw_ctypes_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
+    """Seconds per step of the same four FMI calls as bare ctypes calls (FMI 2 only):
+    the floor any Python master can reach."""
+    from ctypes import c_double, c_uint
+
+    p = FMUPlant(fmu_path)
+    if p.fmi3:
+        p.close()
+        return float("nan")
+    p.reset(0.0)
+    fn, comp = p._fmu._functions, p._comp
+    set_real, get_real, do_step = fn["fmi2SetReal"], fn["fmi2GetReal"], fn["fmi2DoStep"]
+    vr = {v.name: v.valueReference for v in p.md.modelVariables}
+    u_vr, a_vr, xv_vr = (c_uint * 1)(vr["u"]), (c_uint * 1)(vr["a"]), (c_uint * 2)(vr["x"], vr["v"])
+    u, a, xv = (c_double * 1)(1.0), (c_double * 1)(), (c_double * 2)()
+    t0 = time.perf_counter()
+    for k in range(n_steps):
+        set_real(comp, u_vr, 1, u)
+        get_real(comp, a_vr, 1, a)
+        do_step(comp, k * dt, dt, 1)
+        get_real(comp, xv_vr, 2, xv)
+    per = (time.perf_counter() - t0) / n_steps
+    p.close()
+    return per
 
 
 def plant_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
@@ -133,9 +159,11 @@ def main() -> int:
     n = int(round(args.t_end / 1e-3))
     bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
     plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
+    raw = min(raw_ctypes_loop(fmu, n) for _ in range(args.repeats))
     overhead = min(o for _, _, o in rows)
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
+    print(f"raw ctypes, the four calls only (FMI 2): {1e6 * raw:.2f} us/step")
     ratio = overhead / bare
     print(f"master overhead / bare FMPy loop = {ratio:.2f} (target <= 1.5: "
           f"{'met' if ratio <= 1.5 else 'MISSED'})")
