@@ -222,6 +222,8 @@ def _type_name(tp) -> str:
 
 def _coerce(key: str, value: Any, tp) -> Any:
     """``value`` converted to the field type ``tp``, or UserError naming ``key``."""
+    if type(value).__module__ == "numpy" and hasattr(value, "item"):
+        value = value.item()  # numpy scalars from sweeps: plain Python values
     origin = typing.get_origin(tp)
     if origin in (Union, types.UnionType):
         for alt in typing.get_args(tp):

@@ -96,3 +96,12 @@ def test_bad_toml_file(tmp_path):
         load_scenario(f)
     with pytest.raises(UserError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")
+
+
+def test_numpy_scalars_are_accepted():
+    import numpy as np
+
+    s = apply_overrides(PAPER_SCENARIO, {"horizon.G": np.int64(12), "horizon.a_opt": np.float64(-1e-3),
+                                         "tracker.adaptive": np.bool_(False)})
+    assert (s.horizon.G, s.horizon.a_opt, s.tracker.adaptive) == (12, -1e-3, False)
+    assert type(s.horizon.G) is int and type(s.tracker.adaptive) is bool
