@@ -126,6 +126,10 @@ def make_nominal(s: Scenario, n_points: int):
     from fpt_controller import NominalTrajectory, generator_trajectory
 
     dt, force = s.timing.dt, s.nominal.force
+    if s.nominal.file:
+        t, x = _read_time_series(Path(s.nominal.file), s.nominal.column)
+        grid = s.timing.t0 + dt * np.arange(n_points)
+        return NominalTrajectory(np.interp(grid, t, x), dt, s.timing.t0)
     gen = resolve_model(s.models.generator, "generator")
     if s.nominal.generator == "model":
         pos = generator_trajectory(gen, force, dt, n_points - 1, s.plant.x0, s.plant.v0)
@@ -144,6 +148,30 @@ def make_nominal(s: Scenario, n_points: int):
         finally:
             g.close()
     return NominalTrajectory(pos, dt, s.timing.t0)
+
+
+def _read_time_series(path: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(time, positions) from a CSV file with a header line (``nominal.file``)."""
+    where = f"nominal.file {str(path)!r}"
+    try:
+        with open(path, encoding="utf-8") as f:
+            names = [n.strip().strip('"') for n in f.readline().strip().split(",")]
+            data = np.loadtxt(f, delimiter=",", ndmin=2)
+    except FileNotFoundError:
+        raise UserError(f"{where} does not exist") from None
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{where} is not a CSV file of numbers with one header line: {exc}") \
+            from None
+    if column not in names:
+        raise UserError(f"{where} has no column {column!r} (columns: {', '.join(names)}); "
+                        "set nominal.column")
+    if data.shape[0] < 1 or data.shape[1] != len(names):
+        raise UserError(f"{where} has no data rows matching its header")
+    t = data[:, names.index("time") if "time" in names else 0]
+    x = data[:, names.index(column)]
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))) or np.any(np.diff(t) <= 0):
+        raise UserError(f"{where}: times must increase strictly and all values be finite")
+    return t, x
 
 
 def _solver_options(s: Scenario):

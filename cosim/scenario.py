@@ -93,6 +93,13 @@ class NominalSettings:
     generator: str = "model"
     """"model" (in-process generator model) or "fmu" (a second instance of the
     built-in plant FMU with the generator's parameters)."""
+    file: str = ""
+    """A CSV time series to follow instead of the generator ("" = generator):
+    a header line, a ``time`` column (s; else the first column) and the
+    positions (m) in column ``column``; linearly interpolated onto the grid,
+    the last value held beyond its end."""
+    column: str = "x"
+    """Column of ``file`` holding the nominal positions."""
 
 
 @dataclass(frozen=True)

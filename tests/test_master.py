@@ -205,3 +205,16 @@ def test_nan_force_stops_before_reaching_the_plant(tmp_path):
     m = _meta(tmp_path)
     assert m["status"] == "controller_diverged" and m["summary"]["n_steps"] == 22
     assert np.isnan(r.steps["u"][-1]) and np.isfinite(r.steps["u"][:-1]).all()
+
+
+def test_nominal_from_a_time_series(tmp_path):
+    f = tmp_path / "nominal.csv"
+    t = np.linspace(0.0, 0.04, 5)
+    f.write_text("time,ref\n" + "".join(f"{a},{0.5 * a}\n" for a in t))
+    r = run(scenario("plant.kind=model", "timing.t_end=0.06", f"nominal.file={f}",
+                     "nominal.column=ref"))
+    assert r.status == "ok"
+    expect = np.minimum(np.arange(60) * 1e-3, 0.04) * 0.5  # interpolated, then held
+    np.testing.assert_allclose(r.steps["x_nom"], expect, atol=1e-15)
+    with pytest.raises(UserError, match="no column 'x'"):
+        run(scenario("plant.kind=model", f"nominal.file={f}"))
