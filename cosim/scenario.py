@@ -217,6 +217,8 @@ _CHOICES: dict[str, tuple] = {
     "output.progress": ("auto", "on", "off"),
 }
 _ROLES = ("u", "x", "v", "a")
+#: Settings holding file paths; relative ones in a TOML file are relative to it.
+_PATH_KEYS = (("plant", "fmu"), ("nominal", "file"))
 
 
 # --- conversion and checking -------------------------------------------------
@@ -417,7 +419,11 @@ def apply_overrides(scenario: Scenario,
 def load_scenario(path: str | Path | None = None,
                   overrides: Mapping[str, object] | Sequence[str] = ()) -> Scenario:
     """The scenario in the TOML file ``path`` (entries it lacks take the paper's
-    values; ``None`` = the paper's scenario), with ``overrides`` applied."""
+    values; ``None`` = the paper's scenario), with ``overrides`` applied.
+
+    Relative paths in the file (``plant.fmu``, ``nominal.file``) are taken
+    relative to the file's folder; those in overrides relative to the current one.
+    """
     scenario = PAPER_SCENARIO
     if path is not None:
         p = Path(path)
@@ -431,6 +437,10 @@ def load_scenario(path: str | Path | None = None,
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise UserError(f"scenario file {str(p)!r} is not valid TOML: {exc}") from None
+        for section, key in _PATH_KEYS:  # relative paths in a file: relative to the file
+            value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+            if isinstance(value, str) and value and not Path(value).is_absolute():
+                data[section][key] = str((p.parent / value).resolve())
         scenario = scenario_from_dict(data)
     return apply_overrides(scenario, overrides)
 

@@ -105,3 +105,13 @@ def test_numpy_scalars_are_accepted():
                                          "tracker.adaptive": np.bool_(False)})
     assert (s.horizon.G, s.horizon.a_opt, s.tracker.adaptive) == (12, -1e-3, False)
     assert type(s.horizon.G) is int and type(s.tracker.adaptive) is bool
+
+
+def test_relative_paths_in_a_file_are_relative_to_it(tmp_path):
+    (tmp_path / "sub").mkdir()
+    f = tmp_path / "sub" / "s.toml"
+    f.write_text('[plant]\nfmu = "plants/my.fmu"\n[nominal]\nfile = "/abs/x.csv"\n')
+    s = load_scenario(f)
+    assert s.plant.fmu == str((tmp_path / "sub" / "plants" / "my.fmu").resolve())
+    assert s.nominal.file == "/abs/x.csv"
+    assert load_scenario(f, ["plant.fmu=rel.fmu"]).plant.fmu == "rel.fmu"
