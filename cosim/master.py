@@ -251,7 +251,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     from fpt_controller import AdaptiveTracker, HorizonProblem, initial_guess, solve_horizon, \
         warm_start
 
-    s = scenario
+    s = _absolute_paths(scenario)
     h, tm = s.horizon, s.timing
     dt, t0, G, R = tm.dt, tm.t0, h.G, h.replan_every
     n_steps = s.n_steps
@@ -393,6 +393,20 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     finally:
         if own_plant and plant is not None:
             plant.close()
+
+
+def _absolute_paths(s: Scenario) -> Scenario:
+    """The scenario with its file paths made absolute (so the scenario.toml written
+    next to the results reruns from anywhere)."""
+    fix = {}
+    if s.plant.fmu and not Path(s.plant.fmu).is_absolute():
+        fix["plant.fmu"] = str(Path(s.plant.fmu).resolve())
+    if s.nominal.file and not Path(s.nominal.file).is_absolute():
+        fix["nominal.file"] = str(Path(s.nominal.file).resolve())
+    return dataclasses.replace(
+        s, plant=dataclasses.replace(s.plant, fmu=fix.get("plant.fmu", s.plant.fmu)),
+        nominal=dataclasses.replace(s.nominal, file=fix.get("nominal.file", s.nominal.file))) \
+        if fix else s
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
