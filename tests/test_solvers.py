@@ -291,3 +291,15 @@ def test_solve_horizon_argument_checks(problem):
         solve_horizon(problem, 0.0, 0.0, x_nom, backend="gpu")
     r = solve_horizon(problem, 0.0, 0.0, x_nom, options={"a_opt": -1e-3, "iterations": 3})
     assert r.iterations == 3 and r.solver == "fpt"
+
+
+@pytest.mark.parametrize("G", [3, 4, 5, 200])
+@pytest.mark.parametrize("solver", ["fpt", "newton"])
+def test_kernels_agree_with_the_reference_for_any_G(G, solver, nominal):
+    problem = HorizonProblem(APPROX, G=G)
+    x_nom = nominal.window(40, G) + 0.1
+    fast = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver)
+    ref = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver, backend="numpy")
+    assert fast.backend == "numba" and fast.status == ref.status and fast.iterations == ref.iterations
+    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.grad_norm[0], ref.grad_norm[0], rtol=1e-12)
