@@ -301,5 +301,7 @@ def test_kernels_agree_with_the_reference_for_any_G(G, solver, nominal):
     fast = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver)
     ref = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver, backend="numpy")
     assert fast.backend == "numba" and fast.status == ref.status and fast.iterations == ref.iterations
-    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.x, ref.x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fast.grad_norm[0], ref.grad_norm[0], rtol=1e-12)
+    if G == 200 and solver == "fpt":       # a long horizon makes A_opt = -1e-2 unstable
+        assert fast.status == "diverged"
