@@ -24,7 +24,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .horizon import BANDWIDTH, _jtj_extremes
+from .horizon import BANDWIDTH
 
 CONVERGED, MAX_ITER, DIVERGED, SINGULAR, FLOOR = 0, 1, 2, 3, 4
 _STATUS = ("converged", "max_iter", "diverged", "singular", "converged")
@@ -528,6 +528,60 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
     return it, MAX_ITER
 
 
+@_jit
+def _jtj_extremes_history(xhist, count, x1, x2, xn, cfg, emin, emax):
+    """Min / max eigenvalue of J^T J (squares of J's eigenvalues) at each stored iterate."""
+    n = xhist.shape[1]
+    m = n // 3
+    cu = -cfg[0] * cfg[0] * cfg[12] / cfg[7]
+    g = np.empty(n)
+    co = np.empty((6, m))
+    H = np.empty((n, n))
+    for k in range(count):
+        X = xhist[k]
+        _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+        H[:, :] = 0.0
+        for j in range(m):
+            ia = j - 2
+            ib = j - 1
+            ic = j
+            iu = m + j
+            il = 2 * m + j
+            H[ic, ic] += co[0, j]
+            H[iu, iu] += co[1, j]
+            H[il, ic] += 1.0
+            H[ic, il] += 1.0
+            H[il, iu] += cu
+            H[iu, il] += cu
+            if ib >= 0:
+                H[il, ib] += co[3, j]
+                H[ib, il] += co[3, j]
+            if ia >= 0:
+                H[ia, ia] += co[4, j]
+                H[ia, ib] += co[5, j]
+                H[ib, ia] += co[5, j]
+                H[il, ia] += co[2, j]
+                H[ia, il] += co[2, j]
+        finite = True
+        for i in range(n):
+            for j in range(n):
+                if not math.isfinite(H[i, j]):
+                    finite = False
+        if not finite:
+            emin[k] = np.nan
+            emax[k] = np.nan
+            continue
+        w = np.linalg.eigvalsh(H)
+        lo = np.inf
+        hi = 0.0
+        for i in range(n):
+            s = w[i] * w[i]
+            lo = min(lo, s)
+            hi = max(hi, s)
+        emin[k] = lo
+        emax[k] = hi
+
+
 # ------------------------------------------------------------------ wrappers
 def _config(problem) -> np.ndarray:
     return np.array((problem.dt, problem.a_x, problem.alpha_x, problem.a_u, problem.alpha_u,
@@ -542,9 +596,9 @@ def _result(problem, X, x1, x2, x_nom, cfg, hist, k, code, xhist, solver, messag
     tracking, control, lc = _finish(X, x1, x2, x_nom, cfg, res)
     emin = emax = None
     if xhist is not None:
-        ext = [_jtj_extremes(problem.hessian(xhist[i], x1, x2, x_nom)) for i in range(k + 1)]
-        emin = np.array([e[0] for e in ext])
-        emax = np.array([e[1] for e in ext])
+        emin = np.empty(k + 1)
+        emax = np.empty(k + 1)
+        _jtj_extremes_history(xhist, k + 1, x1, x2, x_nom, cfg, emin, emax)
     x = np.empty(problem.G)
     x[0] = x1
     x[1] = x2
