@@ -866,7 +866,10 @@ def solve_horizon(problem: HorizonProblem, x1: float, x2: float, x_nom, X0=None,
     if options is None:
         options = cls() if cls is not None else None
     elif isinstance(options, Mapping):
-        options = cls(**options)
+        try:
+            options = cls(**options)
+        except TypeError as exc:
+            raise ValueError(f"options for solver {solver!r}: {exc}") from None
     elif cls is not None and not isinstance(options, cls):
         raise ValueError(f"options for solver {solver!r} must be {cls.__name__}, got {type(options).__name__}")
     x1, x2, x_nom = problem._check_inputs(x1, x2, x_nom)
