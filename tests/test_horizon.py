@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fpt_controller import HorizonProblem, VanDerPol, initial_guess, preset
+from fpt_controller import HorizonProblem, initial_guess, preset
 
 APPROX = preset("approx")
 RNG = np.random.default_rng(2)
