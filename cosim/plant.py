@@ -531,24 +531,28 @@ class FMUPlant:
                            f"{self._last_log()}", "fmu_init_failed") from None
         if self.interface == "me":
             self._me_prepare()
-        self._read_outputs(None)
-        if not self._has_v:
-            self._v = self.v0
-        self._a = math.nan
-        if self._has_a:
-            args = (self._comp, self._a_vr, 1, self._a_buf) + ((1,) if self.fmi3 else ())
-            self._check(self._get(*args), "GetReal", t0)
-            self._a = self._a_buf[0]
+        self._bind_calls()
+        self._read_initial()
+
+    def _bind_calls(self) -> None:
+        """Argument tuples of the per-step FMI calls (after instantiation)."""
+        c, n3 = self._comp, self.fmi3
+        self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
+        self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
+            if self._has_a else ()
+        self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
+            ((self._n_out,) if n3 else ())
+        if self.interface == "cs":
+            self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
+            self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
 
     def set_input(self, u: float) -> None:
         self._u_buf[0] = u
-        st = self._set(self._comp, self._u_vr, 1, self._u_buf) if not self.fmi3 else \
-            self._set(self._comp, self._u_vr, 1, self._u_buf, 1)
+        st = self._set(*self._set_u_args)
         if st:
             self._check(st, "SetReal", self._t)
         if self._has_a:
-            st = self._get(self._comp, self._a_vr, 1, self._a_buf) if not self.fmi3 else \
-                self._get(self._comp, self._a_vr, 1, self._a_buf, 1)
+            st = self._get(*self._get_a_args)
             if st:
                 self._check(st, "GetReal", self._t)
             self._a = self._a_buf[0]
@@ -556,37 +560,40 @@ class FMUPlant:
     def step(self, t: float, dt: float) -> None:
         if self.interface == "cs":
             if self.fmi3:
-                st = self._fn["fmi3DoStep"](self._comp, t, dt, True, *self._do_step_args)
+                st = self._do_step(self._comp, t, dt, True, *self._do_step_args)
                 if st:
                     self._check(st, "fmi3DoStep", t)
                 if self._term.value:
                     raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
                                    f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
             else:
-                st = self._fn["fmi2DoStep"](self._comp, t, dt, 1)
+                st = self._do_step(self._comp, t, dt, 1)
                 if st:
                     self._check(st, "fmi2DoStep", t)
         else:
             self._me_step(t, dt)
         self._t = t + dt
-        self._read_outputs(dt)
-
-    def _read_outputs(self, dt: float | None) -> None:
-        st = self._get(self._comp, self._out_vr, self._n_out, self._out_buf) if not self.fmi3 else \
-            self._get(self._comp, self._out_vr, self._n_out, self._out_buf, self._n_out)
+        st = self._get(*self._get_out_args)
         if st:
             self._check(st, "GetReal", self._t)
-        x = self._out_buf[0]
-        if dt is None:  # at reset
-            self._x = x
-            if self._has_v:
-                self._v = self._out_buf[1]
-            return
+        buf = self._out_buf
+        x = buf[0]
         v_old = self._v
-        v = self._out_buf[1] if self._has_v else (x - self._x) / dt
+        v = buf[1] if self._has_v else (x - self._x) / dt
         if not self._has_a:
             self._a = (v - v_old) / dt
         self._x, self._v = x, v
+
+    def _read_initial(self) -> None:
+        st = self._get(*self._get_out_args)
+        if st:
+            self._check(st, "GetReal", self._t)
+        self._x = self._out_buf[0]
+        self._v = self._out_buf[1] if self._has_v else self.v0
+        self._a = math.nan
+        if self._has_a:
+            self._check(self._get(*self._get_a_args), "GetReal", self._t)
+            self._a = self._a_buf[0]
 
     def outputs(self) -> tuple[float, float, float]:
         return self._x, self._v, self._a
