@@ -301,6 +301,8 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         # --- loop --------------------------------------------------------------------
         bar = _progress(progress, s)
         x_nom_all = nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
+        x_nom_list = x_nom_all.tolist()
+        solve_time = math.nan
         q, qd, _ = plant.outputs()
         f_prev = None
         plan = None
@@ -337,9 +339,10 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                     ts = clock()
                     res = solve_horizon(problem, x1, x2, x_nom_all[k:k + G], X0,
                                         solver=solver, options=options, eigenvalues=eig)
-                    rec.horizon(t, res, clock() - ts)
+                    solve_time = clock() - ts
                     hz += 1
                     if not res.success:
+                        rec.horizon(t, res, solve_time)
                         status = "controller_diverged"
                         message = (f"the horizon solve diverged at t = {t:.6g} s "
                                    f"(horizon {hz}, {res.status}: {res.message})")
@@ -352,8 +355,10 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 q_opt, qd_opt, qdd_opt = q_opt_l[j], qd_opt_l[j], qdd_opt_l[j]
                 u = tracker_step(t, q, qd, q_opt, qd_opt, qdd_opt, f_prev)
                 ctime = clock() - c0
+                if j == 0:
+                    rec.horizon(t, plan, solve_time)  # recording is not the controller's time
                 if not isfinite(u):
-                    record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, math.nan,
+                    record((t, x_nom_list[k], q_opt, qd_opt, qdd_opt, q, qd, math.nan,
                             tracker.qdd_des, tracker.r, u, ctime, hz))
                     status = "controller_diverged"
                     message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
@@ -361,7 +366,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 set_input(u)
                 step(t, dt)
                 x, v, a = outputs()
-                record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, a,
+                record((t, x_nom_list[k], q_opt, qd_opt, qdd_opt, q, qd, a,
                         tracker.qdd_des, tracker.r, u, ctime, hz))
                 if not (isfinite(x) and isfinite(v)):
                     status = "plant_diverged"
