@@ -160,13 +160,14 @@ def main() -> int:
     bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
     plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
     raw = min(raw_ctypes_loop(fmu, n) for _ in range(args.repeats))
-    overhead = min(o for _, _, o in rows)
+
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
     print(f"raw ctypes, the four calls only (FMI 2): {1e6 * raw:.2f} us/step")
-    ratio = overhead / bare
-    print(f"master overhead / bare FMPy loop = {ratio:.2f} (target <= 1.5: "
-          f"{'met' if ratio <= 1.5 else 'MISSED'})")
+    for R, _, overhead in rows:
+        ratio = overhead / bare
+        print(f"master overhead / bare FMPy loop, re-plan every {R}: {ratio:.2f} "
+              f"(target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
     return 0
 
 
