@@ -11,13 +11,15 @@ __all__ = ["register", "parse_map"]
 
 
 def parse_map(text: str) -> dict[str, str]:
-    """``"u=F,x=pos"`` as ``{"u": "F", "x": "pos"}``."""
+    """``"u=F,x=pos"`` as ``{"u": "F", "x": "pos"}``; ``v=`` / ``a=`` map to "" (estimate)."""
     out = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
         role, sep, name = item.partition("=")
-        if not sep or not role.strip() or not name.strip():
-            raise UserError(f"--map entry {item!r} is not ROLE=VARIABLE (e.g. --map u=F,x=pos)")
-        out[role.strip()] = name.strip()
+        role, name = role.strip(), name.strip()
+        if not sep or not role or (not name and role not in ("v", "a")):
+            raise UserError(f"--map entry {item!r} is not ROLE=VARIABLE (e.g. --map u=F,x=pos; "
+                            "v= or a= with no name: estimate it)")
+        out[role] = name
     return out
 
 

@@ -200,3 +200,15 @@ def test_bad_input_and_faults(case, needle, status, code, n_steps, build_fmu, tm
     assert meta["status"] == status and needle in meta["message"]
     assert meta["summary"]["n_steps"] == n_steps
     assert len(pd.read_csv(out / "steps.csv")) == n_steps
+
+
+def test_map_empty_role_means_estimate(vdp_fmu, tmp_path):
+    from cosim.commands import parse_map
+
+    assert parse_map("u=F, x=pos ,v=,a=") == {"u": "F", "x": "pos", "v": "", "a": ""}
+    out = tmp_path / "o"
+    assert main(["run", "--plant", str(vdp_fmu), "--map", "v=,a=", "--t-end", "0.05", "--out",
+                 str(out), "--quiet", "--no-plots"]) == 0
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["fmu"]["mapping"] == {"u": "u", "x": "x"}
+    assert meta["status"] == "ok"
