@@ -168,7 +168,7 @@ class TimingSettings:
     t0: float = 0.0
     """Start time (s)."""
     t_end: float = 5.0
-    """End time (s)."""
+    """End time (s); the run has round((t_end - t0) / dt) steps."""
     dt: float = 1e-3
     """Communication step and planning grid (s)."""
 
@@ -325,6 +325,9 @@ def _validate(s: Scenario) -> Scenario:
         raise UserError(f"setting 'timing.dt' must be positive, got {t.dt}")
     if t.t_end <= t.t0:
         raise UserError(f"setting 'timing.t_end' must exceed timing.t0 = {t.t0}, got {t.t_end}")
+    if s.n_steps < 1:
+        raise UserError(f"setting 'timing.t_end' = {t.t_end} gives no step of dt = {t.dt} s "
+                        f"after t0 = {t.t0}")
     if s.plant.me_substeps < 1:
         raise UserError(f"setting 'plant.me_substeps' must be >= 1, got {s.plant.me_substeps}")
     for name in ("plant", "approx", "generator"):
