@@ -39,3 +39,13 @@ def without_binaries(src, dst) -> Path:
 
 def without_inputs(src, dst) -> Path:
     return rezip(src, dst, replace=lambda xml: xml.replace('causality="input"', 'causality="local"'))
+
+
+def model_exchange_only(src, dst) -> Path:
+    """The FMU with its Co-Simulation interface removed from the model description."""
+    import re
+
+    def strip(xml):
+        xml = re.sub(r"<CoSimulation\b[^>]*/>", "", xml)
+        return re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", xml, flags=re.S)
+    return rezip(src, dst, replace=strip)

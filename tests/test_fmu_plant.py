@@ -209,3 +209,26 @@ def test_describe_fmu(vdp_fmu):
     names = {v.name: v for v in variables}
     assert names["u"].causality == "input" and names["x"].causality == "output"
     assert names["u"].unit == "N"
+
+
+def test_model_exchange_only_fmu_is_integrated_by_the_master(vdp_fmu, tmp_path):
+    from _fmu_files import model_exchange_only
+
+    from fpt_controller import preset
+
+    f = model_exchange_only(vdp_fmu, tmp_path / "me.fmu")
+    with pytest.raises(UserError, match="no Co-Simulation interface"):
+        FMUPlant(f, interface="cs")
+    p = FMUPlant(f)  # auto: the only interface there is
+    m = ModelPlant(preset("exact"))
+    try:
+        assert p.interface == "me"
+        p.reset(0.0)
+        for k in range(200):
+            for q in (p, m):
+                q.set_input(300.0)
+                q.step(k * 1e-3, 1e-3)
+        # 10 RK4 steps per 1 ms, as ModelPlant: the same to round-off
+        np.testing.assert_allclose(p.outputs(), m.outputs(), rtol=1e-12, atol=1e-12)
+    finally:
+        p.close()
