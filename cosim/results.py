@@ -93,8 +93,10 @@ class Recorder:
         self.lambda_ = np.full((n_horizons, G - 2), np.nan)
         self.x_plan = np.full((n_horizons, G), np.nan)
         self.grad_norm = np.full((n_horizons, iterations + 1), np.nan)
-        self.eig_min = np.full((n_horizons, iterations + 1), np.nan)
-        self.eig_max = np.full((n_horizons, iterations + 1), np.nan)
+        # eigenvalue histories only when the solver reports them (they are large)
+        self._eig_shape = (n_horizons, iterations + 1)
+        self.eig_min: np.ndarray | None = None
+        self.eig_max: np.ndarray | None = None
         self.k = 0  # steps recorded
         self.h = 0  # horizons recorded
 
@@ -115,10 +117,14 @@ class Recorder:
         self.grad_norm[h, :n] = gn[:n]
         self.n_grad[h] = n
         if result.eig_min is not None:
-            e = result.eig_min[: self.eig_min.shape[1]]
+            if self.eig_min is None:
+                self.eig_min = np.full(self._eig_shape, np.nan)
+            e = result.eig_min[: self._eig_shape[1]]
             self.eig_min[h, : len(e)] = e
         if result.eig_max is not None:
-            e = result.eig_max[: self.eig_max.shape[1]]
+            if self.eig_max is None:
+                self.eig_max = np.full(self._eig_shape, np.nan)
+            e = result.eig_max[: self._eig_shape[1]]
             self.eig_max[h, : len(e)] = e
         self.u[h] = result.u
         self.lambda_[h] = result.lambda_
@@ -140,8 +146,10 @@ class Recorder:
         last = np.maximum(self.n_grad[:h] - 1, 0)
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            eig_lo = np.nanmin(self.eig_min[:h], axis=1) if h else np.empty(0)
-            eig_hi = np.nanmax(self.eig_max[:h], axis=1) if h else np.empty(0)
+            eig_lo = np.nanmin(self.eig_min[:h], axis=1) if h and self.eig_min is not None \
+                else np.full(h, np.nan)
+            eig_hi = np.nanmax(self.eig_max[:h], axis=1) if h and self.eig_max is not None \
+                else np.full(h, np.nan)
         cols = {
             "index": np.arange(h, dtype=float), "t_start": sc[:, 0],
             "status": np.array(self.h_status[:h], dtype=str), "iterations": sc[:, 1],
@@ -155,9 +163,11 @@ class Recorder:
 
     def detail(self) -> dict[str, np.ndarray]:
         h = self.h
+        def eig(a):
+            return a[:h] if a is not None else np.full((h, self._eig_shape[1]), np.nan)
         return {"u": self.u[:h], "lambda_": self.lambda_[:h], "x_plan": self.x_plan[:h],
-                "grad_norm": self.grad_norm[:h], "eig_min": self.eig_min[:h],
-                "eig_max": self.eig_max[:h], "residuals": self.residuals[:h]}
+                "grad_norm": self.grad_norm[:h], "eig_min": eig(self.eig_min),
+                "eig_max": eig(self.eig_max), "residuals": self.residuals[:h]}
 
 
 def _rowmax(a: np.ndarray) -> np.ndarray:

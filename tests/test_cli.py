@@ -116,7 +116,8 @@ def test_subprocess_user_error_has_no_traceback(tmp_path):
 def test_ctrl_c_writes_partial_results(vdp_fmu, tmp_path):
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--plant", str(vdp_fmu),
-                          "--t-end", "60", "--out", str(out), "--progress"],
+                          "--t-end", "60", "--replan-every", "1", "--out", str(out),
+                          "--progress"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path, env=_env())
     try:
         # wait for the progress bar: the loop is running
