@@ -284,10 +284,13 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
             nominal = make_nominal(s, n_steps + G)
-            # one solve before the clock starts: compiles (or loads) the solver's kernels
-            # (a nominal ramp, so that every code path of the solver is taken)
-            solve_horizon(problem, 0.0, 0.0, np.linspace(0.0, 0.05, G), solver=h.solver,
-                          options=options, eigenvalues=h.eigenvalues)
+            # one re-plan before the clock starts, on the run's own first nominal window
+            # (numba compiles per argument type, and the nominal is a read-only array):
+            # compiles or loads the kernels behind initial_guess, solve_horizon, warm_start
+            first = solve_horizon(problem, 0.0, 0.0, nominal.positions[:G],
+                                  initial_guess(problem, 0.0, 0.0), solver=h.solver,
+                                  options=options, eigenvalues=h.eigenvalues)
+            warm_start(problem, first, float(first.x[R]), float(first.x[R + 1]), h.warm_shift)
         except FMUError as exc:
             return finish(exc.status, str(exc))
         except UserError as exc:
