@@ -1,0 +1,594 @@
+"""The paper's claims as data, each with a verdict computed from run folders.
+
+Every claim of ``shared/PAPER.md`` ("The paper's claims") is a :class:`Claim`:
+the paper's statement, the run(s) it reads, the metrics it measures, a criterion
+stated in words, and a ``judge`` function that turns run folders into a
+:class:`Verdict` (``holds`` / ``partly`` / ``does not hold`` plus the measured
+values).  Nothing here is written by hand: a verdict is only ever computed from
+``steps.csv``, ``horizons.csv``, ``horizons_detail.npz`` and ``run.json`` of the
+run folders passed in.
+
+The runs a claim reads are named by case keys (:data:`CASE_SLOW`,
+:data:`CASE_FAST`, :data:`CASE_OFF`); :func:`judge_all` takes a mapping from case
+key to run folder (or already loaded :class:`RunView`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "CASE_SLOW",
+    "CASE_FAST",
+    "CASE_OFF",
+    "HOLDS",
+    "PARTLY",
+    "DOES_NOT_HOLD",
+    "NOT_JUDGED",
+    "THRESHOLDS",
+    "Claim",
+    "Verdict",
+    "RunView",
+    "open_run",
+    "case_metrics",
+    "CLAIMS",
+    "judge_all",
+]
+
+#: Case keys: the paper's three runs.
+CASE_SLOW = "aopt_1e-5"          # A_opt = -1e-5, Fig. 2
+CASE_FAST = "aopt_1e-2"          # A_opt = -1e-2, Figs. 3, 5, 6, 7
+CASE_OFF = "aopt_1e-2_noadapt"   # A_opt = -1e-2, adaptivity off, Fig. 4
+
+HOLDS = "holds"
+PARTLY = "partly"
+DOES_NOT_HOLD = "does not hold"
+#: Only when the data a claim reads is absent (a run missing, eigenvalues not recorded).
+NOT_JUDGED = "not judged"
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """The numbers the criteria compare against (one place, quoted in the report)."""
+
+    #: Fig. 2 "barely reduced": median over horizons of ||grad Psi||_end / ||grad Psi||_0
+    #: at or above this (less than a factor 2 reduction).
+    barely_reduced_ratio: float = 0.5
+    #: Fig. 3 "kept under A_x ... practically": share of steps over A_x allowed for "partly".
+    practically_share: float = 0.05
+    #: Fig. 3 "from about 15 to about 0.13": median reduction factor for "holds" (the
+    #: paper's is 15/0.13 = 115; within a factor ~2) ...
+    grad_reduction_holds: float = 50.0
+    #: ... and the median final ||grad Psi|| at most this (ten times the paper's 0.13).
+    grad_final_holds: float = 1.3
+    #: a reduction factor at least this gives "partly" (the iteration clearly works).
+    grad_reduction_partly: float = 2.0
+    #: "follows" / "approaches": |x - x_opt| within this fraction of A_x.
+    follow_fraction_of_ax: float = 0.1
+    #: realised accelerations "follow" desired: RMS(xdd - xdd_des) <= this * RMS(xdd_des).
+    acc_follow_rel: float = 0.1
+    #: deformed "differ": RMS(r - xdd_des) >= this * RMS(xdd - xdd_des).
+    deformed_differ_factor: float = 3.0
+    #: eigenvalue "is 0": median over horizons of eig_min/eig_max at most this.
+    eig_zero_rel: float = 1e-10
+    #: "stagnation" (partly): iterations * |A_opt|/2 * eig_min at most this (the
+    #: iteration removes less than 0.1 % of the error along that direction per horizon).
+    stagnation_progress: float = 1e-3
+    #: "fluctuate strongly": roughness RMS(diff s)/RMS(s - mean s) at least this (a
+    #: signal below 10 Hz on the 1 ms grid has < 0.07; white noise has 1.41).
+    roughness_strong: float = 0.5
+    #: planned controls must reach this fraction of A_u to count as fluctuating signals.
+    control_floor_of_au: float = 0.01
+
+
+THRESHOLDS = Thresholds()
+
+
+# --------------------------------------------------------------------------- runs
+@dataclass
+class RunView:
+    """The parts of a run folder the claims read (plain arrays and dicts)."""
+
+    path: Path | None
+    steps: dict[str, np.ndarray]
+    horizons: dict[str, np.ndarray]
+    detail: dict[str, np.ndarray]
+    meta: dict
+
+    @property
+    def scenario(self) -> dict:
+        return self.meta.get("scenario", {}) or {}
+
+    def setting(self, dotted: str, default=None):
+        """A resolved scenario value by dotted key (``"horizon.a_x"``)."""
+        node = self.scenario
+        for part in dotted.split("."):
+            if not isinstance(node, Mapping) or part not in node:
+                return default
+            node = node[part]
+        return node
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a CSV with a header; numeric columns as float arrays."""
+    import csv
+
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return {}
+    header, body = rows[0], rows[1:]
+    out: dict[str, np.ndarray] = {}
+    for i, name in enumerate(header):
+        col = [r[i] if i < len(r) else "" for r in body]
+        try:
+            out[name.strip()] = np.array([float(v) if v != "" else np.nan for v in col])
+        except ValueError:
+            out[name.strip()] = np.array(col, dtype=object)
+    return out
+
+
+def _as_dict(obj) -> dict:
+    if obj is None:
+        return {}
+    if isinstance(obj, Mapping):
+        return {str(k): np.asarray(v) if not isinstance(v, (str, dict)) else v
+                for k, v in obj.items()}
+    if hasattr(obj, "files"):  # NpzFile
+        return {k: np.asarray(obj[k]) for k in obj.files}
+    if hasattr(obj, "columns"):  # pandas DataFrame
+        return {str(c): obj[c].to_numpy() for c in obj.columns}
+    return dict(vars(obj))
+
+
+def open_run(run: str | Path | RunView) -> RunView:
+    """Load a run folder (via :func:`cosim.results.load_run` when it exists)."""
+    if isinstance(run, RunView):
+        return run
+    path = Path(run)
+    if not (path / "run.json").is_file():
+        from .errors import UserError
+
+        raise UserError(f"{path} is not a run folder (no run.json)")
+    try:
+        from .results import load_run
+    except ImportError:  # results module not merged yet: read the format directly
+        load_run = None
+    if load_run is not None:
+        data = load_run(path)
+        steps = _as_dict(getattr(data, "steps", None))
+        horizons = _as_dict(getattr(data, "horizons", None))
+        detail = _as_dict(getattr(data, "detail", None))
+        meta = getattr(data, "meta", None)
+        if meta is None:
+            meta = json.loads((path / "run.json").read_text())
+        return RunView(path, steps, horizons, detail, dict(meta))
+    steps = _read_csv(path / "steps.csv") if (path / "steps.csv").is_file() else {}
+    horizons = _read_csv(path / "horizons.csv") if (path / "horizons.csv").is_file() else {}
+    detail = {}
+    if (path / "horizons_detail.npz").is_file():
+        with np.load(path / "horizons_detail.npz", allow_pickle=False) as npz:
+            detail = {k: np.asarray(npz[k]) for k in npz.files}
+    meta = json.loads((path / "run.json").read_text())
+    return RunView(path, steps, horizons, detail, meta)
+
+
+# ------------------------------------------------------------------------ metrics
+def _col(d: Mapping[str, np.ndarray], name: str) -> np.ndarray:
+    if name not in d:
+        return np.zeros(0)
+    return np.asarray(d[name], dtype=float)
+
+
+def _abs_err(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| with non-finite entries (a diverged run) counted as infinite."""
+    n = min(a.size, b.size)
+    e = np.abs(a[:n] - b[:n])
+    e[~np.isfinite(e)] = np.inf
+    return e
+
+
+def _max(e: np.ndarray) -> float:
+    return float(np.max(e)) if e.size else math.nan
+
+
+def _rms(e: np.ndarray) -> float:
+    if not e.size:
+        return math.nan
+    if not np.all(np.isfinite(e)):
+        return math.inf
+    return float(np.sqrt(np.mean(np.square(e))))
+
+
+def _nanmedian(v: np.ndarray) -> float:
+    v = np.asarray(v, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else math.nan
+
+
+def _roughness(s: np.ndarray) -> float:
+    """RMS of the step-to-step change over the RMS spread of the signal."""
+    s = np.asarray(s, dtype=float)
+    s = s[np.isfinite(s)]
+    if s.size < 3:
+        return math.nan
+    spread = float(np.sqrt(np.mean(np.square(s - s.mean()))))
+    if spread == 0.0:
+        return 0.0
+    return float(np.sqrt(np.mean(np.square(np.diff(s))))) / spread
+
+
+def _executed(run: RunView, name: str) -> np.ndarray:
+    """The executed part (first replan_every entries) of each planned horizon,
+    concatenated in time order."""
+    arr = np.asarray(run.detail.get(name, np.zeros((0, 0))), dtype=float)
+    if arr.ndim != 2 or arr.size == 0:
+        return np.zeros(0)
+    r = run.setting("horizon.replan_every")
+    try:
+        r = int(r) if r is not None else arr.shape[1]
+    except (TypeError, ValueError):
+        r = arr.shape[1]
+    r = max(1, min(r, arr.shape[1]))
+    return arr[:, :r].reshape(-1)
+
+
+def _after(run: RunView, t_from: float) -> np.ndarray:
+    t = _col(run.steps, "time")
+    return t >= t_from - 1e-12
+
+
+def case_metrics(run: str | Path | RunView) -> dict[str, float | str | int]:
+    """The report's metrics of one run, computed from its CSV/npz data.
+
+    Errors are in m, forces in N, times in s; ``grad_*`` are ||grad Psi||.
+    """
+    run = open_run(run)
+    s, h = run.steps, run.horizons
+    x_nom, x_opt, x = _col(s, "x_nom"), _col(s, "x_opt"), _col(s, "x")
+    plan_err = _abs_err(x_opt, x_nom)
+    track_err = _abs_err(x, x_opt)
+    nom_err = _abs_err(x, x_nom)
+    g0, g1 = _col(h, "grad_norm_first"), _col(h, "grad_norm_last")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(g0 > 0, g1 / g0, np.nan)
+        reduction = np.where(g1 > 0, g0 / g1, np.nan)
+    eig_min, eig_max = _col(h, "eig_min"), _col(h, "eig_max")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eig_rel = np.where(eig_max > 0, eig_min / eig_max, np.nan)
+    status = h.get("status", np.zeros(0))
+    n_div = int(sum(1 for v in status if str(v) == "diverged"))
+    u_plan, lam_plan = _executed(run, "u"), _executed(run, "lambda_")
+    u_all = np.asarray(run.detail.get("u", np.zeros(0)), dtype=float)
+    lam_all = np.asarray(run.detail.get("lambda_", np.zeros(0)), dtype=float)
+    ctime = _col(s, "controller_time")
+    stime = _col(h, "solve_time")
+    resid = _col(h, "residual_max")
+    m = {
+        "status": str(run.meta.get("status", "")),
+        "n_steps": int(x.size),
+        "n_horizons": int(g0.size),
+        "n_diverged_horizons": n_div,
+        "t_end": float(_col(s, "time")[-1]) if x.size else math.nan,
+        "max_plan_err": _max(plan_err),
+        "rms_plan_err": _rms(plan_err),
+        "max_track_err": _max(track_err),
+        "rms_track_err": _rms(track_err),
+        "max_nominal_err": _max(nom_err),
+        "rms_nominal_err": _rms(nom_err),
+        "grad_first_h1": float(g0[0]) if g0.size else math.nan,
+        "grad_last_h1": float(g1[0]) if g1.size else math.nan,
+        "grad_first_median": _nanmedian(g0),
+        "grad_last_median": _nanmedian(g1),
+        "grad_ratio_median": _nanmedian(ratio),
+        "grad_reduction_median": _nanmedian(reduction),
+        "residual_max": float(np.nanmax(np.abs(resid))) if np.isfinite(resid).any() else math.nan,
+        "eig_min_min": float(np.nanmin(eig_min)) if np.isfinite(eig_min).any() else math.nan,
+        "eig_max_max": float(np.nanmax(eig_max)) if np.isfinite(eig_max).any() else math.nan,
+        "eig_min_median": _nanmedian(eig_min),
+        "eig_rel_median": _nanmedian(eig_rel),
+        "peak_force": _max(np.abs(_col(s, "u"))),
+        "peak_planned_u": float(np.nanmax(np.abs(u_all))) if np.isfinite(u_all).any() else math.nan,
+        "peak_lambda": float(np.nanmax(np.abs(lam_all))) if np.isfinite(lam_all).any() else math.nan,
+        "roughness_u_plan": _roughness(u_plan),
+        "roughness_lambda_plan": _roughness(lam_plan),
+        "roughness_force": _roughness(_col(s, "u")),
+        "solve_time_median": _nanmedian(stime),
+        "solve_time_max": float(np.nanmax(stime)) if np.isfinite(stime).any() else math.nan,
+        "controller_time_median": _nanmedian(ctime),
+        "controller_time_max": float(np.nanmax(ctime)) if np.isfinite(ctime).any() else math.nan,
+        "wall_time": float((run.meta.get("summary") or {}).get("wall_time", math.nan)),
+    }
+    return m
+
+
+def _acc_metrics(run: RunView) -> dict[str, float]:
+    t_on = float(run.setting("tracker.t_on", 0.0) or 0.0)
+    sel = _after(run, t_on)
+    xdd = _col(run.steps, "xdd")[sel]
+    des = _col(run.steps, "xdd_des")[sel]
+    r = _col(run.steps, "r")[sel]
+    scale = _rms(np.abs(des))
+    return {
+        "rms_xdd_des": scale,
+        "rms_xdd_minus_des": _rms(_abs_err(xdd, des)),
+        "rms_r_minus_des": _rms(_abs_err(r, des)),
+        "max_track_err_after_on": _max(_abs_err(_col(run.steps, "x")[sel],
+                                                _col(run.steps, "x_opt")[sel])),
+    }
+
+
+def _a_x(run: RunView) -> float:
+    return float(run.setting("horizon.a_x", 0.5) or 0.5)
+
+
+# ------------------------------------------------------------------------- claims
+@dataclass(frozen=True)
+class Verdict:
+    """A claim's computed verdict with the values it was computed from."""
+
+    claim_id: str
+    verdict: str
+    values: dict[str, float]
+    checks: dict[str, bool] = field(default_factory=dict)
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper and how a reproduction judges it."""
+
+    id: str
+    figures: str
+    statement: str
+    cases: tuple[str, ...]
+    metrics: tuple[str, ...]
+    criterion: str
+    judge: Callable[[Mapping[str, RunView], Thresholds], Verdict]
+
+
+def _combine(checks: Mapping[str, bool]) -> str:
+    ok = list(checks.values())
+    if ok and all(ok):
+        return HOLDS
+    if any(ok):
+        return PARTLY
+    return DOES_NOT_HOLD
+
+
+def _judge_fig2(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_SLOW]
+    m = case_metrics(run)
+    a_x = _a_x(run)
+    checks = {
+        "plan far from nominal (max |x_opt - x^N| > A_x)": m["max_plan_err"] > a_x,
+        f"grad Psi barely reduced (median end/start >= {th.barely_reduced_ratio:g})":
+            bool(m["grad_ratio_median"] >= th.barely_reduced_ratio),
+    }
+    vals = {k: m[k] for k in ("max_plan_err", "rms_plan_err", "grad_first_h1", "grad_last_h1",
+                              "grad_first_median", "grad_last_median", "grad_ratio_median")}
+    vals["A_x"] = a_x
+    return Verdict("fig2_slow", _combine(checks), vals, checks)
+
+
+def _judge_fig3_tracking(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_FAST]
+    m = case_metrics(run)
+    a_x = _a_x(run)
+    s = run.steps
+    e_plan = _abs_err(_col(s, "x_opt"), _col(s, "x_nom"))
+    e_real = _abs_err(_col(s, "x"), _col(s, "x_nom"))
+    n = min(e_plan.size, e_real.size)
+    over = np.maximum(e_plan[:n], e_real[:n]) >= a_x
+    share = float(np.mean(over)) if n else math.nan
+    strictly = m["max_plan_err"] < a_x and m["max_nominal_err"] < a_x
+    checks = {"max |x_opt - x^N| and max |x - x^N| < A_x": bool(strictly)}
+    verdict = HOLDS if strictly else (PARTLY if share <= th.practically_share else DOES_NOT_HOLD)
+    vals = {k: m[k] for k in ("max_plan_err", "rms_plan_err", "max_nominal_err", "rms_nominal_err")}
+    vals["share_over_A_x"] = share
+    vals["A_x"] = a_x
+    checks[f"share of steps over A_x <= {th.practically_share:g}"] = bool(share <= th.practically_share)
+    return Verdict("fig3_tracking", verdict, vals, checks)
+
+
+def _judge_fig3_grad(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    m = case_metrics(runs[CASE_FAST])
+    red, last = m["grad_reduction_median"], m["grad_last_median"]
+    strong = bool(red >= th.grad_reduction_holds and last <= th.grad_final_holds)
+    clear = bool(red >= th.grad_reduction_partly)
+    verdict = HOLDS if strong else (PARTLY if clear else DOES_NOT_HOLD)
+    checks = {
+        f"median reduction >= {th.grad_reduction_holds:g} and median end <= {th.grad_final_holds:g}": strong,
+        f"median reduction >= {th.grad_reduction_partly:g}": clear,
+    }
+    vals = {k: m[k] for k in ("grad_first_h1", "grad_last_h1", "grad_first_median",
+                              "grad_last_median", "grad_reduction_median", "n_diverged_horizons")}
+    return Verdict("fig3_grad", verdict, vals, checks)
+
+
+def _judge_adaptive_on(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    checks: dict[str, bool] = {}
+    vals: dict[str, float] = {}
+    for case in (CASE_FAST, CASE_SLOW):
+        if case not in runs:
+            continue
+        run = runs[case]
+        a = _acc_metrics(run)
+        tol = th.follow_fraction_of_ax * _a_x(run)
+        for k, v in a.items():
+            vals[f"{k} [{case}]"] = v
+        checks[f"{case}: max |x - x_opt| <= {tol:g} m"] = bool(a["max_track_err_after_on"] <= tol)
+        checks[f"{case}: RMS(xdd - xdd_des) <= {th.acc_follow_rel:g} RMS(xdd_des)"] = bool(
+            a["rms_xdd_minus_des"] <= th.acc_follow_rel * a["rms_xdd_des"])
+        checks[f"{case}: RMS(r - xdd_des) >= {th.deformed_differ_factor:g} RMS(xdd - xdd_des)"] = bool(
+            a["rms_r_minus_des"] >= th.deformed_differ_factor * a["rms_xdd_minus_des"]
+            and a["rms_r_minus_des"] > 0)
+    return Verdict("adaptive_on", _combine(checks), vals, checks)
+
+
+def _judge_adaptive_off(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_OFF]
+    tol = th.follow_fraction_of_ax * _a_x(run)
+    s = run.steps
+    e = _abs_err(_col(s, "x"), _col(s, "x_opt"))
+    t_end = float(run.setting("timing.t_end", math.nan) or math.nan)
+    t = _col(s, "time")
+    if not math.isfinite(t_end):
+        t_end = float(t[-1]) if t.size else 0.0
+    second_half = e[t[: e.size] >= 0.5 * t_end] if e.size else e
+    if second_half.size == 0:  # stopped before half time (diverged): the error is the last seen
+        second_half = e[-1:] if e.size else np.array([math.inf])
+    vals = {
+        "max_track_err": _max(e),
+        "rms_track_err_second_half": _rms(second_half),
+        "t_last": float(t[-1]) if t.size else math.nan,
+        "run_status": 0.0 if str(run.meta.get("status", "ok")) == "ok" else 1.0,
+    }
+    if CASE_FAST in runs:
+        vals["rms_track_err_adaptive_on"] = case_metrics(runs[CASE_FAST])["rms_track_err"]
+    stays_away = bool(vals["rms_track_err_second_half"] > tol)
+    departs = bool(vals["max_track_err"] > tol)
+    verdict = HOLDS if stays_away else (PARTLY if departs else DOES_NOT_HOLD)
+    checks = {f"RMS |x - x_opt| over the second half > {tol:g} m": stays_away,
+              f"max |x - x_opt| > {tol:g} m": departs}
+    return Verdict("adaptive_off", verdict, vals, checks,
+                   note="" if vals["run_status"] == 0.0 else f"run status: {run.meta.get('status')}")
+
+
+def _judge_eig(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_FAST]
+    m = case_metrics(run)
+    iters = float(run.setting("horizon.iterations", 100) or 100)
+    a_opt = abs(float(run.setting("horizon.a_opt", -1e-2) or -1e-2))
+    progress = iters * a_opt / 2.0 * m["eig_min_median"]
+    zero = bool(m["eig_rel_median"] <= th.eig_zero_rel)
+    stagn = bool(progress <= th.stagnation_progress)
+    verdict = HOLDS if zero else (PARTLY if stagn else DOES_NOT_HOLD)
+    vals = {k: m[k] for k in ("eig_min_min", "eig_min_median", "eig_max_max", "eig_rel_median")}
+    vals["stagnation_progress"] = progress
+    checks = {f"median eig_min/eig_max <= {th.eig_zero_rel:g}": zero,
+              f"iterations*|A_opt|/2*eig_min <= {th.stagnation_progress:g}": stagn}
+    if not math.isfinite(m["eig_rel_median"]):
+        return Verdict("eig_min_zero", NOT_JUDGED, vals, checks, "eigenvalues were not recorded")
+    return Verdict("eig_min_zero", verdict, vals, checks)
+
+
+def _judge_fluct(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_FAST]
+    m = case_metrics(run)
+    a_u = float(run.setting("horizon.a_u", 100.0) or 100.0)
+    floor = th.control_floor_of_au * a_u
+    checks = {
+        f"multipliers: roughness >= {th.roughness_strong:g}": bool(
+            m["roughness_lambda_plan"] >= th.roughness_strong),
+        f"controls: roughness >= {th.roughness_strong:g} and peak |u| >= {floor:g} N": bool(
+            m["roughness_u_plan"] >= th.roughness_strong and m["peak_planned_u"] >= floor),
+    }
+    vals = {k: m[k] for k in ("roughness_lambda_plan", "roughness_u_plan", "peak_lambda",
+                              "peak_planned_u", "roughness_force", "peak_force")}
+    return Verdict("fluctuations", _combine(checks), vals, checks)
+
+
+CLAIMS: tuple[Claim, ...] = (
+    Claim(
+        "fig2_slow", "Fig. 2",
+        "A_opt = -1e-5: the \"optimised\" trajectory is very far from the nominal one, and "
+        "the internal iteration does not improve ||grad Psi|| much.",
+        (CASE_SLOW,),
+        ("max/RMS |x_opt - x^N|", "||grad Psi|| at iteration 0 and at the end (first horizon, "
+         "median over horizons)"),
+        "holds if max |x_opt - x^N| > A_x AND the median over horizons of "
+        "||grad Psi||_end/||grad Psi||_0 >= 0.5 (less than a factor 2 reduction); partly if "
+        "one of the two; does not hold if neither.",
+        _judge_fig2,
+    ),
+    Claim(
+        "fig3_tracking", "Fig. 3",
+        "A_opt = -1e-2: the tracking error is practically kept under A_x = 0.5 m.",
+        (CASE_FAST,),
+        ("max/RMS |x_opt - x^N|", "max/RMS |x - x^N|", "share of steps with an error >= A_x"),
+        "holds if max |x_opt - x^N| < A_x and max |x - x^N| < A_x over the whole run; partly "
+        "if either error reaches A_x on at most 5 % of the steps (\"practically\"); does not "
+        "hold otherwise.",
+        _judge_fig3_tracking,
+    ),
+    Claim(
+        "fig3_grad", "Fig. 3",
+        "A_opt = -1e-2: ||grad Psi|| went down from about 15 to about 0.13.",
+        (CASE_FAST,),
+        ("||grad Psi|| at iteration 0 and at the end (first horizon, median over horizons)",
+         "median reduction factor ||grad Psi||_0/||grad Psi||_end"),
+        "holds if the median reduction factor is >= 50 (the paper's is 115) and the median final "
+        "||grad Psi|| <= 1.3 (ten times the paper's 0.13); partly if the median reduction factor "
+        "is >= 2; does not hold otherwise.",
+        _judge_fig3_grad,
+    ),
+    Claim(
+        "adaptive_on", "Figs. 2, 3, 5",
+        "Adaptivity on (from the 2nd horizon): the realised trajectory follows the optimised "
+        "one (in both cases); the realised second derivatives follow the desired ones, while "
+        "the deformed ones differ considerably.",
+        (CASE_FAST, CASE_SLOW),
+        ("max |x - x_opt| after switch-on", "RMS(xdd - xdd_des)", "RMS(r - xdd_des)",
+         "RMS(xdd_des)"),
+        "per case, after t_on: max |x - x_opt| <= 0.1 A_x; RMS(xdd - xdd_des) <= 0.1 "
+        "RMS(xdd_des); RMS(r - xdd_des) >= 3 RMS(xdd - xdd_des). holds if all six checks "
+        "pass, does not hold if none, partly otherwise.",
+        _judge_adaptive_on,
+    ),
+    Claim(
+        "adaptive_off", "Fig. 4",
+        "Adaptivity off: the realised trajectory does not even approach the optimised one.",
+        (CASE_OFF,),
+        ("max |x - x_opt|", "RMS |x - x_opt| over the second half of the run"),
+        "holds if RMS |x - x_opt| over the second half of the run > 0.1 A_x (it stays away; "
+        "the same 0.1 A_x that defines \"follows\" above); partly if only max |x - x_opt| > "
+        "0.1 A_x (it departs, then approaches); does not hold if max |x - x_opt| <= 0.1 A_x.",
+        _judge_adaptive_off,
+    ),
+    Claim(
+        "eig_min_zero", "Fig. 6",
+        "The minimal eigenvalue of J^T J is 0, so the iteration stagnates (the remnant of "
+        "grad Psi).",
+        (CASE_FAST,),
+        ("min/max eigenvalue of J^T J", "median eig_min/eig_max",
+         "stagnation number iterations*|A_opt|/2*eig_min"),
+        "holds if the median over horizons of eig_min/eig_max <= 1e-10 (zero to working "
+        "precision); partly if not, but iterations*|A_opt|/2*median eig_min <= 1e-3 (the "
+        "iteration cannot move along that direction: stagnation); does not hold otherwise.",
+        _judge_eig,
+    ),
+    Claim(
+        "fluctuations", "Fig. 7",
+        "The Lagrange multipliers and the control signals fluctuate strongly.",
+        (CASE_FAST,),
+        ("roughness RMS(diff s)/RMS(s - mean s) of the executed planned u and lambda",
+         "peak planned |u| and |lambda|"),
+        "holds if the roughness of the planned multipliers and of the planned controls are "
+        "both >= 0.5 (a signal below 10 Hz on the 1 ms grid has < 0.07, white noise 1.41) and "
+        "the planned controls reach 0.01 A_u; partly if one of the two; does not hold if "
+        "neither.",
+        _judge_fluct,
+    ),
+)
+
+
+def judge_all(runs: Mapping[str, str | Path | RunView],
+              thresholds: Thresholds = THRESHOLDS,
+              claims: Sequence[Claim] = CLAIMS) -> list[Verdict]:
+    """Verdicts of every claim (a claim whose run is missing is ``not judged``)."""
+    views = {k: open_run(v) for k, v in runs.items()}
+    out = []
+    for claim in claims:
+        if claim.cases[0] not in views:
+            out.append(Verdict(claim.id, NOT_JUDGED, {}, {},
+                               note=f"run {claim.cases[0]!r} missing"))
+            continue
+        out.append(claim.judge(views, thresholds))
+    return out
