@@ -1,0 +1,445 @@
+"""The reproduction report: ``report.md`` and a self-contained ``report.html``.
+
+Everything in the report is read back from the folder ``reproduce`` wrote: the
+run folders of the cases (through :mod:`cosim.claims`), ``reproduce.json`` (which
+folder is which case, the settings it used, whether it was a quick run, how long
+each part took) and the small CSV tables it measured (``g_study.csv``,
+``verification.csv``).  The report is built as a list of blocks rendered twice,
+once as Markdown and once as HTML with the figures embedded as base64 data.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import claims as _claims
+
+__all__ = ["MANIFEST", "write_report", "fmt"]
+
+#: The file in the output folder that tells the report what is where.
+MANIFEST = "reproduce.json"
+
+
+# ------------------------------------------------------------------------ blocks
+@dataclass(frozen=True)
+class Heading:
+    text: str
+    level: int = 2
+
+
+@dataclass(frozen=True)
+class Para:
+    text: str
+
+
+@dataclass(frozen=True)
+class Table:
+    header: Sequence[str]
+    rows: Sequence[Sequence[str]]
+
+
+@dataclass(frozen=True)
+class Image:
+    path: Path          # relative to the report folder
+    caption: str
+
+
+@dataclass(frozen=True)
+class Svg:
+    path: Path          # relative to the report folder
+    caption: str
+
+
+@dataclass(frozen=True)
+class Code:
+    text: str
+
+
+def fmt(v, digits: int = 4) -> str:
+    """A number as the report prints it (4 significant digits)."""
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "n/a"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if v == 0.0:
+            return "0"
+        if 1e-3 <= abs(v) < 1e5:
+            return f"{v:.{digits}g}"
+        return f"{v:.{digits - 1}e}"
+    return str(v)
+
+
+def _md(blocks: Iterable, title: str) -> str:
+    out = [f"# {title}", ""]
+    for b in blocks:
+        if isinstance(b, Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, Para):
+            out += [b.text, ""]
+        elif isinstance(b, Table):
+            out.append("| " + " | ".join(b.header) + " |")
+            out.append("|" + "---|" * len(b.header))
+            for r in b.rows:
+                out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |")
+            out.append("")
+        elif isinstance(b, (Image, Svg)):
+            out += [f"![{b.caption}]({b.path.as_posix()})", "", f"*{b.caption}*", ""]
+        elif isinstance(b, Code):
+            out += ["```", b.text, "```", ""]
+    return "\n".join(out)
+
+
+_CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}
+table{border-collapse:collapse;margin:1em 0;font-size:90%}
+td,th{border:1px solid #bbb;padding:3px 6px;vertical-align:top}th{background:#eee}
+img{max-width:100%}figure{margin:1em 0}figcaption{font-style:italic}
+pre{background:#f6f6f6;padding:1em;overflow:auto;font-size:85%}
+.holds{background:#d8f5d0}.partly{background:#fff2c0}.doesnothold{background:#f9d0d0}"""
+
+
+def _inline(text: str) -> str:
+    """Markdown-ish inline text to HTML: escape, then `code` and **bold**."""
+    t = html.escape(text)
+    parts = t.split("`")
+    t = "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+    parts = t.split("**")
+    return "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def _html(blocks: Iterable, title: str, root: Path) -> str:
+    out = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'>",
+           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
+           f"<h1>{html.escape(title)}</h1>"]
+    for b in blocks:
+        if isinstance(b, Heading):
+            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
+        elif isinstance(b, Para):
+            out.append(f"<p>{_inline(b.text)}</p>")
+        elif isinstance(b, Table):
+            out.append("<table><tr>" + "".join(f"<th>{_inline(h)}</th>" for h in b.header)
+                       + "</tr>")
+            for r in b.rows:
+                cells = []
+                for c in r:
+                    cls = {_claims.HOLDS: "holds", _claims.PARTLY: "partly",
+                           _claims.DOES_NOT_HOLD: "doesnothold"}.get(str(c), "")
+                    attr = f" class='{cls}'" if cls else ""
+                    cells.append(f"<td{attr}>{_inline(str(c))}</td>")
+                out.append("<tr>" + "".join(cells) + "</tr>")
+            out.append("</table>")
+        elif isinstance(b, Image):
+            data = base64.b64encode((root / b.path).read_bytes()).decode("ascii")
+            out.append(f"<figure><img src='data:image/png;base64,{data}' "
+                       f"alt='{html.escape(b.caption)}'><figcaption>{_inline(b.caption)}"
+                       "</figcaption></figure>")
+        elif isinstance(b, Svg):
+            out.append(f"<figure>{(root / b.path).read_text()}<figcaption>"
+                       f"{_inline(b.caption)}</figcaption></figure>")
+        elif isinstance(b, Code):
+            out.append(f"<pre>{html.escape(b.text)}</pre>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------------- svg plot
+def svg_scatter(series: Mapping[str, Sequence[tuple[float, float, str]]], xlabel: str,
+                ylabel: str, title: str, width: int = 640, height: int = 420) -> str:
+    """A small scatter plot as SVG text (one colour per series, points labelled,
+    each series joined in the given order)."""
+    colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+    pts = [(x, y) for s in series.values() for x, y, _ in s
+           if math.isfinite(x) and math.isfinite(y)]
+    if not pts:
+        pts = [(0.0, 0.0), (1.0, 1.0)]
+    x0, x1 = min(p[0] for p in pts), max(p[0] for p in pts)
+    y0, y1 = min(p[1] for p in pts), max(p[1] for p in pts)
+    dx, dy = (x1 - x0) or 1.0, (y1 - y0) or 1.0
+    x0, x1, y0, y1 = x0 - 0.08 * dx, x1 + 0.08 * dx, y0 - 0.08 * dy, y1 + 0.08 * dy
+    left, right, top, bottom = 80, 150, 40, 60
+    pw, ph = width - left - right, height - top - bottom
+
+    def sx(x):
+        return left + (x - x0) / (x1 - x0) * pw
+
+    def sy(y):
+        return top + ph - (y - y0) / (y1 - y0) * ph
+
+    e = html.escape
+    out = [f"<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' "
+           f"font-family='sans-serif' font-size='11'>",
+           f"<rect x='{left}' y='{top}' width='{pw}' height='{ph}' fill='none' stroke='#333'/>",
+           f"<text x='{left + pw / 2}' y='20' text-anchor='middle' font-size='13'>{e(title)}</text>",
+           f"<text x='{left + pw / 2}' y='{height - 15}' text-anchor='middle'>{e(xlabel)}</text>",
+           f"<text x='18' y='{top + ph / 2}' text-anchor='middle' "
+           f"transform='rotate(-90 18 {top + ph / 2})'>{e(ylabel)}</text>"]
+    for i in range(6):
+        xv = x0 + (x1 - x0) * i / 5
+        yv = y0 + (y1 - y0) * i / 5
+        out.append(f"<line x1='{sx(xv):.1f}' y1='{top + ph}' x2='{sx(xv):.1f}' "
+                   f"y2='{top + ph + 5}' stroke='#333'/><text x='{sx(xv):.1f}' "
+                   f"y='{top + ph + 18}' text-anchor='middle'>{fmt(xv, 3)}</text>")
+        out.append(f"<line x1='{left - 5}' y1='{sy(yv):.1f}' x2='{left}' y2='{sy(yv):.1f}' "
+                   f"stroke='#333'/><text x='{left - 8}' y='{sy(yv) + 4:.1f}' "
+                   f"text-anchor='end'>{fmt(yv, 3)}</text>")
+    for k, (name, s) in enumerate(series.items()):
+        c = colours[k % len(colours)]
+        fin = [(x, y, lab) for x, y, lab in s if math.isfinite(x) and math.isfinite(y)]
+        if len(fin) > 1:
+            d = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y, _ in fin)
+            out.append(f"<polyline points='{d}' fill='none' stroke='{c}' stroke-width='1'/>")
+        for x, y, lab in fin:
+            out.append(f"<circle cx='{sx(x):.1f}' cy='{sy(y):.1f}' r='4' fill='{c}'/>")
+            if lab:
+                out.append(f"<text x='{sx(x) + 6:.1f}' y='{sy(y) - 6:.1f}' fill='{c}' "
+                           f"font-size='9'>{e(lab)}</text>")
+        ly = top + 15 + 18 * k
+        out.append(f"<circle cx='{left + pw + 15}' cy='{ly}' r='4' fill='{c}'/>"
+                   f"<text x='{left + pw + 24}' y='{ly + 4}'>{e(name)}</text>")
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------------ sections
+def _read_table(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+_METRIC_ROWS = [
+    ("status", "run status", ""),
+    ("n_steps", "steps", ""),
+    ("n_horizons", "horizons", ""),
+    ("n_diverged_horizons", "horizons diverged", ""),
+    ("grad_first_h1", "||grad Psi|| iteration 0, first horizon", ""),
+    ("grad_last_h1", "||grad Psi|| end, first horizon", ""),
+    ("grad_first_median", "||grad Psi|| iteration 0, median over horizons", ""),
+    ("grad_last_median", "||grad Psi|| end, median over horizons", ""),
+    ("residual_max", "max dynamics residual of the plans |c_j|", "m"),
+    ("eig_min_min", "min eigenvalue of J^T J", ""),
+    ("eig_max_max", "max eigenvalue of J^T J", ""),
+    ("max_plan_err", "max |x_opt - x^N|", "m"),
+    ("rms_plan_err", "RMS |x_opt - x^N|", "m"),
+    ("max_track_err", "max |x - x_opt|", "m"),
+    ("rms_track_err", "RMS |x - x_opt|", "m"),
+    ("max_nominal_err", "max |x - x^N|", "m"),
+    ("rms_nominal_err", "RMS |x - x^N|", "m"),
+    ("peak_force", "peak applied force |u|", "N"),
+    ("peak_planned_u", "peak planned |u|", "N"),
+    ("peak_lambda", "peak |lambda|", ""),
+    ("solve_time_median", "horizon solve time, median", "s"),
+    ("solve_time_max", "horizon solve time, max", "s"),
+    ("controller_time_median", "controller time per step, median", "s"),
+    ("wall_time", "run wall time", "s"),
+]
+
+
+def _metrics_table(metrics: Mapping[str, Mapping], labels: Mapping[str, str]) -> Table:
+    header = ["metric", "unit"] + [labels[k] for k in metrics]
+    rows = [[name, unit] + [fmt(m.get(key)) for m in metrics.values()]
+            for key, name, unit in _METRIC_ROWS]
+    return Table(header, rows)
+
+
+def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
+    by_id = {c.id: c for c in _claims.CLAIMS}
+    rows = []
+    for v in verdicts:
+        c = by_id[v.claim_id]
+        measured = "; ".join(f"{k} = {fmt(val)}" for k, val in v.values.items())
+        if v.note:
+            measured += f" ({v.note})"
+        rows.append([f"{c.id} ({c.figures})", c.statement, measured, c.criterion, v.verdict])
+    return rows
+
+
+def _figures(run_dir: Path, root: Path, label: str) -> list:
+    """The run's Figs 2-7 (PNG from cosim.plots), drawn into run_dir/figures."""
+    try:
+        from . import plots
+    except ImportError:
+        return [Para(f"(figures for {label}: cosim.plots not available)")]
+    figdir = run_dir / "figures"
+    existing = sorted(figdir.glob("*.png")) if figdir.is_dir() else []
+    paths = existing or list(plots.plot_run(run_dir, figdir))
+    return [Image(Path(p).resolve().relative_to(root.resolve()), f"{label}: {Path(p).stem}")
+            for p in paths if Path(p).suffix.lower() == ".png"]
+
+
+def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
+    keys = ["plant.fmu", "plant.fmi_version", "models.plant", "models.approx",
+            "models.generator", "nominal.force", "timing.dt", "timing.t_end", "horizon.solver",
+            "horizon.G", "horizon.replan_every", "horizon.start", "horizon.a_opt",
+            "horizon.iterations", "horizon.a_x", "horizon.alpha_x", "horizon.a_u",
+            "horizon.alpha_u", "horizon.b_u", "tracker.adaptive", "tracker.lambda_",
+            "tracker.a_dc", "tracker.t_on"]
+    return [[k, fmt(view.setting(k)) if not isinstance(view.setting(k), (dict, list))
+             else json.dumps(view.setting(k))] for k in keys]
+
+
+def write_report(out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` into ``out_dir`` from what is there."""
+    root = Path(out_dir)
+    man = json.loads((root / MANIFEST).read_text())
+    cases: dict[str, dict] = man["cases"]            # key -> {"dir", "label", ...}
+    views = {k: _claims.open_run(root / c["dir"]) for k, c in cases.items()}
+    labels = {k: c["label"] for k, c in cases.items()}
+    metrics = {k: _claims.case_metrics(v) for k, v in views.items()}
+    verdicts = _claims.judge_all({k: views[k] for k in views
+                                  if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
+                                           _claims.CASE_OFF)})
+    blocks: list = []
+    if man.get("quick"):
+        blocks.append(Para("**QUICK RUN**: every case was shortened (" + man.get("quick_note", "")
+                           + "); the numbers below are not the full reproduction."))
+    blocks.append(Para(
+        "Reproduction of H. Khan, J.K. Tar, I.J. Rudas, Gy. Eigner, \"Adaptive Model Predictive "
+        "Control Based on Fixed Point Iteration\" against the van der Pol plant FMU. Every "
+        "number is computed from the run folders beside this report; every verdict is computed "
+        "by `cosim.claims` from those numbers against the stated criterion."))
+
+    first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
+    blocks += [Heading("Scenario"),
+               Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
+                    "under *Cases*)."),
+               Table(["setting", "value"], _scenario_rows(first)),
+               Heading("Cases"),
+               Table(["case", "folder", "differs from the paper's scenario by"],
+                     [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
+                                                       c.get("overrides", {}).items()) or "-"]
+                      for c in cases.values()])]
+
+    blocks += [Heading("The paper's claims"),
+               Table(["claim", "paper's statement", "measured", "criterion", "verdict"],
+                      _verdict_rows(verdicts))]
+    blocks += [Heading("Metrics per case"), _metrics_table(metrics, labels)]
+
+    for k, c in cases.items():
+        if c.get("role") == "tradeoff":
+            continue
+        blocks.append(Heading(f"Figures: {c['label']}", 3))
+        blocks += _figures(root / c["dir"], root, c["label"])
+
+    blocks += _wellposed_section(root, man, views, metrics)
+    blocks += _tradeoff_section(root, man)
+
+    blocks.append(Heading("Software and run times"))
+    versions = first.meta.get("versions", {}) or {}
+    blocks.append(Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]))
+    fmu = first.meta.get("fmu", {}) or {}
+    if fmu:
+        blocks.append(Para(f"Plant FMU: `{fmu.get('path')}` (FMI {fmu.get('fmi_version')}, "
+                           f"guid {fmu.get('guid')})."))
+    times = man.get("times", {})
+    rows = [[labels.get(k, k), fmt(metrics[k]["wall_time"]) if k in metrics else "-",
+             fmt(times.get(k))] for k in cases]
+    blocks.append(Table(["case", "run wall time (run.json) [s]", "case total incl. setup [s]"],
+                        rows))
+    if "total" in times:
+        blocks.append(Para(f"Whole `reproduce` run: {fmt(times['total'])} s on "
+                           f"{man.get('machine', 'this machine')}."))
+
+    title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
+    md, htm = root / "report.md", root / "report.html"
+    md.write_text(_md(blocks, title))
+    htm.write_text(_html(blocks, title, root))
+    return md, htm
+
+
+def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
+    key = man.get("wellposed")
+    if not key or key not in views:
+        return []
+    wp = man["cases"][key]
+    m = metrics[key]
+    v = views[key]
+    out = [Heading("Well-posed variant"),
+           Para("The same cost terms and presets, solved exactly: the Newton horizon solver "
+                f"(`horizon.solver = {v.setting('horizon.solver')}`), a long horizon of "
+                f"G = {fmt(v.setting('horizon.G'))} grid points re-planned every "
+                f"{fmt(v.setting('horizon.replan_every'))} steps from the plant's measured state "
+                f"(`horizon.start = {v.setting('horizon.start')}`)."),
+           Table(["question", "measured"], [
+               ["does the plan obey the dynamics? max |c_j| over all plans",
+                fmt(m["residual_max"]) + " m"],
+               ["how close is the plan to the nominal? max / RMS |x_opt - x^N|",
+                f"{fmt(m['max_plan_err'])} / {fmt(m['rms_plan_err'])} m"],
+               ["how close is the plant to the nominal? max / RMS |x - x^N|",
+                f"{fmt(m['max_nominal_err'])} / {fmt(m['rms_nominal_err'])} m"],
+               ["how close is the plant to the plan? max / RMS |x - x_opt|",
+                f"{fmt(m['max_track_err'])} / {fmt(m['rms_track_err'])} m"],
+               ["largest force applied", fmt(m["peak_force"]) + " N"],
+               ["largest planned force", fmt(m["peak_planned_u"]) + " N"],
+               ["||grad Psi|| end, median over horizons", fmt(m["grad_last_median"])],
+               ["horizon solve time, median / max",
+                f"{fmt(m['solve_time_median'])} / {fmt(m['solve_time_max'])} s"],
+               ["horizons not converged",
+                str(_count_not_converged(v))],
+           ])]
+    g_rows = _read_table(root / "g_study.csv")
+    if g_rows:
+        out += [Heading("Choice of G", 3),
+                Para(wp.get("g_reason", "")),
+                Table(list(g_rows[0].keys()), [[_num(r[k]) for k in r] for r in g_rows])]
+    ver = _read_table(root / "verification.csv")
+    if ver:
+        out += [Heading("Check against an independent NLP solver", 3),
+                Para("Sampled horizons of the well-posed run, re-solved from their recorded "
+                     "initial conditions with scipy's SLSQP (minimise the cost subject to the "
+                     "dynamics equalities) and compared with the Newton solution."),
+                Table(list(ver[0].keys()), [[_num(r[k]) for k in r] for r in ver])]
+    return out
+
+
+def _count_not_converged(v: _claims.RunView) -> int:
+    return int(sum(1 for s in v.horizons.get("status", []) if str(s) != "converged"))
+
+
+def _num(s: str) -> str:
+    try:
+        return fmt(float(s))
+    except (TypeError, ValueError):
+        return str(s)
+
+
+def _tradeoff_section(root: Path, man: Mapping) -> list:
+    study = man.get("tradeoff") or []
+    if not study:
+        return []
+    rows, series = [], {}
+    for entry in study:
+        view = _claims.open_run(root / entry["dir"])
+        m = _claims.case_metrics(view)
+        a_u, a_x = view.setting("horizon.a_u"), view.setting("horizon.a_x")
+        rows.append([fmt(a_u), fmt(a_x), fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]),
+                     fmt(m["rms_plan_err"]), fmt(m["peak_force"]), fmt(m["peak_planned_u"]),
+                     fmt(m["residual_max"]), m["status"], entry["dir"]])
+        series.setdefault(f"A_x = {fmt(a_x)} m", []).append(
+            (m["peak_force"], m["rms_nominal_err"], f"A_u={fmt(a_u)}"))
+    svg = svg_scatter(series, "peak applied force |u| [N]", "RMS |x - x^N| [m]",
+                      "Well-posed variant: tracking error against peak force")
+    (root / "tradeoff.svg").write_text(svg)
+    return [Heading("Trade-off study"),
+            Para("The well-posed variant over a grid of the control-force tolerance A_u and the "
+                 "tracking tolerance A_x (all else as above): how close the plant follows the "
+                 "nominal against the largest force it needs. This is the paper's \"evade "
+                 "dynamical overloads\" motivation in numbers."),
+            Table(["A_u [N]", "A_x [m]", "RMS |x - x^N| [m]", "max |x - x^N| [m]",
+                   "RMS |x_opt - x^N| [m]", "peak force [N]", "peak planned u [N]",
+                   "max |c_j| [m]", "status", "folder"], rows),
+            Svg(Path("tradeoff.svg"), "Tracking error against peak force, one line per A_x")]
