@@ -226,6 +226,8 @@ def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, An
     chosen: dict[str, Any] = {}
     for role in ROLES:
         name = mapping.get(role)
+        if name == "" and role in ("v", "a"):
+            continue  # explicitly not read: estimated
         if name is None:
             v = by_name.get(role)
             ok = v is not None and _var_type(v) in _REAL and (
@@ -274,7 +276,8 @@ class FMUPlant:
     Parameters
     ----------
     fmu_path : path of the ``.fmu``.
-    mapping : role -> variable name (see the module docstring).
+    mapping : role -> variable name (see the module docstring); "" for v or a
+        ignores the FMU's variable and estimates the role.
     parameters : variable name -> start value set before initialisation.
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
@@ -520,7 +523,8 @@ class FMUPlant:
             self._v = self.v0
         self._a = math.nan
         if self._has_a:
-            self._check(self._get(self._comp, self._a_vr, 1, self._a_buf), "GetReal", t0)
+            args = (self._comp, self._a_vr, 1, self._a_buf) + ((1,) if self.fmi3 else ())
+            self._check(self._get(*args), "GetReal", t0)
             self._a = self._a_buf[0]
 
     def set_input(self, u: float) -> None:
