@@ -15,6 +15,7 @@ from .errors import UserError
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: list[str] = [
     "cosim.commands",
+    "cosim.reproduce",
     "plant_fmu.cli",
 ]
 

@@ -1,0 +1,376 @@
+"""``fpt-cosim reproduce``: run the paper's cases, a well-posed variant and a
+trade-off study against the plant FMU, then write the report.
+
+What it runs (each a normal run folder under ``--out``):
+
+1. the paper's cases: A_opt = -1e-5 (Fig. 2), A_opt = -1e-2 with the eigenvalues
+   of J^T J recorded (Figs. 3, 5, 6, 7), A_opt = -1e-2 with adaptivity off (Fig. 4);
+2. the **well-posed variant**: the same cost terms and presets, the Newton horizon
+   solver, re-planned every 8 steps from the plant's measured state, on a long
+   horizon.  G is chosen by measurement (:func:`choose_G`): the closed loop is run
+   for each G of :data:`G_CANDIDATES` and the smallest G whose RMS |x - x^N| is
+   within :data:`G_TOLERANCE` of the best is taken (``g_study.csv``);
+3. a check of sampled well-posed horizons against an independent NLP solver
+   (:mod:`cosim.nlp_check`, ``verification.csv``);
+4. the **trade-off study**: the well-posed variant over a grid of A_u and A_x.
+
+``--quick`` shortens every run (and the candidate lists) and the report says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import json
+import math
+import multiprocessing
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import claims as _claims
+from .errors import UserError
+
+__all__ = ["register", "reproduce", "Case", "Plan", "make_plan", "choose_G",
+           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed"]
+
+#: Horizon lengths tried for the well-posed variant (full run).
+G_CANDIDATES = (10, 50, 100, 200, 400)
+#: G is the smallest candidate whose RMS |x - x^N| is within this fraction of the
+#: smallest RMS |x - x^N| measured over all candidates.
+G_TOLERANCE = 0.10
+#: Steps executed per plan in the well-posed variant (as in the paper's cases).
+WELLPOSED_REPLAN = 8
+#: Trade-off grid (full run).
+TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0)
+TRADEOFF_A_X = (0.1, 0.5, 1.0)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run: its folder (relative to ``--out``), label and scenario overrides."""
+
+    key: str
+    dir: str
+    label: str
+    overrides: dict[str, Any]
+    role: str = "paper"          # "paper", "g_study", "wellposed", "tradeoff"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a reproduction runs: the case lists and the shortening, if any."""
+
+    quick: bool
+    t_end: float
+    paper: tuple[Case, ...]
+    g_candidates: tuple[int, ...]
+    g_t_end: float
+    tradeoff_a_u: tuple[float, ...]
+    tradeoff_a_x: tuple[float, ...]
+    n_verify: int
+    common: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def quick_note(self) -> str:
+        return (f"t_end = {self.t_end:g} s instead of 5 s, G candidates "
+                f"{', '.join(map(str, self.g_candidates))}, trade-off grid "
+                f"{len(self.tradeoff_a_u)} x {len(self.tradeoff_a_x)}, {self.n_verify} verified "
+                "horizons")
+
+
+def wellposed_overrides(G: int) -> dict[str, Any]:
+    return {"horizon.solver": "newton", "horizon.G": int(G), "horizon.start": "measured",
+            "horizon.replan_every": WELLPOSED_REPLAN}
+
+
+def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan:
+    """The full plan, or the shortened one for ``--quick``."""
+    t_end = 0.4 if quick else 5.0
+    common = {"timing.t_end": t_end, "output.progress": "off", **(common or {})}
+    paper = (
+        Case(_claims.CASE_SLOW, _claims.CASE_SLOW, "A_opt = -1e-5 (Fig. 2)",
+             {"horizon.a_opt": -1e-5}),
+        Case(_claims.CASE_FAST, _claims.CASE_FAST, "A_opt = -1e-2 (Figs. 3, 5, 6, 7)",
+             {"horizon.a_opt": -1e-2, "horizon.eigenvalues": True}),
+        Case(_claims.CASE_OFF, _claims.CASE_OFF, "A_opt = -1e-2, adaptivity off (Fig. 4)",
+             {"horizon.a_opt": -1e-2, "tracker.adaptive": False}),
+    )
+    if quick:
+        return Plan(True, t_end, paper, (10, 40, 80), t_end, (100.0, 400.0), (0.5,), 2, common)
+    return Plan(False, t_end, paper, G_CANDIDATES, t_end, TRADEOFF_A_U, TRADEOFF_A_X, 5, common)
+
+
+# --------------------------------------------------------------------------- runs
+def _run_case(out_dir: str, overrides: dict[str, Any]) -> tuple[str, str, float]:
+    """Run one scenario into ``out_dir`` (in a worker process)."""
+    from .master import run
+    from .scenario import load_scenario
+
+    t0 = time.perf_counter()
+    scenario = load_scenario(None, overrides)
+    result = run(scenario, out_dir=out_dir, progress=False)
+    return result.status, result.message, time.perf_counter() - t0
+
+
+class _Runner:
+    """Runs cases in up to ``jobs`` worker processes and reports each on ``log``."""
+
+    def __init__(self, root: Path, jobs: int, log: Callable[[str], None]):
+        self.root, self.jobs, self.log = root, max(1, int(jobs)), log
+        self.times: dict[str, float] = {}
+        self.pool = None
+        if self.jobs > 1:
+            self.pool = cf.ProcessPoolExecutor(self.jobs,
+                                               mp_context=multiprocessing.get_context("spawn"))
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown()
+
+    def run(self, cases: list[Case], common: dict[str, Any], stage: str) -> None:
+        n = len(cases)
+        self.log(f"{stage}: {n} run{'s' if n != 1 else ''}")
+        args = [(str(self.root / c.dir), {**common, **c.overrides}) for c in cases]
+        if self.pool is None:
+            results = (_run_case(*a) for a in args)
+        else:
+            futures = [self.pool.submit(_run_case, *a) for a in args]
+            results = (f.result() for f in futures)
+        for i, (case, (status, message, wall)) in enumerate(zip(cases, results), 1):
+            self.times[case.key] = wall
+            m = _claims.case_metrics(self.root / case.dir)
+            self.log(f"  [{i}/{n}] {case.label}: {status} in {wall:.1f} s; "
+                     f"RMS |x - x^N| {m['rms_nominal_err']:.3g} m, peak force "
+                     f"{m['peak_force']:.4g} N" + ("" if status == "ok" else f" ({message})"))
+
+
+# ------------------------------------------------------------------- choice of G
+def choose_G(rows: list[dict[str, float]], tolerance: float = G_TOLERANCE) -> int:
+    """The smallest G whose RMS |x - x^N| is within ``tolerance`` of the best
+    (rows: dicts with ``G`` and ``rms_nominal_err``, from finished runs)."""
+    ok = [r for r in rows if math.isfinite(r["rms_nominal_err"])]
+    if not ok:
+        raise UserError("no well-posed run finished; cannot choose G")
+    best = min(r["rms_nominal_err"] for r in ok)
+    return int(min(r["G"] for r in ok if r["rms_nominal_err"] <= (1 + tolerance) * best))
+
+
+# ------------------------------------------------------------------ verification
+def _vdp_params(spec) -> dict[str, float]:
+    from .master import resolve_model
+
+    model = resolve_model(spec, "approx")
+    return {n: float(getattr(model, n)) for n in ("m", "k", "b", "d", "c", "e")}
+
+
+def _own_cost(x, u, x_nom, h: dict) -> float:
+    ex = (np.asarray(x_nom)[2:] - np.asarray(x)[2:]) / h["a_x"]
+    return float(np.sum(np.abs(ex) ** h["alpha_x"])
+                 + h["b_u"] * np.sum(np.abs(np.asarray(u) / h["a_u"]) ** h["alpha_u"]))
+
+
+def _own_residuals(x, u, params: dict, dt: float) -> np.ndarray:
+    from .nlp_check import _vdp
+
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    n = x.size - 2
+    f = _vdp(params, x[:n], (x[1:n + 1] - x[:n]) / dt, u)[0]
+    return x[2:] - 2.0 * x[1:n + 1] + x[:n] - dt * dt * f
+
+
+def verify_wellposed(run_dir: str | Path, n_samples: int) -> list[dict[str, Any]]:
+    """Re-solve ``n_samples`` evenly spaced horizons of a well-posed run with the
+    independent NLP solver and compare with the recorded Newton plans."""
+    from .master import make_nominal
+    from .nlp_check import solve_nlp
+    from .scenario import scenario_from_dict
+
+    view = _claims.open_run(run_dir)
+    s = scenario_from_dict(view.scenario)
+    h = {k: float(view.setting(f"horizon.{k}")) for k in
+         ("a_x", "alpha_x", "a_u", "alpha_u", "b_u")}
+    G, dt = int(view.setting("horizon.G")), float(view.setting("timing.dt"))
+    params = _vdp_params(view.setting("models.approx"))
+    x_plan = np.asarray(view.detail["x_plan"], dtype=float)
+    u_plan = np.asarray(view.detail["u"], dtype=float)
+    t_start = np.asarray(view.horizons["t_start"], dtype=float)
+    n_h = x_plan.shape[0]
+    nominal = make_nominal(s, s.n_steps + G)
+    rows = []
+    picks = sorted(set(np.linspace(1, n_h - 1, n_samples).round().astype(int))) if n_h > 1 else [0]
+    for i in picks:
+        k = int(round((t_start[i] - s.timing.t0) / dt))
+        x_nom = nominal.window(k, G)
+        x, u = x_plan[i], u_plan[i]
+        sol = solve_nlp(params, float(x[0]), float(x[1]), x_nom, dt=dt, **h)
+        c_newton, c_nlp = _own_cost(x, u, x_nom, h), sol.cost
+        rows.append({
+            "horizon": int(i), "t_start": float(t_start[i]),
+            "newton_residual_max": float(np.max(np.abs(_own_residuals(x, u, params, dt)))),
+            "nlp_constraint_max": sol.constraint_max,
+            "max_abs_dx": float(np.max(np.abs(sol.x - x))),
+            "max_abs_du": float(np.max(np.abs(sol.u - u))),
+            "cost_newton": c_newton, "cost_nlp": c_nlp,
+            "cost_rel_diff": (c_newton - c_nlp) / max(abs(c_nlp), 1e-300),
+            "nlp_success": bool(sol.success), "nlp_iterations": sol.iterations,
+        })
+    return rows
+
+
+def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+
+
+# ------------------------------------------------------------------------- driver
+def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
+              common: dict[str, Any] | None = None,
+              log: Callable[[str], None] | None = None) -> tuple[Path, Path]:
+    """Run everything into ``out`` and write the report; returns (md, html) paths.
+
+    ``common`` are scenario overrides applied to every run (e.g. the FMI version).
+    """
+    from . import report
+
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    plan = make_plan(quick, common)
+    t_all = time.perf_counter()
+    if quick:
+        log("reproduce --quick: every run is shortened (" + plan.quick_note + ")")
+    _ensure_fmu(plan, log)
+    runner = _Runner(root, jobs, log)
+    manifest: dict[str, Any] = {"quick": plan.quick, "quick_note": plan.quick_note if quick else "",
+                                "cases": {}, "tradeoff": [], "times": {},
+                                "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
+                                           f"Python {platform.python_version()}",
+                                "jobs": runner.jobs}
+    try:
+        # 1. the paper's cases
+        runner.run(list(plan.paper), plan.common, "paper's cases")
+        for c in plan.paper:
+            manifest["cases"][c.key] = {"dir": c.dir, "label": c.label,
+                                        "overrides": c.overrides, "role": c.role}
+
+        # 2. the well-posed variant: G by measurement
+        g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",
+                        wellposed_overrides(G), "g_study") for G in plan.g_candidates]
+        runner.run(g_cases, {**plan.common, "timing.t_end": plan.g_t_end},
+                   "well-posed variant: choice of G")
+        g_rows = []
+        for c in g_cases:
+            m = _claims.case_metrics(root / c.dir)
+            g_rows.append({"G": c.overrides["horizon.G"], "status": m["status"],
+                           "rms_nominal_err": m["rms_nominal_err"],
+                           "max_nominal_err": m["max_nominal_err"],
+                           "peak_force": m["peak_force"], "residual_max": m["residual_max"],
+                           "solve_time_median": m["solve_time_median"],
+                           "wall_time": runner.times[c.key]})
+        _write_rows(root / "g_study.csv", g_rows)
+        G = choose_G(g_rows)
+        chosen = next(c for c in g_cases if c.overrides["horizon.G"] == G)
+        best = min(r["rms_nominal_err"] for r in g_rows if math.isfinite(r["rms_nominal_err"]))
+        reason = (f"G = {G}: the closed loop was run for G = "
+                  f"{', '.join(str(r['G']) for r in g_rows)}; G = {G} is the smallest whose "
+                  f"RMS |x - x^N| is within {100 * G_TOLERANCE:g} % of the best measured "
+                  f"({best:.4g} m); longer horizons cost solve time roughly in proportion to G "
+                  "and buy less than that.")
+        log("  " + reason)
+        manifest["cases"]["wellposed"] = {"dir": chosen.dir, "label": f"well-posed (Newton, G = {G})",
+                                          "overrides": chosen.overrides, "role": "wellposed",
+                                          "g_reason": reason}
+        manifest["wellposed"] = "wellposed"
+        runner.times["wellposed"] = runner.times[chosen.key]
+
+        # 3. the independent check of sampled horizons
+        log(f"well-posed variant: checking {plan.n_verify} horizons against the NLP solver")
+        t0 = time.perf_counter()
+        ver = verify_wellposed(root / chosen.dir, plan.n_verify)
+        _write_rows(root / "verification.csv", ver)
+        worst = max(r["max_abs_dx"] for r in ver)
+        log(f"  max |x_newton - x_nlp| = {worst:.3g} m over {len(ver)} horizons "
+            f"({time.perf_counter() - t0:.1f} s)")
+        runner.times["verification"] = time.perf_counter() - t0
+
+        # 4. the trade-off study
+        t_cases = [Case(f"tradeoff_au{a_u:g}_ax{a_x:g}", f"tradeoff/au{a_u:g}_ax{a_x:g}",
+                        f"well-posed, A_u = {a_u:g} N, A_x = {a_x:g} m",
+                        {**wellposed_overrides(G), "horizon.a_u": a_u, "horizon.a_x": a_x},
+                        "tradeoff")
+                   for a_x in plan.tradeoff_a_x for a_u in plan.tradeoff_a_u]
+        reuse = {c.key for c in t_cases if c.overrides["horizon.a_u"] == 100.0
+                 and c.overrides["horizon.a_x"] == 0.5}
+        to_run = [c for c in t_cases if c.key not in reuse]
+        runner.run(to_run, plan.common, "trade-off study")
+        for c in t_cases:
+            d = chosen.dir if c.key in reuse else c.dir   # the paper's A_u, A_x: the run above
+            manifest["tradeoff"].append({"dir": d, "a_u": c.overrides["horizon.a_u"],
+                                         "a_x": c.overrides["horizon.a_x"]})
+    finally:
+        runner.close()
+    manifest["times"] = {**runner.times, "total_runs": time.perf_counter() - t_all}
+    (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
+
+    log("report: drawing figures and writing report.md / report.html")
+    t0 = time.perf_counter()
+    report.write_report(root)   # first pass draws the figures
+    manifest["times"]["report"] = time.perf_counter() - t0
+    manifest["times"]["total"] = time.perf_counter() - t_all
+    (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
+    md, html = report.write_report(root)   # again, with the final times
+    verdicts = _claims.judge_all({k: root / v["dir"] for k, v in manifest["cases"].items()
+                                  if v["role"] == "paper"})
+    for v in verdicts:
+        log(f"  {v.claim_id:14s} {v.verdict}")
+    log(f"done in {manifest['times']['total']:.1f} s: {md}, {html}")
+    return md, html
+
+
+def _ensure_fmu(plan: Plan, log) -> None:
+    """Build (or find in the cache) the plant FMU once, before the workers need it."""
+    if plan.common.get("plant.kind", "fmu") != "fmu" or plan.common.get("plant.fmu"):
+        return
+    from .master import builtin_fmu
+
+    t0 = time.perf_counter()
+    path = builtin_fmu(int(plan.common.get("plant.fmi_version", 2)))
+    log(f"plant FMU: {path} ({time.perf_counter() - t0:.1f} s)")
+
+
+# ---------------------------------------------------------------------------- CLI
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "reproduce", help="reproduce the paper: run every case, judge every claim, write a report",
+        description="Run the paper's cases (A_opt = -1e-5, -1e-2, -1e-2 without adaptivity), a "
+        "well-posed variant (Newton, long horizon, measured start) and a trade-off study "
+        "against the plant FMU, then write DIR/report.md and DIR/report.html with a verdict "
+        "for every claim of the paper computed from the runs.")
+    p.add_argument("--out", metavar="DIR", default="reproduction",
+                   help="output folder (default: ./reproduction)")
+    p.add_argument("--quick", action="store_true",
+                   help="shortened runs (0.4 s, fewer G and trade-off points), for a first look")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="runs in parallel (default: min(2, cores))")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the built-in plant FMU (default 2)")
+    p.set_defaults(func=cmd_reproduce)
+
+
+def cmd_reproduce(args) -> int:
+    if args.jobs < 1:
+        raise UserError("--jobs must be at least 1")
+    reproduce(args.out, quick=args.quick, jobs=args.jobs,
+              common={"plant.fmi_version": args.fmi})
+    return 0
