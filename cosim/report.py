@@ -19,6 +19,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from . import claims as _claims
 
 __all__ = ["MANIFEST", "write_report", "fmt"]
@@ -91,7 +93,7 @@ def _md(blocks: Iterable, title: str) -> str:
         elif isinstance(b, Para):
             out += [b.text, ""]
         elif isinstance(b, Table):
-            out.append("| " + " | ".join(b.header) + " |")
+            out.append("| " + " | ".join(str(h).replace("|", "\\|") for h in b.header) + " |")
             out.append("|" + "---|" * len(b.header))
             for r in b.rows:
                 out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |")
@@ -388,9 +390,28 @@ def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
                ["||grad Psi|| end, median over horizons", fmt(m["grad_last_median"])],
                ["horizon solve time, median / max",
                 f"{fmt(m['solve_time_median'])} / {fmt(m['solve_time_max'])} s"],
-               ["horizons not converged",
-                str(_count_not_converged(v))],
+               ["horizon statuses", _status_counts(v)],
+               ["largest final ||grad Psi|| of any horizon", fmt(_max_final_grad(v))],
            ])]
+    paper = metrics.get(_claims.CASE_FAST)
+    if paper is not None:
+        a_u = v.setting("horizon.a_u")
+        out.append(Para(
+            f"For comparison, the paper's controller (A_opt = -1e-2) keeps the plant at RMS "
+            f"|x - x^N| = {fmt(paper['rms_nominal_err'])} m but applies up to "
+            f"{fmt(paper['peak_force'])} N ({fmt(paper['peak_force'] / a_u)} A_u) while its "
+            f"plans violate the dynamics by up to {fmt(paper['residual_max'])} m per step "
+            f"(an acceleration error of {fmt(paper['residual_max'] / float(v.setting('timing.dt')) ** 2)} "
+            f"m/s^2); the well-posed plans obey the dynamics and need at most "
+            f"{fmt(m['peak_force'])} N ({fmt(m['peak_force'] / a_u)} A_u), at RMS "
+            f"|x - x^N| = {fmt(m['rms_nominal_err'])} m: with A_u = {fmt(a_u)} N the cost "
+            "weights, not the solver, bound how close a feasible plan can follow the nominal "
+            "(see the trade-off study)."))
+    out.append(Para("A horizon status `singular` means that no Newton or regularised step "
+                    "reduced ||grad Psi|| further: with multipliers of the size reported "
+                    "(peak |lambda| in the metrics table) the gradient reaches its rounding "
+                    "floor near the 1e-9 tolerance; the largest final ||grad Psi|| above and "
+                    "the independent NLP check below show how far from optimal those plans are."))
     g_rows = _read_table(root / "g_study.csv")
     if g_rows:
         out += [Heading("Choice of G", 3),
@@ -406,8 +427,16 @@ def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
     return out
 
 
-def _count_not_converged(v: _claims.RunView) -> int:
-    return int(sum(1 for s in v.horizons.get("status", []) if str(s) != "converged"))
+def _status_counts(v: _claims.RunView) -> str:
+    from collections import Counter
+
+    c = Counter(str(s) for s in v.horizons.get("status", []))
+    return ", ".join(f"{k} {n}" for k, n in sorted(c.items())) or "-"
+
+
+def _max_final_grad(v: _claims.RunView) -> float:
+    g = np.asarray(v.horizons.get("grad_norm_last", []), dtype=float)
+    return float(np.nanmax(g)) if g.size and np.isfinite(g).any() else math.nan
 
 
 def _num(s: str) -> str:
@@ -431,6 +460,15 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
                      fmt(m["residual_max"]), m["status"], entry["dir"]])
         series.setdefault(f"A_x = {fmt(a_x)} m", []).append(
             (m["peak_force"], m["rms_nominal_err"], f"A_u={fmt(a_u)}"))
+    ref_key = man.get("tradeoff_reference")
+    if ref_key and ref_key in man.get("cases", {}):
+        ref = man["cases"][ref_key]
+        view = _claims.open_run(root / ref["dir"])
+        m = _claims.case_metrics(view)
+        rows.append([fmt(view.setting("horizon.a_u")), fmt(view.setting("horizon.a_x")),
+                     fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]), fmt(m["rms_plan_err"]),
+                     fmt(m["peak_force"]), fmt(m["peak_planned_u"]), fmt(m["residual_max"]),
+                     m["status"] + f" ({ref['label']}, for reference)", ref["dir"]])
     svg = svg_scatter(series, "peak applied force |u| [N]", "RMS |x - x^N| [m]",
                       "Well-posed variant: tracking error against peak force")
     (root / "tradeoff.svg").write_text(svg)

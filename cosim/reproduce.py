@@ -42,15 +42,15 @@ __all__ = ["register", "reproduce", "Case", "Plan", "make_plan", "choose_G",
            "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed"]
 
 #: Horizon lengths tried for the well-posed variant (full run).
-G_CANDIDATES = (10, 50, 100, 200, 400)
+G_CANDIDATES = (10, 50, 100, 200, 400, 800, 1600)
 #: G is the smallest candidate whose RMS |x - x^N| is within this fraction of the
 #: smallest RMS |x - x^N| measured over all candidates.
 G_TOLERANCE = 0.10
 #: Steps executed per plan in the well-posed variant (as in the paper's cases).
 WELLPOSED_REPLAN = 8
 #: Trade-off grid (full run).
-TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0)
-TRADEOFF_A_X = (0.1, 0.5, 1.0)
+TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0, 800.0)
+TRADEOFF_A_X = (0.05, 0.1, 0.5, 1.0)
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan
     )
     if quick:
         return Plan(True, t_end, paper, (10, 40, 80), t_end, (100.0, 400.0), (0.5,), 2, common)
-    return Plan(False, t_end, paper, G_CANDIDATES, t_end, TRADEOFF_A_U, TRADEOFF_A_X, 5, common)
+    return Plan(False, t_end, paper, G_CANDIDATES, t_end, TRADEOFF_A_U, TRADEOFF_A_X, 10, common)
 
 
 # --------------------------------------------------------------------------- runs
@@ -292,6 +292,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
                                           "overrides": chosen.overrides, "role": "wellposed",
                                           "g_reason": reason}
         manifest["wellposed"] = "wellposed"
+        manifest["tradeoff_reference"] = _claims.CASE_FAST
         runner.times["wellposed"] = runner.times[chosen.key]
 
         # 3. the independent check of sampled horizons
