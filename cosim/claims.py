@@ -285,6 +285,7 @@ def case_metrics(run: str | Path | RunView) -> dict[str, float | str | int]:
         "grad_first_h1": float(g0[0]) if g0.size else math.nan,
         "grad_last_h1": float(g1[0]) if g1.size else math.nan,
         "grad_first_median": _nanmedian(g0),
+        "grad_first_max": float(np.nanmax(g0)) if np.isfinite(g0).any() else math.nan,
         "grad_last_median": _nanmedian(g1),
         "grad_ratio_median": _nanmedian(ratio),
         "grad_reduction_median": _nanmedian(reduction),
@@ -408,7 +409,8 @@ def _judge_fig3_grad(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
         f"median reduction >= {th.grad_reduction_partly:g}": clear,
     }
     vals = {k: m[k] for k in ("grad_first_h1", "grad_last_h1", "grad_first_median",
-                              "grad_last_median", "grad_reduction_median", "n_diverged_horizons")}
+                              "grad_last_median", "grad_first_max", "grad_reduction_median",
+                              "n_diverged_horizons")}
     return Verdict("fig3_grad", verdict, vals, checks)
 
 

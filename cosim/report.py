@@ -170,7 +170,10 @@ def svg_scatter(series: Mapping[str, Sequence[tuple[float, float, str]]], xlabel
     x0, x1 = min(p[0] for p in pts), max(p[0] for p in pts)
     y0, y1 = min(p[1] for p in pts), max(p[1] for p in pts)
     dx, dy = (x1 - x0) or 1.0, (y1 - y0) or 1.0
-    x0, x1, y0, y1 = x0 - 0.08 * dx, x1 + 0.08 * dx, y0 - 0.08 * dy, y1 + 0.08 * dy
+    # pad the ranges, but do not cross zero for non-negative data
+    x0 = max(0.0, x0 - 0.08 * dx) if x0 >= 0 else x0 - 0.08 * dx
+    y0 = max(0.0, y0 - 0.08 * dy) if y0 >= 0 else y0 - 0.08 * dy
+    x1, y1 = x1 + 0.08 * dx, y1 + 0.08 * dy
     left, right, top, bottom = 80, 150, 40, 60
     pw, ph = width - left - right, height - top - bottom
 
@@ -266,7 +269,9 @@ def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
         measured = "; ".join(f"{k} = {fmt(val)}" for k, val in v.values.items())
         if v.note:
             measured += f" ({v.note})"
-        rows.append([f"{c.id} ({c.figures})", c.statement, measured, c.criterion, v.verdict])
+        checks = "; ".join(f"{k}: {'yes' if ok else 'no'}" for k, ok in v.checks.items())
+        rows.append([f"{c.id} ({c.figures})", c.statement, measured, c.criterion, checks,
+                     v.verdict])
     return rows
 
 
@@ -327,7 +332,7 @@ def write_report(out_dir: str | Path) -> tuple[Path, Path]:
                       for c in cases.values()])]
 
     blocks += [Heading("The paper's claims"),
-               Table(["claim", "paper's statement", "measured", "criterion", "verdict"],
+               Table(["claim", "paper's statement", "measured", "criterion", "checks", "verdict"],
                       _verdict_rows(verdicts))]
     blocks += [Heading("Metrics per case"), _metrics_table(metrics, labels)]
 
@@ -407,11 +412,13 @@ def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
             f"|x - x^N| = {fmt(m['rms_nominal_err'])} m: with A_u = {fmt(a_u)} N the cost "
             "weights, not the solver, bound how close a feasible plan can follow the nominal "
             "(see the trade-off study)."))
-    out.append(Para("A horizon status `singular` means that no Newton or regularised step "
-                    "reduced ||grad Psi|| further: with multipliers of the size reported "
-                    "(peak |lambda| in the metrics table) the gradient reaches its rounding "
-                    "floor near the 1e-9 tolerance; the largest final ||grad Psi|| above and "
-                    "the independent NLP check below show how far from optimal those plans are."))
+    statuses = {str(x) for x in v.horizons.get("status", [])}
+    if statuses - {"converged"}:
+        out.append(Para("A horizon status other than `converged` means that Newton stopped "
+                        "without reaching its tolerance (`singular`: no Newton or regularised "
+                        "step reduced ||grad Psi|| further); the largest final ||grad Psi|| "
+                        "above and the independent NLP check below show how far from optimal "
+                        "those plans are."))
     g_rows = _read_table(root / "g_study.csv")
     if g_rows:
         out += [Heading("Choice of G", 3),
@@ -421,8 +428,12 @@ def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
     if ver:
         out += [Heading("Check against an independent NLP solver", 3),
                 Para("Sampled horizons of the well-posed run, re-solved from their recorded "
-                     "initial conditions with scipy's SLSQP (minimise the cost subject to the "
-                     "dynamics equalities) and compared with the Newton solution."),
+                     "initial conditions by an independent NLP solver (`cosim.nlp_check`: "
+                     "the cost minimised subject to the dynamics equalities, scipy's "
+                     "trust-constr, its own formulas for the model and its derivatives) and "
+                     "compared with the recorded Newton plan (dx, du: largest differences of "
+                     "positions and controls; cost_rel_diff > 0 would mean Newton's plan "
+                     "costs more)."),
                 Table(list(ver[0].keys()), [[_num(r[k]) for k in r] for r in ver])]
     return out
 
