@@ -353,13 +353,12 @@ def write_report(out_dir: str | Path) -> tuple[Path, Path]:
         blocks.append(Para(f"Plant FMU: `{fmu.get('path')}` (FMI {fmu.get('fmi_version')}, "
                            f"guid {fmu.get('guid')})."))
     times = man.get("times", {})
-    rows = [[labels.get(k, k), fmt(metrics[k]["wall_time"]) if k in metrics else "-",
-             fmt(times.get(k))] for k in cases]
-    blocks.append(Table(["case", "run wall time (run.json) [s]", "case total incl. setup [s]"],
-                        rows))
-    if "total" in times:
-        blocks.append(Para(f"Whole `reproduce` run: {fmt(times['total'])} s on "
-                           f"{man.get('machine', 'this machine')}."))
+    names = {k: c["label"] for k, c in cases.items()}
+    blocks.append(Table(["stage or run", "wall time [s]"],
+                        [[names.get(k, k), fmt(v)] for k, v in times.items()]))
+    blocks.append(Para("Run wall times are measured in the worker process that ran them "
+                       f"({man.get('jobs', 1)} in parallel); `total` is the whole `reproduce` "
+                       f"call on {man.get('machine', 'this machine')}."))
 
     title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
     md, htm = root / "report.md", root / "report.html"

@@ -23,9 +23,9 @@ VERDICTS = {claims.HOLDS, claims.PARTLY, claims.DOES_NOT_HOLD}
 
 
 @pytest.fixture(scope="module")
-def repro(tmp_path_factory, fmu_paths) -> Path:
-    """One quick reproduction into a temporary folder (the FMU built by conftest
-    is the one the master builds on demand: same sources, same cache key)."""
+def repro(tmp_path_factory) -> Path:
+    """One quick reproduction into a temporary folder, through the CLI, against the
+    plant FMU the master builds (or finds in its cache) as in real use."""
     out = tmp_path_factory.mktemp("repro") / "out"
     assert main(["reproduce", "--quick", "--out", str(out), "--jobs", "2"]) == 0
     return out
@@ -116,20 +116,30 @@ def test_G_is_the_one_the_measurement_chose(repro):
     assert wp.setting("horizon.start") == "measured"
 
 
-def test_wellposed_plans_satisfy_the_dynamics(repro):
-    man = json.loads((repro / "reproduce.json").read_text())
-    wp = claims.open_run(repro / man["cases"]["wellposed"]["dir"])
-    assert wp.meta["status"] == "ok"
-    params = dict(m=2.0, k=130.0, b=1.5, d=1.3, c=0.8, e=1.5)      # the approx preset
-    dt = float(wp.setting("timing.dt"))
-    x_plan, u_plan = wp.detail["x_plan"], wp.detail["u"]
+def _max_dynamics_residual(view: claims.RunView, params: dict) -> float:
+    """max |c_j| of every recorded plan, recomputed from x_plan and u."""
+    dt = float(view.setting("timing.dt"))
     worst = 0.0
-    for x, u in zip(x_plan, u_plan):
+    for x, u in zip(view.detail["x_plan"], view.detail["u"]):
         n = x.size - 2
         f = _vdp(params, x[:n], (x[1:n + 1] - x[:n]) / dt, u)[0]
         worst = max(worst, float(np.max(np.abs(x[2:] - 2 * x[1:n + 1] + x[:n] - dt * dt * f))))
-    assert worst <= 1e-9
-    assert np.nanmax(wp.horizons["residual_max"]) <= 1e-9
+    return worst
+
+
+def test_wellposed_plans_satisfy_the_dynamics(repro):
+    params = dict(m=2.0, k=130.0, b=1.5, d=1.3, c=0.8, e=1.5)      # the approx preset
+    folders = [p.parent for p in repro.glob("**/run.json")]
+    wellposed = [claims.open_run(p) for p in folders]
+    wellposed = [v for v in wellposed if v.setting("horizon.solver") == "newton"]
+    assert len(wellposed) >= 4        # the G study and the trade-off runs
+    for view in wellposed:
+        assert view.meta["status"] == "ok", view.path
+        assert _max_dynamics_residual(view, params) <= 1e-9, view.path
+        assert np.nanmax(view.horizons["residual_max"]) <= 1e-9, view.path
+    # the paper's plans, by contrast, do not obey them (what the report says)
+    fast = claims.open_run(repro / claims.CASE_FAST)
+    assert _max_dynamics_residual(fast, params) > 1e-6
 
 
 def test_wellposed_newton_agrees_with_independent_nlp(repro):
