@@ -15,7 +15,6 @@ key to run folder (or already loaded :class:`RunView`).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -115,68 +114,20 @@ class RunView:
         return node
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a CSV with a header; numeric columns as float arrays."""
-    import csv
-
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        return {}
-    header, body = rows[0], rows[1:]
-    out: dict[str, np.ndarray] = {}
-    for i, name in enumerate(header):
-        col = [r[i] if i < len(r) else "" for r in body]
-        try:
-            out[name.strip()] = np.array([float(v) if v != "" else np.nan for v in col])
-        except ValueError:
-            out[name.strip()] = np.array(col, dtype=object)
-    return out
-
-
-def _as_dict(obj) -> dict:
-    if obj is None:
-        return {}
-    if isinstance(obj, Mapping):
-        return {str(k): np.asarray(v) if not isinstance(v, (str, dict)) else v
-                for k, v in obj.items()}
-    if hasattr(obj, "files"):  # NpzFile
-        return {k: np.asarray(obj[k]) for k in obj.files}
-    if hasattr(obj, "columns"):  # pandas DataFrame
-        return {str(c): obj[c].to_numpy() for c in obj.columns}
-    return dict(vars(obj))
-
-
 def open_run(run: str | Path | RunView) -> RunView:
-    """Load a run folder (via :func:`cosim.results.load_run` when it exists)."""
+    """A run folder read by :func:`cosim.results.load_run` (or a view as it is)."""
     if isinstance(run, RunView):
         return run
+    from .results import load_run
+
     path = Path(run)
     if not (path / "run.json").is_file():
         from .errors import UserError
 
-        raise UserError(f"{path} is not a run folder (no run.json)")
-    try:
-        from .results import load_run
-    except ImportError:  # results module not merged yet: read the format directly
-        load_run = None
-    if load_run is not None:
-        data = load_run(path)
-        steps = _as_dict(getattr(data, "steps", None))
-        horizons = _as_dict(getattr(data, "horizons", None))
-        detail = _as_dict(getattr(data, "detail", None))
-        meta = getattr(data, "meta", None)
-        if meta is None:
-            meta = json.loads((path / "run.json").read_text())
-        return RunView(path, steps, horizons, detail, dict(meta))
-    steps = _read_csv(path / "steps.csv") if (path / "steps.csv").is_file() else {}
-    horizons = _read_csv(path / "horizons.csv") if (path / "horizons.csv").is_file() else {}
-    detail = {}
-    if (path / "horizons_detail.npz").is_file():
-        with np.load(path / "horizons_detail.npz", allow_pickle=False) as npz:
-            detail = {k: np.asarray(npz[k]) for k in npz.files}
-    meta = json.loads((path / "run.json").read_text())
-    return RunView(path, steps, horizons, detail, meta)
+        raise UserError(f"{str(path)!r} is not a run folder (no run.json)")
+    data = load_run(path)
+    return RunView(path, dict(data.steps), dict(data.horizons), dict(data.detail),
+                   dict(data.meta))
 
 
 # ------------------------------------------------------------------------ metrics

@@ -275,17 +275,24 @@ def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
     return rows
 
 
-def _figures(run_dir: Path, root: Path, label: str) -> list:
-    """The run's Figs 2-7 (PNG from cosim.plots), drawn into run_dir/figures."""
-    try:
-        from . import plots
-    except ImportError:
-        return [Para(f"(figures for {label}: cosim.plots not available)")]
+def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
+    """The run's Figs 2-7 (PNG from cosim.plots) in run_dir/figures, drawn anew
+    when ``draw`` (else the ones drawn before, if any)."""
     figdir = run_dir / "figures"
-    existing = sorted(figdir.glob("*.png")) if figdir.is_dir() else []
-    paths = existing or list(plots.plot_run(run_dir, figdir))
+    if draw or not figdir.is_dir():
+        from . import plots
+
+        paths = list(plots.plot_run(run_dir, figdir))
+    else:
+        paths = [figdir / name for name in _plots_names() if (figdir / name).is_file()]
     return [Image(Path(p).resolve().relative_to(root.resolve()), f"{label}: {Path(p).stem}")
             for p in paths if Path(p).suffix.lower() == ".png"]
+
+
+def _plots_names() -> tuple[str, ...]:
+    from .plots import FIGURES
+
+    return FIGURES
 
 
 def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
@@ -299,8 +306,9 @@ def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
              else json.dumps(view.setting(k))] for k in keys]
 
 
-def write_report(out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``report.md`` and ``report.html`` into ``out_dir`` from what is there."""
+def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` into ``out_dir`` from what is there
+    (``draw_figures=False`` reuses the figures a previous call drew)."""
     root = Path(out_dir)
     man = json.loads((root / MANIFEST).read_text())
     cases: dict[str, dict] = man["cases"]            # key -> {"dir", "label", ...}
@@ -340,7 +348,7 @@ def write_report(out_dir: str | Path) -> tuple[Path, Path]:
         if c.get("role") == "tradeoff":
             continue
         blocks.append(Heading(f"Figures: {c['label']}", 3))
-        blocks += _figures(root / c["dir"], root, c["label"])
+        blocks += _figures(root / c["dir"], root, c["label"], draw_figures)
 
     blocks += _wellposed_section(root, man, views, metrics)
     blocks += _tradeoff_section(root, man)

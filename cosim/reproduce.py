@@ -330,7 +330,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
     manifest["times"]["report"] = time.perf_counter() - t0
     manifest["times"]["total"] = time.perf_counter() - t_all
     (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
-    md, html = report.write_report(root)   # again, with the final times
+    md, html = report.write_report(root, draw_figures=False)   # again, with the final times
     verdicts = _claims.judge_all({k: root / v["dir"] for k, v in manifest["cases"].items()
                                   if v["role"] == "paper"})
     for v in verdicts:
