@@ -19,7 +19,6 @@ What it runs (each a normal run folder under ``--out``):
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures as cf
 import csv
 import json
