@@ -75,7 +75,7 @@ class RunResult:
 
 def resolve_model(spec: Any, role: str):
     """A ``VanDerPol`` from a preset name or a parameter table (``models.<role>``)."""
-    from fpt_controller import VanDerPol, preset
+    from fpt_controller import preset
 
     key = f"models.{role}"
     try:
@@ -179,9 +179,9 @@ class ProgressBar:
         self.last = now
         frac = k / n if n else 1.0
         bar = "#" * int(frac * self.width)
-        eta = elapsed * (1 - frac) / frac if frac > 0 else math.nan
+        eta = f"{elapsed * (1 - frac) / frac:5.1f} s" if frac > 0 else "    ?  "
         self.stream.write(f"\r[{bar:<{self.width}}] {100 * frac:5.1f}%  {elapsed:6.1f} s"
-                          f"  eta {eta:5.1f} s ")
+                          f"  eta {eta} ")
         self.stream.flush()
         self.drawn = True
 
@@ -230,7 +230,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     n_h = -(-n_steps // R)
     rec = Recorder(n_steps, n_h, G, h.iterations if h.solver == "fpt" else 100)
     own_plant = plant is None
-    fmu_info: dict[str, Any] = {"path": None, "guid": None, "fmi_version": None}
+    fmu_info: dict[str, Any] = {"path": s.plant.fmu or None, "guid": None, "fmi_version": None}
     status, message = "ok", "completed"
     wall = 0.0
     bar = None
@@ -252,13 +252,14 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                                           deformation=s.tracker.deformation)
             except ValueError as exc:
                 raise UserError(f"controller settings: {exc}") from None
-            nominal = make_nominal(s, n_steps + G)
-            # one solve before the clock starts: compiles (or loads) the solver's kernels
-            solve_horizon(problem, 0.0, 0.0, np.zeros(G), solver=h.solver, options=options,
-                          eigenvalues=h.eigenvalues)
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
+            nominal = make_nominal(s, n_steps + G)
+            # one solve before the clock starts: compiles (or loads) the solver's kernels
+            # (a nominal ramp, so that every code path of the solver is taken)
+            solve_horizon(problem, 0.0, 0.0, np.linspace(0.0, 0.05, G), solver=h.solver,
+                          options=options, eigenvalues=h.eigenvalues)
         except FMUError as exc:
             return finish(exc.status, str(exc))
         except UserError as exc:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import shutil
 import tempfile
 import zipfile
@@ -214,9 +213,13 @@ _REAL = {"Real", "Float64"}
 
 
 def _candidates(variables, role: str) -> list[str]:
-    want = ("input",) if role == "u" else ("output", "local")
-    return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
-            for v in variables if _var_type(v) in _REAL and v.causality in want]
+    """Real inputs (for u) or real outputs (x, v, a; locals when there are no outputs)."""
+    def pick(causality):
+        return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
+                for v in variables if _var_type(v) in _REAL and v.causality == causality]
+    if role == "u":
+        return pick("input")
+    return pick("output") or pick("local")
 
 
 def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:
@@ -404,10 +407,7 @@ class FMUPlant:
         fmu = self._fmu
         try:
             if self.fmi3:
-                if self.interface == "cs":
-                    fmu.instantiate(logMessage=self._logger3)
-                else:
-                    fmu.instantiate(logMessage=self._logger3)
+                fmu.instantiate(logMessage=self._logger3)
             else:
                 cb = fmi2CallbackFunctions()
                 cb.logger = fmi2CallbackLoggerTYPE(self._logger2)

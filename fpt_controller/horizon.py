@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -493,7 +493,7 @@ class NewtonOptions:
     regularization: tuple = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
     divergence_factor: float = 1e6
     polish: bool = True
-    polish_residual_cap: float = 1e-11
+    polish_residual_cap: float = 1e-10
     roundoff_floor: bool = True
 
     def __post_init__(self) -> None:
@@ -718,9 +718,10 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
                             "non-finite gradient at the start", "newton", "numpy", t0)
     limit = options.divergence_factor * max(gn, 1e-300)
     status, message = "max_iter", f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
-    for k in range(options.max_iter):
+    while len(history) <= options.max_iter:      # every pass accepts a step or stops
+        k = len(history) - 1
         if gn <= options.tol:
-            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {len(history) - 1} iterations"
+            status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {k} iterations"
             break
         ab = problem.hessian_banded(X, x1, x2, x_nom)
         gp = np.empty(n)
@@ -761,7 +762,7 @@ def _solve_newton(problem, x1, x2, x_nom, X0, options, eigenvalues, backend):
             if gn > limit:
                 status, message = "diverged", f"||grad Psi|| grew to {gn:.3g}"
                 break
-            if not slow or gn <= options.tol:
+            if not slow or gn <= options.tol or len(history) > options.max_iter:
                 continue
         # stalled: no step, or a step that gained less than half.  Polish the
         # positions alone (the multipliers sit on their float64 grid; the
@@ -865,7 +866,10 @@ def solve_horizon(problem: HorizonProblem, x1: float, x2: float, x_nom, X0=None,
     if options is None:
         options = cls() if cls is not None else None
     elif isinstance(options, Mapping):
-        options = cls(**options)
+        try:
+            options = cls(**options)
+        except TypeError as exc:
+            raise ValueError(f"options for solver {solver!r}: {exc}") from None
     elif cls is not None and not isinstance(options, cls):
         raise ValueError(f"options for solver {solver!r} must be {cls.__name__}, got {type(options).__name__}")
     x1, x2, x_nom = problem._check_inputs(x1, x2, x_nom)
