@@ -303,6 +303,9 @@ class Claim:
     metrics: tuple[str, ...]
     criterion: str
     judge: Callable[[Mapping[str, RunView], Thresholds], Verdict]
+    #: a run that did not complete (status other than "ok") caps the verdict at
+    #: "partly" -- except for a claim about the run failing to track (Fig. 4)
+    needs_complete_run: bool = True
 
 
 def _combine(checks: Mapping[str, bool]) -> str:
@@ -504,6 +507,7 @@ CLAIMS: tuple[Claim, ...] = (
         "the same 0.1 A_x that defines \"follows\" above); partly if only max |x - x_opt| > "
         "0.1 A_x (it departs, then approaches); does not hold if max |x - x_opt| <= 0.1 A_x.",
         _judge_adaptive_off,
+        needs_complete_run=False,
     ),
     Claim(
         "eig_min_zero", "Fig. 6",
@@ -543,5 +547,18 @@ def judge_all(runs: Mapping[str, str | Path | RunView],
             out.append(Verdict(claim.id, NOT_JUDGED, {}, {},
                                note=f"run {claim.cases[0]!r} missing"))
             continue
-        out.append(claim.judge(views, thresholds))
+        verdict = claim.judge(views, thresholds)
+        if claim.needs_complete_run:
+            failed = [c for c in claim.cases if c in views
+                      and str(views[c].meta.get("status", "ok")) != "ok"]
+            checks = dict(verdict.checks)
+            checks["run(s) completed"] = not failed
+            note = verdict.note
+            if failed:
+                note = "; ".join(filter(None, [note, ", ".join(
+                    f"{c} ended with {views[c].meta.get('status')}" for c in failed)]))
+            verdict = Verdict(verdict.claim_id,
+                              PARTLY if failed and verdict.verdict == HOLDS else verdict.verdict,
+                              verdict.values, checks, note)
+        out.append(verdict)
     return out

@@ -340,6 +340,10 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                       for c in cases.values()])]
 
     blocks += [Heading("The paper's claims"),
+               Para("Each verdict is computed by `cosim.claims` against the criterion shown; "
+                    "the checks column lists each sub-check. A claim whose run did not "
+                    "complete (status other than ok) is at most `partly`, except the claim "
+                    "about adaptivity off, whose point is that tracking fails."),
                Table(["claim", "paper's statement", "measured", "criterion", "checks", "verdict"],
                       _verdict_rows(verdicts))]
     blocks += [Heading("Metrics per case"), _metrics_table(metrics, labels)]
@@ -352,6 +356,8 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
 
     blocks += _wellposed_section(root, man, views, metrics)
     blocks += _tradeoff_section(root, man)
+
+    blocks += _sensitivity_section(root, man)
 
     blocks.append(Heading("Software and run times"))
     versions = first.meta.get("versions", {}) or {}
@@ -499,3 +505,29 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
                    "RMS |x_opt - x^N| [m]", "peak force [N]", "peak planned u [N]",
                    "max |c_j| [m]", "status", "folder"], rows),
             Svg(Path("tradeoff.svg"), "Tracking error against peak force, one line per A_x")]
+
+
+_SENS_CLAIMS = ("fig3_tracking", "fig3_grad", "adaptive_on", "fluctuations")
+
+
+def _sensitivity_section(root: Path, man: Mapping) -> list:
+    entries = man.get("sensitivity") or []
+    if not entries:
+        return []
+    rows = []
+    for e in entries:
+        view = _claims.open_run(root / e["dir"])
+        m = _claims.case_metrics(view)
+        verdicts = {v.claim_id: v.verdict for v in _claims.judge_all({_claims.CASE_FAST: view})}
+        rows.append([e["label"], ", ".join(f"{k}={v}" for k, v in e["overrides"].items()) or "-",
+                     m["status"], fmt(m["rms_nominal_err"]), fmt(m["max_plan_err"]),
+                     fmt(m["residual_max"]), fmt(m["peak_force"]),
+                     fmt(m["grad_first_median"]) + " -> " + fmt(m["grad_last_median"])]
+                    + [verdicts[c] for c in _SENS_CLAIMS])
+    return [Heading("Sensitivity to the reading choices"),
+            Para("The A_opt = -1e-2 case with one of the reading choices PAPER.md fixes changed "
+                 "at a time; the claims that read only this case are judged again on each "
+                 "variant (adaptive_on then from this case alone)."),
+            Table(["variant", "overrides", "status", "RMS |x - x^N| [m]",
+                   "max |x_opt - x^N| [m]", "max |c_j| [m]", "peak force [N]",
+                   "||grad Psi|| median start -> end"] + list(_SENS_CLAIMS), rows)]

@@ -12,7 +12,9 @@ What it runs (each a normal run folder under ``--out``):
    within :data:`G_TOLERANCE` of the best is taken (``g_study.csv``);
 3. a check of sampled well-posed horizons against an independent NLP solver
    (:mod:`cosim.nlp_check`, ``verification.csv``);
-4. the **trade-off study**: the well-posed variant over a grid of A_u and A_x.
+4. the **trade-off study**: the well-posed variant over a grid of A_u and A_x;
+5. a **sensitivity check**: the A_opt = -1e-2 case with one reading choice of
+   PAPER.md changed at a time (:data:`SENSITIVITY`).
 
 ``--quick`` shortens every run (and the candidate lists) and the report says so.
 """
@@ -47,6 +49,15 @@ G_CANDIDATES = (10, 50, 100, 200, 400, 800, 1600)
 G_TOLERANCE = 0.10
 #: Steps executed per plan in the well-posed variant (as in the paper's cases).
 WELLPOSED_REPLAN = 8
+#: Variants of the A_opt = -1e-2 case that change one reading choice of PAPER.md each:
+#: (folder name, label, scenario overrides).
+SENSITIVITY = (
+    ("measured_start", "horizons start from the measured state", {"horizon.start": "measured"}),
+    ("shifted_warm_start", "warm start shifted by the 8 executed steps",
+     {"horizon.warm_shift": WELLPOSED_REPLAN}),
+    ("identity_preconditioner", "h = grad Psi instead of J^T grad Psi",
+     {"horizon.preconditioner": "identity"}),
+)
 #: Trade-off grid (full run).
 TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0, 800.0)
 TRADEOFF_A_X = (0.05, 0.1, 0.5, 1.0)
@@ -318,6 +329,18 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
             d = chosen.dir if c.key in reuse else c.dir   # the paper's A_u, A_x: the run above
             manifest["tradeoff"].append({"dir": d, "a_u": c.overrides["horizon.a_u"],
                                          "a_x": c.overrides["horizon.a_x"]})
+
+        # 5. sensitivity of the A_opt = -1e-2 case to the reading choices
+        fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
+        s_cases = [Case(f"sensitivity_{name}", f"sensitivity/{name}", label,
+                        {"horizon.a_opt": -1e-2, **ov}, "sensitivity")
+                   for name, label, ov in SENSITIVITY]
+        runner.run(s_cases, plan.common, "reading-choice sensitivity (A_opt = -1e-2)")
+        manifest["sensitivity"] = [{"dir": fast.dir, "label": "as the paper's case (reference)",
+                                    "overrides": {}}] + [
+            {"dir": c.dir, "label": c.label,
+             "overrides": {k: v for k, v in c.overrides.items() if k != "horizon.a_opt"}}
+            for c in s_cases]
     finally:
         runner.close()
     manifest["times"] = {**runner.times, "total_runs": time.perf_counter() - t_all}

@@ -3,6 +3,7 @@ each criterion make the verdict flip."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,19 @@ def test_diverged_off_run_counts_as_not_approaching(tmp_path):
     (off / "steps.csv").write_text("\n".join(lines) + "\n")
     (v,) = [v for v in claims.judge_all(runs) if v.claim_id == "adaptive_off"]
     assert v.verdict == HOLDS
+
+
+def test_an_incomplete_run_caps_the_verdict_at_partly(tmp_path):
+    runs = {case: write_run(tmp_path / case, **kw) for case, kw in GOOD.items()}
+    meta = json.loads((runs[CASE_FAST] / "run.json").read_text())
+    meta["status"] = "controller_diverged"
+    (runs[CASE_FAST] / "run.json").write_text(json.dumps(meta))
+    got = {v.claim_id: v for v in claims.judge_all(runs)}
+    for cid in ("fig3_tracking", "fig3_grad", "adaptive_on", "eig_min_zero", "fluctuations"):
+        assert got[cid].verdict == PARTLY, cid
+        assert got[cid].checks["run(s) completed"] is False
+    assert got["fig2_slow"].verdict == HOLDS          # reads the other run
+    assert got["adaptive_off"].verdict == HOLDS       # a failing run is its point
 
 
 def test_missing_data_is_not_judged(tmp_path):
