@@ -261,12 +261,39 @@ def _metrics_table(metrics: Mapping[str, Mapping], labels: Mapping[str, str]) ->
     return Table(header, rows)
 
 
+#: How the claim table names the values a verdict was computed from.
+_VALUE_LABELS = {
+    "max_plan_err": "max |x_opt - x^N| [m]", "rms_plan_err": "RMS |x_opt - x^N| [m]",
+    "max_nominal_err": "max |x - x^N| [m]", "rms_nominal_err": "RMS |x - x^N| [m]",
+    "max_track_err": "max |x - x_opt| [m]", "rms_track_err": "RMS |x - x_opt| [m]",
+    "grad_first_h1": "||grad Psi||_0, 1st horizon", "grad_last_h1": "||grad Psi||_end, 1st horizon",
+    "grad_first_median": "||grad Psi||_0, median", "grad_last_median": "||grad Psi||_end, median",
+    "grad_first_max": "||grad Psi||_0, largest", "grad_ratio_median": "median end/start",
+    "grad_reduction_median": "median start/end", "n_diverged_horizons": "diverged horizons",
+    "share_over_A_x": "share of steps >= A_x", "A_x": "A_x [m]",
+    "rms_xdd_des": "RMS xdd_des", "rms_xdd_minus_des": "RMS(xdd - xdd_des)",
+    "rms_r_minus_des": "RMS(r - xdd_des)", "max_track_err_after_on": "max |x - x_opt| after t_on [m]",
+    "rms_track_err_second_half": "RMS |x - x_opt|, 2nd half [m]", "t_last": "last step [s]",
+    "run_status": "run failed (1 = yes)", "rms_track_err_adaptive_on": "RMS |x - x_opt| with adaptivity [m]",
+    "eig_min_min": "min eig(J^T J)", "eig_min_median": "median min eig", "eig_max_max": "max eig(J^T J)",
+    "eig_rel_median": "median eig_min/eig_max", "stagnation_progress": "iterations*|A_opt|/2*eig_min",
+    "roughness_lambda_plan": "roughness of planned lambda", "roughness_u_plan": "roughness of planned u",
+    "peak_lambda": "peak |lambda|", "peak_planned_u": "peak planned |u| [N]",
+    "roughness_force": "roughness of applied force", "peak_force": "peak applied force [N]",
+}
+
+
+def _value_label(key: str) -> str:
+    base, sep, case = key.partition(" [")
+    return _VALUE_LABELS.get(base, base) + (f" [{case}" if sep else "")
+
+
 def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
     by_id = {c.id: c for c in _claims.CLAIMS}
     rows = []
     for v in verdicts:
         c = by_id[v.claim_id]
-        measured = "; ".join(f"{k} = {fmt(val)}" for k, val in v.values.items())
+        measured = "; ".join(f"{_value_label(k)} = {fmt(val)}" for k, val in v.values.items())
         if v.note:
             measured += f" ({v.note})"
         checks = "; ".join(f"{k}: {'yes' if ok else 'no'}" for k, ok in v.checks.items())
