@@ -126,6 +126,10 @@ def make_nominal(s: Scenario, n_points: int):
     from fpt_controller import NominalTrajectory, generator_trajectory
 
     dt, force = s.timing.dt, s.nominal.force
+    if s.nominal.file:
+        t, x = _read_time_series(Path(s.nominal.file), s.nominal.column)
+        grid = s.timing.t0 + dt * np.arange(n_points)
+        return NominalTrajectory(np.interp(grid, t, x), dt, s.timing.t0)
     gen = resolve_model(s.models.generator, "generator")
     if s.nominal.generator == "model":
         pos = generator_trajectory(gen, force, dt, n_points - 1, s.plant.x0, s.plant.v0)
@@ -144,6 +148,30 @@ def make_nominal(s: Scenario, n_points: int):
         finally:
             g.close()
     return NominalTrajectory(pos, dt, s.timing.t0)
+
+
+def _read_time_series(path: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """(time, positions) from a CSV file with a header line (``nominal.file``)."""
+    where = f"nominal.file {str(path)!r}"
+    try:
+        with open(path, encoding="utf-8") as f:
+            names = [n.strip().strip('"') for n in f.readline().strip().split(",")]
+            data = np.loadtxt(f, delimiter=",", ndmin=2)
+    except FileNotFoundError:
+        raise UserError(f"{where} does not exist") from None
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{where} is not a CSV file of numbers with one header line: {exc}") \
+            from None
+    if column not in names:
+        raise UserError(f"{where} has no column {column!r} (columns: {', '.join(names)}); "
+                        "set nominal.column")
+    if data.shape[0] < 1 or data.shape[1] != len(names):
+        raise UserError(f"{where} has no data rows matching its header")
+    t = data[:, names.index("time") if "time" in names else 0]
+    x = data[:, names.index(column)]
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))) or np.any(np.diff(t) <= 0):
+        raise UserError(f"{where}: times must increase strictly and all values be finite")
+    return t, x
 
 
 def _solver_options(s: Scenario):
@@ -223,7 +251,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     from fpt_controller import AdaptiveTracker, HorizonProblem, initial_guess, solve_horizon, \
         warm_start
 
-    s = scenario
+    s = _absolute_paths(scenario)
     h, tm = s.horizon, s.timing
     dt, t0, G, R = tm.dt, tm.t0, h.G, h.replan_every
     n_steps = s.n_steps
@@ -273,6 +301,8 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         # --- loop --------------------------------------------------------------------
         bar = _progress(progress, s)
         x_nom_all = nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
+        x_nom_list = x_nom_all.tolist()
+        solve_time = math.nan
         q, qd, _ = plant.outputs()
         f_prev = None
         plan = None
@@ -309,9 +339,10 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                     ts = clock()
                     res = solve_horizon(problem, x1, x2, x_nom_all[k:k + G], X0,
                                         solver=solver, options=options, eigenvalues=eig)
-                    rec.horizon(t, res, clock() - ts)
+                    solve_time = clock() - ts
                     hz += 1
                     if not res.success:
+                        rec.horizon(t, res, solve_time)
                         status = "controller_diverged"
                         message = (f"the horizon solve diverged at t = {t:.6g} s "
                                    f"(horizon {hz}, {res.status}: {res.message})")
@@ -324,8 +355,10 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 q_opt, qd_opt, qdd_opt = q_opt_l[j], qd_opt_l[j], qdd_opt_l[j]
                 u = tracker_step(t, q, qd, q_opt, qd_opt, qdd_opt, f_prev)
                 ctime = clock() - c0
+                if j == 0:
+                    rec.horizon(t, plan, solve_time)  # recording is not the controller's time
                 if not isfinite(u):
-                    record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, math.nan,
+                    record((t, x_nom_list[k], q_opt, qd_opt, qdd_opt, q, qd, math.nan,
                             tracker.qdd_des, tracker.r, u, ctime, hz))
                     status = "controller_diverged"
                     message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
@@ -333,7 +366,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
                 set_input(u)
                 step(t, dt)
                 x, v, a = outputs()
-                record((t, x_nom_all[k], q_opt, qd_opt, qdd_opt, q, qd, a,
+                record((t, x_nom_list[k], q_opt, qd_opt, qdd_opt, q, qd, a,
                         tracker.qdd_des, tracker.r, u, ctime, hz))
                 if not (isfinite(x) and isfinite(v)):
                     status = "plant_diverged"
@@ -365,6 +398,20 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     finally:
         if own_plant and plant is not None:
             plant.close()
+
+
+def _absolute_paths(s: Scenario) -> Scenario:
+    """The scenario with its file paths made absolute (so the scenario.toml written
+    next to the results reruns from anywhere)."""
+    fix = {}
+    if s.plant.fmu and not Path(s.plant.fmu).is_absolute():
+        fix["plant.fmu"] = str(Path(s.plant.fmu).resolve())
+    if s.nominal.file and not Path(s.nominal.file).is_absolute():
+        fix["nominal.file"] = str(Path(s.nominal.file).resolve())
+    return dataclasses.replace(
+        s, plant=dataclasses.replace(s.plant, fmu=fix.get("plant.fmu", s.plant.fmu)),
+        nominal=dataclasses.replace(s.nominal, file=fix.get("nominal.file", s.nominal.file))) \
+        if fix else s
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
