@@ -355,6 +355,9 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
         "number is computed from the run folders beside this report; every verdict is computed "
         "by `cosim.claims` from those numbers against the stated criterion."))
 
+    blocks.append(Para("**Verdicts:** " + "; ".join(f"{v.claim_id}: {v.verdict}" for v in verdicts)
+                       + "."))
+
     first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
     blocks += [Heading("Scenario"),
                Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
