@@ -376,6 +376,18 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                     "about adaptivity off, whose point is that tracking fails."),
                Table(["claim", "paper's statement", "measured", "criterion", "checks", "verdict"],
                       _verdict_rows(verdicts))]
+    probe = _read_table(root / "grad_probe.csv")
+    if probe:
+        blocks += [Heading("Probe: one horizon started off the nominal", 3),
+                   Para("Fig. 3's \"from 15 to 0.13\" is a statement about the iteration "
+                        "within horizons. In the closed loop the warm start leaves each "
+                        "horizon close to its predecessor's solution, so there is little to "
+                        "reduce. This probe cold-starts a single horizon (at t = 0.4 s) with "
+                        "x_1, x_2 an offset below the nominal and runs the same 100 "
+                        "iterations: how far ||grad Psi|| falls from a given start, whether "
+                        "the iteration diverges, and how far the result is from obeying the "
+                        "dynamics (max |c_j|)."),
+                   Table(list(probe[0].keys()), [[_num(r[k]) for k in r] for r in probe])]
     blocks += [Heading("Metrics per case"), _metrics_table(metrics, labels)]
 
     for k, c in cases.items():

@@ -40,7 +40,7 @@ from . import claims as _claims
 from .errors import UserError
 
 __all__ = ["register", "reproduce", "Case", "Plan", "make_plan", "choose_G",
-           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed"]
+           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed", "grad_probe"]
 
 #: Horizon lengths tried for the well-posed variant (full run).
 G_CANDIDATES = (10, 50, 100, 200, 400, 800, 1600)
@@ -235,6 +235,42 @@ def verify_wellposed(run_dir: str | Path, n_samples: int) -> list[dict[str, Any]
     return rows
 
 
+#: Single-horizon probe: offsets (m) of x_1, x_2 below the nominal, the start time
+#: (s) of the horizon, and the A_opt values tried.
+PROBE_OFFSETS = (0.1, 0.2, 0.3, 0.35, 0.4, 0.5)
+PROBE_T_START = 0.4
+PROBE_A_OPT = (-1e-2, -1e-5)
+
+
+def grad_probe(common: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """One horizon of the paper's problem, cold-started (u = lambda = 0, positions
+    propagated) with x_1, x_2 an offset below the nominal, iterated by the fpt
+    solver: how far ||grad Psi|| falls from a given start, and whether it diverges."""
+    from fpt_controller import FPTOptions, HorizonProblem, solve_horizon
+
+    from .master import make_nominal, resolve_model
+    from .scenario import load_scenario
+
+    s = load_scenario(None, dict(common or {}))
+    h, dt = s.horizon, s.timing.dt
+    problem = HorizonProblem(resolve_model(s.models.approx, "approx"), G=h.G, dt=dt,
+                             a_x=h.a_x, alpha_x=h.alpha_x, a_u=h.a_u, alpha_u=h.alpha_u,
+                             b_u=h.b_u)
+    k = int(round(PROBE_T_START / dt))
+    x_nom = make_nominal(s, k + h.G + 1).window(k, h.G)
+    rows = []
+    for a_opt in PROBE_A_OPT:
+        for d in PROBE_OFFSETS:
+            r = solve_horizon(problem, x_nom[0] - d, x_nom[1] - d, x_nom, solver="fpt",
+                              options=FPTOptions(a_opt=a_opt, iterations=h.iterations))
+            g = np.asarray(r.grad_norm, dtype=float)
+            rows.append({"a_opt": a_opt, "offset": d, "grad_norm_first": float(g[0]),
+                         "grad_norm_last": float(g[-1]), "iterations": int(r.iterations),
+                         "status": r.status,
+                         "residual_max": float(np.max(np.abs(r.residuals)))})
+    return rows
+
+
 def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0].keys()))
@@ -273,6 +309,11 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
         for c in plan.paper:
             manifest["cases"][c.key] = {"dir": c.dir, "label": c.label,
                                         "overrides": c.overrides, "role": c.role}
+
+        # 1b. the single-horizon probe of ||grad Psi|| (Fig. 3's "from 15 to 0.13")
+        probe = grad_probe({k: v for k, v in plan.common.items() if k.startswith("plant.")})
+        _write_rows(root / "grad_probe.csv", probe)
+        log(f"single-horizon probe of ||grad Psi||: {len(probe)} solves")
 
         # 2. the well-posed variant: G by measurement
         g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",

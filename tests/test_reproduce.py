@@ -106,6 +106,17 @@ def test_report_numbers_match_the_csvs(repro):
         assert row["peak force [N]"] == fmt(float(np.max(np.abs(s["u"]))))
 
 
+def test_grad_probe_is_in_the_report(repro):
+    from cosim.reproduce import PROBE_A_OPT, PROBE_OFFSETS
+
+    probe = _read_csv(repro / "grad_probe.csv")
+    assert len(probe["offset"]) == len(PROBE_OFFSETS) * len(PROBE_A_OPT)
+    rows = _table((repro / "report.md").read_text(), "### Probe")
+    assert len(rows) - 1 == len(probe["offset"])
+    for r, g0 in zip(rows[1:], probe["grad_norm_first"]):
+        assert r[2] == fmt(float(g0))
+
+
 def test_G_is_the_one_the_measurement_chose(repro):
     g = _read_csv(repro / "g_study.csv")
     rows = [{"G": int(G), "rms_nominal_err": e} for G, e in zip(g["G"], g["rms_nominal_err"])]
