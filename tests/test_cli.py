@@ -116,7 +116,8 @@ def test_subprocess_user_error_has_no_traceback(tmp_path):
 def test_ctrl_c_writes_partial_results(vdp_fmu, tmp_path):
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--plant", str(vdp_fmu),
-                          "--t-end", "60", "--out", str(out), "--progress"],
+                          "--t-end", "60", "--replan-every", "1", "--out", str(out),
+                          "--progress"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path, env=_env())
     try:
         # wait for the progress bar: the loop is running
@@ -200,3 +201,15 @@ def test_bad_input_and_faults(case, needle, status, code, n_steps, build_fmu, tm
     assert meta["status"] == status and needle in meta["message"]
     assert meta["summary"]["n_steps"] == n_steps
     assert len(pd.read_csv(out / "steps.csv")) == n_steps
+
+
+def test_map_empty_role_means_estimate(vdp_fmu, tmp_path):
+    from cosim.commands import parse_map
+
+    assert parse_map("u=F, x=pos ,v=,a=") == {"u": "F", "x": "pos", "v": "", "a": ""}
+    out = tmp_path / "o"
+    assert main(["run", "--plant", str(vdp_fmu), "--map", "v=,a=", "--t-end", "0.05", "--out",
+                 str(out), "--quiet", "--no-plots"]) == 0
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["fmu"]["mapping"] == {"u": "u", "x": "x"}
+    assert meta["status"] == "ok"
