@@ -567,8 +567,9 @@ def _sensitivity_section(root: Path, man: Mapping) -> list:
                      fmt(m["grad_first_median"]) + " -> " + fmt(m["grad_last_median"])]
                     + [verdicts[c] for c in _SENS_CLAIMS])
     return [Heading("Sensitivity to the reading choices"),
-            Para("The A_opt = -1e-2 case with one of the reading choices PAPER.md fixes changed "
-                 "at a time; the claims that read only this case are judged again on each "
+            Para("The A_opt = -1e-2 case with one setting changed at a time (two reading "
+                 "choices PAPER.md fixes, and the paper's residual h = J^T grad Psi replaced "
+                 "by grad Psi); the claims that read only this case are judged again on each "
                  "variant (adaptive_on then from this case alone)."),
             Table(["variant", "overrides", "status", "RMS |x - x^N| [m]",
                    "max |x_opt - x^N| [m]", "max |c_j| [m]", "peak force [N]",
