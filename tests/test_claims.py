@@ -1,0 +1,119 @@
+"""The claim verdicts are computed: synthetic run folders that satisfy and violate
+each criterion make the verdict flip."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _synthetic import N, R, STEP_COLS, write_run
+
+from cosim import claims
+from cosim.claims import CASE_FAST, CASE_OFF, CASE_SLOW, DOES_NOT_HOLD, HOLDS, PARTLY
+
+GOOD = {
+    CASE_SLOW: dict(a_opt=-1e-5, plan_err=1.5, grad0=15.0, grad1=14.0),
+    CASE_FAST: dict(),
+    CASE_OFF: dict(adaptive=False, track_err=0.3),
+}
+
+
+def verdict(tmp_path: Path, claim_id: str, **changes) -> claims.Verdict:
+    """The verdict of one claim with GOOD runs, one case modified by changes
+    given as case=dict(...)."""
+    runs = {}
+    for case, kw in GOOD.items():
+        runs[case] = write_run(tmp_path / case, **{**kw, **changes.get(case, {})})
+    (v,) = [v for v in claims.judge_all(runs) if v.claim_id == claim_id]
+    return v
+
+
+def test_every_claim_has_a_judge_and_criterion():
+    ids = [c.id for c in claims.CLAIMS]
+    assert ids == ["fig2_slow", "fig3_tracking", "fig3_grad", "adaptive_on", "adaptive_off",
+                   "eig_min_zero", "fluctuations"]
+    for c in claims.CLAIMS:
+        assert c.statement and c.criterion and c.metrics and c.cases
+
+
+def test_good_runs_make_every_claim_hold(tmp_path):
+    runs = {case: write_run(tmp_path / case, **kw) for case, kw in GOOD.items()}
+    got = {v.claim_id: v.verdict for v in claims.judge_all(runs)}
+    assert got == {c.id: HOLDS for c in claims.CLAIMS}
+
+
+FLIPS = [
+    # claim, case modifications, expected verdict
+    ("fig2_slow", {CASE_SLOW: dict(plan_err=0.1)}, PARTLY),
+    ("fig2_slow", {CASE_SLOW: dict(grad1=1.0)}, PARTLY),
+    ("fig2_slow", {CASE_SLOW: dict(plan_err=0.1, grad1=1.0)}, DOES_NOT_HOLD),
+    ("fig3_tracking", {CASE_FAST: dict(plan_err=0.5005)}, PARTLY),     # just over, briefly
+    ("fig3_tracking", {CASE_FAST: dict(plan_err=1.0)}, DOES_NOT_HOLD),
+    ("fig3_tracking", {CASE_FAST: dict(plan_err=0.1, track_err=0.8)}, DOES_NOT_HOLD),
+    ("fig3_grad", {CASE_FAST: dict(grad1=1.0)}, PARTLY),
+    ("fig3_grad", {CASE_FAST: dict(grad1=10.0)}, DOES_NOT_HOLD),
+    ("fig3_grad", {CASE_FAST: dict(grad0=1.0, grad1=0.01)}, HOLDS),
+    ("adaptive_on", {CASE_FAST: dict(track_err=0.2)}, PARTLY),
+    ("adaptive_on", {CASE_SLOW: dict(acc_err=0.5)}, PARTLY),
+    ("adaptive_on", {CASE_FAST: dict(deform=0.0)}, PARTLY),
+    ("adaptive_on", {CASE_FAST: dict(track_err=0.2, acc_err=0.5, deform=0.0),
+                     CASE_SLOW: dict(track_err=0.2, acc_err=0.5, deform=0.0)}, DOES_NOT_HOLD),
+    ("adaptive_off", {CASE_OFF: dict(track_err=0.3, track_err_late=0.01)}, PARTLY),
+    ("adaptive_off", {CASE_OFF: dict(track_err=0.01)}, DOES_NOT_HOLD),
+    ("eig_min_zero", {CASE_FAST: dict(eig_min=1e-6)}, PARTLY),
+    ("eig_min_zero", {CASE_FAST: dict(eig_min=1.0)}, DOES_NOT_HOLD),
+    ("fluctuations", {CASE_FAST: dict(u_noise=1e-3)}, PARTLY),          # controls stay ~0
+    ("fluctuations", {CASE_FAST: dict(smooth_plan=True)}, DOES_NOT_HOLD),
+]
+
+
+@pytest.mark.parametrize("claim_id, changes, expected", FLIPS,
+                         ids=[f"{c}-{i}" for i, (c, _, _) in enumerate(FLIPS)])
+def test_verdict_flips_when_a_criterion_is_violated(tmp_path, claim_id, changes, expected):
+    v = verdict(tmp_path, claim_id, **changes)
+    assert v.verdict == expected, (v.values, v.checks)
+
+
+def test_diverged_off_run_counts_as_not_approaching(tmp_path):
+    runs = {case: write_run(tmp_path / case, **kw) for case, kw in GOOD.items()}
+    off = runs[CASE_OFF]
+    # cut the run at 0.3 s with a non-finite last position, as a diverged plant leaves it
+    lines = (off / "steps.csv").read_text().splitlines()[:301]
+    lines[-1] = ",".join(["0.3"] + ["nan"] * (len(STEP_COLS) - 1))
+    (off / "steps.csv").write_text("\n".join(lines) + "\n")
+    (v,) = [v for v in claims.judge_all(runs) if v.claim_id == "adaptive_off"]
+    assert v.verdict == HOLDS
+
+
+def test_an_incomplete_run_caps_the_verdict_at_partly(tmp_path):
+    runs = {case: write_run(tmp_path / case, **kw) for case, kw in GOOD.items()}
+    meta = json.loads((runs[CASE_FAST] / "run.json").read_text())
+    meta["status"] = "controller_diverged"
+    (runs[CASE_FAST] / "run.json").write_text(json.dumps(meta))
+    got = {v.claim_id: v for v in claims.judge_all(runs)}
+    for cid in ("fig3_tracking", "fig3_grad", "adaptive_on", "eig_min_zero", "fluctuations"):
+        assert got[cid].verdict == PARTLY, cid
+        assert got[cid].checks["run(s) completed"] is False
+    assert got["fig2_slow"].verdict == HOLDS          # reads the other run
+    assert got["adaptive_off"].verdict == HOLDS       # a failing run is its point
+
+
+def test_missing_data_is_not_judged(tmp_path):
+    runs = {CASE_FAST: write_run(tmp_path / "f", eig_min=np.nan, eig_max=np.nan)}
+    got = {v.claim_id: v.verdict for v in claims.judge_all(runs)}
+    assert got["eig_min_zero"] == claims.NOT_JUDGED
+    assert got["fig2_slow"] == claims.NOT_JUDGED          # its run is absent
+    assert got["fig3_grad"] == HOLDS
+
+
+def test_case_metrics_read_the_csv(tmp_path):
+    run = write_run(tmp_path / "r", plan_err=0.25, track_err=0.002)
+    m = claims.case_metrics(run)
+    assert m["max_plan_err"] == pytest.approx(0.25, rel=1e-3)
+    assert m["rms_plan_err"] == pytest.approx(0.25 / np.sqrt(2), rel=2e-2)
+    assert m["max_track_err"] == pytest.approx(0.002, rel=1e-3)
+    assert m["grad_first_h1"] == pytest.approx(15.0)
+    assert m["n_horizons"] == N // R
+    assert m["peak_force"] == pytest.approx(100.0)
