@@ -37,6 +37,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Protocol, runtime_checkable
 
+from fpt_controller.dynamics import rk4
+
 from .errors import UserError
 
 __all__ = [
@@ -113,23 +115,11 @@ class ModelPlant:
         self._a = float(self.model.f(self._x, self._v, u))
 
     def step(self, t: float, dt: float) -> None:
-        f, u = self.model.f, self._u
-        x, v = self._x, self._v
         if dt != self._dt:
             self._dt = dt
             self._n = max(1, math.ceil(dt / self.max_substep - 1e-9))
         n = self._n
-        h = dt / n
-        for _ in range(n):
-            a1 = f(x, v, u)
-            x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = f(x2, v2, u)
-            x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = f(x3, v3, u)
-            x4, v4 = x + h * v3, v + h * a3
-            a4 = f(x4, v4, u)
-            x += h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        x, v = rk4(self.model.f, self._x, self._v, self._u, dt / n, n)
         self._x, self._v = float(x), float(v)
 
     def outputs(self) -> tuple[float, float, float]:

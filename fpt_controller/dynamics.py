@@ -22,7 +22,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["SecondOrderModel", "VanDerPol", "PRESETS", "preset", "model_derivatives"]
+__all__ = ["SecondOrderModel", "VanDerPol", "PRESETS", "preset", "model_derivatives", "rk4"]
 
 
 @runtime_checkable
@@ -175,3 +175,23 @@ def preset(name: str) -> VanDerPol:
         raise ValueError(
             f"unknown van der Pol preset {name!r}; choose one of {', '.join(sorted(PRESETS))}"
         ) from None
+
+
+def rk4(f, x: float, v: float, u: float, h: float, n: int) -> tuple[float, float]:
+    """Advance ``xdd = f(x, xd, u)`` with ``u`` held over ``n`` classical
+    4th-order Runge-Kutta steps of size ``h`` (s); returns ``(x, v)``.
+
+    The same scheme as the plant FMU's internal sub-steps, written so that an
+    in-process plant and the nominal trajectory generator share it.
+    """
+    for _ in range(n):
+        a1 = f(x, v, u)
+        x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
+        a2 = f(x2, v2, u)
+        x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
+        a3 = f(x3, v3, u)
+        x4, v4 = x + h * v3, v + h * a3
+        a4 = f(x4, v4, u)
+        x += h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return x, v

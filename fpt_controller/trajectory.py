@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import rk4
+
 __all__ = ["generator_trajectory", "NominalTrajectory"]
 
 
@@ -68,16 +70,7 @@ def generator_trajectory(
     out = np.empty(n_steps + 1)
     out[0] = x
     for i in range(n_steps):
-        for _ in range(substeps):
-            a1 = f(x, v, u)
-            x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = f(x2, v2, u)
-            x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = f(x3, v3, u)
-            x4, v4 = x + h * v3, v + h * a3
-            a4 = f(x4, v4, u)
-            x += h * (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
-            v += h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+        x, v = rk4(f, x, v, u, h, substeps)
         out[i + 1] = x
     return out
 
