@@ -22,7 +22,7 @@ import numpy as np
 
 from .results import FIGURE_FILES, RunData, load_run
 
-__all__ = ["plot_run", "FIGURES"]
+__all__ = ["plot_run", "plot_tradeoff", "FIGURES"]
 
 FIGURES = FIGURE_FILES
 
@@ -173,3 +173,30 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     ax3.set_xlabel("time (s)")
     save(fig, FIGURES[5])
     return paths
+
+
+def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str) -> Path:
+    """A scatter of one metric against another, one joined series per key of
+    ``series`` (a mapping of label to ``[(x, y, point_label), ...]``), as PNG."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for name, points in series.items():
+        pts = [(x, y, lab) for x, y, lab in points if np.isfinite(x) and np.isfinite(y)]
+        if not pts:
+            continue
+        line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=name)
+        for x, y, lab in pts:
+            if lab:
+                ax.annotate(lab, (x, y), textcoords="offset points", xytext=(5, 5),
+                            fontsize=7, color=line.get_color())
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return out_path

@@ -54,12 +54,6 @@ class Image:
 
 
 @dataclass(frozen=True)
-class Svg:
-    path: Path          # relative to the report folder
-    caption: str
-
-
-@dataclass(frozen=True)
 class Code:
     text: str
 
@@ -98,7 +92,7 @@ def _md(blocks: Iterable, title: str) -> str:
             for r in b.rows:
                 out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |")
             out.append("")
-        elif isinstance(b, (Image, Svg)):
+        elif isinstance(b, Image):
             out += [f"![{b.caption}]({b.path.as_posix()})", "", f"*{b.caption}*", ""]
         elif isinstance(b, Code):
             out += ["```", b.text, "```", ""]
@@ -148,73 +142,9 @@ def _html(blocks: Iterable, title: str, root: Path) -> str:
             out.append(f"<figure><img src='data:image/png;base64,{data}' "
                        f"alt='{html.escape(b.caption)}'><figcaption>{_inline(b.caption)}"
                        "</figcaption></figure>")
-        elif isinstance(b, Svg):
-            out.append(f"<figure>{(root / b.path).read_text()}<figcaption>"
-                       f"{_inline(b.caption)}</figcaption></figure>")
         elif isinstance(b, Code):
             out.append(f"<pre>{html.escape(b.text)}</pre>")
     out.append("</body></html>")
-    return "\n".join(out)
-
-
-# ------------------------------------------------------------------------- svg plot
-def svg_scatter(series: Mapping[str, Sequence[tuple[float, float, str]]], xlabel: str,
-                ylabel: str, title: str, width: int = 640, height: int = 420) -> str:
-    """A small scatter plot as SVG text (one colour per series, points labelled,
-    each series joined in the given order)."""
-    colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
-    pts = [(x, y) for s in series.values() for x, y, _ in s
-           if math.isfinite(x) and math.isfinite(y)]
-    if not pts:
-        pts = [(0.0, 0.0), (1.0, 1.0)]
-    x0, x1 = min(p[0] for p in pts), max(p[0] for p in pts)
-    y0, y1 = min(p[1] for p in pts), max(p[1] for p in pts)
-    dx, dy = (x1 - x0) or 1.0, (y1 - y0) or 1.0
-    # pad the ranges, but do not cross zero for non-negative data
-    x0 = max(0.0, x0 - 0.08 * dx) if x0 >= 0 else x0 - 0.08 * dx
-    y0 = max(0.0, y0 - 0.08 * dy) if y0 >= 0 else y0 - 0.08 * dy
-    x1, y1 = x1 + 0.08 * dx, y1 + 0.08 * dy
-    left, right, top, bottom = 80, 150, 40, 60
-    pw, ph = width - left - right, height - top - bottom
-
-    def sx(x):
-        return left + (x - x0) / (x1 - x0) * pw
-
-    def sy(y):
-        return top + ph - (y - y0) / (y1 - y0) * ph
-
-    e = html.escape
-    out = [f"<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' "
-           f"font-family='sans-serif' font-size='11'>",
-           f"<rect x='{left}' y='{top}' width='{pw}' height='{ph}' fill='none' stroke='#333'/>",
-           f"<text x='{left + pw / 2}' y='20' text-anchor='middle' font-size='13'>{e(title)}</text>",
-           f"<text x='{left + pw / 2}' y='{height - 15}' text-anchor='middle'>{e(xlabel)}</text>",
-           f"<text x='18' y='{top + ph / 2}' text-anchor='middle' "
-           f"transform='rotate(-90 18 {top + ph / 2})'>{e(ylabel)}</text>"]
-    for i in range(6):
-        xv = x0 + (x1 - x0) * i / 5
-        yv = y0 + (y1 - y0) * i / 5
-        out.append(f"<line x1='{sx(xv):.1f}' y1='{top + ph}' x2='{sx(xv):.1f}' "
-                   f"y2='{top + ph + 5}' stroke='#333'/><text x='{sx(xv):.1f}' "
-                   f"y='{top + ph + 18}' text-anchor='middle'>{fmt(xv, 3)}</text>")
-        out.append(f"<line x1='{left - 5}' y1='{sy(yv):.1f}' x2='{left}' y2='{sy(yv):.1f}' "
-                   f"stroke='#333'/><text x='{left - 8}' y='{sy(yv) + 4:.1f}' "
-                   f"text-anchor='end'>{fmt(yv, 3)}</text>")
-    for k, (name, s) in enumerate(series.items()):
-        c = colours[k % len(colours)]
-        fin = [(x, y, lab) for x, y, lab in s if math.isfinite(x) and math.isfinite(y)]
-        if len(fin) > 1:
-            d = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y, _ in fin)
-            out.append(f"<polyline points='{d}' fill='none' stroke='{c}' stroke-width='1'/>")
-        for x, y, lab in fin:
-            out.append(f"<circle cx='{sx(x):.1f}' cy='{sy(y):.1f}' r='4' fill='{c}'/>")
-            if lab:
-                out.append(f"<text x='{sx(x) + 6:.1f}' y='{sy(y) - 6:.1f}' fill='{c}' "
-                           f"font-size='9'>{e(lab)}</text>")
-        ly = top + 15 + 18 * k
-        out.append(f"<circle cx='{left + pw + 15}' cy='{ly}' r='4' fill='{c}'/>"
-                   f"<text x='{left + pw + 24}' y='{ly + 4}'>{e(name)}</text>")
-    out.append("</svg>")
     return "\n".join(out)
 
 
@@ -535,9 +465,10 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
                      fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]), fmt(m["rms_plan_err"]),
                      fmt(m["peak_force"]), fmt(m["peak_planned_u"]), fmt(m["residual_max"]),
                      m["status"] + f" ({ref['label']}, for reference)", ref["dir"]])
-    svg = svg_scatter(series, "peak applied force |u| [N]", "RMS |x - x^N| [m]",
-                      "Well-posed variant: tracking error against peak force")
-    (root / "tradeoff.svg").write_text(svg)
+    from .plots import plot_tradeoff
+
+    plot_tradeoff(series, root / "tradeoff.png", "peak applied force |u| [N]",
+                  "RMS |x - x^N| [m]", "Well-posed variant: tracking error against peak force")
     return [Heading("Trade-off study"),
             Para("The well-posed variant over a grid of the control-force tolerance A_u and the "
                  "tracking tolerance A_x (all else as above): how close the plant follows the "
@@ -546,7 +477,7 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
             Table(["A_u [N]", "A_x [m]", "RMS |x - x^N| [m]", "max |x - x^N| [m]",
                    "RMS |x_opt - x^N| [m]", "peak force [N]", "peak planned u [N]",
                    "max |c_j| [m]", "status", "folder"], rows),
-            Svg(Path("tradeoff.svg"), "Tracking error against peak force, one line per A_x")]
+            Image(Path("tradeoff.png"), "Tracking error against peak force, one line per A_x")]
 
 
 _SENS_CLAIMS = ("fig3_tracking", "fig3_grad", "adaptive_on", "fluctuations")

@@ -68,8 +68,9 @@ def test_report_has_a_verdict_for_every_claim(repro):
     assert set(got.values()) <= VERDICTS
     assert "QUICK RUN" in md                         # --quick says so
     html = (repro / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 4 * 6    # Figs 2-7 of four cases
-    assert "<svg" in html                            # the trade-off figure, inline
+    # Figs 2-7 of four cases and the trade-off figure, all embedded
+    assert html.count("data:image/png;base64,") >= 4 * 6 + 1
+    assert "alt='Tracking error against peak force" in html
     assert "src='" not in html.replace("src='data:", "")   # nothing linked from outside
 
 
