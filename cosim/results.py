@@ -286,11 +286,25 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
             f.write(",".join(cells) + "\n")
     np.savez_compressed(out / "horizons_detail.npz", **recorder.detail())
     with open(out / "run.json", "w", encoding="utf-8") as f:
-        json.dump(dict(meta), f, indent=2, default=_json_default)
+        # strict JSON: a value that is not available (NaN, inf) is written as null
+        json.dump(_strict(dict(meta)), f, indent=2, default=_json_default, allow_nan=False)
         f.write("\n")
     if scenario_toml is not None:
         (out / "scenario.toml").write_text(scenario_toml, encoding="utf-8")
     return out
+
+
+def _strict(o: Any) -> Any:
+    """``o`` with every non-finite float replaced by None (JSON null)."""
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, np.ndarray):
+        o = o.tolist()
+    if isinstance(o, (list, tuple)):
+        return [_strict(v) for v in o]
+    return o
 
 
 def _json_default(o: Any):
@@ -336,6 +350,9 @@ def load_run(path: str | Path) -> RunData:
     meta = {}
     if (p / "run.json").is_file():
         meta = json.loads((p / "run.json").read_text(encoding="utf-8"))
+        summary = meta.get("summary")
+        if isinstance(summary, dict):  # null = not available: NaN again for arithmetic
+            meta["summary"] = {k: math.nan if v is None else v for k, v in summary.items()}
     return RunData(p, steps, horizons, detail, meta)
 
 

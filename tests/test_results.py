@@ -93,3 +93,16 @@ def test_nan_survives(tmp_path):
     write_run(tmp_path, rec, {"summary": {"x": math.nan}})
     assert math.isnan(load_run(tmp_path).steps["xdd"][0])
     assert math.isnan(pd.read_csv(tmp_path / "steps.csv")["xdd"][0])
+
+
+def test_run_json_is_strict_json_with_null_for_unavailable_values(tmp_path):
+    s = load_scenario(None, ["plant.kind=model", "timing.t_end=0.02"])  # no eigenvalues
+    result = run(s, out_dir=tmp_path, progress=False)
+    assert math.isnan(result.summary["eig_min_min"])
+
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    meta = json.loads((tmp_path / "run.json").read_text(), parse_constant=refuse)
+    assert meta["summary"]["eig_min_min"] is None
+    assert math.isnan(load_run(tmp_path).summary["eig_min_min"])  # NaN again when read back
