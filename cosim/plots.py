@@ -41,7 +41,9 @@ def _title(run: RunData) -> str:
     h, tr = sc.get("horizon", {}), sc.get("tracker", {})
     parts = []
     if h:
-        parts.append(f"{h.get('solver', '?')}, A_opt = {h.get('a_opt', '?'):g}, G = {h.get('G')}")
+        solver = h.get("solver", "?")
+        a_opt = f", A_opt = {h['a_opt']:g}" if solver == "fpt" and "a_opt" in h else ""
+        parts.append(f"{solver}{a_opt}, G = {h.get('G')}")
     if tr:
         parts.append("adaptivity " + ("on" if tr.get("adaptive", True) else "off"))
     status = run.meta.get("status")
