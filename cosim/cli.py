@@ -14,6 +14,7 @@ from .errors import UserError
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: list[str] = [
+    "cosim.sweep",
 ]
 
 

@@ -1,0 +1,528 @@
+"""Many co-simulations at once: ``fpt-cosim sweep`` and ``fpt-cosim plot-sweep``.
+
+A sweep file (see :mod:`cosim.sweep_spec`) expands to a list of runs, each a
+set of overrides of one base scenario. The runs execute on a local process
+pool (default) or on an existing ``dask.distributed`` cluster
+(``--scheduler``); the plant FMU's bytes are sent to the workers, which need
+no shared file system, and each worker keeps its FMU instance across runs.
+Results go to one folder (see :mod:`cosim.sweep_store`); an interrupted
+sweep continues with ``--resume``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import signal
+import sys
+import time
+import tomllib
+import uuid
+import zlib
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import UserError
+from .sweep_spec import RunSpec, SweepSpec, expand, grid_from_strings, parse_sweep_table
+from .sweep_store import SweepStore, read_summary
+from .sweep_worker import RunTask, execute, fmu_digest, install_fmus
+
+__all__ = [
+    "Sweep",
+    "SweepOutcome",
+    "load_sweep",
+    "run_sweep",
+    "register",
+]
+
+#: Crashes of a worker process while a run is in flight after which that run is
+#: recorded as ``crashed`` instead of being tried again.
+MAX_CRASHES = 2
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A sweep ready to run: the base scenario and the expanded runs."""
+
+    base: Any
+    """The :class:`cosim.scenario.Scenario` every run starts from."""
+    spec: SweepSpec
+    runs: tuple[RunSpec, ...]
+    source: str = ""
+    """Where the sweep came from (file path), for the manifest."""
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What :func:`run_sweep` did."""
+
+    out_dir: Path
+    total: int
+    """Runs in the sweep."""
+    skipped: int
+    """Runs already recorded (``--resume``) and not run again."""
+    ran: int
+    """Runs finished in this call."""
+    failed: int
+    """Of all recorded runs, those whose status is not ``ok``."""
+    wall_time: float
+    """Seconds spent in this call (from the first task to the last record)."""
+    task_time: float
+    """Sum of the workers' task times of the runs finished in this call."""
+
+
+# --------------------------------------------------------------------------
+# loading
+# --------------------------------------------------------------------------
+def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
+               sets: Sequence[str] = (), seed: int | None = None) -> Sweep:
+    """Read a sweep file (a scenario file with a ``[sweep]`` table) and add the
+    command line's ``--grid FIELD=V1,V2`` and ``--set FIELD=V``."""
+    from .scenario import apply_overrides, load_scenario
+
+    table: dict[str, Any] = {}
+    base_path: Path | None = None
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise UserError(f"sweep file {path} does not exist") from None
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise UserError(f"cannot read sweep file {path}: {exc}") from None
+        table = data.get("sweep", {})
+        if not isinstance(table, dict):
+            raise UserError(f"{path}: [sweep] must be a table")
+        if table.get("base"):
+            base_path = (path.parent / table["base"]).resolve()
+            if [k for k in data if k != "sweep"]:
+                raise UserError(f"{path}: give the base scenario either as "
+                                "[sweep] base = FILE or as tables in this file, not both")
+        else:
+            base_path = path
+    table = dict(table)
+    if grid:
+        merged = dict(table.get("grid", {}))
+        merged.update(grid_from_strings(grid))
+        table["grid"] = merged
+    if seed is not None:
+        table["seed"] = seed
+    spec = parse_sweep_table(table)
+    base = load_scenario(base_path) if base_path is not None else load_scenario(None)
+    if sets:
+        base = apply_overrides(base, list(sets))
+    return Sweep(base, spec, tuple(expand(spec)), str(path or ""))
+
+
+def _resolve_tasks(sweep: Sweep, *, keep_files: bool, compress: bool
+                   ) -> tuple[list[RunTask], dict[str, bytes]]:
+    """Scenarios of every run (checked here, before anything runs) and the
+    bytes of the plant FMUs they use."""
+    from .scenario import apply_overrides
+
+    fmus: dict[str, bytes] = {}
+    digests: dict[tuple[str, int], str] = {}
+    tasks = []
+    for run in sweep.runs:
+        try:
+            scenario = apply_overrides(sweep.base, run.overrides)
+        except UserError as exc:
+            raise UserError(f"sweep run {run.index} ({run.overrides}): {exc}") from None
+        key = (str(scenario.plant.fmu or ""), int(scenario.plant.fmi_version))
+        if key not in digests:
+            fmu_path = _fmu_path(*key)
+            data = fmu_path.read_bytes()
+            digests[key] = fmu_digest(data)
+            fmus[digests[key]] = data
+        tasks.append(RunTask(run.run_id, run.index, dict(run.overrides), scenario,
+                             digests[key], keep_files=keep_files, compress=compress))
+    return tasks, fmus
+
+
+def _fmu_path(fmu: str, fmi_version: int) -> Path:
+    if fmu:
+        path = Path(fmu)
+        if not path.is_file():
+            raise UserError(f"plant FMU {path} does not exist")
+        return path
+    import plant_fmu
+
+    try:
+        return Path(plant_fmu.build(fmi_version))
+    except plant_fmu.BuildError as exc:
+        raise UserError(str(exc)) from None
+
+
+def manifest_of(sweep: Sweep) -> dict[str, Any]:
+    from .scenario import scenario_to_dict
+
+    return {
+        "format": 1,
+        "source": sweep.source,
+        "seed": sweep.spec.seed,
+        "fields": list(sweep.spec.fields),
+        "base": scenario_to_dict(sweep.base),
+        "runs": [{"index": r.index, "run_id": r.run_id, "overrides": r.overrides}
+                 for r in sweep.runs],
+    }
+
+
+# --------------------------------------------------------------------------
+# progress
+# --------------------------------------------------------------------------
+class Progress:
+    """One line on a stream: runs done/failed of the total and the time left."""
+
+    def __init__(self, total: int, already: int, stream=None, *, enabled: bool = True):
+        self.total = total
+        self.done = already
+        self.failed = 0
+        self.new = 0
+        self.start = time.perf_counter()
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last = 0.0
+
+    def update(self, ok: bool) -> None:
+        self.done += 1
+        self.new += 1
+        self.failed += 0 if ok else 1
+        now = time.perf_counter()
+        if self.enabled and (self.tty and now - self._last > 0.1
+                             or now - self._last > 5.0 or self.done == self.total):
+            self._last = now
+            self._show(now)
+
+    def _show(self, now: float, end: str = "") -> None:
+        elapsed = now - self.start
+        left = self.total - self.done
+        eta = elapsed / self.new * left if self.new else float("nan")
+        line = (f"sweep: {self.done}/{self.total} done, {self.failed} failed, "
+                f"elapsed {_clock(elapsed)}, ETA {_clock(eta) if left else '0:00:00'}")
+        if self.tty:
+            self.stream.write("\r" + line.ljust(72) + end)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            self._show(time.perf_counter(), end="\n")
+
+
+def _clock(seconds: float) -> str:
+    if seconds != seconds or seconds == float("inf"):
+        return "?"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+# --------------------------------------------------------------------------
+# execution
+# --------------------------------------------------------------------------
+Runner = Callable[..., tuple[dict[str, Any], dict[str, bytes]]]
+Deliver = Callable[[dict[str, Any], dict[str, bytes]], None]
+
+
+def _failure(task: RunTask, status: str, message: str) -> dict[str, Any]:
+    return {"run_id": task.run_id, "index": task.index, "overrides": task.overrides,
+            "status": status, "message": message, "summary": {},
+            "task_time": float("nan"), "worker": ""}
+
+
+def _pool_context():
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        # The fork server imports these once; every worker forks from it.
+        ctx.set_forkserver_preload(["cosim.sweep_worker", "cosim.master"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
+                  *, workers: int, runner: Runner = execute) -> None:
+    """Run ``tasks`` on a pool of ``workers`` processes (0: in this process).
+
+    A run that makes its worker process die is tried again on a fresh pool;
+    one that was in flight during ``MAX_CRASHES`` crashes is recorded as
+    ``crashed``.
+    """
+    if workers <= 0:
+        install_fmus(dict(fmus))
+        for task in tasks:
+            deliver(*runner(task))
+        return
+    pending = deque(tasks)
+    crashes: dict[str, int] = {}
+    ctx = _pool_context()
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
+                                   initializer=install_fmus, initargs=(dict(fmus),))
+        inflight: dict[Any, RunTask] = {}
+        broken = False
+        try:
+            while (pending or inflight) and not broken:
+                while pending and len(inflight) < 2 * workers:
+                    task = pending.popleft()
+                    inflight[pool.submit(runner, task)] = task
+                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    exc = fut.exception()
+                    if isinstance(exc, BrokenProcessPool):
+                        broken = True
+                        continue
+                    task = inflight.pop(fut)
+                    if exc is not None:
+                        deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
+                    else:
+                        deliver(*fut.result())
+        except BrokenProcessPool:
+            broken = True
+        finally:
+            pool.shutdown(wait=not broken, cancel_futures=True)
+        if broken:
+            for task in reversed(list(inflight.values())):
+                crashes[task.run_id] = crashes.get(task.run_id, 0) + 1
+                if crashes[task.run_id] >= MAX_CRASHES:
+                    deliver(_failure(task, "crashed", "the worker process died during "
+                                     f"this run {MAX_CRASHES} times"), {})
+                else:
+                    pending.appendleft(task)
+
+
+def _connect(scheduler: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UserError("--scheduler needs Dask: pip install 'fpt-cosim[distributed]'") from None
+    try:
+        if "://" not in scheduler and Path(scheduler).is_file():
+            return Client(scheduler_file=scheduler, timeout="30s")
+        return Client(scheduler, timeout="30s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+
+
+def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
+                 *, scheduler: Any, runner: Runner = execute) -> None:
+    """Run ``tasks`` on a ``dask.distributed`` cluster.
+
+    ``scheduler`` is an address (``tcp://host:port``), a scheduler file, or an
+    existing ``distributed.Client``. Each FMU is scattered to the workers once;
+    Dask re-runs the task of a worker that disappears, and a task that keeps
+    killing workers comes back as ``crashed``.
+    """
+    from distributed import Client, as_completed
+
+    own = not isinstance(scheduler, Client)
+    client = _connect(scheduler) if own else scheduler
+    try:
+        blobs = {d: client.scatter(data, broadcast=True, hash=True) for d, data in fmus.items()}
+        session = uuid.uuid4().hex[:8]
+        futures = {}
+        for task in tasks:
+            fut = client.submit(runner, task, blobs.get(task.fmu_digest),
+                                key=f"fpt-cosim-run-{task.run_id}-{session}", pure=False)
+            futures[fut.key] = (fut, task)
+        for fut in as_completed([f for f, _ in futures.values()]):
+            _, task = futures.pop(fut.key)
+            if fut.status == "finished":
+                try:
+                    record, files = fut.result()
+                except Exception as exc:  # a result that cannot be fetched
+                    record, files = _failure(task, "error", f"{type(exc).__name__}: {exc}"), {}
+            else:
+                exc = fut.exception()
+                status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"
+                record, files = _failure(task, status, f"{type(exc).__name__}: {exc}"), {}
+            fut.release()
+            deliver(record, files)
+    finally:
+        if own:
+            client.close()
+
+
+def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
+              scheduler: Any = None, resume: bool = False, retry_failed: bool = False,
+              summary_only: bool = False, progress: bool = True,
+              runner: Runner = execute, stream=None) -> SweepOutcome:
+    """Run every run of ``sweep`` not yet recorded in ``out_dir``.
+
+    ``workers``: local pool size (default: the number of cores; 0 runs in this
+    process). ``scheduler``: run on a Dask cluster instead (address, scheduler
+    file or ``distributed.Client``). ``runner`` is the worker-side function
+    (replaceable for tests of the bookkeeping).
+    """
+    store = SweepStore(out_dir, manifest_of(sweep), resume=resume)
+    try:
+        skip = store.done(retry_failed=retry_failed) if resume else set()
+        todo_runs = [r for r in sweep.runs if r.run_id not in skip]
+        skipped = len(sweep.runs) - len(todo_runs)
+        todo = Sweep(sweep.base, sweep.spec, tuple(todo_runs), sweep.source)
+        compressed = scheduler is not None  # files cross a network
+        tasks, fmus = _resolve_tasks(todo, keep_files=not summary_only,
+                                     compress=compressed)
+        bar = Progress(len(sweep.runs), skipped, stream, enabled=progress)
+        last_summary = [time.perf_counter()]
+        task_time = [0.0]
+
+        def deliver(record: dict[str, Any], files: dict[str, bytes]) -> None:
+            if compressed and files:
+                files = {k: zlib.decompress(v) for k, v in files.items()}
+            if store.add(record, files):
+                bt = record.get("task_time")
+                task_time[0] += bt if isinstance(bt, float) and bt == bt else 0.0
+                bar.update(record.get("status") == "ok")
+                now = time.perf_counter()
+                if now - last_summary[0] > 2.0:
+                    store.write_summary()
+                    last_summary[0] = now
+
+        start = time.perf_counter()
+        restore = _terminate_as_interrupt()
+        try:
+            if tasks:
+                if scheduler is not None:
+                    execute_dask(tasks, fmus, deliver, scheduler=scheduler, runner=runner)
+                else:
+                    n = (os.cpu_count() or 1) if workers is None else workers
+                    execute_local(tasks, fmus, deliver, workers=n, runner=runner)
+        finally:
+            restore()
+            wall = time.perf_counter() - start
+            store.write_summary()
+            bar.close()
+        failed = sum(1 for r in store.rows() if r.get("status") != "ok")
+        return SweepOutcome(Path(out_dir), len(sweep.runs), skipped, bar.new, failed,
+                            wall, task_time[0])
+    finally:
+        store.close()
+
+
+def _terminate_as_interrupt() -> Callable[[], None]:
+    """While a sweep runs, SIGTERM stops it like Ctrl-C (records kept, summary
+    written). Returns a function restoring the previous handler."""
+    if threading_main() is False:
+        return lambda: None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def threading_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+# --------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "sweep", help="run many scenarios (a sweep file) on a local pool or a Dask cluster",
+        description="Run every scenario of a sweep file (a scenario file with a [sweep] "
+        "table; see docs/sweep.md) and collect DIR/summary.csv.")
+    p.add_argument("file", nargs="?", help="sweep file (TOML); without it, the paper's "
+                   "scenario swept by --grid")
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--workers", "-j", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="run on a Dask cluster: tcp://HOST:PORT or a scheduler file")
+    p.add_argument("--resume", action="store_true",
+                   help="continue a sweep in DIR: recorded runs are not run again")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="with --resume, run the failed runs again too")
+    p.add_argument("--summary-only", action="store_true",
+                   help="write summary.csv only, no run folders")
+    p.add_argument("--grid", action="append", default=[], metavar="FIELD=V1,V2,...",
+                   help="sweep FIELD over the values (adds to the file's [sweep.grid])")
+    p.add_argument("--set", action="append", default=[], dest="sets", metavar="FIELD=V",
+                   help="change the base scenario")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random samples")
+    p.add_argument("--dry-run", action="store_true",
+                   help="list the runs and their ids, run nothing")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_sweep)
+
+    q = subparsers.add_parser(
+        "plot-sweep", help="plot a metric of a sweep against one or two swept fields",
+        description="Plot a summary metric of a finished sweep against a swept field, "
+        "one line per value of a second field (--by) or as a map over two (--y).")
+    q.add_argument("dir", help="sweep folder (holding summary.csv)")
+    q.add_argument("--metric", "-m", default="rms_track_err", help="summary column")
+    q.add_argument("--x", "-x", dest="x", help="swept field on the x axis "
+                   "(default: the first swept field)")
+    q.add_argument("--by", help="one line per value of this swept field")
+    q.add_argument("--y", dest="y", help="second field: a colour map over (x, y)")
+    q.add_argument("--logx", action="store_true", help="logarithmic x axis (|x|)")
+    q.add_argument("--logy", action="store_true", help="logarithmic metric axis")
+    q.add_argument("--out", "-o", help="image file (default DIR/<metric>.png)")
+    q.set_defaults(func=_cmd_plot_sweep)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    if args.file is None and not args.grid:
+        raise UserError("sweep: give a sweep file or at least one --grid FIELD=V1,V2")
+    if args.workers is not None and args.workers < 0:
+        raise UserError("--workers must be >= 0")
+    if args.retry_failed and not args.resume:
+        raise UserError("--retry-failed goes with --resume")
+    sweep = load_sweep(args.file, grid=args.grid, sets=args.sets, seed=args.seed)
+    if args.dry_run:
+        for run in sweep.runs:
+            print(run.index, run.run_id, run.overrides)
+        return 0
+    outcome = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+                        resume=args.resume, retry_failed=args.retry_failed,
+                        summary_only=args.summary_only, progress=not args.quiet)
+    where = f"{outcome.out_dir / 'summary.csv'}"
+    print(f"sweep: {outcome.ran} run(s) finished, {outcome.skipped} already done, "
+          f"{outcome.failed} failed of {outcome.total}; {where}")
+    return 1 if outcome.failed else 0
+
+
+def _cmd_plot_sweep(args: argparse.Namespace) -> int:
+    from . import plots
+
+    rows = read_summary(args.dir)
+    if not rows:
+        raise UserError(f"{args.dir}: the summary has no rows")
+    manifest_fields = _swept_fields(Path(args.dir))
+    x = args.x or (manifest_fields[0] if manifest_fields else None)
+    if x is None:
+        raise UserError("plot-sweep: name the swept field to plot against with --x")
+    for name in (x, args.by, args.y):
+        if name is not None and name not in rows[0]:
+            raise UserError(f"plot-sweep: {name!r} is not a column of the summary "
+                            f"(fields: {', '.join(manifest_fields)})")
+    if args.metric not in rows[0]:
+        raise UserError(f"plot-sweep: {args.metric!r} is not a column of the summary")
+    if args.by and args.y:
+        raise UserError("plot-sweep: give --by or --y, not both")
+    out = Path(args.out) if args.out else Path(args.dir) / f"{args.metric}.png"
+    path = plots.plot_sweep(rows, metric=args.metric, x=x, by=args.by, y=args.y,
+                            out_path=out, logx=args.logx, logy=args.logy)
+    print(path)
+    return 0
+
+
+def _swept_fields(out_dir: Path) -> list[str]:
+    import json
+
+    try:
+        return list(json.loads((out_dir / "sweep.json").read_text())["fields"])
+    except (OSError, ValueError, KeyError):
+        return []
