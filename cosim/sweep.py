@@ -127,21 +127,24 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool, compress: bool
     from .scenario import apply_overrides
 
     fmus: dict[str, bytes] = {}
-    digests: dict[tuple[str, int], str] = {}
+    digests: dict[tuple[str, int], tuple[str, str]] = {}
     tasks = []
     for run in sweep.runs:
         try:
             scenario = apply_overrides(sweep.base, run.overrides)
         except UserError as exc:
             raise UserError(f"sweep run {run.index} ({run.overrides}): {exc}") from None
-        key = (str(scenario.plant.fmu or ""), int(scenario.plant.fmi_version))
-        if key not in digests:
-            fmu_path = _fmu_path(*key)
-            data = fmu_path.read_bytes()
-            digests[key] = fmu_digest(data)
-            fmus[digests[key]] = data
+        digest, source = None, ""
+        if scenario.plant.kind == "fmu":
+            key = (str(scenario.plant.fmu or ""), int(scenario.plant.fmi_version))
+            if key not in digests:
+                fmu_path = _fmu_path(*key)
+                data = fmu_path.read_bytes()
+                digests[key] = (fmu_digest(data), str(fmu_path.resolve()))
+                fmus[digests[key][0]] = data
+            digest, source = digests[key]
         tasks.append(RunTask(run.run_id, run.index, dict(run.overrides), scenario,
-                             digests[key], keep_files=keep_files, compress=compress))
+                             digest, source, keep_files=keep_files, compress=compress))
     return tasks, fmus
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunTask", "install_fmus", "execute", "fmu_digest"]
+__all__ = ["RunTask", "install_fmus", "execute", "fmu_digest", "plant_arguments", "worker_name"]
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,10 @@ class RunTask:
     scenario: Any
     """The resolved :class:`cosim.scenario.Scenario` of this run."""
     fmu_digest: str | None
-    """SHA-256 of the plant FMU's bytes (sent separately, once per worker)."""
+    """SHA-256 of the plant FMU's bytes (sent separately, once per worker);
+    None when the scenario's plant is not an FMU."""
+    fmu_source: str = ""
+    """Path of the FMU where the driver read it (recorded in run.json)."""
     keep_files: bool = True
     """Return the run folder's files (False for ``--summary-only``)."""
     compress: bool = False
@@ -48,7 +51,11 @@ def fmu_digest(data: bytes) -> str:
 
 _lock = threading.Lock()
 _fmu_bytes: dict[str, bytes] = {}
-_fmu_dirs: dict[str, tuple[Path, Path]] = {}  # digest -> (fmu file, unzip dir)
+_fmu_paths: dict[str, Path] = {}  # digest -> the FMU file on this worker
+_counter = [0]
+
+#: Plant instances a worker thread keeps (one per FMU and plant settings).
+MAX_PLANTS = 4
 _local = threading.local()
 _scratch: Path | None = None
 
@@ -72,62 +79,90 @@ def _scratch_dir() -> Path:
     return _scratch
 
 
-def _fmu_files(digest: str, data: bytes | None) -> tuple[Path, Path]:
-    """The FMU file and its extracted folder on this worker (extracted once)."""
+def _fmu_file(digest: str, data: bytes | None) -> Path:
+    """The FMU file on this worker, written once from the bytes it was sent."""
     with _lock:
-        if digest in _fmu_dirs:
-            return _fmu_dirs[digest]
+        if digest in _fmu_paths:
+            return _fmu_paths[digest]
         if data is None:
             data = _fmu_bytes.get(digest)
         if data is None:
             raise RuntimeError(f"plant FMU {digest[:12]} was not sent to this worker")
         if fmu_digest(data) != digest:
             raise RuntimeError(f"plant FMU {digest[:12]} arrived damaged")
-        import fmpy
-
         folder = _scratch_dir() / digest[:16]
         folder.mkdir(parents=True, exist_ok=True)
-        fmu_path = folder / "plant.fmu"
-        fmu_path.write_bytes(data)
-        unzipdir = Path(fmpy.extract(str(fmu_path), unzipdir=str(folder / "unzipped")))
-        _fmu_dirs[digest] = (fmu_path, unzipdir)
+        path = folder / "plant.fmu"
+        path.write_bytes(data)
+        _fmu_paths[digest] = path
         _fmu_bytes.pop(digest, None)
-        return fmu_path, unzipdir
+        return path
+
+
+def plant_arguments(scenario: Any) -> tuple[dict[str, str], dict[str, Any], dict[str, Any]]:
+    """``(mapping, parameters, options)`` of the FMU plant a scenario describes,
+    as :func:`cosim.master.make_plant` builds it: the built-in FMU gets the
+    parameters of ``models.plant`` and the initial state, a user FMU only
+    ``plant.parameters``."""
+    from .master import resolve_model
+
+    p = scenario.plant
+    if p.fmu:
+        params = dict(p.parameters)
+    else:
+        model = resolve_model(scenario.models.plant, "plant")
+        params = {**{n: float(getattr(model, n)) for n in ("m", "k", "b", "d", "c", "e")},
+                  "x0": p.x0, "v0": p.v0, **p.parameters}
+    options = {"interface": p.interface, "me_substeps": p.me_substeps, "v0": p.v0}
+    return dict(p.map), params, options
 
 
 def _plant(task: RunTask, data: bytes | None):
-    """This thread's plant for the task's FMU and mapping, made once."""
+    """This thread's plant for the task's FMU and plant settings, made once and
+    reset by the master at the start of each run."""
     from .plant import FMUPlant
 
-    plant_cfg = task.scenario.plant
-    mapping = dict(getattr(plant_cfg, "map", None) or {})
-    parameters = dict(getattr(plant_cfg, "parameters", None) or {})
-    key = (task.fmu_digest, tuple(sorted(mapping.items())),
-           tuple(sorted(parameters.items())))
+    mapping, parameters, options = plant_arguments(task.scenario)
+    key = (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options))
     cache = getattr(_local, "plants", None)
     if cache is None:
         cache = _local.plants = {}
-    plant = cache.get(key)
-    if plant is None:
-        fmu_path, unzipdir = _fmu_files(task.fmu_digest, data)
-        if len(cache) >= 8:  # a sweep over plant parameters: keep a few
-            old_key = next(iter(cache))
-            _close(cache.pop(old_key))
-        plant = FMUPlant(fmu_path, mapping=mapping or None,
-                         parameters=parameters or None, unzipdir=unzipdir)
-        cache[key] = plant
+    entry = cache.pop(key, None)
+    if entry is None:
+        fmu_path = _fmu_file(task.fmu_digest, data)
+        while len(cache) >= MAX_PLANTS:  # a sweep over plant parameters: keep a few
+            _discard(cache.pop(next(iter(cache))))
+        with _lock:
+            _counter[0] += 1
+            unzipdir = fmu_path.parent / f"unzipped-{_counter[0]}"
+        plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
+        entry = (plant, unzipdir)
+    cache[key] = entry  # most recently used last
+    plant = entry[0]
+    if task.fmu_source and isinstance(getattr(plant, "fmu_info", None), dict):
+        plant.fmu_info["path"] = task.fmu_source  # where the driver found it
     return plant
 
 
-def _close(plant: Any) -> None:
-    for name in ("close", "terminate", "free"):
-        fn = getattr(plant, name, None)
-        if callable(fn):
-            try:
-                fn()
-            except Exception:
-                pass
-            return
+def _freeze(d: dict[str, Any]) -> tuple:
+    return tuple(sorted((k, repr(v)) for k, v in d.items()))
+
+
+def _discard(entry: tuple[Any, Path]) -> None:
+    import shutil
+
+    plant, unzipdir = entry
+    try:
+        plant.close()
+    except Exception:
+        pass
+    shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars as Python numbers (for JSON)."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) and getattr(value, "shape", None) == () else value
 
 
 def worker_name() -> str:
@@ -150,6 +185,7 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
     when ``task.keep_files`` is False).
     """
     from . import master
+    from .errors import UserError
 
     start = time.perf_counter()
     status, message, summary = "error", "", {}
@@ -162,9 +198,9 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
             result = master.run(task.scenario, plant=plant, out_dir=out_dir)
             status = str(result.status)
             message = str(result.message or "")
-            summary = dict(result.summary or {})
+            summary = {k: _plain(v) for k, v in (result.summary or {}).items()}
         except Exception as exc:  # a failing run is a result, not a crash
-            status = "error"
+            status = "setup_error" if isinstance(exc, UserError) else "error"
             message = f"{type(exc).__name__}: {exc}"
             tb = traceback.format_exc(limit=6)
             if out_dir is not None:
