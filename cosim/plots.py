@@ -174,3 +174,111 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     ax3.set_xlabel("time (s)")
     save(fig, FIGURES[5])
     return paths
+
+
+# --- sweeps (fpt-cosim plot-sweep) ------------------------------------------------
+
+__all__ += ["plot_sweep"]
+
+def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=False):
+    """A summary metric of a sweep against one or two swept fields (one PNG).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of a sweep's ``summary.csv`` (:func:`cosim.sweep_store.read_summary`).
+    metric : str
+        Column to plot (e.g. ``"rms_track_err"``).
+    x : str
+        Swept field on the horizontal axis.
+    by : str, optional
+        One line per value of this field.
+    y : str, optional
+        Second field: a colour map of the metric over the (x, y) grid instead
+        of lines (median where several runs share a cell).
+    out_path : path
+        The image to write.
+    logx, logy : bool
+        Logarithmic axes; a field whose values are all negative is plotted as
+        its magnitude.
+
+    Runs whose status is not ``ok`` or whose metric is not a finite number are
+    left out and counted in the title. Returns the path written.
+    """
+    import math
+
+    from matplotlib.figure import Figure
+
+    out_path = Path(out_path)
+
+    def finite(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    good = [r for r in rows if r.get("status") == "ok" and finite(r.get(metric))]
+    left_out = len(rows) - len(good)
+
+    def axis(name):
+        """Numbers for a field's values, tick labels when categorical, and the label."""
+        values = [r.get(name) for r in good]
+        numeric = all(finite(v) for v in values)
+        if numeric:
+            negative = bool(values) and all(v < 0 for v in values)
+            return (lambda v: abs(v) if negative else v), None, (f"|{name}|" if negative else name)
+        levels = sorted({str(v) for v in values})
+        return (lambda v: levels.index(str(v))), levels, name
+
+    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
+    ax = fig.add_subplot()
+    fx, xlevels, xlabel = axis(x)
+    if y is None:
+        groups = {}
+        for r in good:
+            groups.setdefault(r.get(by) if by else None, []).append(r)
+        for key in sorted(groups, key=str):
+            pts = sorted(((fx(r[x]), float(r[metric])) for r in groups[key]))
+            xs = np.array([p[0] for p in pts], dtype=float)
+            ms = np.array([p[1] for p in pts])
+            ux = np.unique(xs)
+            med = np.array([np.median(ms[xs == u]) for u in ux])
+            label = f"{by} = {key}" if by else None
+            line, = ax.plot(ux, med, marker="o", label=label)
+            if len(ux) < len(xs):  # several runs per x: show them all
+                ax.scatter(xs, ms, s=10, alpha=0.4, color=line.get_color())
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(metric)
+        if logx and xlevels is None:
+            ax.set_xscale("log")
+        if logy:
+            ax.set_yscale("log")
+        if xlevels is not None:
+            ax.set_xticks(range(len(xlevels)), xlevels)
+        if by:
+            ax.legend()
+        ax.grid(True, alpha=0.3)
+    else:
+        fy, ylevels, ylabel = axis(y)
+        ux = sorted({fx(r[x]) for r in good})
+        uy = sorted({fy(r[y]) for r in good})
+        grid = np.full((len(uy), len(ux)), np.nan)
+        cells = {}
+        for r in good:
+            cells.setdefault((uy.index(fy(r[y])), ux.index(fx(r[x]))), []).append(float(r[metric]))
+        for (i, j), vals in cells.items():
+            grid[i, j] = np.median(vals)
+        data = np.log10(grid) if logy else grid
+        image = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+        fig.colorbar(image, ax=ax, label=f"log10 {metric}" if logy else metric)
+        ax.set_xticks(range(len(ux)), xlevels if xlevels is not None else [f"{v:.3g}" for v in ux])
+        ax.set_yticks(range(len(uy)), ylevels if ylevels is not None else [f"{v:.3g}" for v in uy])
+        for (i, j), vals in cells.items():
+            ax.text(j, i, f"{np.median(vals):.3g}", ha="center", va="center",
+                    fontsize=8, color="w")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+    title = f"{metric}: {len(good)} runs"
+    if left_out:
+        title += f" ({left_out} failed or without a value, not shown)"
+    ax.set_title(title, fontsize=10)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=120)
+    return out_path

@@ -82,30 +82,39 @@ class SweepOutcome:
 # --------------------------------------------------------------------------
 def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
                sets: Sequence[str] = (), seed: int | None = None) -> Sweep:
-    """Read a sweep file (a scenario file with a ``[sweep]`` table) and add the
-    command line's ``--grid FIELD=V1,V2`` and ``--set FIELD=V``."""
-    from .scenario import apply_overrides, load_scenario
+    """Read a sweep file and add the command line's ``--grid FIELD=V1,V2`` and
+    ``--set FIELD=V``.
+
+    The sweep file is a scenario file (the base of every run; entries it lacks
+    take the paper's values) with a ``[sweep]`` table, or holds only the
+    ``[sweep]`` table with ``base = "scenario.toml"`` (relative to the sweep
+    file). Without ``path`` the base is the paper's scenario.
+    """
+    from .scenario import PAPER_SCENARIO, apply_overrides, load_scenario, scenario_from_dict
 
     table: dict[str, Any] = {}
-    base_path: Path | None = None
+    base = PAPER_SCENARIO
     if path is not None:
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise UserError(f"sweep file {path} does not exist") from None
-        except (OSError, tomllib.TOMLDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise UserError(f"cannot read sweep file {path}: {exc}") from None
-        table = data.get("sweep", {})
+        table = data.pop("sweep", {})
         if not isinstance(table, dict):
             raise UserError(f"{path}: [sweep] must be a table")
         if table.get("base"):
-            base_path = (path.parent / table["base"]).resolve()
-            if [k for k in data if k != "sweep"]:
-                raise UserError(f"{path}: give the base scenario either as "
-                                "[sweep] base = FILE or as tables in this file, not both")
+            if data:
+                raise UserError(f"{path}: give the base scenario either as [sweep] "
+                                "base = FILE or as tables in this file, not both")
+            base = load_scenario(path.parent / str(table["base"]))
         else:
-            base_path = path
+            try:
+                base = scenario_from_dict(data)
+            except UserError as exc:
+                raise UserError(f"{path}: {exc}") from None
     table = dict(table)
     if grid:
         merged = dict(table.get("grid", {}))
@@ -114,7 +123,6 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
     if seed is not None:
         table["seed"] = seed
     spec = parse_sweep_table(table)
-    base = load_scenario(base_path) if base_path is not None else load_scenario(None)
     if sets:
         base = apply_overrides(base, list(sets))
     return Sweep(base, spec, tuple(expand(spec)), str(path or ""))

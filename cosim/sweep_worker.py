@@ -195,7 +195,7 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
         out_dir = Path(tmp) if task.keep_files else None
         try:
             plant = _plant(task, fmu) if task.fmu_digest else None
-            result = master.run(task.scenario, plant=plant, out_dir=out_dir)
+            result = master.run(task.scenario, plant=plant, out_dir=out_dir, progress=False)
             status = str(result.status)
             message = str(result.message or "")
             summary = {k: _plain(v) for k, v in (result.summary or {}).items()}
