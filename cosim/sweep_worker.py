@@ -122,8 +122,8 @@ def _plant(task: RunTask, data: bytes | None):
     reset by the master at the start of each run."""
     from .plant import FMUPlant
 
+    key = _plant_key(task)
     mapping, parameters, options = plant_arguments(task.scenario)
-    key = (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options))
     cache = getattr(_local, "plants", None)
     if cache is None:
         cache = _local.plants = {}
@@ -135,13 +135,34 @@ def _plant(task: RunTask, data: bytes | None):
         with _lock:
             _counter[0] += 1
             unzipdir = fmu_path.parent / f"unzipped-{_counter[0]}"
-        plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
+        try:
+            plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
+        except BaseException:
+            import shutil
+
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise
         entry = (plant, unzipdir)
     cache[key] = entry  # most recently used last
     plant = entry[0]
     if task.fmu_source and isinstance(getattr(plant, "fmu_info", None), dict):
         plant.fmu_info["path"] = task.fmu_source  # where the driver found it
     return plant
+
+
+def _plant_key(task: RunTask) -> tuple:
+    mapping, parameters, options = plant_arguments(task.scenario)
+    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options))
+
+
+def _forget_plant(task: RunTask) -> None:
+    cache = getattr(_local, "plants", None) or {}
+    try:
+        entry = cache.pop(_plant_key(task), None)
+    except Exception:
+        return
+    if entry is not None:
+        _discard(entry)
 
 
 def _freeze(d: dict[str, Any]) -> tuple:
@@ -157,6 +178,18 @@ def _discard(entry: tuple[Any, Path]) -> None:
     except Exception:
         pass
     shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def _write_failure_meta(out_dir: Path, task: RunTask, status: str, message: str) -> None:
+    """A run.json for a run that failed before the master could write one."""
+    import json
+
+    from .scenario import scenario_to_dict
+
+    meta = {"scenario": scenario_to_dict(task.scenario), "status": status,
+            "message": message, "fmu": {"path": task.fmu_source or None},
+            "summary": {}}
+    (out_dir / "run.json").write_text(json.dumps(meta, indent=1, default=str))
 
 
 def _plain(value: Any) -> Any:
@@ -202,9 +235,13 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
         except Exception as exc:  # a failing run is a result, not a crash
             status = "setup_error" if isinstance(exc, UserError) else "error"
             message = f"{type(exc).__name__}: {exc}"
-            tb = traceback.format_exc(limit=6)
             if out_dir is not None:
-                (out_dir / "error.txt").write_text(tb)
+                (out_dir / "error.txt").write_text(traceback.format_exc(limit=8))
+                if not (out_dir / "run.json").exists():
+                    _write_failure_meta(out_dir, task, status, message)
+        if status != "ok" and task.fmu_digest:
+            # An FMU that failed may not reset cleanly: the next run gets a new one.
+            _forget_plant(task)
         if out_dir is not None:
             for path in sorted(out_dir.rglob("*")):
                 if path.is_file():

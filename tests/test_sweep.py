@@ -1,0 +1,249 @@
+"""Sweeps with the real master and the real plant FMU: local pool, a Dask
+LocalCluster, single runs, failures, kill and resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.results import load_run
+from cosim.sweep import load_sweep, run_sweep
+from cosim.sweep_store import read_summary
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Columns that measure time on this machine, not the co-simulation.
+TIMING = {"worker", "task_time", "wall_time", "solve_time_median", "controller_time_median",
+          "controller_time_p99", "controller_time_max", "deadline_misses",
+          "real_time_factor"}
+
+BASE = """
+[timing]
+t_end = {t_end}
+"""
+
+SMALL = """
+[sweep]
+base = "base.toml"
+
+[sweep.grid]
+"horizon.a_opt" = [-1e-5, -1e-3, -1e-2]
+"tracker.adaptive" = [true, false]
+"""
+
+
+@pytest.fixture(scope="module")
+def fmu_path(tmp_path_factory):
+    import plant_fmu
+
+    os.environ.setdefault("FPT_COSIM_CACHE", str(tmp_path_factory.mktemp("fmu-cache")))
+    return Path(plant_fmu.build(2))
+
+
+def env():
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    return e
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=ROOT,
+                          env=env(), capture_output=True, text=True, **kw)
+
+
+def write_small(folder: Path, t_end: float = 0.5) -> Path:
+    (folder / "base.toml").write_text(BASE.format(t_end=t_end))
+    (folder / "sweep.toml").write_text(SMALL)
+    return folder / "sweep.toml"
+
+
+def comparable(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def assert_rows_equal(a, b):
+    assert [r["run_id"] for r in a] == [r["run_id"] for r in b]
+    for ra, rb in zip(comparable(a), comparable(b)):
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            va, vb = ra[k], rb[k]
+            if isinstance(va, float) and isinstance(vb, float) and math.isnan(va):
+                assert math.isnan(vb), k
+            else:
+                assert va == vb, (ra["run_id"], k, va, vb)
+
+
+def toml_value(v):
+    return ("true" if v else "false") if isinstance(v, bool) else repr(v)
+
+
+def kill_one_dask_worker_after_first_result(client, journal: Path) -> threading.Thread:
+    """Kill a busy worker process once the first run is recorded (Dask must
+    re-run its task elsewhere; the sweep must still record it once)."""
+    pids = client.run(os.getpid)
+
+    def killer():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if journal.exists() and journal.read_text().count("\n") >= 1:
+                os.kill(next(iter(pids.values())), signal.SIGKILL)
+                return
+            time.sleep(0.05)
+
+    t = threading.Thread(target=killer, daemon=True)
+    t.start()
+    return t
+
+
+def test_local_pool_dask_cluster_and_single_runs_agree(tmp_path, fmu_path):
+    from distributed import Client, LocalCluster
+
+    sweep = load_sweep(write_small(tmp_path))
+    assert len(sweep.runs) == 6
+
+    local = run_sweep(sweep, tmp_path / "local", workers=2, progress=False)
+    assert (local.total, local.ran, local.skipped) == (6, 6, 0)
+    local_rows = read_summary(tmp_path / "local")
+    assert len(local_rows) == 6
+    assert sum(r["status"] == "ok" for r in local_rows) >= 3
+    # two worker processes, each reused for several runs
+    workers = {r["worker"] for r in local_rows}
+    assert len(workers) <= 2 and os.getpid() not in {int(w.split(":")[-1]) for w in workers}
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        killer = kill_one_dask_worker_after_first_result(client, tmp_path / "dask" /
+                                                         "results.jsonl")
+        dask = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address,
+                         progress=False)
+        killer.join()
+    assert dask.ran == 6
+    dask_rows = read_summary(tmp_path / "dask")
+    assert all(r["worker"].startswith("tcp://") for r in dask_rows)
+    journal = (tmp_path / "dask" / "results.jsonl").read_text().splitlines()
+    assert sorted(json.loads(x)["run_id"] for x in journal) == sorted(r.run_id for r in sweep.runs)
+    assert_rows_equal(local_rows, dask_rows)
+
+    # each scenario alone with `fpt-cosim run`, two at a time
+    single = {}
+    procs = []
+    for run in sweep.runs:
+        sets = [f"--set={k}={toml_value(v)}" for k, v in run.overrides.items()]
+        out = tmp_path / "single" / run.run_id
+        procs.append((run, out, subprocess.Popen(
+            [sys.executable, "-m", "cosim", "run", "--config", tmp_path / "base.toml",
+             *sets, "--out", out, "--no-plots", "--quiet"], cwd=ROOT, env=env(),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+        if len(procs) % 2 == 0 or run is sweep.runs[-1]:
+            for _, _, p in procs[-2:]:
+                p.wait(timeout=120)
+    for run, out, p in procs:
+        meta = json.loads((out / "run.json").read_text())
+        single[run.run_id] = meta
+    for row in local_rows:
+        meta = single[row["run_id"]]
+        assert meta["status"] == row["status"]
+        for key, value in meta["summary"].items():
+            if key in TIMING or not isinstance(value, (int, float)):
+                continue
+            assert row[key] == pytest.approx(value, rel=1e-12, abs=0, nan_ok=True), key
+        # the whole trajectory, not only its summary: the reused FMU instance
+        # (reset between runs) behaves as a fresh one
+        a = load_run(tmp_path / "local" / "runs" / row["run_id"]).steps
+        b = load_run(tmp_path / "single" / row["run_id"]).steps
+        for col in ("x", "xd", "xdd", "u", "x_opt", "r"):
+            np.testing.assert_allclose(a[col], b[col], rtol=1e-12, atol=0, err_msg=col)
+        swept = json.loads((tmp_path / "dask" / "runs" / row["run_id"] / "run.json")
+                           .read_text())["scenario"]
+        assert {k: v for k, v in meta["scenario"].items() if k != "output"} == \
+            {k: v for k, v in swept.items() if k != "output"}
+
+
+FAILING = """
+[timing]
+t_end = 0.1
+
+[[sweep.zip]]
+"horizon.a_opt" = [-1e-2, 1e3, -1e-2, -1e-3]
+"plant.map.u" = ["u", "u", "no_such_input", "u"]
+"""
+
+
+def test_failing_runs_are_recorded_and_the_rest_complete(tmp_path, fmu_path):
+    (tmp_path / "fail.toml").write_text(FAILING)
+    p = cli("sweep", tmp_path / "fail.toml", "--out", tmp_path / "out", "--workers", 2)
+    assert p.returncode == 1, p.stderr  # some runs failed
+    rows = read_summary(tmp_path / "out")
+    assert [r["index"] for r in rows] == [0, 1, 2, 3]
+    assert [r["status"] for r in rows] == ["ok", "controller_diverged", "setup_error", "ok"]
+    assert "diverged" in rows[1]["message"]
+    assert "no_such_input" in rows[2]["message"]
+    assert "2 failed of 4" in p.stdout
+    for r in rows:  # every run has its folder, failed ones included
+        meta = json.loads((tmp_path / "out" / "runs" / r["run_id"] / "run.json").read_text())
+        assert meta["status"] == r["status"]
+    assert math.isfinite(rows[0]["rms_track_err"]) and math.isfinite(rows[3]["rms_track_err"])
+
+
+RESUME = """
+[timing]
+t_end = 0.3
+
+[sweep.grid]
+"horizon.a_opt" = [-1e-2, -5e-3, -2e-3, -1e-3]
+"tracker.lambda_" = [1.5, 2.0]
+"""
+
+
+def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
+    (tmp_path / "resume.toml").write_text(RESUME)
+    out = tmp_path / "out"
+    journal = out / "results.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
+         "--workers", "2", "--summary-only"], cwd=ROOT, env=env(), start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.exists() and journal.read_text().count("\n") >= 2:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver, its pool and fork server
+        proc.wait()
+    before = [json.loads(x) for x in journal.read_text().splitlines() if x.endswith("}")]
+    assert 2 <= len(before) < 8
+
+    again = cli("sweep", tmp_path / "resume.toml", "--out", out, "--summary-only")
+    assert again.returncode != 0 and "--resume" in again.stderr  # refuses to mix
+    resumed = cli("sweep", tmp_path / "resume.toml", "--out", out, "--workers", 2,
+                  "--summary-only", "--resume", timeout=120)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{len(before)} already done" in resumed.stdout
+
+    rows = read_summary(out)
+    sweep = load_sweep(tmp_path / "resume.toml")
+    assert [r["run_id"] for r in rows] == [r.run_id for r in sweep.runs]
+    assert all(r["status"] == "ok" for r in rows)
+    # nothing ran twice: one journal record per run, the first ones kept as they were
+    records = [json.loads(x) for x in journal.read_text().splitlines() if x.strip()]
+    assert sorted(r["run_id"] for r in records) == sorted(r.run_id for r in sweep.runs)
+    by_id = {r["run_id"]: r for r in records}
+    for r in before:
+        assert by_id[r["run_id"]] == r
+
+    # resuming a finished sweep runs nothing
+    idle = cli("sweep", tmp_path / "resume.toml", "--out", out, "--resume", "--summary-only")
+    assert idle.returncode == 0 and "0 run(s) finished, 8 already done" in idle.stdout
