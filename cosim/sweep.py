@@ -12,6 +12,7 @@ sweep continues with ``--resume``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -40,11 +41,6 @@ __all__ = [
     "run_sweep",
     "register",
 ]
-
-#: Crashes of a worker process while a run is in flight after which that run is
-#: recorded as ``crashed`` instead of being tried again.
-MAX_CRASHES = 2
-
 
 @dataclass(frozen=True)
 class Sweep:
@@ -258,13 +254,42 @@ def _pool_context():
     return multiprocessing.get_context("spawn")
 
 
+#: Worker processes run one scenario each: no nested BLAS/OpenMP threads
+#: (Dask's nanny sets the same for its workers).
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _worker_environment():
+    """Start worker processes (and the fork server) with ``_ONE_THREAD``
+    unless the user set those variables; this process's environment is
+    restored afterwards."""
+    added = [k for k in _ONE_THREAD if k not in os.environ]
+    os.environ.update({k: _ONE_THREAD[k] for k in added})
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes now (on Ctrl-C/SIGTERM; their runs
+    are not recorded and run again on --resume)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            proc.kill()
+        except (OSError, AttributeError):
+            pass
+
+
 def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
                   *, workers: int, runner: Runner = execute) -> None:
     """Run ``tasks`` on a pool of ``workers`` processes (0: in this process).
 
-    A run that makes its worker process die is tried again on a fresh pool;
-    one that was in flight during ``MAX_CRASHES`` crashes is recorded as
-    ``crashed``.
+    When a worker process dies, the pool is replaced and the runs that were in
+    flight become suspects: each is run again alone, and one that kills its
+    worker while alone is recorded as ``crashed``; the others are unaffected.
     """
     if workers <= 0:
         install_fmus(dict(fmus))
@@ -272,41 +297,50 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
             deliver(*runner(task))
         return
     pending = deque(tasks)
-    crashes: dict[str, int] = {}
+    suspects: deque[RunTask] = deque()
     ctx = _pool_context()
-    while pending:
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
-                                   initializer=install_fmus, initargs=(dict(fmus),))
-        inflight: dict[Any, RunTask] = {}
-        broken = False
-        try:
-            while (pending or inflight) and not broken:
-                while pending and len(inflight) < 2 * workers:
-                    task = pending.popleft()
-                    inflight[pool.submit(runner, task)] = task
-                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    exc = fut.exception()
-                    if isinstance(exc, BrokenProcessPool):
-                        broken = True
-                        continue
-                    task = inflight.pop(fut)
-                    if exc is not None:
-                        deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
+    while pending or suspects:
+        with _worker_environment():
+            pool = ProcessPoolExecutor(max_workers=min(workers, len(pending) + len(suspects)),
+                                       mp_context=ctx, initializer=install_fmus,
+                                       initargs=(dict(fmus),))
+            inflight: dict[Any, tuple[RunTask, bool]] = {}
+            broken = False
+            try:
+                while (pending or suspects or inflight) and not broken:
+                    if suspects:  # one at a time, nothing else beside it
+                        if not inflight:
+                            inflight[pool.submit(runner, suspects[0])] = (suspects[0], True)
+                            suspects.popleft()
                     else:
-                        deliver(*fut.result())
-        except BrokenProcessPool:
-            broken = True
-        finally:
+                        while pending and len(inflight) < 2 * workers:
+                            inflight[pool.submit(runner, pending[0])] = (pending[0], False)
+                            pending.popleft()
+                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        exc = fut.exception()
+                        if isinstance(exc, BrokenProcessPool):
+                            broken = True
+                            continue
+                        task, _ = inflight.pop(fut)
+                        if exc is not None:
+                            deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
+                        else:
+                            deliver(*fut.result())
+            except BrokenProcessPool:
+                broken = True
+            except BaseException:
+                _stop_workers(pool)
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
             pool.shutdown(wait=not broken, cancel_futures=True)
         if broken:
-            for task in reversed(list(inflight.values())):
-                crashes[task.run_id] = crashes.get(task.run_id, 0) + 1
-                if crashes[task.run_id] >= MAX_CRASHES:
+            for task, alone in inflight.values():
+                if alone:
                     deliver(_failure(task, "crashed", "the worker process died during "
-                                     f"this run {MAX_CRASHES} times"), {})
+                                     "this run (run alone to confirm)"), {})
                 else:
-                    pending.appendleft(task)
+                    suspects.append(task)
 
 
 def _connect(scheduler: str):
@@ -386,6 +420,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
         task_time = [0.0]
 
         def deliver(record: dict[str, Any], files: dict[str, bytes]) -> None:
+            if record.get("status") == "interrupted":
+                return  # stopped by Ctrl-C, not a result: runs again on --resume
             if compressed and files:
                 files = {k: zlib.decompress(v) for k, v in files.items()}
             if store.add(record, files):

@@ -121,9 +121,12 @@ class SweepStore:
                 fh.write(b"\n")
 
     def done(self, *, retry_failed: bool = False) -> set[str]:
-        """Run ids that need not run again."""
+        """Run ids that need not run again: every recorded run except those
+        whose worker died (``crashed``), and, with ``retry_failed``, except
+        every failed one."""
         return {rid for rid, r in self.records.items()
-                if not (retry_failed and r.get("status") != "ok")}
+                if r.get("status") != "crashed"
+                and not (retry_failed and r.get("status") != "ok")}
 
     def add(self, record: Mapping[str, Any], files: Mapping[str, bytes] | None = None) -> bool:
         """Store one finished run: its folder (if ``files``), then its journal

@@ -52,9 +52,10 @@ def test_an_exception_escaping_the_runner_is_a_failed_run():
 
 def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish():
     got = {}
-    execute_local(tasks(["ok", "ok", "die", "ok", "ok", "ok"]), {},
-                  lambda r, f: got.update({r["index"]: r}), workers=2, runner=stand_in)
-    assert sorted(got) == list(range(6))
-    assert got[2]["status"] == "crashed"
-    assert all(got[i]["status"] == "ok" for i in (0, 1, 3, 4, 5))
+    kinds = ["ok", "ok", "die", "ok", "ok", "die", "ok", "ok", "ok"]
+    execute_local(tasks(kinds), {}, lambda r, f: got.update({r["index"]: r}), workers=2,
+                  runner=stand_in)
+    assert sorted(got) == list(range(len(kinds)))
+    assert [got[i]["status"] for i in range(len(kinds))] == [
+        "crashed" if k == "die" else "ok" for k in kinds]
 

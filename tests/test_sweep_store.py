@@ -84,6 +84,7 @@ def test_last_record_wins_and_failed_runs_can_be_retried(tmp_path):
     store.add(record(runs[1]))
     store.close()
     store = SweepStore(tmp_path, man, resume=True)
+    assert store.done() == {runs[0].run_id, runs[1].run_id}
     assert store.done(retry_failed=True) == {runs[1].run_id}
     store.add(record(runs[0], value=9.0))
     store.write_summary()
@@ -115,3 +116,14 @@ def test_shrunk_sweep_keeps_only_its_runs_in_the_summary(tmp_path):
     store.write_summary()
     store.close()
     assert [r["horizon.a_opt"] for r in read_summary(tmp_path)] == [1.0, 3.0]
+
+
+def test_crashed_runs_run_again_on_resume(tmp_path):
+    man, runs = manifest()
+    store = SweepStore(tmp_path, man)
+    store.add(record(runs[0], status="crashed"))
+    store.add(record(runs[1], status="diverged"))
+    store.close()
+    store = SweepStore(tmp_path, man, resume=True)
+    assert store.done() == {runs[1].run_id}
+    store.close()
