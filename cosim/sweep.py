@@ -20,7 +20,6 @@ import sys
 import time
 import tomllib
 import uuid
-import zlib
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -124,7 +123,7 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
     return Sweep(base, spec, tuple(expand(spec)), str(path or ""))
 
 
-def _resolve_tasks(sweep: Sweep, *, keep_files: bool, compress: bool
+def _resolve_tasks(sweep: Sweep, *, keep_files: bool
                    ) -> tuple[list[RunTask], dict[str, bytes]]:
     """Scenarios of every run (checked here, before anything runs) and the
     bytes of the plant FMUs they use."""
@@ -148,7 +147,7 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool, compress: bool
                 fmus[digests[key][0]] = data
             digest, source = digests[key]
         tasks.append(RunTask(run.run_id, run.index, dict(run.overrides), scenario,
-                             digest, source, keep_files=keep_files, compress=compress))
+                             digest, source, keep_files=keep_files))
     return tasks, fmus
 
 
@@ -412,9 +411,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
         todo_runs = [r for r in sweep.runs if r.run_id not in skip]
         skipped = len(sweep.runs) - len(todo_runs)
         todo = Sweep(sweep.base, sweep.spec, tuple(todo_runs), sweep.source)
-        compressed = scheduler is not None  # files cross a network
-        tasks, fmus = _resolve_tasks(todo, keep_files=not summary_only,
-                                     compress=compressed)
+        tasks, fmus = _resolve_tasks(todo, keep_files=not summary_only)
         bar = Progress(len(sweep.runs), skipped, stream, enabled=progress)
         last_summary = [time.perf_counter()]
         task_time = [0.0]
@@ -422,8 +419,6 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
         def deliver(record: dict[str, Any], files: dict[str, bytes]) -> None:
             if record.get("status") == "interrupted":
                 return  # stopped by Ctrl-C, not a result: runs again on --resume
-            if compressed and files:
-                files = {k: zlib.decompress(v) for k, v in files.items()}
             if store.add(record, files):
                 bt = record.get("task_time")
                 task_time[0] += bt if isinstance(bt, float) and bt == bt else 0.0

@@ -17,7 +17,6 @@ import tempfile
 import threading
 import time
 import traceback
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,8 +40,6 @@ class RunTask:
     """Path of the FMU where the driver read it (recorded in run.json)."""
     keep_files: bool = True
     """Return the run folder's files (False for ``--summary-only``)."""
-    compress: bool = False
-    """zlib-compress returned files (for transfer over a network)."""
 
 
 def fmu_digest(data: bytes) -> str:
@@ -245,9 +242,7 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
         if out_dir is not None:
             for path in sorted(out_dir.rglob("*")):
                 if path.is_file():
-                    data = path.read_bytes()
-                    files[str(path.relative_to(out_dir))] = (
-                        zlib.compress(data, 1) if task.compress else data)
+                    files[str(path.relative_to(out_dir))] = path.read_bytes()
     record = {
         "run_id": task.run_id,
         "index": task.index,
