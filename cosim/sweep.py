@@ -378,13 +378,11 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
             futures[fut.key] = (fut, task)
         for fut in as_completed([f for f, _ in futures.values()]):
             _, task = futures.pop(fut.key)
-            if fut.status == "finished":
-                try:
-                    record, files = fut.result()
-                except Exception as exc:  # a result that cannot be fetched
-                    record, files = _failure(task, "error", f"{type(exc).__name__}: {exc}"), {}
-            else:
-                exc = fut.exception()
+            # result() (not status): a result lost with its worker after the
+            # task finished is computed again and waited for here.
+            try:
+                record, files = fut.result()
+            except Exception as exc:
                 status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"
                 record, files = _failure(task, status, f"{type(exc).__name__}: {exc}"), {}
             fut.release()

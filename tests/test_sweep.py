@@ -129,7 +129,7 @@ def test_local_pool_dask_cluster_and_single_runs_agree(tmp_path, fmu_path):
         killer.join()
     assert dask.ran == 6
     dask_rows = read_summary(tmp_path / "dask")
-    assert all(r["worker"].startswith("tcp://") for r in dask_rows)
+    assert all(r["worker"].startswith("tcp://") for r in dask_rows), dask_rows
     journal = (tmp_path / "dask" / "results.jsonl").read_text().splitlines()
     assert sorted(json.loads(x)["run_id"] for x in journal) == sorted(r.run_id for r in sweep.runs)
     assert_rows_equal(local_rows, dask_rows)
@@ -247,3 +247,49 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
     # resuming a finished sweep runs nothing
     idle = cli("sweep", tmp_path / "resume.toml", "--out", out, "--resume", "--summary-only")
     assert idle.returncode == 0 and "0 run(s) finished, 8 already done" in idle.stdout
+
+
+def test_cli_against_a_dask_scheduler_and_worker(tmp_path, fmu_path):
+    """What docs/sweep.md tells users: `dask scheduler`, `dask worker`, then
+    `fpt-cosim sweep --scheduler` (here with the scheduler file). The worker
+    runs in its own folder: it gets the FMU from the sweep, not from a path."""
+    write_small(tmp_path, t_end=0.2)
+    sched_file = tmp_path / "scheduler.json"
+    worker_dir = tmp_path / "elsewhere"
+    worker_dir.mkdir()
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            ["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--scheduler-file", sched_file, "--no-dashboard"], env=env(),
+            cwd=worker_dir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        procs.append(subprocess.Popen(
+            ["dask", "worker", "--scheduler-file", sched_file, "--nworkers", "2",
+             "--nthreads", "1", "--no-dashboard", "--local-directory", worker_dir],
+            env=env(), cwd=worker_dir, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, start_new_session=True))
+        p = cli("sweep", tmp_path / "sweep.toml", "--out", tmp_path / "out", "--scheduler",
+                sched_file, timeout=120)
+        address = json.loads(sched_file.read_text())["address"]
+        q = cli("sweep", tmp_path / "sweep.toml", "--out", tmp_path / "out2", "--scheduler",
+                address, "--summary-only", timeout=120)
+    finally:
+        for proc in reversed(procs):
+            os.killpg(proc.pid, signal.SIGTERM)
+        for proc in procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    assert "of 6" in p.stdout, p.stderr
+    rows = read_summary(tmp_path / "out")
+    assert len(rows) == 6 and all(r["worker"].startswith("tcp://") for r in rows)
+    assert sum(r["status"] == "ok" for r in rows) >= 3
+    assert all((tmp_path / "out" / "runs" / r["run_id"] / "steps.csv").exists() for r in rows)
+    assert not (tmp_path / "out2" / "runs").exists()
+    assert_rows_equal(rows, read_summary(tmp_path / "out2"))

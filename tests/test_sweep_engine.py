@@ -59,3 +59,19 @@ def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish():
     assert [got[i]["status"] for i in range(len(kinds))] == [
         "crashed" if k == "die" else "ok" for k in kinds]
 
+
+
+def test_progress_line_counts_done_failed_and_estimates_time_left():
+    import io
+
+    from cosim.sweep import Progress
+
+    out = io.StringIO()
+    bar = Progress(total=4, already=1, stream=out)
+    bar.update(ok=True)
+    bar.update(ok=False)
+    bar.update(ok=True)
+    bar.close()
+    last = out.getvalue().strip().splitlines()[-1]
+    assert last.startswith("sweep: 4/4 done, 1 failed,") and "ETA 0:00:00" in last
+    assert bar.new == 3 and bar.failed == 1
