@@ -403,13 +403,15 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
     file or ``distributed.Client``). ``runner`` is the worker-side function
     (replaceable for tests of the bookkeeping).
     """
+    # every run's scenario is checked before the output folder is touched
+    all_tasks, all_fmus = _resolve_tasks(sweep, keep_files=not summary_only)
     store = SweepStore(out_dir, manifest_of(sweep), resume=resume)
     try:
         skip = store.done(retry_failed=retry_failed) if resume else set()
-        todo_runs = [r for r in sweep.runs if r.run_id not in skip]
-        skipped = len(sweep.runs) - len(todo_runs)
-        todo = Sweep(sweep.base, sweep.spec, tuple(todo_runs), sweep.source)
-        tasks, fmus = _resolve_tasks(todo, keep_files=not summary_only)
+        tasks = [t for t in all_tasks if t.run_id not in skip]
+        skipped = len(all_tasks) - len(tasks)
+        used = {t.fmu_digest for t in tasks}
+        fmus = {d: data for d, data in all_fmus.items() if d in used}
         bar = Progress(len(sweep.runs), skipped, stream, enabled=progress)
         last_summary = [time.perf_counter()]
         task_time = [0.0]
@@ -449,8 +451,11 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
 
 def _terminate_as_interrupt() -> Callable[[], None]:
     """While a sweep runs, SIGTERM stops it like Ctrl-C (records kept, summary
-    written). Returns a function restoring the previous handler."""
-    if threading_main() is False:
+    written, workers stopped). Returns a function restoring the previous
+    handler. Only possible in the main thread; elsewhere it does nothing."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
         return lambda: None
 
     def handler(signum, frame):
@@ -458,12 +463,6 @@ def _terminate_as_interrupt() -> Callable[[], None]:
 
     previous = signal.signal(signal.SIGTERM, handler)
     return lambda: signal.signal(signal.SIGTERM, previous)
-
-
-def threading_main() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
 
 
 # --------------------------------------------------------------------------

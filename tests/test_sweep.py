@@ -293,3 +293,50 @@ def test_cli_against_a_dask_scheduler_and_worker(tmp_path, fmu_path):
     assert all((tmp_path / "out" / "runs" / r["run_id"] / "steps.csv").exists() for r in rows)
     assert not (tmp_path / "out2" / "runs").exists()
     assert_rows_equal(rows, read_summary(tmp_path / "out2"))
+
+
+def test_sigterm_stops_workers_and_keeps_what_finished(tmp_path, fmu_path):
+    (tmp_path / "resume.toml").write_text(RESUME)
+    out = tmp_path / "out"
+    journal = out / "results.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
+         "--workers", "2"], cwd=ROOT, env=env(), start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.exists() and journal.read_text().count("\n") >= 1:
+                break
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)  # the driver only
+        rc = proc.wait(timeout=30)
+        # the pool's workers and fork server go with it
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            pytest.fail("processes of the stopped sweep are still running")
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    if rc == 0:
+        pytest.skip("the sweep finished before SIGTERM arrived")
+    assert rc == 130 and "interrupted" in proc.stderr.read()
+    recorded = [json.loads(x)["run_id"] for x in journal.read_text().splitlines()]
+    assert [r["run_id"] for r in read_summary(out)] == [
+        r.run_id for r in load_sweep(tmp_path / "resume.toml").runs if r.run_id in recorded]
+
+
+def test_a_bad_field_is_refused_before_anything_runs(tmp_path):
+    (tmp_path / "bad.toml").write_text('[sweep.grid]\n"horizon.a_opt" = [-1e-3]\n'
+                                       '"horizon.no_such_field" = [1, 2]\n')
+    p = cli("sweep", tmp_path / "bad.toml", "--out", tmp_path / "out")
+    assert p.returncode == 2 and "no_such_field" in p.stderr
+    assert not (tmp_path / "out" / "sweep.json").exists()
