@@ -260,16 +260,17 @@ def test_cli_against_a_dask_scheduler_and_worker(tmp_path, fmu_path):
     procs = []
     try:
         procs.append(subprocess.Popen(
-            ["dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-             "--scheduler-file", sched_file, "--no-dashboard"], env=env(),
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
+             "--port", "0", "--scheduler-file", sched_file, "--no-dashboard"], env=env(),
             cwd=worker_dir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True))
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         procs.append(subprocess.Popen(
-            ["dask", "worker", "--scheduler-file", sched_file, "--nworkers", "2",
-             "--nthreads", "1", "--no-dashboard", "--local-directory", worker_dir],
+            [sys.executable, "-m", "dask", "worker", "--scheduler-file", sched_file,
+             "--nworkers", "2", "--nthreads", "1", "--no-dashboard",
+             "--local-directory", worker_dir],
             env=env(), cwd=worker_dir, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL, start_new_session=True))
         p = cli("sweep", tmp_path / "sweep.toml", "--out", tmp_path / "out", "--scheduler",
