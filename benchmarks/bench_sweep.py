@@ -1,24 +1,29 @@
 """Sweep throughput and scheduling overhead (not a test; prints figures).
 
 A sweep of ``--runs`` (default 64) scenarios of ``--t-end`` (default 1 s)
-against the built-in plant FMU, run with 1 and 2 workers on the local process
-pool and on a ``dask.distributed.LocalCluster`` (started before timing; its
-workers are warmed up with one run each, as an existing cluster would be).
+against the built-in plant FMU, with 1 and 2 workers on the local process pool
+and on a ``dask.distributed.LocalCluster`` (started before timing, its workers
+warmed up by a short sweep, as an existing cluster would be). The
+configurations are interleaved and repeated (``--repeat``) because the
+machine may be shared: each figure is the median over the repeats, with the
+fastest in brackets.
 
-Figures per configuration:
-
-- runs/s: runs / sweep wall time;
-- speed-up of 2 workers over 1;
+- runs/s: runs / sweep wall time (in the calling process, from the first task
+  submitted to the last record written);
+- speed-up: runs/s with 2 workers / runs/s with 1 worker;
 - overhead per run: (workers x wall time - sum of task times) / runs, the
-  worker time not spent running scenarios (for 1 worker this is the sweep's
-  wall time minus the sum of the run times, divided by runs); task time is
-  the whole run on the worker (plant reset, master, run folder files);
-- setup per run: task time minus the master loop's own wall time (nominal
-  trajectory, controller set-up, files), for information.
+  worker time not spent in runs; for 1 worker exactly "the sweep's wall time
+  minus the sum of the run times, divided by runs". Task time is the run's
+  whole time on the worker (plant reset, master, run folder files);
+- CPU per run: CPU time of the worker process per run; when it stays the same
+  with 2 workers while the task time grows, the workers waited for a CPU
+  (other load on the machine), not for each other.
 
 Targets (issue 6): 2 workers >= 1.8x the throughput of 1; overhead < 50 ms/run.
+Finally the whole command (``python -m cosim sweep``, fresh process) is timed.
 
-    python benchmarks/bench_sweep.py [--runs 64] [--t-end 1.0] [--summary-only]
+    python benchmarks/bench_sweep.py [--runs 64] [--t-end 1.0] [--repeat 3]
+                                     [--summary-only] [--no-dask]
 """
 
 from __future__ import annotations
@@ -26,13 +31,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from cosim.sweep import load_sweep, run_sweep  # noqa: E402
 
@@ -53,84 +62,130 @@ samples = {runs}
     return path
 
 
+def _self_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def measure(sweep, out: Path, *, workers: int, scheduler=None, summary_only: bool) -> dict:
     shutil.rmtree(out, ignore_errors=True)
+    cpu0 = _self_cpu()
     outcome = run_sweep(sweep, out, workers=workers, scheduler=scheduler,
                         summary_only=summary_only, progress=False)
+    driver_cpu = _self_cpu() - cpu0
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert len(records) == len(sweep.runs), "every run recorded once"
-    failed = sum(r["status"] != "ok" for r in records)
-    task = sum(r["task_time"] for r in records)
-    loop = sum(r["summary"].get("wall_time", 0.0) for r in records)
     n = len(records)
+    task = sum(r["task_time"] for r in records)
+    shutil.rmtree(out, ignore_errors=True)
     return {
-        "workers": workers,
         "wall": outcome.wall_time,
         "runs_per_s": n / outcome.wall_time,
         "overhead_ms": 1e3 * (workers * outcome.wall_time - task) / n,
-        "setup_ms": 1e3 * (task - loop) / n,
-        "mean_task_s": task / n,
-        "failed": failed,
+        "task_ms": 1e3 * task / n,
+        "cpu_ms": 1e3 * sum(r["task_cpu"] for r in records) / n,
+        "loop_ms": 1e3 * sum(r["summary"].get("wall_time", 0.0) for r in records) / n,
+        "driver_cpu_ms": 1e3 * driver_cpu / n,
+        "failed": sum(r["status"] != "ok" for r in records),
     }
+
+
+def summarise(results: list[dict]) -> dict:
+    out = {k: statistics.median(r[k] for r in results) for k in results[0]}
+    out["best_runs_per_s"] = max(r["runs_per_s"] for r in results)
+    out["best_overhead_ms"] = min(r["overhead_ms"] for r in results)
+    return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=64)
     ap.add_argument("--t-end", type=float, default=1.0)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--summary-only", action="store_true",
-                    help="no run folders (less data shipped back)")
+                    help="no run folders (less data sent back and written)")
     ap.add_argument("--no-dask", action="store_true")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     sweep = load_sweep(sweep_file(tmp, args.runs, args.t_end))
-    rows = []
     print(f"{args.runs} runs of {args.t_end} s, {os.cpu_count()} cores, "
-          f"{'summary only' if args.summary_only else 'with run folders'}")
+          f"{'summary only' if args.summary_only else 'with run folders'}, median of "
+          f"{args.repeat} [best]; load average before: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
-    # one run in this process first: builds the FMU and fills caches on disk
+    # first: builds the FMU, fills the controller's compile cache, starts the
+    # local pool's fork server (which a sweep command does once)
     (tmp / "w").mkdir()
-    run_sweep(load_sweep(sweep_file(tmp / "w", 1, 0.05)), tmp / "warm", workers=0,
+    t = time.perf_counter()
+    run_sweep(load_sweep(sweep_file(tmp / "w", 1, 0.05)), tmp / "warm", workers=1,
               progress=False)
+    print(f"first sweep of this process (fork server start and warm-up): "
+          f"{time.perf_counter() - t:.2f} s")
 
-    for workers in (1, 2):
-        r = measure(sweep, tmp / f"local{workers}", workers=workers,
-                    summary_only=args.summary_only)
-        rows.append(("local pool", r))
-        print(_line("local pool", r), flush=True)
+    configs = {}
+    clusters = {}
+    clients = {}
+    try:
+        if not args.no_dask:
+            from distributed import Client, LocalCluster
 
-    if not args.no_dask:
-        from distributed import Client, LocalCluster
-
-        for workers in (1, 2):
-            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as client:
-                warmup = load_sweep(sweep_file(tmp / "w", 2 * workers, 0.05))
-                run_sweep(warmup, tmp / f"warm-dask{workers}", scheduler=client, progress=False)
-                r = measure(sweep, tmp / f"dask{workers}", workers=workers, scheduler=client,
-                            summary_only=args.summary_only)
-            rows.append(("LocalCluster", r))
-            print(_line("LocalCluster", r), flush=True)
+            for workers in (1, 2):
+                clusters[workers] = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                 processes=True, dashboard_address=":0")
+                clients[workers] = Client(clusters[workers])
+                run_sweep(load_sweep(sweep_file(tmp / "w", 2 * workers, 0.05)),
+                          tmp / f"warm-dask{workers}", scheduler=clients[workers],
+                          progress=False)
+        for i in range(args.repeat):
+            for workers in (1, 2):
+                configs.setdefault(("local pool", workers), []).append(measure(
+                    sweep, tmp / "m", workers=workers, summary_only=args.summary_only))
+                if workers in clients:
+                    configs.setdefault(("LocalCluster", workers), []).append(measure(
+                        sweep, tmp / "m", workers=workers, scheduler=clients[workers],
+                        summary_only=args.summary_only))
+    finally:
+        for c in clients.values():
+            c.close()
+        for c in clusters.values():
+            c.close()
 
     print()
+    print(f"{'':13s} {'workers':>7s} {'runs/s':>15s} {'overhead ms/run':>17s} "
+          f"{'task ms':>8s} {'cpu ms':>7s} {'loop ms':>8s} {'driver cpu ms':>13s} failed")
+    table = {key: summarise(v) for key, v in configs.items()}
+    for (kind, workers), r in table.items():
+        print(f"{kind:13s} {workers:7d} {r['runs_per_s']:7.2f} [{r['best_runs_per_s']:5.2f}] "
+              f"{r['overhead_ms']:8.1f} [{r['best_overhead_ms']:5.1f}] {r['task_ms']:8.1f} "
+              f"{r['cpu_ms']:7.1f} {r['loop_ms']:8.1f} {r['driver_cpu_ms']:13.1f} "
+              f"{r['failed']:6.0f}")
+    print()
     for kind in ("local pool", "LocalCluster"):
-        by = {r["workers"]: r for k, r in rows if k == kind}
-        if 1 in by and 2 in by:
-            speedup = by[2]["runs_per_s"] / by[1]["runs_per_s"]
-            worst = max(by[1]["overhead_ms"], by[2]["overhead_ms"])
-            print(f"{kind:13s} speed-up 2 vs 1 worker: {speedup:.2f}x (target >= 1.8x: "
-                  f"{'met' if speedup >= 1.8 else 'NOT met'}); overhead per run "
-                  f"<= {worst:.1f} ms (target < 50 ms: {'met' if worst < 50 else 'NOT met'})")
+        if (kind, 1) in table and (kind, 2) in table:
+            one, two = table[kind, 1], table[kind, 2]
+            speedup = two["runs_per_s"] / one["runs_per_s"]
+            best = two["best_runs_per_s"] / one["best_runs_per_s"]
+            worst = max(one["overhead_ms"], two["overhead_ms"])
+            print(f"{kind:13s} speed-up 2 vs 1 worker: {speedup:.2f}x median, {best:.2f}x best "
+                  f"(target >= 1.8x); overhead per run <= {worst:.1f} ms (target < 50 ms)")
+
+    # what a user sees: the whole command, in a fresh process
+    path = sweep_file(tmp, args.runs, args.t_end)
+    print()
+    for workers in (1, 2):
+        out = tmp / f"cli{workers}"
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "--out", str(out),
+                        "--workers", str(workers), "--quiet"]
+                       + (["--summary-only"] if args.summary_only else []),
+                       cwd=ROOT, check=False, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t
+        print(f"whole command, {workers} worker(s): {wall:6.2f} s, {args.runs / wall:6.2f} "
+              "runs/s (process start, imports, fork server and warm-up included)")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     shutil.rmtree(tmp, ignore_errors=True)
     return 0
-
-
-def _line(kind: str, r: dict) -> str:
-    return (f"{kind:13s} {r['workers']} worker(s): {r['runs_per_s']:6.3f} runs/s, wall "
-            f"{r['wall']:7.2f} s, task {r['mean_task_s']:.3f} s/run, overhead "
-            f"{r['overhead_ms']:6.1f} ms/run, setup+files {r['setup_ms']:5.1f} ms/run, "
-            f"failed {r['failed']}")
 
 
 if __name__ == "__main__":

@@ -240,15 +240,16 @@ Deliver = Callable[[dict[str, Any], dict[str, bytes]], None]
 def _failure(task: RunTask, status: str, message: str) -> dict[str, Any]:
     return {"run_id": task.run_id, "index": task.index, "overrides": task.overrides,
             "status": status, "message": message, "summary": {},
-            "task_time": float("nan"), "worker": ""}
+            "task_time": float("nan"), "task_cpu": float("nan"), "worker": ""}
 
 
 def _pool_context():
     methods = multiprocessing.get_all_start_methods()
     if "forkserver" in methods:
         ctx = multiprocessing.get_context("forkserver")
-        # The fork server imports these once; every worker forks from it.
-        ctx.set_forkserver_preload(["cosim.sweep_worker", "cosim.master"])
+        # The fork server imports and warms the controller once; every worker
+        # forks from it ready to run.
+        ctx.set_forkserver_preload(["cosim._sweep_preload"])
         return ctx
     return multiprocessing.get_context("spawn")
 
@@ -298,6 +299,7 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
     pending = deque(tasks)
     suspects: deque[RunTask] = deque()
     ctx = _pool_context()
+    fruitless = 0  # pools in a row that broke before finishing any run
     while pending or suspects:
         with _worker_environment():
             pool = ProcessPoolExecutor(max_workers=min(workers, len(pending) + len(suspects)),
@@ -305,6 +307,7 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                                        initargs=(dict(fmus),))
             inflight: dict[Any, tuple[RunTask, bool]] = {}
             broken = False
+            finished = 0
             try:
                 while (pending or suspects or inflight) and not broken:
                     if suspects:  # one at a time, nothing else beside it
@@ -322,6 +325,7 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                             broken = True
                             continue
                         task, _ = inflight.pop(fut)
+                        finished += 1
                         if exc is not None:
                             deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
                         else:
@@ -334,6 +338,11 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                 raise
             pool.shutdown(wait=not broken, cancel_futures=True)
         if broken:
+            fruitless = 0 if finished else fruitless + 1
+            if fruitless >= 3 and not any(alone for _, alone in inflight.values()):
+                raise UserError("the sweep's worker processes die before finishing any run "
+                                "(can they import cosim? a script run as `python -` cannot "
+                                "start them); try --workers 0 to see the error")
             for task, alone in inflight.values():
                 if alone:
                     deliver(_failure(task, "crashed", "the worker process died during "

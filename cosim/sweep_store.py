@@ -39,9 +39,9 @@ SUMMARY = "summary.csv"
 RUNS = "runs"
 
 #: Columns of summary.csv around the swept fields: ``run_id, index, <fields>,
-#: status, message, worker, task_time, <summary metrics>``.
+#: status, message, worker, task_time, task_cpu, <summary metrics>``.
 FIXED_COLUMNS = ("run_id", "index")
-STATUS_COLUMNS = ("status", "message", "worker", "task_time")
+STATUS_COLUMNS = ("status", "message", "worker", "task_time", "task_cpu")
 
 
 class SweepStore:

@@ -210,14 +210,15 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
     """Run one scenario; never raises for a failing run.
 
     Returns ``(record, files)``: ``record`` holds ``run_id``, ``index``,
-    ``overrides``, ``status``, ``message``, ``summary``, ``task_time`` and
+    ``overrides``, ``status``, ``message``, ``summary``, ``task_time`` (s,
+    wall clock), ``task_cpu`` (s, CPU time of the worker process) and
     ``worker``; ``files`` maps names in the run folder to their bytes (empty
     when ``task.keep_files`` is False).
     """
     from . import master
     from .errors import UserError
 
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     status, message, summary = "error", "", {}
     files: dict[str, bytes] = {}
     with tempfile.TemporaryDirectory(prefix=f"run-{task.run_id}-",
@@ -251,6 +252,7 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
         "message": message,
         "summary": summary,
         "task_time": time.perf_counter() - start,
+        "task_cpu": time.process_time() - cpu_start,
         "worker": worker_name(),
     }
     return record, files

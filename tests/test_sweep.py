@@ -23,7 +23,7 @@ from cosim.sweep_store import read_summary
 ROOT = Path(__file__).resolve().parents[1]
 
 #: Columns that measure time on this machine, not the co-simulation.
-TIMING = {"worker", "task_time", "wall_time", "solve_time_median", "controller_time_median",
+TIMING = {"worker", "task_time", "task_cpu", "wall_time", "solve_time_median", "controller_time_median",
           "controller_time_p99", "controller_time_max", "deadline_misses",
           "real_time_factor"}
 
@@ -121,7 +121,7 @@ def test_local_pool_dask_cluster_and_single_runs_agree(tmp_path, fmu_path):
     assert len(workers) <= 2 and os.getpid() not in {int(w.split(":")[-1]) for w in workers}
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         killer = kill_one_dask_worker_after_first_result(client, tmp_path / "dask" /
                                                          "results.jsonl")
         dask = run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address,
