@@ -334,9 +334,14 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                 broken = True
             except BaseException:
                 _stop_workers(pool)
-                pool.shutdown(wait=False, cancel_futures=True)
+                pool.shutdown(wait=True, cancel_futures=True)
                 raise
-            pool.shutdown(wait=not broken, cancel_futures=True)
+            # Never shutdown(wait=False): CPython's executor thread can then hang
+            # interpreter exit. A broken pool's workers are killed first, so
+            # waiting is short.
+            if broken:
+                _stop_workers(pool)
+            pool.shutdown(wait=True, cancel_futures=True)
         if broken:
             fruitless = 0 if finished else fruitless + 1
             if fruitless >= 3 and not any(alone for _, alone in inflight.values()):
