@@ -1,6 +1,9 @@
 """Benchmark of the co-simulation master (not a test; prints figures against targets).
 
-    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH]
+    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH] [--repeats 3]
+
+Each configuration runs ``--repeats`` times and the fastest run is reported
+(the machine may be shared; all repeats' real-time factors are printed too).
 
 For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
 (FPT, G = 10, 100 iterations per horizon):
@@ -11,8 +14,8 @@ For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
    the controller's own measured compute time, per step;
 3. the same FMU stepped in a bare FMPy loop in this process (FMU2Slave /
    FMU3Slave's setReal/getReal/doStep, the same four calls per step the master
-   makes), and the raw ctypes cost of those calls with preallocated arrays; the
-   ratio master overhead / bare loop (target <= 1.5).
+   makes), FMUPlant alone, and the raw ctypes cost of those four calls with
+   preallocated arrays; the ratio master overhead / bare loop (target <= 1.5).
 """
 
 from __future__ import annotations
@@ -71,6 +74,32 @@ def bare_fmpy_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
         shutil.rmtree(d, ignore_errors=True)
 
 
+def raw_ctypes_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
+    """Seconds per step of the same four FMI calls as bare ctypes calls (FMI 2 only):
+    the floor any Python master can reach."""
+    from ctypes import c_double, c_uint
+
+    p = FMUPlant(fmu_path)
+    if p.fmi3:
+        p.close()
+        return float("nan")
+    p.reset(0.0)
+    fn, comp = p._fmu._functions, p._comp
+    set_real, get_real, do_step = fn["fmi2SetReal"], fn["fmi2GetReal"], fn["fmi2DoStep"]
+    vr = {v.name: v.valueReference for v in p.md.modelVariables}
+    u_vr, a_vr, xv_vr = (c_uint * 1)(vr["u"]), (c_uint * 1)(vr["a"]), (c_uint * 2)(vr["x"], vr["v"])
+    u, a, xv = (c_double * 1)(1.0), (c_double * 1)(), (c_double * 2)()
+    t0 = time.perf_counter()
+    for k in range(n_steps):
+        set_real(comp, u_vr, 1, u)
+        get_real(comp, a_vr, 1, a)
+        do_step(comp, k * dt, dt, 1)
+        get_real(comp, xv_vr, 2, xv)
+    per = (time.perf_counter() - t0) / n_steps
+    p.close()
+    return per
+
+
 def plant_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
     """Seconds per step of FMUPlant alone (set_input, step, outputs)."""
     p = FMUPlant(fmu_path)
@@ -91,6 +120,8 @@ def main() -> int:
     ap.add_argument("--t-end", type=float, default=10.0)
     ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
     ap.add_argument("--fmu", help="plant FMU (default: build the van der Pol FMU)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="runs per configuration; the fastest is reported (default 3)")
     args = ap.parse_args()
     if args.fmu:
         fmu = Path(args.fmu)
@@ -106,14 +137,19 @@ def main() -> int:
 
     rows = []
     for R, target in ((8, 50.0), (1, 10.0)):
-        r = run(load_scenario(None, base + [f"horizon.replan_every={R}"]))
+        runs = [run(load_scenario(None, base + [f"horizon.replan_every={R}"]))
+                for _ in range(args.repeats)]
+        runs.sort(key=lambda r: r.summary["wall_time"])
+        r = runs[0]  # the least disturbed of the repeats
         m = r.summary
         n = m["n_steps"]
         overhead = (m["wall_time"] - float(r.steps["controller_time"].sum())) / n
         rows.append((R, r, overhead))
+        rtfs = sorted(x.summary["real_time_factor"] for x in runs)
         print(f"\nre-plan every {R} step(s): status {r.status}")
         print(f"  wall time {m['wall_time']:.3f} s, real-time factor {m['real_time_factor']:.1f}x "
-              f"(target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'})")
+              f"(target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'}); "
+              f"all {args.repeats} repeats: {', '.join(f'{x:.1f}x' for x in rtfs)}")
         print(f"  controller time per step: median {1e6 * m['controller_time_median']:.1f} us, "
               f"p99 {1e6 * m['controller_time_p99']:.1f} us, max "
               f"{1e6 * m['controller_time_max']:.1f} us; deadline misses {m['deadline_misses']}"
@@ -121,14 +157,17 @@ def main() -> int:
         print(f"  master overhead excluding the controller: {1e6 * overhead:.2f} us/step")
 
     n = int(round(args.t_end / 1e-3))
-    bare = min(bare_fmpy_loop(fmu, n) for _ in range(3))
-    plant = min(plant_loop(fmu, n) for _ in range(3))
-    overhead = min(o for _, _, o in rows)
+    bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
+    plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
+    raw = min(raw_ctypes_loop(fmu, n) for _ in range(args.repeats))
+
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
-    ratio = overhead / bare
-    print(f"master overhead / bare FMPy loop = {ratio:.2f} (target <= 1.5: "
-          f"{'met' if ratio <= 1.5 else 'MISSED'})")
+    print(f"raw ctypes, the four calls only (FMI 2): {1e6 * raw:.2f} us/step")
+    for R, _, overhead in rows:
+        ratio = overhead / bare
+        print(f"master overhead / bare FMPy loop, re-plan every {R}: {ratio:.2f} "
+              f"(target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
     return 0
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -12,13 +11,15 @@ __all__ = ["register", "parse_map"]
 
 
 def parse_map(text: str) -> dict[str, str]:
-    """``"u=F,x=pos"`` as ``{"u": "F", "x": "pos"}``."""
+    """``"u=F,x=pos"`` as ``{"u": "F", "x": "pos"}``; ``v=`` / ``a=`` map to "" (estimate)."""
     out = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
         role, sep, name = item.partition("=")
-        if not sep or not role.strip() or not name.strip():
-            raise UserError(f"--map entry {item!r} is not ROLE=VARIABLE (e.g. --map u=F,x=pos)")
-        out[role.strip()] = name.strip()
+        role, name = role.strip(), name.strip()
+        if not sep or not role or (not name and role not in ("v", "a")):
+            raise UserError(f"--map entry {item!r} is not ROLE=VARIABLE (e.g. --map u=F,x=pos; "
+                            "v= or a= with no name: estimate it)")
+        out[role] = name
     return out
 
 
@@ -160,4 +161,26 @@ def cmd_inspect(args) -> int:
     print()
     print(f"real inputs (role u):        {', '.join(ins) or 'none'}")
     print(f"real outputs (roles x, v, a): {', '.join(outs) or 'none'}")
+    guess = suggest_map(ins, outs)
+    if guess:
+        print(f"suggested mapping (check it): --map {guess}")
     return 0
+
+
+_ROLE_NAMES = {
+    "x": ("x", "pos", "position", "y", "q", "s", "displacement"),
+    "v": ("v", "vel", "velocity", "xd", "xdot", "ydot", "qd", "speed"),
+    "a": ("a", "acc", "accel", "acceleration", "xdd", "xddot", "yddot", "qdd"),
+}
+
+
+def suggest_map(inputs: list[str], outputs: list[str]) -> str:
+    """A --map guess from variable names (first real input; usual output names)."""
+    if not inputs:
+        return ""
+    parts = [f"u={inputs[0]}"]
+    for role, names in _ROLE_NAMES.items():
+        hit = next((o for o in outputs if o.lower().split(".")[-1] in names), None)
+        if hit:
+            parts.append(f"{role}={hit}")
+    return ",".join(parts)

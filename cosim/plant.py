@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import shutil
 import tempfile
 import zipfile
@@ -90,13 +89,18 @@ class Plant(Protocol):
 
 class ModelPlant:
     """A second-order model ``xdd = model.f(x, xd, u)`` integrated in Python with
-    ``substeps`` classical RK4 steps per communication step (the same scheme as
-    the van der Pol FMU's internal integrator)."""
+    classical RK4, ``ceil(dt / max_substep)`` equal sub-steps per communication
+    step: the same scheme and default sub-step as the van der Pol FMU's internal
+    integrator, so both give the same trajectories to round-off."""
 
-    def __init__(self, model: Any, x0: float = 0.0, v0: float = 0.0, substeps: int = 10):
+    def __init__(self, model: Any, x0: float = 0.0, v0: float = 0.0,
+                 max_substep: float = 1e-4):
         self.model = model
         self.x0, self.v0 = float(x0), float(v0)
-        self.substeps = int(substeps)
+        if not max_substep > 0:
+            raise ValueError(f"max_substep must be > 0, got {max_substep!r}")
+        self.max_substep = float(max_substep)
+        self._dt = None
         self.fmu_info = {"path": None, "guid": None, "fmi_version": None, "kind": "model"}
         self.reset()
 
@@ -111,8 +115,12 @@ class ModelPlant:
     def step(self, t: float, dt: float) -> None:
         f, u = self.model.f, self._u
         x, v = self._x, self._v
-        h = dt / self.substeps
-        for _ in range(self.substeps):
+        if dt != self._dt:
+            self._dt = dt
+            self._n = max(1, math.ceil(dt / self.max_substep - 1e-9))
+        n = self._n
+        h = dt / n
+        for _ in range(n):
             a1 = f(x, v, u)
             x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
             a2 = f(x2, v2, u)
@@ -205,9 +213,13 @@ _REAL = {"Real", "Float64"}
 
 
 def _candidates(variables, role: str) -> list[str]:
-    want = ("input",) if role == "u" else ("output", "local")
-    return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
-            for v in variables if _var_type(v) in _REAL and v.causality in want]
+    """Real inputs (for u) or real outputs (x, v, a; locals when there are no outputs)."""
+    def pick(causality):
+        return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
+                for v in variables if _var_type(v) in _REAL and v.causality == causality]
+    if role == "u":
+        return pick("input")
+    return pick("output") or pick("local")
 
 
 def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:
@@ -314,8 +326,12 @@ class FMUPlant:
         if lib not in names:
             have = sorted({n.split("/")[1] for n in names
                            if n.startswith("binaries/") and n.count("/") >= 2})
+            hint = ""
+            if any(n.startswith("sources/") for n in names):
+                hint = (f"; it ships C sources: add a binary with 'python -m fmpy compile "
+                        f"{self.path}'")
             raise _fail(f"FMU {self.path.name!r} has no binary for this platform ({plat}: "
-                        f"missing {lib}); it has binaries for: {', '.join(have) or 'none'}")
+                        f"missing {lib}); it has binaries for: {', '.join(have) or 'none'}{hint}")
         self._own_unzipdir = unzipdir is None
         self.unzipdir = Path(unzipdir) if unzipdir else Path(tempfile.mkdtemp(prefix="fpt-cosim-fmu-"))
         try:
@@ -391,10 +407,7 @@ class FMUPlant:
         fmu = self._fmu
         try:
             if self.fmi3:
-                if self.interface == "cs":
-                    fmu.instantiate(logMessage=self._logger3)
-                else:
-                    fmu.instantiate(logMessage=self._logger3)
+                fmu.instantiate(logMessage=self._logger3)
             else:
                 cb = fmi2CallbackFunctions()
                 cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
@@ -518,24 +531,28 @@ class FMUPlant:
                            f"{self._last_log()}", "fmu_init_failed") from None
         if self.interface == "me":
             self._me_prepare()
-        self._read_outputs(None)
-        if not self._has_v:
-            self._v = self.v0
-        self._a = math.nan
-        if self._has_a:
-            args = (self._comp, self._a_vr, 1, self._a_buf) + ((1,) if self.fmi3 else ())
-            self._check(self._get(*args), "GetReal", t0)
-            self._a = self._a_buf[0]
+        self._bind_calls()
+        self._read_initial()
+
+    def _bind_calls(self) -> None:
+        """Argument tuples of the per-step FMI calls (after instantiation)."""
+        c, n3 = self._comp, self.fmi3
+        self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
+        self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
+            if self._has_a else ()
+        self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
+            ((self._n_out,) if n3 else ())
+        if self.interface == "cs":
+            self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
+            self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
 
     def set_input(self, u: float) -> None:
         self._u_buf[0] = u
-        st = self._set(self._comp, self._u_vr, 1, self._u_buf) if not self.fmi3 else \
-            self._set(self._comp, self._u_vr, 1, self._u_buf, 1)
+        st = self._set(*self._set_u_args)
         if st:
             self._check(st, "SetReal", self._t)
         if self._has_a:
-            st = self._get(self._comp, self._a_vr, 1, self._a_buf) if not self.fmi3 else \
-                self._get(self._comp, self._a_vr, 1, self._a_buf, 1)
+            st = self._get(*self._get_a_args)
             if st:
                 self._check(st, "GetReal", self._t)
             self._a = self._a_buf[0]
@@ -543,37 +560,40 @@ class FMUPlant:
     def step(self, t: float, dt: float) -> None:
         if self.interface == "cs":
             if self.fmi3:
-                st = self._fn["fmi3DoStep"](self._comp, t, dt, True, *self._do_step_args)
+                st = self._do_step(self._comp, t, dt, True, *self._do_step_args)
                 if st:
                     self._check(st, "fmi3DoStep", t)
                 if self._term.value:
                     raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
                                    f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
             else:
-                st = self._fn["fmi2DoStep"](self._comp, t, dt, 1)
+                st = self._do_step(self._comp, t, dt, 1)
                 if st:
                     self._check(st, "fmi2DoStep", t)
         else:
             self._me_step(t, dt)
         self._t = t + dt
-        self._read_outputs(dt)
-
-    def _read_outputs(self, dt: float | None) -> None:
-        st = self._get(self._comp, self._out_vr, self._n_out, self._out_buf) if not self.fmi3 else \
-            self._get(self._comp, self._out_vr, self._n_out, self._out_buf, self._n_out)
+        st = self._get(*self._get_out_args)
         if st:
             self._check(st, "GetReal", self._t)
-        x = self._out_buf[0]
-        if dt is None:  # at reset
-            self._x = x
-            if self._has_v:
-                self._v = self._out_buf[1]
-            return
+        buf = self._out_buf
+        x = buf[0]
         v_old = self._v
-        v = self._out_buf[1] if self._has_v else (x - self._x) / dt
+        v = buf[1] if self._has_v else (x - self._x) / dt
         if not self._has_a:
             self._a = (v - v_old) / dt
         self._x, self._v = x, v
+
+    def _read_initial(self) -> None:
+        st = self._get(*self._get_out_args)
+        if st:
+            self._check(st, "GetReal", self._t)
+        self._x = self._out_buf[0]
+        self._v = self._out_buf[1] if self._has_v else self.v0
+        self._a = math.nan
+        if self._has_a:
+            self._check(self._get(*self._get_a_args), "GetReal", self._t)
+            self._a = self._a_buf[0]
 
     def outputs(self) -> tuple[float, float, float]:
         return self._x, self._v, self._a

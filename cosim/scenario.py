@@ -66,9 +66,10 @@ class PlantSettings:
     parameters: dict[str, Any] = field(default_factory=dict)
     """FMU variable name -> start value, set before initialisation."""
     x0: float = 0.0
-    """Initial position (m) of the plant and of the plan."""
+    """Initial position (m) of the first plan, the generator and the built-in plant
+    (a user FMU starts from its own start values: set them in ``parameters``)."""
     v0: float = 0.0
-    """Initial velocity (m/s) of the plant and of the plan."""
+    """Initial velocity (m/s), as x0; also the start of a velocity estimate."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,13 @@ class NominalSettings:
     generator: str = "model"
     """"model" (in-process generator model) or "fmu" (a second instance of the
     built-in plant FMU with the generator's parameters)."""
+    file: str = ""
+    """A CSV time series to follow instead of the generator ("" = generator):
+    a header line, a ``time`` column (s; else the first column) and the
+    positions (m) in column ``column``; linearly interpolated onto the grid,
+    the last value held beyond its end."""
+    column: str = "x"
+    """Column of ``file`` holding the nominal positions."""
 
 
 @dataclass(frozen=True)
@@ -160,7 +168,7 @@ class TimingSettings:
     t0: float = 0.0
     """Start time (s)."""
     t_end: float = 5.0
-    """End time (s)."""
+    """End time (s); the run has round((t_end - t0) / dt) steps."""
     dt: float = 1e-3
     """Communication step and planning grid (s)."""
 
@@ -209,6 +217,8 @@ _CHOICES: dict[str, tuple] = {
     "output.progress": ("auto", "on", "off"),
 }
 _ROLES = ("u", "x", "v", "a")
+#: Settings holding file paths; relative ones in a TOML file are relative to it.
+_PATH_KEYS = (("plant", "fmu"), ("nominal", "file"))
 
 
 # --- conversion and checking -------------------------------------------------
@@ -221,14 +231,15 @@ def _type_name(tp) -> str:
 
 def _coerce(key: str, value: Any, tp) -> Any:
     """``value`` converted to the field type ``tp``, or UserError naming ``key``."""
+    if type(value).__module__ == "numpy" and hasattr(value, "item"):
+        value = value.item()  # numpy scalars from sweeps: plain Python values
     origin = typing.get_origin(tp)
     if origin in (Union, types.UnionType):
-        errors = []
         for alt in typing.get_args(tp):
             try:
                 return _coerce(key, value, alt)
-            except UserError as exc:
-                errors.append(exc)
+            except UserError:
+                pass
         raise UserError(f"setting '{key}' must be a preset name or a parameter table, "
                         f"got {value!r}")
     if origin is dict:
@@ -314,6 +325,9 @@ def _validate(s: Scenario) -> Scenario:
         raise UserError(f"setting 'timing.dt' must be positive, got {t.dt}")
     if t.t_end <= t.t0:
         raise UserError(f"setting 'timing.t_end' must exceed timing.t0 = {t.t0}, got {t.t_end}")
+    if s.n_steps < 1:
+        raise UserError(f"setting 'timing.t_end' = {t.t_end} gives no step of dt = {t.dt} s "
+                        f"after t0 = {t.t0}")
     if s.plant.me_substeps < 1:
         raise UserError(f"setting 'plant.me_substeps' must be >= 1, got {s.plant.me_substeps}")
     for name in ("plant", "approx", "generator"):
@@ -408,7 +422,11 @@ def apply_overrides(scenario: Scenario,
 def load_scenario(path: str | Path | None = None,
                   overrides: Mapping[str, object] | Sequence[str] = ()) -> Scenario:
     """The scenario in the TOML file ``path`` (entries it lacks take the paper's
-    values; ``None`` = the paper's scenario), with ``overrides`` applied."""
+    values; ``None`` = the paper's scenario), with ``overrides`` applied.
+
+    Relative paths in the file (``plant.fmu``, ``nominal.file``) are taken
+    relative to the file's folder; those in overrides relative to the current one.
+    """
     scenario = PAPER_SCENARIO
     if path is not None:
         p = Path(path)
@@ -422,6 +440,10 @@ def load_scenario(path: str | Path | None = None,
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise UserError(f"scenario file {str(p)!r} is not valid TOML: {exc}") from None
+        for section, key in _PATH_KEYS:  # relative paths in a file: relative to the file
+            value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+            if isinstance(value, str) and value and not Path(value).is_absolute():
+                data[section][key] = str((p.parent / value).resolve())
         scenario = scenario_from_dict(data)
     return apply_overrides(scenario, overrides)
 
