@@ -12,6 +12,7 @@ sweep continues with ``--resume``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import contextlib
 import multiprocessing
 import os
@@ -421,8 +422,14 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
     all_tasks, all_fmus = _resolve_tasks(sweep, keep_files=not summary_only)
     store = SweepStore(out_dir, manifest_of(sweep), resume=resume)
     try:
+        store.clean_stages()
         skip = store.done(retry_failed=retry_failed) if resume else set()
         tasks = [t for t in all_tasks if t.run_id not in skip]
+        if scheduler is None and not summary_only:
+            # local workers share this file system: they write run folders in place
+            store.runs_dir.mkdir(exist_ok=True)
+            tasks = [dataclasses.replace(t, stage_dir=str(store.stage_dir(t.run_id)))
+                     for t in tasks]
         skipped = len(all_tasks) - len(tasks)
         used = {t.fmu_digest for t in tasks}
         fmus = {d: data for d, data in all_fmus.items() if d in used}

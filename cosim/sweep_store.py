@@ -128,8 +128,14 @@ class SweepStore:
                 if r.get("status") != "crashed"
                 and not (retry_failed and r.get("status") != "ok")}
 
+    def stage_dir(self, rid: str) -> Path:
+        """Where a worker sharing this file system writes run ``rid``'s folder
+        before :meth:`add` moves it into place."""
+        return self.runs_dir / f".stage-{rid}"
+
     def add(self, record: Mapping[str, Any], files: Mapping[str, bytes] | None = None) -> bool:
-        """Store one finished run: its folder (if ``files``), then its journal
+        """Store one finished run: its folder (from ``files``, or moved from
+        :meth:`stage_dir` when a worker wrote it there), then its journal
         record. Returns False (and writes nothing) if this exact delivery was
         already stored in this session."""
         rid = record["run_id"]
@@ -137,6 +143,8 @@ class SweepStore:
             return False
         if files:
             self._write_run_folder(rid, files)
+        elif self.stage_dir(rid).is_dir():
+            self._move_into_place(rid, self.stage_dir(rid))
         stored = dict(record)
         line = json.dumps(stored, allow_nan=True, separators=(",", ":"), default=str) + "\n"
         os.write(self._fd, line.encode("utf-8"))
@@ -154,9 +162,22 @@ class SweepStore:
                 raise ValueError(f"run {rid}: file name {name!r} leaves the run folder")
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
+        self._move_into_place(rid, tmp)
+
+    def _move_into_place(self, rid: str, folder: Path) -> None:
+        final = self.runs_dir / rid
         if final.exists():
             shutil.rmtree(final)  # left by an attempt that never reached the journal
-        os.rename(tmp, final)
+        os.rename(folder, final)
+
+    def clean_stages(self) -> None:
+        """Remove folders of runs that never finished (a killed sweep)."""
+        if self.runs_dir.is_dir():
+            for path in self.runs_dir.glob(".stage-*"):
+                shutil.rmtree(path, ignore_errors=True)
+            for path in self.runs_dir.glob(".*-*"):
+                if path.is_dir():
+                    shutil.rmtree(path, ignore_errors=True)
 
     def close(self) -> None:
         if self._fd >= 0:

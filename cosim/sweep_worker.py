@@ -9,8 +9,10 @@ at the start of every run; this cache is the only state a worker keeps.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import shutil
 import socket
 import sys
 import tempfile
@@ -40,6 +42,9 @@ class RunTask:
     """Path of the FMU where the driver read it (recorded in run.json)."""
     keep_files: bool = True
     """Return the run folder's files (False for ``--summary-only``)."""
+    stage_dir: str = ""
+    """Write the run folder here instead of returning its files (the local
+    pool, which shares the file system with the sweep)."""
 
 
 def fmu_digest(data: bytes) -> str:
@@ -66,9 +71,20 @@ def install_fmus(fmus: dict[str, bytes]) -> None:
 
 
 def _scratch_dir() -> Path:
+    """This worker's scratch folder: in memory (``/dev/shm``) where there is
+    one, since each run's folder is written there, read back and deleted (on
+    a disk, that traffic from several workers made them wait for each other),
+    else in the temporary folder. ``FPT_COSIM_SCRATCH`` chooses another place."""
     global _scratch
     if _scratch is None:
-        _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-"))
+        base = os.environ.get("FPT_COSIM_SCRATCH") or None
+        shm = Path("/dev/shm")
+        if base is None and shm.is_dir() and os.access(shm, os.W_OK | os.X_OK):
+            base = str(shm)
+        try:
+            _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-", dir=base))
+        except OSError:
+            _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-"))
         import atexit
         import shutil
 
@@ -213,7 +229,8 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
     ``overrides``, ``status``, ``message``, ``summary``, ``task_time`` (s,
     wall clock), ``task_cpu`` (s, CPU time of the worker process) and
     ``worker``; ``files`` maps names in the run folder to their bytes (empty
-    when ``task.keep_files`` is False).
+    when ``task.keep_files`` is False or the folder was written to
+    ``task.stage_dir``).
     """
     from . import master
     from .errors import UserError
@@ -221,9 +238,15 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
     start, cpu_start = time.perf_counter(), time.process_time()
     status, message, summary = "error", "", {}
     files: dict[str, bytes] = {}
-    with tempfile.TemporaryDirectory(prefix=f"run-{task.run_id}-",
-                                     dir=_scratch_dir()) as tmp:
-        out_dir = Path(tmp) if task.keep_files else None
+    with contextlib.ExitStack() as stack:
+        out_dir = None
+        if task.stage_dir:  # written in place, moved into the sweep by the driver
+            out_dir = Path(task.stage_dir)
+            shutil.rmtree(out_dir, ignore_errors=True)
+            out_dir.mkdir(parents=True)
+        elif task.keep_files:  # written here, sent back as bytes
+            out_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(
+                prefix=f"run-{task.run_id}-", dir=_scratch_dir())))
         try:
             plant = _plant(task, fmu) if task.fmu_digest else None
             result = master.run(task.scenario, plant=plant, out_dir=out_dir, progress=False)
@@ -240,7 +263,7 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
         if status != "ok" and task.fmu_digest:
             # An FMU that failed may not reset cleanly: the next run gets a new one.
             _forget_plant(task)
-        if out_dir is not None:
+        if out_dir is not None and not task.stage_dir:
             for path in sorted(out_dir.rglob("*")):
                 if path.is_file():
                     files[str(path.relative_to(out_dir))] = path.read_bytes()
