@@ -211,7 +211,7 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
     journal = out / "results.jsonl"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
-         "--workers", "2", "--summary-only"], cwd=ROOT, env=env(), start_new_session=True,
+         "--workers", "2"], cwd=ROOT, env=env(), start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 90
@@ -226,10 +226,10 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
     before = [json.loads(x) for x in journal.read_text().splitlines() if x.endswith("}")]
     assert 2 <= len(before) < 8
 
-    again = cli("sweep", tmp_path / "resume.toml", "--out", out, "--summary-only")
+    again = cli("sweep", tmp_path / "resume.toml", "--out", out)
     assert again.returncode != 0 and "--resume" in again.stderr  # refuses to mix
     resumed = cli("sweep", tmp_path / "resume.toml", "--out", out, "--workers", 2,
-                  "--summary-only", "--resume", timeout=120)
+                  "--resume", timeout=120)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(before)} already done" in resumed.stdout
 
@@ -243,9 +243,15 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
     by_id = {r["run_id"]: r for r in records}
     for r in before:
         assert by_id[r["run_id"]] == r
+    # every run has its whole folder; nothing half-written is left
+    for r in rows:
+        meta = json.loads((out / "runs" / r["run_id"] / "run.json").read_text())
+        assert meta["status"] == "ok"
+        assert load_run(out / "runs" / r["run_id"]).steps["time"].size > 0
+    assert sorted(p.name for p in (out / "runs").iterdir()) == sorted(r["run_id"] for r in rows)
 
     # resuming a finished sweep runs nothing
-    idle = cli("sweep", tmp_path / "resume.toml", "--out", out, "--resume", "--summary-only")
+    idle = cli("sweep", tmp_path / "resume.toml", "--out", out, "--resume")
     assert idle.returncode == 0 and "0 run(s) finished, 8 already done" in idle.stdout
 
 
