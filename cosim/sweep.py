@@ -107,6 +107,11 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
                                 "base = FILE or as tables in this file, not both")
             base = load_scenario(path.parent / str(table["base"]))
         else:
+            for section, key in _file_settings():  # relative to the sweep file
+                table_ = data.get(section)
+                value = table_.get(key) if isinstance(table_, dict) else None
+                if isinstance(value, str) and value and not Path(value).is_absolute():
+                    table_[key] = str((path.parent / value).resolve())
             try:
                 base = scenario_from_dict(data)
             except UserError as exc:
@@ -124,14 +129,23 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
     return Sweep(base, spec, tuple(expand(spec)), str(path or ""))
 
 
+def _file_settings() -> tuple[tuple[str, str], ...]:
+    """Scenario settings that hold file paths (as cosim.scenario knows them)."""
+    from . import scenario
+
+    return tuple(getattr(scenario, "_PATH_KEYS", (("plant", "fmu"), ("nominal", "file"))))
+
+
 def _resolve_tasks(sweep: Sweep, *, keep_files: bool
                    ) -> tuple[list[RunTask], dict[str, bytes]]:
     """Scenarios of every run (checked here, before anything runs) and the
-    bytes of the plant FMUs they use."""
+    bytes of the files they need on a worker (plant FMUs, nominal time
+    series), by content hash."""
     from .scenario import apply_overrides
 
     fmus: dict[str, bytes] = {}
     digests: dict[tuple[str, int], tuple[str, str]] = {}
+    series: dict[str, str] = {}
     tasks = []
     for run in sweep.runs:
         try:
@@ -147,8 +161,20 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool
                 digests[key] = (fmu_digest(data), str(fmu_path.resolve()))
                 fmus[digests[key][0]] = data
             digest, source = digests[key]
+        nominal = ""
+        if getattr(scenario.nominal, "file", ""):
+            name = str(scenario.nominal.file)
+            if name not in series:
+                try:
+                    data = Path(name).read_bytes()
+                except OSError as exc:
+                    raise UserError(f"sweep run {run.index}: cannot read nominal.file "
+                                    f"{name}: {exc.strerror}") from None
+                series[name] = fmu_digest(data)
+                fmus[series[name]] = data
+            nominal = series[name]
         tasks.append(RunTask(run.run_id, run.index, dict(run.overrides), scenario,
-                             digest, source, keep_files=keep_files))
+                             digest, source, keep_files=keep_files, nominal_digest=nominal))
     return tasks, fmus
 
 
@@ -375,7 +401,8 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     """Run ``tasks`` on a ``dask.distributed`` cluster.
 
     ``scheduler`` is an address (``tcp://host:port``), a scheduler file, or an
-    existing ``distributed.Client``. Each FMU is scattered to the workers once;
+    existing ``distributed.Client``. Each FMU (and nominal time series file)
+    is scattered to the workers once;
     Dask re-runs the task of a worker that disappears, and a task that keeps
     killing workers comes back as ``crashed``.
     """
@@ -389,6 +416,7 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
         futures = {}
         for task in tasks:
             fut = client.submit(runner, task, blobs.get(task.fmu_digest),
+                                blobs.get(task.nominal_digest),
                                 key=f"fpt-cosim-run-{task.run_id}-{session}", pure=False)
             futures[fut.key] = (fut, task)
         for fut in as_completed([f for f, _ in futures.values()]):
@@ -431,7 +459,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
             tasks = [dataclasses.replace(t, stage_dir=str(store.stage_dir(t.run_id)))
                      for t in tasks]
         skipped = len(all_tasks) - len(tasks)
-        used = {t.fmu_digest for t in tasks}
+        used = {t.fmu_digest for t in tasks} | {t.nominal_digest for t in tasks}
         fmus = {d: data for d, data in all_fmus.items() if d in used}
         bar = Progress(len(sweep.runs), skipped, stream, enabled=progress)
         last_summary = [time.perf_counter()]

@@ -10,6 +10,7 @@ at the start of every run; this cache is the only state a worker keeps.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -42,6 +43,9 @@ class RunTask:
     """Path of the FMU where the driver read it (recorded in run.json)."""
     keep_files: bool = True
     """Return the run folder's files (False for ``--summary-only``)."""
+    nominal_digest: str = ""
+    """SHA-256 of the ``nominal.file`` time series, sent like the FMU (used
+    when the worker cannot read the driver's path)."""
     stage_dir: str = ""
     """Write the run folder here instead of returning its files (the local
     pool, which shares the file system with the sweep)."""
@@ -222,7 +226,26 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], dict[str, bytes]]:
+def _with_local_files(task: RunTask, series: bytes | None) -> RunTask:
+    """The task, its ``nominal.file`` pointing at this worker's copy when the
+    driver's path is not readable here (no shared file system)."""
+    name = getattr(task.scenario.nominal, "file", "")
+    if not (task.nominal_digest and name) or os.access(name, os.R_OK):
+        return task
+    with _lock:
+        local = _scratch_dir() / f"nominal-{task.nominal_digest[:16]}{Path(name).suffix}"
+        if not local.exists():
+            data = series if series is not None else _fmu_bytes.get(task.nominal_digest)
+            if data is None or fmu_digest(data) != task.nominal_digest:
+                raise RuntimeError(f"nominal.file {name} was not sent to this worker")
+            local.write_bytes(data)
+    nominal = dataclasses.replace(task.scenario.nominal, file=str(local))
+    return dataclasses.replace(task, scenario=dataclasses.replace(task.scenario,
+                                                                   nominal=nominal))
+
+
+def execute(task: RunTask, fmu: bytes | None = None, series: bytes | None = None
+            ) -> tuple[dict[str, Any], dict[str, bytes]]:
     """Run one scenario; never raises for a failing run.
 
     Returns ``(record, files)``: ``record`` holds ``run_id``, ``index``,
@@ -249,7 +272,8 @@ def execute(task: RunTask, fmu: bytes | None = None) -> tuple[dict[str, Any], di
                 prefix=f"run-{task.run_id}-", dir=_scratch_dir())))
         try:
             plant = _plant(task, fmu) if task.fmu_digest else None
-            result = master.run(task.scenario, plant=plant, out_dir=out_dir, progress=False)
+            scenario = _with_local_files(task, series).scenario
+            result = master.run(scenario, plant=plant, out_dir=out_dir, progress=False)
             status = str(result.status)
             message = str(result.message or "")
             summary = {k: _plain(v) for k, v in (result.summary or {}).items()}

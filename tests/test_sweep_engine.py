@@ -8,6 +8,7 @@ and the real plant FMU.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +76,23 @@ def test_progress_line_counts_done_failed_and_estimates_time_left():
     last = out.getvalue().strip().splitlines()[-1]
     assert last.startswith("sweep: 4/4 done, 1 failed,") and "ETA 0:00:00" in last
     assert bar.new == 3 and bar.failed == 1
+
+
+def test_a_worker_without_the_drivers_files_uses_the_copy_it_was_sent(tmp_path):
+    """nominal.file on a cluster worker that cannot see the driver's disk."""
+    import dataclasses
+
+    from cosim.scenario import PAPER_SCENARIO
+    from cosim.sweep_worker import _with_local_files, fmu_digest
+
+    data = b"time,x\n0.0,0.0\n1.0,0.5\n"
+    missing = tmp_path / "only-on-the-driver.csv"
+    scenario = dataclasses.replace(
+        PAPER_SCENARIO, nominal=dataclasses.replace(PAPER_SCENARIO.nominal, file=str(missing)))
+    task = RunTask("id", 0, {}, scenario, None, nominal_digest=fmu_digest(data))
+    local = Path(_with_local_files(task, data).scenario.nominal.file)
+    assert local != missing and local.suffix == ".csv" and local.read_bytes() == data
+    with pytest.raises(RuntimeError, match="not sent"):
+        _with_local_files(dataclasses.replace(task, nominal_digest="0" * 64), None)
+    missing.write_bytes(data)  # readable here (shared file system): left as it is
+    assert _with_local_files(task, data) is task
