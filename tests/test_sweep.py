@@ -129,7 +129,8 @@ def test_local_pool_dask_cluster_and_single_runs_agree(tmp_path, fmu_path):
         killer.join()
     assert dask.ran == 6
     dask_rows = read_summary(tmp_path / "dask")
-    assert all(r["worker"].startswith("tcp://") for r in dask_rows), dask_rows
+    assert all(r["worker"].startswith("tcp://") for r in dask_rows), "; ".join(
+        f"{r['worker']!r} {r['status']} {r['message'][:60]}" for r in dask_rows)
     journal = (tmp_path / "dask" / "results.jsonl").read_text().splitlines()
     assert sorted(json.loads(x)["run_id"] for x in journal) == sorted(r.run_id for r in sweep.runs)
     assert_rows_equal(local_rows, dask_rows)
