@@ -12,8 +12,8 @@ sweep continues with ``--resume``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import contextlib
+import dataclasses
 import multiprocessing
 import os
 import signal
@@ -40,7 +40,11 @@ __all__ = [
     "load_sweep",
     "run_sweep",
     "register",
+    "execute_local",
+    "execute_dask",
+    "Progress",
 ]
+
 
 @dataclass(frozen=True)
 class Sweep:

@@ -71,6 +71,17 @@ class SweepStore:
         self._overrides = {r["run_id"]: r["overrides"] for r in manifest["runs"]}
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.records: dict[str, dict[str, Any]] = {}
+        self._added: set[str] = set()
+        self._fd = -1
+        self._lock = _lock_folder(self.out_dir)
+        try:
+            self._open(manifest, resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, manifest: Mapping[str, Any], resume: bool) -> None:
         old_manifest = self.out_dir / MANIFEST
         if old_manifest.exists() or self.journal_path.exists():
             if not resume:
@@ -85,13 +96,12 @@ class SweepStore:
                     raise UserError(
                         f"the base scenario differs from the one {self.out_dir} was "
                         "started with; resume with the same file or use another --out")
-        self.records: dict[str, dict[str, Any]] = {}
-        self._added: set[str] = set()
         for record in self.read_journal():
             self.records[record["run_id"]] = record
         _atomic_write(old_manifest, json.dumps(manifest, indent=1, allow_nan=True))
         self._repair_journal_tail()
         self._fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+
 
     # -- journal -----------------------------------------------------------
     def read_journal(self) -> list[dict[str, Any]]:
@@ -180,10 +190,13 @@ class SweepStore:
                     shutil.rmtree(path, ignore_errors=True)
 
     def close(self) -> None:
-        if self._fd >= 0:
+        if getattr(self, "_fd", -1) >= 0:
             os.fsync(self._fd)
             os.close(self._fd)
             self._fd = -1
+        if self._lock is not None:
+            self._lock.close()  # releases the lock
+            self._lock = None
 
     # -- summary -----------------------------------------------------------
     def rows(self) -> list[dict[str, Any]]:
@@ -220,6 +233,24 @@ class SweepStore:
             writer.writerow(values)
         _atomic_write(self.summary_path, buf.getvalue())
         return self.summary_path
+
+
+def _lock_folder(out_dir: Path):
+    """An exclusive lock on ``out_dir`` for as long as the returned file is
+    open (released by the system when the process dies): two sweeps never
+    write to one folder at once."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    fh = open(out_dir / ".lock", "a")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise UserError(f"another sweep is writing to {out_dir}; wait for it or stop it "
+                        "first") from None
+    return fh
 
 
 def _cell(value: Any) -> str:

@@ -127,3 +127,12 @@ def test_crashed_runs_run_again_on_resume(tmp_path):
     store = SweepStore(tmp_path, man, resume=True)
     assert store.done() == {runs[1].run_id}
     store.close()
+
+
+def test_two_sweeps_never_write_to_one_folder(tmp_path):
+    man, runs = manifest()
+    first = SweepStore(tmp_path, man)
+    with pytest.raises(UserError, match="another sweep"):
+        SweepStore(tmp_path, man, resume=True)
+    first.close()
+    SweepStore(tmp_path, man, resume=True).close()  # free again once closed
