@@ -96,8 +96,9 @@ def _scratch_dir() -> Path:
     return _scratch
 
 
-def _fmu_file(digest: str, data: bytes | None) -> Path:
-    """The FMU file on this worker, written once from the bytes it was sent."""
+def _fmu_file(digest: str, data: bytes | None, name: str = "plant.fmu") -> Path:
+    """The FMU file on this worker, written once from the bytes it was sent
+    (under its original name, which FMU messages quote)."""
     with _lock:
         if digest in _fmu_paths:
             return _fmu_paths[digest]
@@ -109,7 +110,7 @@ def _fmu_file(digest: str, data: bytes | None) -> Path:
             raise RuntimeError(f"plant FMU {digest[:12]} arrived damaged")
         folder = _scratch_dir() / digest[:16]
         folder.mkdir(parents=True, exist_ok=True)
-        path = folder / "plant.fmu"
+        path = folder / (Path(name).name or "plant.fmu")
         path.write_bytes(data)
         _fmu_paths[digest] = path
         _fmu_bytes.pop(digest, None)
@@ -146,7 +147,7 @@ def _plant(task: RunTask, data: bytes | None):
         cache = _local.plants = {}
     entry = cache.pop(key, None)
     if entry is None:
-        fmu_path = _fmu_file(task.fmu_digest, data)
+        fmu_path = _fmu_file(task.fmu_digest, data, task.fmu_source or "plant.fmu")
         while len(cache) >= MAX_PLANTS:  # a sweep over plant parameters: keep a few
             _discard(cache.pop(next(iter(cache))))
         with _lock:

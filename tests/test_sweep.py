@@ -153,7 +153,7 @@ def test_local_pool_dask_cluster_and_single_runs_agree(tmp_path, fmu_path):
         single[run.run_id] = meta
     for row in local_rows:
         meta = single[row["run_id"]]
-        assert meta["status"] == row["status"]
+        assert (meta["status"], meta["message"]) == (row["status"], row["message"])
         for key, value in meta["summary"].items():
             if key in TIMING or not isinstance(value, (int, float)):
                 continue
