@@ -216,10 +216,11 @@ def manifest_of(sweep: Sweep) -> dict[str, Any]:
 class Progress:
     """One line on a stream: runs done/failed of the total and the time left."""
 
-    def __init__(self, total: int, already: int, stream=None, *, enabled: bool = True):
+    def __init__(self, total: int, already: int, stream=None, *, enabled: bool = True,
+                 already_failed: int = 0):
         self.total = total
         self.done = already
-        self.failed = 0
+        self.failed = already_failed
         self.new = 0
         self.start = time.perf_counter()
         self.stream = stream if stream is not None else sys.stderr
@@ -482,7 +483,10 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
         skipped = len(all_tasks) - len(tasks)
         used = {t.fmu_digest for t in tasks} | {t.nominal_digest for t in tasks}
         fmus = {d: data for d, data in all_fmus.items() if d in used}
-        bar = Progress(len(sweep.runs), skipped, stream, enabled=progress)
+        before_failed = sum(1 for t in all_tasks if t.run_id in skip
+                            and store.records[t.run_id].get("status") != "ok")
+        bar = Progress(len(sweep.runs), skipped, stream, enabled=progress,
+                       already_failed=before_failed)
         last_summary = [time.perf_counter()]
         task_time = [0.0]
 
