@@ -17,6 +17,7 @@ COMMAND_MODULES: list[str] = [
     "cosim.commands",
     "cosim.reproduce",
     "plant_fmu.cli",
+    "cosim.sweep",
 ]
 
 

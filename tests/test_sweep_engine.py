@@ -1,0 +1,98 @@
+"""The local execution engine's bookkeeping, with a stand-in for the run.
+
+The stand-in only exercises delivery, crash recovery and ordering; everything
+that claims co-simulation behaviour is in test_sweep.py with the real master
+and the real plant FMU.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from cosim.sweep import execute_local
+from cosim.sweep_worker import RunTask, worker_name
+
+
+def stand_in(task: RunTask, fmu=None):
+    """Pretend to run: fail on request, kill the worker process on request."""
+    if task.scenario == "die":
+        os._exit(3)
+    if task.scenario == "raise":
+        raise RuntimeError("stand-in exception")
+    record = {"run_id": task.run_id, "index": task.index, "overrides": task.overrides,
+              "status": "ok", "message": "", "summary": {"value": task.index ** 2},
+              "task_time": 0.0, "worker": worker_name()}
+    return record, {"out.txt": str(task.index).encode()}
+
+
+def tasks(kinds):
+    return [RunTask(f"id{i}", i, {"i": i}, kind, None) for i, kind in enumerate(kinds)]
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_every_task_delivered_once(workers):
+    got = []
+    execute_local(tasks(["ok"] * 7), {}, lambda r, f: got.append((r, f)),
+                  workers=workers, runner=stand_in)
+    assert sorted(r["index"] for r, _ in got) == list(range(7))
+    assert all(f["out.txt"] == str(r["index"]).encode() for r, f in got)
+    if workers:
+        assert all(r["worker"].split(":")[-1] != str(os.getpid()) for r, _ in got)
+
+
+def test_an_exception_escaping_the_runner_is_a_failed_run():
+    got = {}
+    execute_local(tasks(["ok", "raise", "ok"]), {}, lambda r, f: got.update({r["index"]: r}),
+                  workers=2, runner=stand_in)
+    assert got[1]["status"] == "error" and "stand-in exception" in got[1]["message"]
+    assert got[0]["status"] == got[2]["status"] == "ok"
+
+
+def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish():
+    got = {}
+    kinds = ["ok", "ok", "die", "ok", "ok", "die", "ok", "ok", "ok"]
+    execute_local(tasks(kinds), {}, lambda r, f: got.update({r["index"]: r}), workers=2,
+                  runner=stand_in)
+    assert sorted(got) == list(range(len(kinds)))
+    assert [got[i]["status"] for i in range(len(kinds))] == [
+        "crashed" if k == "die" else "ok" for k in kinds]
+
+
+
+def test_progress_line_counts_done_failed_and_estimates_time_left():
+    import io
+
+    from cosim.sweep import Progress
+
+    out = io.StringIO()
+    bar = Progress(total=4, already=1, stream=out)
+    bar.update(ok=True)
+    bar.update(ok=False)
+    bar.update(ok=True)
+    bar.close()
+    last = out.getvalue().strip().splitlines()[-1]
+    assert last.startswith("sweep: 4/4 done, 1 failed,") and "ETA 0:00:00" in last
+    assert bar.new == 3 and bar.failed == 1
+
+
+def test_a_worker_without_the_drivers_files_uses_the_copy_it_was_sent(tmp_path):
+    """nominal.file on a cluster worker that cannot see the driver's disk."""
+    import dataclasses
+
+    from cosim.scenario import PAPER_SCENARIO
+    from cosim.sweep_worker import _with_local_files, fmu_digest
+
+    data = b"time,x\n0.0,0.0\n1.0,0.5\n"
+    missing = tmp_path / "only-on-the-driver.csv"
+    scenario = dataclasses.replace(
+        PAPER_SCENARIO, nominal=dataclasses.replace(PAPER_SCENARIO.nominal, file=str(missing)))
+    task = RunTask("id", 0, {}, scenario, None, nominal_digest=fmu_digest(data))
+    local = Path(_with_local_files(task, data).scenario.nominal.file)
+    assert local != missing and local.suffix == ".csv" and local.read_bytes() == data
+    with pytest.raises(RuntimeError, match="not sent"):
+        _with_local_files(dataclasses.replace(task, nominal_digest="0" * 64), None)
+    missing.write_bytes(data)  # readable here (shared file system): left as it is
+    assert _with_local_files(task, data) is task
