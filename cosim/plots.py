@@ -205,8 +205,6 @@ def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str) -> Pat
 
 
 # --- sweeps (fpt-cosim plot-sweep) ------------------------------------------------
-
-
 def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=False):
     """A summary metric of a sweep against one or two swept fields (one PNG).
 
