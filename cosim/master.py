@@ -106,19 +106,28 @@ def builtin_fmu(fmi_version: int) -> Path:
         raise UserError(f"cannot build the plant FMU: {exc}") from None
 
 
+def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[str, Any]]:
+    """``(mapping, parameters, options)`` of the FMU plant the scenario describes:
+    the built-in FMU gets the parameters of ``models.plant`` and the initial
+    state, a user FMU only ``plant.parameters``."""
+    p = s.plant
+    if p.fmu:
+        params = dict(p.parameters)
+    else:
+        params = {**_model_parameters(resolve_model(s.models.plant, "plant")),
+                  "x0": p.x0, "v0": p.v0, **p.parameters}
+    return dict(p.map), params, {"interface": p.interface, "me_substeps": p.me_substeps,
+                                 "v0": p.v0}
+
+
 def make_plant(s: Scenario):
     """The plant the scenario names (an FMUPlant or a ModelPlant), not yet reset."""
     p = s.plant
     if p.kind == "model":
         return ModelPlant(resolve_model(s.models.plant, "plant"), x0=p.x0, v0=p.v0)
-    if p.fmu:
-        path, params = Path(p.fmu), dict(p.parameters)
-    else:
-        path = builtin_fmu(p.fmi_version)
-        params = {**_model_parameters(resolve_model(s.models.plant, "plant")),
-                  "x0": p.x0, "v0": p.v0, **p.parameters}
-    return FMUPlant(path, p.map, params, interface=p.interface, me_substeps=p.me_substeps,
-                    v0=p.v0)
+    path = Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
+    mapping, params, options = plant_arguments(s)
+    return FMUPlant(path, mapping, params, **options)
 
 
 def make_nominal(s: Scenario, n_points: int):

@@ -22,6 +22,7 @@ A run folder holds:
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import platform
@@ -233,17 +234,23 @@ def summarize(steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarray
     }
 
 
-def package_versions() -> dict[str, str]:
-    """Versions of Python and of the packages a run depends on."""
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> tuple[tuple[str, str], ...]:
     from importlib import metadata
 
-    out = {"python": platform.python_version()}
+    out = [("python", platform.python_version())]
     for name in ("fpt-cosim", "numpy", "scipy", "fmpy", "numba", "matplotlib"):
         try:
-            out[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+            out.append((name, "not installed"))
+    return tuple(out)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a run depends on (looked up once
+    per process: a sweep's worker asks for every run)."""
+    return dict(_package_versions())
 
 
 def _fmt(v: float) -> str:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunTask", "install_fmus", "execute", "fmu_digest", "plant_arguments", "worker_name"]
+__all__ = ["RunTask", "install_fmus", "execute", "fmu_digest", "worker_name"]
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,6 @@ def _scratch_dir() -> Path:
         except OSError:
             _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-"))
         import atexit
-        import shutil
 
         atexit.register(shutil.rmtree, _scratch, True)
     return _scratch
@@ -117,31 +116,12 @@ def _fmu_file(digest: str, data: bytes | None, name: str = "plant.fmu") -> Path:
         return path
 
 
-def plant_arguments(scenario: Any) -> tuple[dict[str, str], dict[str, Any], dict[str, Any]]:
-    """``(mapping, parameters, options)`` of the FMU plant a scenario describes,
-    as :func:`cosim.master.make_plant` builds it: the built-in FMU gets the
-    parameters of ``models.plant`` and the initial state, a user FMU only
-    ``plant.parameters``."""
-    from .master import resolve_model
-
-    p = scenario.plant
-    if p.fmu:
-        params = dict(p.parameters)
-    else:
-        model = resolve_model(scenario.models.plant, "plant")
-        params = {**{n: float(getattr(model, n)) for n in ("m", "k", "b", "d", "c", "e")},
-                  "x0": p.x0, "v0": p.v0, **p.parameters}
-    options = {"interface": p.interface, "me_substeps": p.me_substeps, "v0": p.v0}
-    return dict(p.map), params, options
-
-
 def _plant(task: RunTask, data: bytes | None):
     """This thread's plant for the task's FMU and plant settings, made once and
     reset by the master at the start of each run."""
     from .plant import FMUPlant
 
-    key = _plant_key(task)
-    mapping, parameters, options = plant_arguments(task.scenario)
+    key, (mapping, parameters, options) = _plant_key(task)
     cache = getattr(_local, "plants", None)
     if cache is None:
         cache = _local.plants = {}
@@ -156,8 +136,6 @@ def _plant(task: RunTask, data: bytes | None):
         try:
             plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
         except BaseException:
-            import shutil
-
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise
         entry = (plant, unzipdir)
@@ -168,15 +146,19 @@ def _plant(task: RunTask, data: bytes | None):
     return plant
 
 
-def _plant_key(task: RunTask) -> tuple:
-    mapping, parameters, options = plant_arguments(task.scenario)
-    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options))
+def _plant_key(task: RunTask) -> tuple[tuple, tuple]:
+    """The cache key of the task's plant, and the FMUPlant arguments it stands
+    for (as :func:`cosim.master.make_plant` derives them from the scenario)."""
+    from .master import plant_arguments
+
+    args = mapping, parameters, options = plant_arguments(task.scenario)
+    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options)), args
 
 
 def _forget_plant(task: RunTask) -> None:
     cache = getattr(_local, "plants", None) or {}
     try:
-        entry = cache.pop(_plant_key(task), None)
+        entry = cache.pop(_plant_key(task)[0], None)
     except Exception:
         return
     if entry is not None:
@@ -188,8 +170,6 @@ def _freeze(d: dict[str, Any]) -> tuple:
 
 
 def _discard(entry: tuple[Any, Path]) -> None:
-    import shutil
-
     plant, unzipdir = entry
     try:
         plant.close()
