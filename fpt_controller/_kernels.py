@@ -55,12 +55,30 @@ def _apow2(x, alpha):
 
 
 @_jit
+def _vdp(a, v, u, cfg):
+    """Eq. (9) and its first partials at ``(x, xd, u) = (a, v, u)``:
+    ``(f, f_x, f_xd)`` for the model parameters in ``cfg[7:13]``."""
+    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+    fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
+    fxd = -B * (a * a - D) / M
+    return f, fx, fxd
+
+
+@_jit
+def _vdp_second(a, v, cfg):
+    """The non-zero second partials of eq. (9): ``(f_xx, f_xxd)``."""
+    M, B, C = cfg[7], cfg[9], cfg[11]
+    return (-2.0 * B * v - 6.0 * C * a) / M, -2.0 * B * a / M
+
+
+@_jit
 def _gradient(X, x1, x2, xn, cfg, g):
     """``grad Psi`` into ``g``; returns its 2-norm."""
     n = X.shape[0]
     m = n // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
-    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    M, E = cfg[7], cfg[12]
     dt2 = dt * dt
     for i in range(m):
         g[i] = 0.0
@@ -71,9 +89,7 @@ def _gradient(X, x1, x2, xn, cfg, g):
         u = X[m + j]
         lam = X[2 * m + j]
         v = (b - a) / dt
-        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
-        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
-        fxd = -B * (a * a - D) / M
+        f, fx, fxd = _vdp(a, v, u, cfg)
         if j >= 2:
             g[j - 2] += lam * (-dt2 * fx + dt * fxd)
         if j >= 1:
@@ -102,7 +118,7 @@ def _floor(X, x1, x2, xn, cfg):
     n = X.shape[0]
     m = n // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
-    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    M, E = cfg[7], cfg[12]
     dt2 = dt * dt
     rx = np.zeros(m)
     acc = 0.0
@@ -113,9 +129,7 @@ def _floor(X, x1, x2, xn, cfg):
         u = X[m + j]
         lam = X[2 * m + j]
         v = (b - a) / dt
-        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
-        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
-        fxd = -B * (a * a - D) / M
+        f, fx, fxd = _vdp(a, v, u, cfg)
         if j >= 2:
             rx[j - 2] += abs(lam * (1.0 - dt2 * fx + dt * fxd))
         if j >= 1:
@@ -139,17 +153,14 @@ def _coefficients(X, x1, x2, xn, cfg, co):
     """
     m = X.shape[0] // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
-    M, K, B, D, C = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11]
     dt2 = dt * dt
     for j in range(m):
         a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
         b = x2 if j == 0 else X[j - 1]
         lam = X[2 * m + j]
         v = (b - a) / dt
-        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
-        fxd = -B * (a * a - D) / M
-        fxx = (-2.0 * B * v - 6.0 * C * a) / M
-        fxxd = -2.0 * B * a / M
+        _, fx, fxd = _vdp(a, v, 0.0, cfg)
+        fxx, fxxd = _vdp_second(a, v, cfg)
         w = 1.0 + wt if j == m - 1 else 1.0
         co[0, j] = w * alx * (alx - 1.0) / (ax * ax) * _apow2((xn[j + 2] - X[j]) / ax, alx)
         co[1, j] = bu * alu * (alu - 1.0) / (au * au) * _apow2(X[m + j] / au, alu)
@@ -165,7 +176,7 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
     n = X.shape[0]
     m = n // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
-    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
+    M, E = cfg[7], cfg[12]
     dt2 = dt * dt
     cx = alx * (alx - 1.0) / (ax * ax)
     cu = bu * alu * (alu - 1.0) / (au * au)
@@ -178,11 +189,8 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
         u = X[m + j]
         lam = X[2 * m + j]
         v = (b - a) / dt
-        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
-        fx = (-K - 2.0 * B * a * v - 3.0 * C * a * a) / M
-        fxd = -B * (a * a - D) / M
-        fxx = (-2.0 * B * v - 6.0 * C * a) / M
-        fxxd = -2.0 * B * a / M
+        f, fx, fxd = _vdp(a, v, u, cfg)
+        fxx, fxxd = _vdp_second(a, v, cfg)
         if j >= 2:
             g[j - 2] += lam * (-dt2 * fx + dt * fxd)
         if j >= 1:
@@ -239,7 +247,6 @@ def _finish(X, x1, x2, xn, cfg, res):
     """Residuals into ``res``; returns ``(tracking, control, lambda . c)``."""
     m = X.shape[0] // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
-    M, K, B, D, C, E = cfg[7], cfg[8], cfg[9], cfg[10], cfg[11], cfg[12]
     tracking = 0.0
     control = 0.0
     lc = 0.0
@@ -249,7 +256,7 @@ def _finish(X, x1, x2, xn, cfg, res):
         c = X[j]
         u = X[m + j]
         v = (b - a) / dt
-        f = (-K * a - B * (a * a - D) * v - C * a * a * a + E * u) / M
+        f = _vdp(a, v, u, cfg)[0]
         res[j] = ((c - b) - (b - a)) - dt * dt * f
         w = 1.0 + wt if j == m - 1 else 1.0
         tracking += w * abs((xn[j + 2] - c) / ax) ** alx
