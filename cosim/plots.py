@@ -84,9 +84,68 @@ def _plan_times(run: RunData) -> tuple[np.ndarray, np.ndarray]:
     return t_start[:, None] + dt * np.arange(n)[None, :], u
 
 
-def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> list[Path]:
+#: Resolution of the run figures (dots per inch).
+DPI = 110
+#: Fixed margins of the run figures, in inches (no layout pass measuring the text):
+#: left, right, bottom, top (room for the figure's title and an axes title).
+_MARGINS = (0.85, 0.2, 0.55, 0.65)
+
+
+def _figure(size, rows=1, cols=1, *, sharex=False):
+    """A figure of ``size`` inches drawn by Agg alone (no pyplot, no GUI backend),
+    with fixed margins, and its axes as a flat list."""
+    from matplotlib.figure import Figure
+
+    w, h = size
+    left, right, bottom, top = _MARGINS
+    fig = Figure(figsize=size, dpi=DPI)
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False).ravel().tolist()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h,
+                        top=1.0 - top / h, hspace=0.5 / (h / rows), wspace=0.9 / (w / cols))
+    return fig, axes
+
+
+def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` thinned to at most 4 points per pixel column of a line ``columns``
+    pixels wide: in each of ``columns`` equal runs of samples the first, the
+    smallest, the largest and the last, in time order, so every peak and the
+    line's extent in each column stay exactly where the full line puts them. A
+    series short enough to draw whole (at most 4 ``columns`` points) is returned
+    as it is; NaN samples are never chosen as a minimum or maximum unless a whole
+    run is NaN."""
+    n = y.size
+    if columns < 1 or n <= 4 * columns:
+        return t, y
+    edges = np.linspace(0, n, columns + 1).astype(np.intp)
+    lengths = np.diff(edges)
+    # every run has the same length (or one more): index into a padded block
+    width = int(lengths.max())
+    idx = edges[:-1, None] + np.minimum(np.arange(width)[None, :], lengths[:, None] - 1)
+    block = y[idx]
+    lo = np.where(np.isnan(block), np.inf, block).argmin(axis=1)
+    hi = np.where(np.isnan(block), -np.inf, block).argmax(axis=1)
+    rows = np.arange(columns)
+    pick = np.stack([idx[rows, 0], idx[rows, lo], idx[rows, hi], edges[1:] - 1], axis=1)
+    pick.sort(axis=1)
+    keep = pick.ravel()
+    keep = keep[np.concatenate(([True], keep[1:] != keep[:-1]))]
+    return t[keep], y[keep]
+
+
+def _line(ax, t, y, *args, **kwargs):
+    """``ax.plot`` of a time series, decimated to the axes' width in pixels."""
+    w = ax.get_position().width * ax.figure.get_figwidth() * ax.figure.dpi
+    return ax.plot(*decimate(np.asarray(t), np.asarray(y), int(w)), *args, **kwargs)
+
+
+def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None, *,
+             jobs: int = 1) -> list[Path]:
     """Draw Figs 2-7 of ``run`` (a run folder or :class:`RunData`) into ``out_dir``
-    (default: the run folder) and return the PNG paths."""
+    (default: the run folder) and return the PNG paths.
+
+    ``jobs=2`` draws half of the figures in a forked process at the same time
+    (where ``fork`` exists; a figure that process did not write is drawn here
+    afterwards, so the outcome is the same either way)."""
     data = run if isinstance(run, RunData) else load_run(run)
     if not data.steps.get("time", np.empty(0)).size:
         raise UserError(f"{str(data.path)!r} holds no recorded step (status "
@@ -94,43 +153,95 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
                         "nothing to plot")
     out = Path(out_dir) if out_dir is not None else data.path
     out.mkdir(parents=True, exist_ok=True)
-    plt = _pyplot()
-    st, hz, det = data.steps, data.horizons, data.detail
-    t = st["time"]
     title = _title(data)
-    paths = []
+    paths = [out / name for name in FIGURES]
+    todo = list(range(len(FIGURES)))
+    child = None
+    if jobs > 1:
+        child, todo = _draw_forked(data, paths, title, _SPLIT)
+    for i in todo:
+        _save(_DRAW[i](data), paths[i], title)
+    if child is not None:
+        child.join()
+        for i in _SPLIT:  # what the other process did not finish
+            if child.exitcode != 0 or not paths[i].is_file():
+                _save(_DRAW[i](data), paths[i], title)
+    return paths
 
-    def save(fig, name):
-        fig.suptitle(title, fontsize=9)
-        fig.tight_layout()
-        p = out / name
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
 
-    # Fig. 2: trajectories
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax1.plot(t, st["x_nom"], "k--", lw=1.2, label=_label("x_nom"))
-    ax1.plot(t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
-    ax1.plot(t, st["x"], "r:", lw=1.2, label=_label("x"))
+#: The figures a second process draws (about half of the drawing time).
+_SPLIT = (2, 3, 5)
+
+
+def _draw_forked(data: RunData, paths: list[Path], title: str, which) -> tuple:
+    """Start a forked process drawing the figures ``which``; ``(process, the
+    rest)``, or ``(None, all)`` where processes cannot be forked."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return None, list(range(len(paths)))
+    import matplotlib.figure  # noqa: F401 - imported once, before the fork
+    from matplotlib.backends import backend_agg  # noqa: F401
+
+    for i in which:
+        paths[i].unlink(missing_ok=True)
+    proc = multiprocessing.get_context("fork").Process(
+        target=_draw_some, args=(data, [(i, paths[i]) for i in which], title), daemon=True)
+    proc.start()
+    return proc, [i for i in range(len(paths)) if i not in which]
+
+
+def _draw_some(data: RunData, jobs, title: str) -> None:
+    try:
+        for i, path in jobs:
+            _save(_DRAW[i](data), path, title)
+    except BaseException:  # the parent draws what is missing, and reports its own error
+        import os
+
+        os._exit(1)
+
+
+def _save(fig, path: Path, title: str) -> Path:
+    fig.suptitle(title, fontsize=9)
+    # zlib level 1: a third of the default level's time for files about 20 % larger
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
+    return path
+
+
+def _legend(ax):
+    # a fixed corner: "best" would test every candidate place against every point
+    ax.legend(loc="upper right", fontsize=8)
+
+
+def _fig2(data: RunData):
+    """Fig. 2: trajectories."""
+    st = data.steps
+    t = st["time"]
+    fig, (ax1, ax2) = _figure((8, 6), 2, 1, sharex=True)
+    _line(ax1, t, st["x_nom"], "k--", lw=1.2, label=_label("x_nom"))
+    _line(ax1, t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
+    _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
     ax1.set_ylabel("position (m)")
-    ax1.legend(loc="best", fontsize=8)
+    _legend(ax1)
     ax1.set_title("Fig. 2/3: nominal, optimised and realised trajectories", fontsize=10)
-    ax2.plot(t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
-    ax2.plot(t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
+    _line(ax2, t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
+    _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel("error (m)")
-    ax2.legend(loc="best", fontsize=8)
-    save(fig, FIGURES[0])
+    _legend(ax2)
+    return fig
 
-    # Fig. 3: ||grad Psi||
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+
+def _fig3(data: RunData):
+    """Fig. 3: ||grad Psi|| per horizon and the iteration history."""
+    hz, det = data.horizons, data.detail
+    fig, (ax1, ax2) = _figure((10, 4), 1, 2)
     ts = hz["t_start"]
     ax1.semilogy(ts, np.abs(hz["grad_norm_first"]), "k.", ms=3, label=_label("grad_norm_first"))
     ax1.semilogy(ts, np.abs(hz["grad_norm_last"]), "b.", ms=3, label=_label("grad_norm_last"))
     ax1.set_xlabel("horizon start time (s)")
     ax1.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
-    ax1.legend(loc="best", fontsize=8)
+    _legend(ax1)
     ax1.set_title("per horizon", fontsize=10)
     gn = det.get("grad_norm", np.empty((0, 0)))
     if gn.size:
@@ -138,37 +249,49 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
         ax2.semilogy(it, np.abs(gn[0]), "k-", label="horizon 1")
         med = int(np.argsort(np.nan_to_num(hz["grad_norm_last"]))[len(hz["grad_norm_last"]) // 2])
         ax2.semilogy(it, np.abs(gn[med]), "b-", label=f"horizon {med + 1} (median final)")
-        ax2.legend(loc="best", fontsize=8)
+        _legend(ax2)
     ax2.set_xlabel("iteration (1)")
     ax2.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
     ax2.set_title("iteration history", fontsize=10)
-    save(fig, FIGURES[1])
+    return fig
 
-    # Fig. 4: realised vs optimised
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    ax1.plot(t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
-    ax1.plot(t, st["x"], "r:", lw=1.2, label=_label("x"))
+
+def _fig4(data: RunData):
+    """Fig. 4: realised against optimised position."""
+    st = data.steps
+    t = st["time"]
+    fig, (ax1, ax2) = _figure((8, 6), 2, 1, sharex=True)
+    _line(ax1, t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
+    _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
     ax1.set_ylabel("position (m)")
-    ax1.legend(loc="best", fontsize=8)
+    _legend(ax1)
     ax1.set_title("Fig. 4: realised vs optimised trajectory", fontsize=10)
-    ax2.plot(t, st["x"] - st["x_opt"], "r-", lw=1.0)
+    _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0)
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel("$x - x^{opt}$ (m)")
-    save(fig, FIGURES[2])
+    return fig
 
-    # Fig. 5: accelerations
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(t, st["xdd_des"], "k-", lw=1.0, label=_label("xdd_des"))
-    ax.plot(t, st["xdd"], "r:", lw=1.2, label=_label("xdd"))
-    ax.plot(t, st["r"], "g-", lw=0.8, alpha=0.8, label=_label("r"))
+
+def _fig5(data: RunData):
+    """Fig. 5: accelerations."""
+    st = data.steps
+    t = st["time"]
+    fig, (ax,) = _figure((8, 4.5))
+    _line(ax, t, st["xdd_des"], "k-", lw=1.0, label=_label("xdd_des"))
+    _line(ax, t, st["xdd"], "r:", lw=1.2, label=_label("xdd"))
+    _line(ax, t, st["r"], "g-", lw=0.8, alpha=0.8, label=_label("r"))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("acceleration (m/s$^2$)")
-    ax.legend(loc="best", fontsize=8)
+    _legend(ax)
     ax.set_title("Fig. 5: desired, realised and deformed second derivatives", fontsize=10)
-    save(fig, FIGURES[3])
+    return fig
 
-    # Fig. 6: eigenvalues of J^T J
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+
+def _fig6(data: RunData):
+    """Fig. 6: eigenvalues of J^T J."""
+    hz = data.horizons
+    ts = hz["t_start"]
+    fig, (ax,) = _figure((8, 4.5))
     lo, hi = hz["eig_min"], hz["eig_max"]
     if np.isfinite(lo).any() or np.isfinite(hi).any():
         ax.plot(ts, lo, "b.", ms=3, label=_label("eig_min"))
@@ -177,7 +300,7 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
             ax.set_yscale("log")
         else:
             ax.set_yscale("symlog", linthresh=1e-12)
-        ax.legend(loc="best", fontsize=8)
+        _legend(ax)
     else:
         ax.text(0.5, 0.5, "eigenvalues not computed\n(run with --eigenvalues)",
                 ha="center", va="center", transform=ax.transAxes)
@@ -185,10 +308,13 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     ax.set_ylabel("eigenvalue (1)")
     ax.set_title(r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)",
                  fontsize=10)
-    save(fig, FIGURES[4])
+    return fig
 
-    # Fig. 7: multipliers and controls
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+
+def _fig7(data: RunData):
+    """Fig. 7: multipliers and controls."""
+    st, det = data.steps, data.detail
+    fig, (ax1, ax2, ax3) = _figure((8, 8), 3, 1, sharex=True)
     tp, u = _plan_times(data)
     lam = det.get("lambda_", np.empty((0, 0)))
     if u.size:
@@ -197,11 +323,14 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     ax1.set_ylabel(r"$\lambda_j$ (1)")
     ax1.set_title("Fig. 7: Lagrange multipliers and control signals", fontsize=10)
     ax2.set_ylabel("planned $u_j$ (N)")
-    ax3.plot(t, st["u"], "r-", lw=0.8)
+    _line(ax3, st["time"], st["u"], "r-", lw=0.8)
     ax3.set_ylabel(f"{_label('u')} ({SIGNALS['u'].unit})")
     ax3.set_xlabel("time (s)")
-    save(fig, FIGURES[5])
-    return paths
+    return fig
+
+
+#: The drawing function of each of :data:`FIGURES`, in order.
+_DRAW = (_fig2, _fig3, _fig4, _fig5, _fig6, _fig7)
 
 
 def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str) -> Path:

@@ -14,9 +14,11 @@ def register(subparsers) -> None:
 
 
 def cmd_plot(args) -> int:
+    import os
+
     from ..plots import plot_run
 
-    figs = plot_run(args.dir, args.out or args.dir)
+    figs = plot_run(args.dir, args.out or args.dir, jobs=min(2, os.cpu_count() or 1))
     for f in figs:
         print(f)
     return 0

@@ -110,12 +110,26 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print(format_summary(result))
     if result.ok and scenario.output.plots:
+        import os
+
         from ..plots import plot_run
 
-        figs = plot_run(out, out)
+        # drawn from the run in memory (no reading back of what was just written)
+        figs = plot_run(_run_data(result, out), out, jobs=min(2, os.cpu_count() or 1))
         if not args.quiet:
             print(f"figures             {len(figs)} PNG files in {out}")
     if not result.ok:
         print(f"fpt-cosim: error: {result.message} (status {result.status}; the partial run "
               f"is in {out})", file=sys.stderr)
     return result.exit_code
+
+
+def _run_data(result, out: Path):
+    """The run folder ``out`` just written for ``result``, as :func:`cosim.results.load_run`
+    would read it back (the fields the figures use)."""
+    from ..results import RunData
+    from ..scenario import scenario_to_dict
+
+    meta = {"scenario": scenario_to_dict(result.scenario), "status": result.status,
+            "message": result.message, "summary": result.summary}
+    return RunData(out, result.steps, result.horizons, result.detail, meta)

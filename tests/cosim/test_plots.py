@@ -1,0 +1,80 @@
+"""The run figures: min/max decimation of long lines, and drawing in two processes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.plots import FIGURES, decimate, plot_run
+from cosim.results import load_run
+
+
+def _columns(t, y, edges):
+    """min and max of y within each pixel column [edges[i], edges[i+1])."""
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = (t >= a) & (t < b)
+        out.append((np.nanmin(y[sel]), np.nanmax(y[sel])) if sel.any() else None)
+    return out
+
+
+def test_decimation_keeps_every_column_extent_and_the_ends():
+    rng = np.random.default_rng(3)
+    n, columns = 50_003, 300
+    t = np.arange(n) * 1e-3
+    y = np.cumsum(rng.normal(size=n))
+    y[12_345] = 1e3          # a single-sample peak
+    y[40_000] = -1e3
+    td, yd = decimate(t, y, columns)
+    assert td.size <= 4 * columns < n
+    assert np.all(np.diff(td) > 0)                       # time order, no repeats
+    assert (td[0], yd[0], td[-1], yd[-1]) == (t[0], y[0], t[-1], y[-1])
+    assert yd.max() == 1e3 and yd.min() == -1e3
+    # every kept sample is an original sample
+    idx = np.searchsorted(t, td)
+    assert np.array_equal(y[idx], yd)
+    # per pixel column (the same split as the decimation) the extent is unchanged
+    edges = np.linspace(0, n, columns + 1).astype(int)
+    for i in range(columns):
+        a, b = edges[i], edges[i + 1]
+        sel = (idx >= a) & (idx < b)
+        assert yd[sel].min() == y[a:b].min() and yd[sel].max() == y[a:b].max()
+
+
+def test_short_series_and_nan_samples():
+    t = np.arange(100.0)
+    y = np.sin(t)
+    td, yd = decimate(t, y, 30)
+    assert td is t and yd is y                            # 100 <= 4 * 30: drawn whole
+    y = np.sin(np.arange(10_000.0))
+    y[5000:5100] = np.nan
+    td, yd = decimate(np.arange(10_000.0), y, 100)
+    assert np.nanmax(yd) == np.nanmax(y) and np.nanmin(yd) == np.nanmin(y)
+    assert np.isfinite(yd).sum() > 300
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plots") / "run"
+    assert main(["run", "--model-plant", "--t-end", "0.3", "--out", str(out), "--quiet",
+                 "--no-plots"]) == 0
+    return out
+
+
+def test_two_processes_draw_the_same_figures_as_one(run_folder, tmp_path):
+    data = load_run(run_folder)
+    one = plot_run(data, tmp_path / "one", jobs=1)
+    two = plot_run(data, tmp_path / "two", jobs=2)
+    assert [p.name for p in one] == [p.name for p in two] == list(FIGURES)
+    for a, b in zip(one, two):
+        assert a.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_run_draws_its_figures_from_memory_as_plot_does_from_the_folder(run_folder, tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", "--model-plant", "--t-end", "0.3", "--out", str(out), "--quiet"]) == 0
+    assert main(["plot", str(out), "-o", str(tmp_path / "again")]) == 0
+    for name in FIGURES:
+        assert (out / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
