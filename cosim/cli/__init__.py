@@ -21,6 +21,7 @@ COMMAND_MODULES: list[str] = [
     "plant_fmu.cli",
     "cosim.cli.sweep",
     "cosim.cli.identify",
+    "cosim.cli.warmup",
 ]
 
 

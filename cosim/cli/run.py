@@ -98,12 +98,25 @@ def _overrides(args) -> list:
     return ov
 
 
+def _first_run(solver: str, quiet: bool) -> None:
+    """Say why the first run after an install is slow: numba's on-disk cache is empty,
+    and the run compiles the kernels it needs ('fpt-cosim warmup' compiles all of
+    them ahead, two at a time)."""
+    from fpt_controller.solvers.warmup import PARTS, cached
+
+    if quiet or solver not in PARTS or cached(solver):
+        return
+    print("fpt-cosim: compiling the controller's kernels first, once (about 20 s; cached for "
+          "later runs; 'fpt-cosim warmup' does this ahead)", file=sys.stderr)
+
+
 def cmd_run(args) -> int:
     from ..master import format_summary, run
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
+    _first_run(scenario.horizon.solver, quiet=args.quiet)
     result = run(scenario, out_dir=out)
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)

@@ -1,0 +1,50 @@
+"""The ``warmup`` sub-command of ``fpt-cosim``: the first-time work of a run, done ahead."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["register", "warm_up_kernels"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "warmup", help="compile the controller's kernels and build the plant FMUs ahead of runs",
+        description="Compile every numba kernel of the controller into numba's on-disk cache "
+        "(or load it from there) and build the built-in plant FMUs (FMI 2.0 and 3.0, cached), so "
+        "that no later run, sweep or reproduction compiles or builds anything. After an "
+        "install this takes about 20 s; afterwards about a second.")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="processes compiling at once (default: up to 2)")
+    p.add_argument("--no-fmu", action="store_true", help="do not build the plant FMUs")
+    p.add_argument("--quiet", action="store_true", help="print only errors")
+    p.set_defaults(func=cmd_warmup)
+
+
+def warm_up_kernels(jobs: int = 1):
+    """Load or compile every kernel (:func:`fpt_controller.solvers.warmup.warm_up_parallel`)."""
+    from fpt_controller.solvers.warmup import warm_up_parallel
+
+    return warm_up_parallel(jobs=max(1, jobs))
+
+
+def cmd_warmup(args) -> int:
+    from ..errors import UserError
+
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    say = (lambda m: None) if args.quiet else print
+    if not args.no_fmu:
+        import plant_fmu
+
+        for version in plant_fmu.FMI_VERSIONS:
+            try:
+                say(f"plant FMU (FMI {version}.0)  {plant_fmu.build(version)}")
+            except plant_fmu.BuildError as exc:
+                raise UserError(f"cannot build the plant FMU: {exc}") from None
+    w = warm_up_kernels(args.jobs)
+    say(f"controller kernels  {w.loaded} loaded from the cache, {w.compiled} compiled into it, "
+        f"{w.seconds:.1f} s")
+    sys.stdout.flush()
+    return 0
