@@ -34,13 +34,16 @@ class WarmUp:
     seconds: float
 
 
-def kernel_dispatchers() -> dict:
-    """The compiled kernels of :mod:`._kernels` by name (importing numba)."""
+def kernel_dispatchers() -> list:
+    """The compiled kernels of the package: the solvers' (:mod:`._kernels`) and the
+    nominal's (:mod:`fpt_controller._generator_kernel`); importing numba."""
     from numba.core.dispatcher import Dispatcher
 
+    from .. import _generator_kernel
     from . import _kernels
 
-    return {name: obj for name, obj in vars(_kernels).items() if isinstance(obj, Dispatcher)}
+    return [obj for module in (_kernels, _generator_kernel) for obj in vars(module).values()
+            if isinstance(obj, Dispatcher)]
 
 
 def compile_counts() -> tuple[int, int]:
@@ -48,7 +51,7 @@ def compile_counts() -> tuple[int, int]:
     on-disk cache and compiled, over all kernels (a kernel compiled as part of
     another counts too)."""
     loaded = compiled = 0
-    for d in kernel_dispatchers().values():
+    for d in kernel_dispatchers():
         stats = d.stats
         loaded += sum(stats.cache_hits.values())
         compiled += sum(stats.cache_misses.values())
@@ -56,7 +59,8 @@ def compile_counts() -> tuple[int, int]:
 
 
 def warm_up(parts=PARTS) -> WarmUp:
-    """Load or compile the kernels of the solvers ``parts`` (names of :data:`PARTS`)."""
+    """Load or compile the kernels of the solvers ``parts`` (names of :data:`PARTS`)
+    and of the generated nominal."""
     from ..models import preset
     from ..problem import HorizonProblem, initial_guess, warm_start
     from . import FPTOptions, NewtonOptions, solve_horizon
@@ -83,6 +87,10 @@ def warm_up(parts=PARTS) -> WarmUp:
                                       options=options[name], eigenvalues=eigenvalues,
                                       backend="numba")
                     warm_start(problem, r, float(r.x[2]), float(r.x[3]), 2)
+    from .. import trajectory
+
+    # the nominal of every run: the paper's generator, compiled from _COMPILED_FROM steps on
+    trajectory.generator_trajectory(preset("generator"), n_steps=trajectory._COMPILED_FROM)
     after = compile_counts()
     return WarmUp(after[0] - before[0], after[1] - before[1], time.perf_counter() - t0)
 
@@ -110,9 +118,11 @@ def warm_up_parallel(parts=PARTS, jobs: int = 2) -> WarmUp:
 def cached(part: str) -> bool:
     """Whether numba's on-disk cache holds an entry of the main kernel of the
     solver ``part``, up to date with its source (False when it cannot tell)."""
+    from . import _kernels
+
     name = {"fpt": "_fpt", "newton": "_newton"}[part]
     try:
-        cache = kernel_dispatchers()[name]._cache
+        cache = getattr(_kernels, name)._cache
         return bool(cache._cache_file._load_index())
     except Exception:  # numba's cache internals: an unknown layout means "not known"
         return False

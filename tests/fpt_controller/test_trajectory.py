@@ -243,3 +243,17 @@ def test_shape_bad_parameters(kind, kwargs, name):
     n, dt = args.pop("n_points"), args.pop("dt")
     with pytest.raises(ValueError, match=f"^{name} "):
         shape_trajectory(kind, n, dt, **args)
+
+
+@pytest.mark.parametrize("force, x0, v0, substeps", [(300.0, 0.0, 0.0, 4), (-120.0, 0.1, -0.3, 3),
+                                                     (0.0, 1.0, 2.0, 1)])
+def test_compiled_generator_gives_the_python_integration_bit_for_bit(monkeypatch, force, x0, v0,
+                                                                     substeps):
+    from fpt_controller import trajectory
+
+    gen = preset("generator")
+    compiled = generator_trajectory(gen, force, 1e-3, 1500, x0, v0, substeps=substeps)
+    monkeypatch.setattr(trajectory, "_COMPILED_FROM", 10**9)
+    python = generator_trajectory(gen, force, 1e-3, 1500, x0, v0, substeps=substeps)
+    assert np.array_equal(compiled, python)
+    assert compiled.shape == (1501,)
