@@ -291,7 +291,8 @@ def _progress(progress, s: Scenario):
 # --- the loop ---------------------------------------------------------------------------
 
 def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
-        progress: bool | str | Callable[[int, int], None] | None = None) -> RunResult:
+        progress: bool | str | Callable[[int, int], None] | None = None,
+        keep=None) -> RunResult:
     """Run ``scenario`` and return its :class:`RunResult`.
 
     Warnings raised while it runs (numpy's overflow in a diverging run, an
@@ -307,6 +308,8 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     progress : True / False / "auto" (a bar on stderr after ~1 s, on a terminal
         only), a callable ``progress(k, n_steps)``, or None for
         ``scenario.output.progress``.
+    keep : the files of the run folder to write (names of
+        :data:`cosim.results.RUN_FILES`; None: all).
 
     Setup problems (bad FMU, mapping, settings) raise UserError after writing a
     run folder with status "setup_error"; failures during the run (FMU status,
@@ -314,10 +317,10 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        return _run(scenario, plant, out_dir, progress, caught)
+        return _run(scenario, plant, out_dir, progress, caught, keep)
 
 
-def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
+def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResult:
     from fpt_controller import (
         SOLVERS,
         AdaptiveTracker,
@@ -335,7 +338,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         solver = SOLVERS[h.solver](s.solver_options())
     except UserError as exc:
         _finish(s, Recorder(n_steps, n_h, G, 1), "setup_error", str(exc), {}, 0.0, out_dir,
-                caught=caught)
+                caught=caught, keep=keep)
         raise
     rec = Recorder(n_steps, n_h, G, solver.history_length)
     own_plant = plant is None
@@ -347,7 +350,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
     notes: list[str] = []
 
     def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught)
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, keep)
 
     try:
         # --- setup -----------------------------------------------------------------
@@ -499,7 +502,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
-            wall: float, out_dir, notes: list[str] = (), caught: list = ()) -> RunResult:
+            wall: float, out_dir, notes: list[str] = (), caught: list = (),
+            keep=None) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
                           replan_every=s.horizon.replan_every)
@@ -511,7 +515,8 @@ def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dic
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
                 "units": UNITS, "versions": package_versions(), "summary": summary}
-        result.out_dir = write_run(out_dir, rec, meta, scenario_to_toml(s))
+        toml = scenario_to_toml(s) if keep is None or "scenario.toml" in keep else None
+        result.out_dir = write_run(out_dir, rec, meta, toml, keep=keep)
     return result
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "STEP_COLUMNS",
     "HORIZON_COLUMNS",
     "FIGURE_FILES",
+    "RUN_FILES",
     "Recorder",
     "RunData",
     "write_run",
@@ -183,12 +184,18 @@ def _fmt(v: float) -> str:
     return repr(float(v))
 
 
+#: The files of a run folder :func:`write_run` writes (``keep`` chooses among them).
+RUN_FILES = ("steps.csv", "horizons.csv", "horizons_detail.npz", "run.json", "scenario.toml")
+
+
 def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
-              scenario_toml: str | None = None) -> Path:
+              scenario_toml: str | None = None, *, keep=None) -> Path:
     """Write the run folder (see the module docstring) and return its path.
 
     ``meta`` becomes run.json; it should hold the keys ``scenario``, ``status``,
-    ``message``, ``fmu``, ``versions`` and ``summary``.
+    ``message``, ``fmu``, ``versions`` and ``summary``. ``keep`` (names of
+    :data:`RUN_FILES`; None for all) writes only those files (a sweep that
+    needs no more than each run's summary saves the time of the others).
     """
     out = Path(out_dir)
     try:
@@ -197,14 +204,32 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
         raise UserError(f"cannot create the output folder {str(out)!r}: {exc.strerror}") from None
     for name in FIGURE_FILES:
         (out / name).unlink(missing_ok=True)
+    keep = RUN_FILES if keep is None else tuple(keep)
+    if "steps.csv" in keep:
+        _write_steps(out / "steps.csv", recorder)
+    if "horizons.csv" in keep:
+        _write_horizons(out / "horizons.csv", recorder)
+    if "horizons_detail.npz" in keep:
+        np.savez_compressed(out / "horizons_detail.npz", **recorder.detail())
+    if "run.json" in keep:
+        write_meta(out, meta)
+    if scenario_toml is not None and "scenario.toml" in keep:
+        (out / "scenario.toml").write_text(scenario_toml, encoding="utf-8")
+    return out
+
+
+def _write_steps(path: Path, recorder: Recorder) -> None:
     steps = recorder.step_columns()
     table = np.column_stack([steps[c] for c in STEP_COLUMNS]) if recorder.k else \
         np.empty((0, len(STEP_COLUMNS)))
-    with open(out / "steps.csv", "w", encoding="ascii", newline="\n") as f:
+    with open(path, "w", encoding="ascii", newline="\n") as f:
         f.write(",".join(STEP_COLUMNS) + "\n")
         np.savetxt(f, table, delimiter=",", fmt="%.17g")
+
+
+def _write_horizons(path: Path, recorder: Recorder) -> None:
     hz = recorder.horizon_columns()
-    with open(out / "horizons.csv", "w", encoding="ascii", newline="\n") as f:
+    with open(path, "w", encoding="ascii", newline="\n") as f:
         f.write(",".join(HORIZON_COLUMNS) + "\n")
         for i in range(recorder.h):
             cells = []
@@ -217,11 +242,6 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
                 else:
                     cells.append(_fmt(v))
             f.write(",".join(cells) + "\n")
-    np.savez_compressed(out / "horizons_detail.npz", **recorder.detail())
-    write_meta(out, meta)
-    if scenario_toml is not None:
-        (out / "scenario.toml").write_text(scenario_toml, encoding="utf-8")
-    return out
 
 
 def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:

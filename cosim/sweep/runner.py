@@ -159,7 +159,8 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool
                 fmus[series[name]] = data
             nominal = series[name]
         tasks.append(RunTask(run.run_id, run.index, dict(run.overrides), scenario,
-                             digest, source, keep_files=keep_files, nominal_digest=nominal))
+                             digest, source, keep_files=keep_files, nominal_digest=nominal,
+                             keep=sweep.spec.keep))
     return tasks, fmus
 
 
@@ -255,6 +256,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
     (replaceable for tests of the bookkeeping).
     """
     # every run's scenario is checked before the output folder is touched
+    summary_only = summary_only or sweep.spec.keep == ()
     all_tasks, all_fmus = _resolve_tasks(sweep, keep_files=not summary_only)
     store = SweepStore(out_dir, manifest_of(sweep), resume=resume)
     try:

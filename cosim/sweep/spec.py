@@ -4,6 +4,7 @@ A sweep file is a scenario file (the base of every run) with one more table::
 
     [sweep]
     seed = 7                       # random samples are a function of this seed
+    keep = ["run.json"]            # what each run's folder holds (default: every file)
 
     [sweep.grid]                   # every value of every field: one factor each
     "fpt.a_opt" = [-1e-5, -1e-3, -1e-2]
@@ -97,6 +98,9 @@ class SweepSpec:
     """Seed of the random samples."""
     base: str | None = None
     """Optional path of the base scenario file (relative to the sweep file)."""
+    keep: tuple[str, ...] | None = None
+    """The files each run's folder keeps (names of :data:`cosim.results.RUN_FILES`);
+    None: all of them, empty: no run folders (only the journal and summary.csv)."""
     fields: tuple[str, ...] = field(init=False)
     """All swept fields, in the order of the factors."""
 
@@ -224,7 +228,7 @@ def parse_sweep_table(table: Mapping[str, Any]) -> SweepSpec:
     """Parse the ``[sweep]`` table of a sweep file (as read by ``tomllib``)."""
     if not isinstance(table, Mapping):
         raise UserError("sweep: [sweep] must be a table")
-    known = {"seed", "base", "grid", "zip", "random"}
+    known = {"seed", "base", "keep", "grid", "zip", "random"}
     unknown = sorted(set(table) - known)
     if unknown:
         raise UserError(f"sweep: unknown key(s) {', '.join(unknown)} in [sweep] "
@@ -269,7 +273,25 @@ def parse_sweep_table(table: Mapping[str, Any]) -> SweepSpec:
     for group, rtable in enumerate(randoms):
         factors.append(_random_factor(rtable, group, seed))
 
-    return SweepSpec(tuple(factors), seed=seed, base=base)
+    return SweepSpec(tuple(factors), seed=seed, base=base, keep=_keep(table.get("keep")))
+
+
+def _keep(value: object) -> tuple[str, ...] | None:
+    """``[sweep] keep``: a list of run folder files, or "all" (the default) or "none"."""
+    from ..results import RUN_FILES
+
+    if value is None or value == "all":
+        return None
+    if value == "none":
+        return ()
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise UserError(f'sweep: keep must be "all", "none" or a list of run folder files '
+                        f"({', '.join(RUN_FILES)}), got {value!r}")
+    unknown = [v for v in value if v not in RUN_FILES]
+    if unknown:
+        raise UserError(f"sweep: keep names no run folder file {', '.join(map(repr, unknown))} "
+                        f"(files: {', '.join(RUN_FILES)})")
+    return tuple(dict.fromkeys(value))
 
 
 def expand(spec: SweepSpec) -> list[RunSpec]:

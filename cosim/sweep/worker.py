@@ -49,6 +49,8 @@ class RunTask:
     stage_dir: str = ""
     """Write the run folder here instead of returning its files (the local
     pool, which shares the file system with the sweep)."""
+    keep: tuple[str, ...] | None = None
+    """The files of the run folder to write (``[sweep] keep``; None: all)."""
 
 
 def fmu_digest(data: bytes) -> str:
@@ -252,7 +254,8 @@ def execute(task: RunTask, fmu: bytes | None = None, series: bytes | None = None
         try:
             plant = _plant(task, fmu) if task.fmu_digest else None
             scenario = _with_local_files(task, series).scenario
-            result = master.run(scenario, plant=plant, out_dir=out_dir, progress=False)
+            result = master.run(scenario, plant=plant, out_dir=out_dir, progress=False,
+                                keep=task.keep)
             status = str(result.status)
             message = str(result.message or "")
             summary = {k: _plain(v) for k, v in (result.summary or {}).items()}
