@@ -48,6 +48,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command ``argv`` and return its exit code. Without ``argv`` (the
+    program itself: ``fpt-cosim``, ``python -m cosim``) the command line is
+    ``sys.argv`` and the process ends here (:func:`_end`)."""
+    rc = _main(argv)
+    if argv is None:
+        _end(rc)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
@@ -57,6 +67,28 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("fpt-cosim: interrupted", file=sys.stderr)
         return 130
+
+
+def _end(rc: int) -> None:
+    """End the process with ``rc`` once the command is done: output flushed and the
+    exit handlers run (temporary folders removed), as at a normal exit, but
+    without tearing down every imported module one by one, which with numba and
+    matplotlib loaded took longer than a short run (0.3 to 1.5 s). Where another
+    thread is still running, the interpreter exits normally instead."""
+    import threading
+
+    if threading.active_count() > 1 and any(not t.daemon for t in threading.enumerate()
+                                            if t is not threading.main_thread()):
+        return
+    import atexit
+    import os
+
+    try:
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(rc)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "warmup", help="compile the controller's kernels and build the plant FMUs ahead of runs",
         description="Compile every numba kernel of the controller into numba's on-disk cache "
-        "(or load it from there) and build the built-in plant FMUs (FMI 2.0 and 3.0, cached), so "
-        "that no later run, sweep or reproduction compiles or builds anything. After an "
+        "(or load it from there), build the built-in plant FMUs (FMI 2.0 and 3.0, cached) and "
+        "write the bytecode of the package's modules, so that no later run, sweep or "
+        "reproduction compiles or builds anything. After an "
         "install this takes about 20 s; afterwards about a second.")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="processes compiling at once (default: up to 2)")
@@ -27,6 +28,29 @@ def warm_up_kernels(jobs: int = 1):
     from fpt_controller.solvers.warmup import warm_up_parallel
 
     return warm_up_parallel(jobs=max(1, jobs))
+
+
+def _compile_bytecode() -> int:
+    """Write the bytecode (``__pycache__/*.pyc``) of the three packages where it is
+    missing or stale, so no command compiles them from source (Python reads it
+    also where it is told not to write any, PYTHONDONTWRITEBYTECODE); the number
+    of modules compiled. A folder that cannot be written is left as it is."""
+    import compileall
+    import importlib.util
+    from pathlib import Path
+
+    count = 0
+    for name in ("plant_fmu", "fpt_controller", "cosim"):
+        spec = importlib.util.find_spec(name)
+        folder = Path(spec.origin).parent if spec and spec.origin else None
+        if folder is None:
+            continue
+        for path in sorted(folder.rglob("*.py")):
+            cached = Path(importlib.util.cache_from_source(str(path)))
+            if cached.exists() and cached.stat().st_mtime >= path.stat().st_mtime:
+                continue
+            count += bool(compileall.compile_file(str(path), quiet=2))
+    return count
 
 
 def cmd_warmup(args) -> int:
@@ -43,6 +67,8 @@ def cmd_warmup(args) -> int:
                 say(f"plant FMU (FMI {version}.0)  {plant_fmu.build(version)}")
             except plant_fmu.BuildError as exc:
                 raise UserError(f"cannot build the plant FMU: {exc}") from None
+    compiled = _compile_bytecode()
+    say(f"bytecode            {compiled} of the package's modules compiled")
     w = warm_up_kernels(args.jobs)
     say(f"controller kernels  {w.loaded} loaded from the cache, {w.compiled} compiled into it, "
         f"{w.seconds:.1f} s")

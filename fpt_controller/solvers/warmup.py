@@ -96,19 +96,20 @@ def warm_up(parts=PARTS) -> WarmUp:
 
 
 def warm_up_parallel(parts=PARTS, jobs: int = 2) -> WarmUp:
-    """:func:`warm_up` of each of ``parts`` in its own process (``jobs`` at a
-    time), then once more here: what the processes saved is loaded, and
+    """:func:`warm_up` of each of ``parts`` not yet cached in its own process
+    (``jobs`` at a time), then once more here: what the processes saved is loaded, and
     anything they did not save (two processes writing one kernel's cache index
     at once keep one of the two entries) is compiled."""
     t0 = time.perf_counter()
     parts = list(parts)
-    if jobs > 1 and len(parts) > 1:
+    cold = [p for p in parts if not cached(p)]  # a cached part loads faster than a process starts
+    if jobs > 1 and len(cold) > 1:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(min(jobs, len(parts)),
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
-            done = list(pool.map(warm_up, [(p,) for p in parts]))
+            done = list(pool.map(warm_up, [(p,) for p in cold]))
         here = warm_up(parts)
         return WarmUp(here.loaded, sum(d.compiled for d in done) + here.compiled,
                       time.perf_counter() - t0)

@@ -100,3 +100,59 @@ def test_cached_tells_an_empty_cache_from_a_warm_one(tmp_path, warm):
     cold_out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                               text=True, check=True).stdout.split()
     assert warm_out == ["True", "True"] and cold_out == ["False", "False"]
+
+
+END = """
+import atexit, sys, threading
+atexit.register(lambda: print("exit handler ran", flush=True))
+
+def late():  # still running when the command is done: it waits for the folder it writes
+    import os, time
+    for _ in range(600):
+        if os.path.exists(sys.argv[-1] + "/run.json") or "bad.key=1" in sys.argv:
+            break
+        time.sleep(0.05)
+    time.sleep(0.3)
+    print("thread done", flush=True)
+
+
+if sys.argv[1] == "thread":
+    threading.Thread(target=late).start()
+sys.argv = ["fpt-cosim", *sys.argv[2:]]
+from cosim.cli import main
+rc = main()
+print("returned")      # only where a thread still runs: then the interpreter exits normally
+sys.exit(rc)
+"""
+
+
+@pytest.mark.parametrize("thread", ["none", "thread"])
+def test_the_program_ends_with_its_exit_code_output_and_exit_handlers(tmp_path, thread):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
+    ok = subprocess.run([sys.executable, "-c", END, thread, "run", "--model-plant", "--t-end",
+                         "0.02", "--no-plots", "--out", str(tmp_path / "r")], env=env,
+                        capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    assert "status              ok: completed" in ok.stdout      # piped output is all there
+    assert "exit handler ran" in ok.stdout
+    assert ("returned" in ok.stdout) == (thread == "thread")
+    bad = subprocess.run([sys.executable, "-c", END, thread, "run", "--set", "bad.key=1"],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2
+    assert "unknown setting 'bad.key'" in bad.stderr and "Traceback" not in bad.stderr
+    assert "exit handler ran" in bad.stdout
+    if thread == "thread":  # a running thread is waited for, as at a normal exit
+        assert "thread done" in ok.stdout and "thread done" in bad.stdout
+
+
+def test_warmup_writes_missing_bytecode(tmp_path, monkeypatch):
+    import importlib.util
+
+    from cosim.cli.warmup import _compile_bytecode
+
+    module = ROOT / "cosim" / "errors.py"
+    cached = Path(importlib.util.cache_from_source(str(module)))
+    cached.unlink(missing_ok=True)
+    assert _compile_bytecode() >= 1
+    assert cached.is_file() and cached.stat().st_mtime >= module.stat().st_mtime
+    assert _compile_bytecode() == 0
