@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import plant_fmu  # noqa: E402
 from cosim.identify import identify  # noqa: E402
@@ -25,19 +26,33 @@ from cosim.identify import identify  # noqa: E402
 TARGET = 2.0
 
 
+def measure(repeats: int, duration: float) -> list[float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu = plant_fmu.build(2, tmp)
+        times = []
+        for i in range(repeats):
+            t = time.perf_counter()
+            identify(fmu, {"u": "u", "x": "x", "v": "v", "a": "a"}, out=Path(tmp) / f"i{i}.toml",
+                     u_range=(-400.0, 400.0), duration=duration, plot=False)
+            times.append(time.perf_counter() - t)
+    return times
+
+
+def rows(quick: bool = False) -> list:
+    from _table import Row
+
+    repeats = 2 if quick else 5
+    times = measure(repeats, 20.0)
+    return [Row("identify, built-in FMU, 20 s excitation", statistics.median(times), "s",
+                target=TARGET, on="value", note=f"median of {repeats}")]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--duration", type=float, default=20.0)
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        fmu = plant_fmu.build(2, tmp)
-        times = []
-        for i in range(args.repeats):
-            t = time.perf_counter()
-            identify(fmu, {"u": "u", "x": "x", "v": "v", "a": "a"}, out=Path(tmp) / f"i{i}.toml",
-                     u_range=(-400.0, 400.0), duration=args.duration, plot=False)
-            times.append(time.perf_counter() - t)
+    times = measure(args.repeats, args.duration)
     med = statistics.median(times)
     print(f"identify, built-in FMU, {args.duration:g} s excitation: median {med:.3f} s over "
           f"{args.repeats} runs (min {min(times):.3f} s); target <= {TARGET:g} s: "

@@ -19,11 +19,12 @@ fastest in brackets.
   with 2 workers while the task time grows, the workers waited for a CPU
   (other load on the machine), not for each other.
 
-Targets (issue 6): 2 workers >= 1.8x the throughput of 1; overhead < 50 ms/run.
+Targets: 1 worker >= 100 runs/s of 1 s runs; 2 workers >= 1.85x the throughput
+of 1; overhead < 50 ms/run. ``--keep`` sets the runs' ``[sweep] keep``.
 Finally the whole command (``python -m cosim sweep``, fresh process) is timed.
 
     python benchmarks/bench_sweep.py [--runs 64] [--t-end 1.0] [--repeat 3]
-                                     [--summary-only] [--no-dask]
+                                     [--summary-only] [--keep FILES] [--no-dask]
 """
 
 from __future__ import annotations
@@ -42,18 +43,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cosim.sweep import load_sweep, run_sweep  # noqa: E402
 
 
-def sweep_file(folder: Path, runs: int, t_end: float) -> Path:
-    path = folder / f"bench-{runs}x{t_end}.toml"
+def sweep_file(folder: Path, runs: int, t_end: float, keep: str | None = None) -> Path:
+    path = folder / f"bench-{runs}x{t_end}{'-' + keep.replace(',', '-') if keep else ''}.toml"
+    keep_line = "" if keep is None else "keep = " + (
+        f'"{keep}"' if keep in ("all", "none") else str(keep.split(",")).replace("'", '"'))
     path.write_text(f"""
 [timing]
 t_end = {t_end}
 
 [sweep]
 seed = 1
+{keep_line}
 
 [sweep.random]
 samples = {runs}
@@ -97,6 +102,91 @@ def summarise(results: list[dict]) -> dict:
     return out
 
 
+TARGET_RUNS_PER_S = 100.0
+TARGET_SPEEDUP = 1.85
+
+
+def measure_all(runs: int, t_end: float, repeat: int, *, summary_only: bool = False,
+                dask: bool = True, keep: str | None = None, log=print) -> dict:
+    """The medians of every configuration: ``{(kind, workers): summary}``."""
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    try:
+        sweep = load_sweep(sweep_file(tmp, runs, t_end, keep))
+        log(f"{runs} runs of {t_end} s, {os.cpu_count()} cores, "
+            f"{'summary only' if summary_only else 'keep = ' + (keep or 'all')}, median of "
+            f"{repeat} [best]; load average before: "
+            f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+        # first: builds the FMU, fills the controller's compile cache, starts the
+        # local pool's fork server (which a sweep command does once)
+        (tmp / "w").mkdir()
+        t = time.perf_counter()
+        run_sweep(load_sweep(sweep_file(tmp / "w", 1, 0.05)), tmp / "warm", workers=1,
+                  progress=False)
+        log(f"first sweep of this process (fork server start and warm-up): "
+            f"{time.perf_counter() - t:.2f} s")
+
+        configs: dict = {}
+        clusters = {}
+        clients = {}
+        try:
+            if dask:
+                from distributed import Client, LocalCluster
+
+                for workers in (1, 2):
+                    clusters[workers] = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                     processes=True, dashboard_address=":0")
+                    clients[workers] = Client(clusters[workers])
+                    run_sweep(load_sweep(sweep_file(tmp / "w", 2 * workers, 0.05)),
+                              tmp / f"warm-dask{workers}", scheduler=clients[workers],
+                              progress=False)
+            for i in range(repeat):
+                for workers in (1, 2):
+                    configs.setdefault(("local pool", workers), []).append(measure(
+                        sweep, tmp / "m", workers=workers, summary_only=summary_only))
+                    if workers in clients:
+                        configs.setdefault(("LocalCluster", workers), []).append(measure(
+                            sweep, tmp / "m", workers=workers, scheduler=clients[workers],
+                            summary_only=summary_only))
+        finally:
+            for c in clients.values():
+                c.close()
+            for c in clusters.values():
+                c.close()
+        return {key: summarise(v) for key, v in configs.items()}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def rows(quick: bool = False) -> list:
+    """Runs/s per worker (1 s runs) with every file and with ``keep = ["run.json"]``, and
+    the 2-worker speed-up, on the local pool and on Dask."""
+    from _table import Row
+
+    try:
+        import distributed  # noqa: F401
+        dask = True
+    except ImportError:
+        dask = False
+    runs, repeat = (16, 1) if quick else (64, 3)
+    out = []
+    for keep in (None, "run.json"):
+        table = measure_all(runs, 1.0, repeat, dask=dask, keep=keep, log=lambda m: None)
+        what = "all files" if keep is None else f'keep = ["{keep}"]'
+        for kind in ("local pool", "LocalCluster"):
+            if (kind, 1) not in table:
+                continue
+            one, two = table[kind, 1], table[kind, 2]
+            note = (f"median of {repeat}, {runs} runs of 1 s; CPU {one['cpu_ms']:.1f} ms/run, "
+                    f"loop {one['loop_ms']:.1f} ms/run")
+            out.append(Row(f"{kind}, 1 worker, {what}", one["runs_per_s"], "runs/s",
+                           target=TARGET_RUNS_PER_S, goal=">=", on="value", note=note))
+            out.append(Row(f"{kind}, 2 workers vs 1, {what}", two["runs_per_s"], "runs/s",
+                           target=TARGET_SPEEDUP, goal=">=", baseline=one["runs_per_s"],
+                           baseline_name="1 worker", note=f"median of {repeat}"))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=64)
@@ -104,57 +194,16 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--summary-only", action="store_true",
                     help="no run folders (less data sent back and written)")
+    ap.add_argument("--keep", metavar="FILES",
+                    help='[sweep] keep of the runs: "all", "none" or file names, comma-separated')
     ap.add_argument("--no-dask", action="store_true")
     args = ap.parse_args()
 
-    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    sweep = load_sweep(sweep_file(tmp, args.runs, args.t_end))
-    print(f"{args.runs} runs of {args.t_end} s, {os.cpu_count()} cores, "
-          f"{'summary only' if args.summary_only else 'with run folders'}, median of "
-          f"{args.repeat} [best]; load average before: "
-          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-
-    # first: builds the FMU, fills the controller's compile cache, starts the
-    # local pool's fork server (which a sweep command does once)
-    (tmp / "w").mkdir()
-    t = time.perf_counter()
-    run_sweep(load_sweep(sweep_file(tmp / "w", 1, 0.05)), tmp / "warm", workers=1,
-              progress=False)
-    print(f"first sweep of this process (fork server start and warm-up): "
-          f"{time.perf_counter() - t:.2f} s")
-
-    configs = {}
-    clusters = {}
-    clients = {}
-    try:
-        if not args.no_dask:
-            from distributed import Client, LocalCluster
-
-            for workers in (1, 2):
-                clusters[workers] = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                                 processes=True, dashboard_address=":0")
-                clients[workers] = Client(clusters[workers])
-                run_sweep(load_sweep(sweep_file(tmp / "w", 2 * workers, 0.05)),
-                          tmp / f"warm-dask{workers}", scheduler=clients[workers],
-                          progress=False)
-        for i in range(args.repeat):
-            for workers in (1, 2):
-                configs.setdefault(("local pool", workers), []).append(measure(
-                    sweep, tmp / "m", workers=workers, summary_only=args.summary_only))
-                if workers in clients:
-                    configs.setdefault(("LocalCluster", workers), []).append(measure(
-                        sweep, tmp / "m", workers=workers, scheduler=clients[workers],
-                        summary_only=args.summary_only))
-    finally:
-        for c in clients.values():
-            c.close()
-        for c in clusters.values():
-            c.close()
-
+    table = measure_all(args.runs, args.t_end, args.repeat, summary_only=args.summary_only,
+                        dask=not args.no_dask, keep=args.keep)
     print()
     print(f"{'':13s} {'workers':>7s} {'runs/s':>15s} {'overhead ms/run':>17s} "
           f"{'task ms':>8s} {'cpu ms':>7s} {'loop ms':>8s} {'driver cpu ms':>13s} failed")
-    table = {key: summarise(v) for key, v in configs.items()}
     for (kind, workers), r in table.items():
         print(f"{kind:13s} {workers:7d} {r['runs_per_s']:7.2f} [{r['best_runs_per_s']:5.2f}] "
               f"{r['overhead_ms']:8.1f} [{r['best_overhead_ms']:5.1f}] {r['task_ms']:8.1f} "
@@ -168,10 +217,13 @@ def main() -> int:
             best = two["best_runs_per_s"] / one["best_runs_per_s"]
             worst = max(one["overhead_ms"], two["overhead_ms"])
             print(f"{kind:13s} speed-up 2 vs 1 worker: {speedup:.2f}x median, {best:.2f}x best "
-                  f"(target >= 1.8x); overhead per run <= {worst:.1f} ms (target < 50 ms)")
+                  f"(target >= {TARGET_SPEEDUP}x); 1 worker {one['runs_per_s']:.1f} runs/s "
+                  f"(target >= {TARGET_RUNS_PER_S:g}); overhead per run <= {worst:.1f} ms "
+                  "(target < 50 ms)")
 
     # what a user sees: the whole command, in a fresh process
-    path = sweep_file(tmp, args.runs, args.t_end)
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-cli-"))
+    path = sweep_file(tmp, args.runs, args.t_end, args.keep)
     print()
     for workers in (1, 2):
         out = tmp / f"cli{workers}"
