@@ -208,9 +208,24 @@ def _save(fig, path: Path, title: str) -> Path:
     return path
 
 
+def _axes_title(ax, text: str) -> None:
+    # at a fixed height: a title placed automatically measures every tick label first
+    ax.set_title(text, fontsize=10, y=1.0, pad=6.0)
+
+
+def _no_minor_ticks(*axes) -> None:
+    """No minor ticks on the log axes of ``axes`` (each is a tick line and a label
+    to lay out; the decades carry the reading)."""
+    from matplotlib.ticker import NullLocator
+
+    for ax in axes:
+        ax.yaxis.set_minor_locator(NullLocator())
+        ax.yaxis.set_minor_formatter("")
+
+
 def _legend(ax):
-    # a fixed corner: "best" would test every candidate place against every point
-    ax.legend(loc="upper right", fontsize=8)
+    # "best" tests its candidate places against every point drawn: cheap on decimated lines
+    ax.legend(loc="best", fontsize=8)
 
 
 def _fig2(data: RunData):
@@ -223,7 +238,7 @@ def _fig2(data: RunData):
     _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
     ax1.set_ylabel("position (m)")
     _legend(ax1)
-    ax1.set_title("Fig. 2/3: nominal, optimised and realised trajectories", fontsize=10)
+    _axes_title(ax1, "Fig. 2/3: nominal, optimised and realised trajectories")
     _line(ax2, t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
     _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
     ax2.set_xlabel("time (s)")
@@ -242,7 +257,7 @@ def _fig3(data: RunData):
     ax1.set_xlabel("horizon start time (s)")
     ax1.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
     _legend(ax1)
-    ax1.set_title("per horizon", fontsize=10)
+    _axes_title(ax1, "per horizon")
     gn = det.get("grad_norm", np.empty((0, 0)))
     if gn.size:
         it = np.arange(gn.shape[1])
@@ -250,9 +265,10 @@ def _fig3(data: RunData):
         med = int(np.argsort(np.nan_to_num(hz["grad_norm_last"]))[len(hz["grad_norm_last"]) // 2])
         ax2.semilogy(it, np.abs(gn[med]), "b-", label=f"horizon {med + 1} (median final)")
         _legend(ax2)
+    _no_minor_ticks(ax1, ax2)
     ax2.set_xlabel("iteration (1)")
     ax2.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
-    ax2.set_title("iteration history", fontsize=10)
+    _axes_title(ax2, "iteration history")
     return fig
 
 
@@ -265,7 +281,7 @@ def _fig4(data: RunData):
     _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
     ax1.set_ylabel("position (m)")
     _legend(ax1)
-    ax1.set_title("Fig. 4: realised vs optimised trajectory", fontsize=10)
+    _axes_title(ax1, "Fig. 4: realised vs optimised trajectory")
     _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0)
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel("$x - x^{opt}$ (m)")
@@ -283,7 +299,7 @@ def _fig5(data: RunData):
     ax.set_xlabel("time (s)")
     ax.set_ylabel("acceleration (m/s$^2$)")
     _legend(ax)
-    ax.set_title("Fig. 5: desired, realised and deformed second derivatives", fontsize=10)
+    _axes_title(ax, "Fig. 5: desired, realised and deformed second derivatives")
     return fig
 
 
@@ -298,6 +314,7 @@ def _fig6(data: RunData):
         ax.plot(ts, hi, "r.", ms=3, label=_label("eig_max"))
         if np.nanmin(np.where(np.isfinite(lo), lo, np.nan)) > 0:
             ax.set_yscale("log")
+            _no_minor_ticks(ax)
         else:
             ax.set_yscale("symlog", linthresh=1e-12)
         _legend(ax)
@@ -306,8 +323,7 @@ def _fig6(data: RunData):
                 ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("horizon start time (s)")
     ax.set_ylabel("eigenvalue (1)")
-    ax.set_title(r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)",
-                 fontsize=10)
+    _axes_title(ax, r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)")
     return fig
 
 
@@ -321,7 +337,7 @@ def _fig7(data: RunData):
         ax1.plot(tp.ravel(), lam.ravel(), "m.", ms=2)
         ax2.plot(tp.ravel(), u.ravel(), "b.", ms=2)
     ax1.set_ylabel(r"$\lambda_j$ (1)")
-    ax1.set_title("Fig. 7: Lagrange multipliers and control signals", fontsize=10)
+    _axes_title(ax1, "Fig. 7: Lagrange multipliers and control signals")
     ax2.set_ylabel("planned $u_j$ (N)")
     _line(ax3, st["time"], st["u"], "r-", lw=0.8)
     ax3.set_ylabel(f"{_label('u')} ({SIGNALS['u'].unit})")
