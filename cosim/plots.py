@@ -25,7 +25,8 @@ from .errors import UserError
 from .results import FIGURE_FILES, RunData, load_run
 from .signals import SIGNALS
 
-__all__ = ["plot_run", "plot_tradeoff", "plot_sweep", "plot_identification", "FIGURES"]
+__all__ = ["plot_run", "plot_tradeoff", "plot_sweep", "plot_identification", "FIGURES",
+           "FigureProcess", "decimate"]
 
 FIGURES = FIGURE_FILES
 
@@ -167,6 +168,77 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None, *,
             if child.exitcode != 0 or not paths[i].is_file():
                 _save(_DRAW[i](data), paths[i], title)
     return paths
+
+
+class FigureProcess:
+    """A forked process that imports matplotlib (and loads its fonts) as soon as it
+    starts, then draws a run's figures when :meth:`draw` hands it the run: a run
+    started meanwhile hides that import. :meth:`start` gives None where ``fork``
+    does not exist. Whatever goes wrong in the process, :meth:`draw` draws here
+    instead, so it returns or raises as :func:`plot_run` does."""
+
+    def __init__(self, context) -> None:
+        self._conn, child = context.Pipe()
+        # not a daemon: it forks a process of its own to draw half of the figures
+        self._proc = context.Process(target=_figure_process, args=(child,))
+        self._proc.start()
+        child.close()
+
+    @classmethod
+    def start(cls) -> "FigureProcess | None":
+        import multiprocessing
+
+        if "fork" not in multiprocessing.get_all_start_methods():
+            return None
+        return cls(multiprocessing.get_context("fork"))
+
+    def draw(self, data: RunData, out_dir: str | Path, *, jobs: int = 2) -> list[Path]:
+        reply = None
+        try:
+            self._conn.send((data, str(out_dir), jobs))
+            reply = self._conn.recv()
+        except (OSError, EOFError, ValueError):
+            pass
+        finally:
+            self.close()
+        if isinstance(reply, list):
+            return [Path(p) for p in reply]
+        return plot_run(data, out_dir, jobs=jobs)
+
+    def close(self) -> None:
+        """End the process (without drawing, if it has not drawn)."""
+        if self._conn.closed:
+            return
+        try:
+            self._conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self._conn.close()
+        self._proc.join(5.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join()
+
+
+def _figure_process(conn) -> None:
+    import os
+
+    try:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(2, 2), dpi=DPI)   # fonts and the mathtext parser, loaded now
+        ax = fig.subplots()
+        ax.set_ylabel(r"$x^{opt} - x^N$ (m/s$^2$)")
+        ax.semilogy([1.0, 2.0], [1e-3, 1.0])
+        fig.canvas.draw()
+        job = conn.recv()
+        if job is not None:
+            data, out, jobs = job
+            conn.send([str(p) for p in plot_run(data, out, jobs=jobs)])
+    except BaseException:  # the parent draws the figures itself, and reports its own error
+        pass
+    finally:
+        os._exit(0)
 
 
 #: The figures a second process draws (about half of the drawing time).

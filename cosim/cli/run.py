@@ -117,7 +117,17 @@ def cmd_run(args) -> int:
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
     _first_run(scenario.horizon.solver, quiet=args.quiet)
-    result = run(scenario, out_dir=out)
+    figures = None
+    if scenario.output.plots:
+        from ..plots import FigureProcess
+
+        figures = FigureProcess.start()  # imports matplotlib while the run runs
+    try:
+        result = run(scenario, out_dir=out)
+    except BaseException:
+        if figures is not None:
+            figures.close()
+        raise
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)
     if not args.quiet:
@@ -128,9 +138,13 @@ def cmd_run(args) -> int:
         from ..plots import plot_run
 
         # drawn from the run in memory (no reading back of what was just written)
-        figs = plot_run(_run_data(result, out), out, jobs=min(2, os.cpu_count() or 1))
+        jobs = min(2, os.cpu_count() or 1)
+        data = _run_data(result, out)
+        figs = figures.draw(data, out, jobs=jobs) if figures else plot_run(data, out, jobs=jobs)
         if not args.quiet:
             print(f"figures             {len(figs)} PNG files in {out}")
+    elif figures is not None:
+        figures.close()
     if not result.ok:
         print(f"fpt-cosim: error: {result.message} (status {result.status}; the partial run "
               f"is in {out})", file=sys.stderr)

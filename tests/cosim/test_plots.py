@@ -78,3 +78,31 @@ def test_run_draws_its_figures_from_memory_as_plot_does_from_the_folder(run_fold
     assert main(["plot", str(out), "-o", str(tmp_path / "again")]) == 0
     for name in FIGURES:
         assert (out / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+def test_figure_process_draws_what_plot_run_draws(run_folder, tmp_path):
+    from cosim.plots import FigureProcess
+
+    data = load_run(run_folder)
+    here = plot_run(data, tmp_path / "here", jobs=1)
+    proc = FigureProcess.start()
+    assert proc is not None                      # Linux: fork exists
+    there = proc.draw(data, tmp_path / "there")
+    assert [p.name for p in there] == [p.name for p in here]
+    for a, b in zip(here, there):
+        assert a.read_bytes() == b.read_bytes(), a.name
+    assert not proc._proc.is_alive() and proc._proc.exitcode == 0
+
+
+def test_figure_process_ends_without_drawing_and_its_loss_is_drawn_here(run_folder, tmp_path):
+    from cosim.plots import FigureProcess
+
+    idle = FigureProcess.start()
+    idle.close()
+    assert not idle._proc.is_alive()
+    idle.close()                                  # twice is harmless
+    lost = FigureProcess.start()
+    lost._proc.kill()
+    lost._proc.join()
+    paths = lost.draw(load_run(run_folder), tmp_path / "fallback")
+    assert [p.name for p in paths] == list(FIGURES) and all(p.is_file() for p in paths)

@@ -60,12 +60,18 @@ def test_run_without_figures_imports_no_plotting_or_table_library(tmp_path, warm
         & set(r["modules"])
 
 
-def test_run_with_figures_draws_without_pyplot(tmp_path, warm):
+def test_run_draws_its_figures_in_another_process_and_without_pyplot(tmp_path, warm):
     r = _probe("run", "--model-plant", "--t-end", "0.05", "--quiet", "--out", tmp_path / "r")
     assert r["rc"] == 0
-    assert "matplotlib.backends.backend_agg" in r["modules"]
-    assert "matplotlib.pyplot" not in r["modules"]
     assert len(list((tmp_path / "r").glob("fig*.png"))) == 6
+    assert "matplotlib" not in _roots(r["modules"])     # drawn by the forked process
+    code = ("import sys; from cosim.plots import plot_run; plot_run(sys.argv[1], sys.argv[2]); "
+            "print('matplotlib.pyplot' in sys.modules, 'matplotlib.backends.backend_agg' in "
+            "sys.modules)")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r"), str(tmp_path / "f")],
+                         env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
 
 
 @pytest.mark.parametrize("argv", [
