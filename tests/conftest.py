@@ -78,6 +78,23 @@ def unzipped(fmu_paths):
     return _SessionFMUs(lambda name, version: Unzipped(fmu_paths[name, version]))
 
 
+@pytest.fixture(scope="session")
+def typed3_fmu(fmu_build_dir) -> Path:
+    """The FMI 3.0 test model tests/models/typed3 (arrays, Float32, integer
+    inputs, a structural parameter), compiled for this session."""
+    from _typed_fmu import build_typed3
+
+    return build_typed3(fmu_build_dir / "typed3")
+
+
+@pytest.fixture(scope="session")
+def clocked3_fmu(fmu_build_dir) -> Path:
+    """typed3's model description with clocks, as an FMU without a binary."""
+    from _typed_fmu import build_clocked
+
+    return build_clocked(fmu_build_dir / "clocked3")
+
+
 # --- the master's tests (cosim) ----------------------------------------------------------
 
 @pytest.fixture(scope="session")
