@@ -24,7 +24,7 @@ MODEL_DIR = Path(__file__).resolve().parent / "models" / "typed3"
 def build_typed3(out_dir: Path) -> Path:
     """Compile and zip ``typed3``; returns the path of ``typed3.fmu``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    lib = out_dir / "typed3.so"
+    lib = out_dir / f"typed3{fmpy.sharedLibraryExtension}"
     cmd = [*find_compiler(), *CFLAGS, "-I", str(fmi_header_dir()), str(MODEL_DIR / "model.c"),
            "-o", str(lib), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -34,7 +34,7 @@ def build_typed3(out_dir: Path) -> Path:
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
         z.write(MODEL_DIR / "modelDescription.xml", "modelDescription.xml")
         z.write(MODEL_DIR / "model.c", "sources/model.c")
-        z.write(lib, f"binaries/{fmpy.platform_tuple}/typed3.so")
+        z.write(lib, f"binaries/{fmpy.platform_tuple}/{lib.name}")
     return target
 
 

@@ -58,7 +58,7 @@ def cs_runs(unzipped):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("model", ["vanderpol", "duffing", "msd_noacc", "faulty"])
+@pytest.mark.parametrize("model", ["vanderpol", "duffing", "msd_noacc", "faulty", "msd_int"])
 def test_fmpy_validation_is_clean(fmu_paths, model, version):
     assert validate_fmu(str(fmu_paths[model, version])) == []
 
