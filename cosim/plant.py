@@ -7,7 +7,13 @@ The master knows a plant by four roles: ``u`` (the input force, N), ``x``
 (position, m), ``v`` (velocity, m/s) and ``a`` (acceleration, m/s^2). An FMU's
 variables are mapped to roles by name (``{"u": "F", "x": "pos"}``); roles not
 mapped fall back to a variable of the role's own name when the FMU has one.
-``u`` and ``x`` are required, ``v`` and ``a`` optional:
+``u`` and ``x`` are required, ``v`` and ``a`` optional. A role can name one
+element of an FMI 3 array, numbered from 1 along each dimension (``pos[2]``,
+``pos[1,3]``); a whole array is refused. x, v and a read Float64 or Float32
+variables (FMI 2: Real); u sets a Float64, Float32 or integer variable (FMI 2:
+Real or Integer), an integer one with the force rounded to the nearest integer
+(halves to even) and clipped to the type's range and the variable's min/max.
+Roles v and a that are not read are estimated:
 
 * no velocity: v is the backward difference of the positions,
   ``v_{k+1} = (x_{k+1} - x_k) / dt`` (starting from ``v0``);
@@ -28,7 +34,9 @@ depends directly on its input (feed-through), as the van der Pol FMU's does.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import re
 import shutil
 import tempfile
 import zipfile
@@ -48,7 +56,9 @@ __all__ = [
     "ModelPlant",
     "FMUError",
     "VariableInfo",
+    "RoleBinding",
     "describe_fmu",
+    "role_candidates",
     "ROLES",
 ]
 
@@ -206,6 +216,20 @@ class VariableInfo:
     start: str
     description: str
     value_reference: int
+    shape: tuple[int, ...] = ()
+    """FMI 3 array: the number of elements along each dimension (``()``: a scalar)."""
+    dimensions: tuple[str, ...] = ()
+    """Each dimension's size as declared: a number, or the structural parameter
+    that holds it."""
+    clocks: tuple[str, ...] = ()
+    """FMI 3: the clocks this variable is updated by."""
+    interval: str = ""
+    """A clock's ``intervalVariability``."""
+
+    @property
+    def size(self) -> int:
+        """The number of values (1 for a scalar)."""
+        return math.prod(self.shape)
 
 
 def _traced(name: str, f, trace):
@@ -275,83 +299,222 @@ def _unit(v) -> str:
     return ""
 
 
+def _variable_info(v) -> VariableInfo:
+    dims = tuple(str(d.start) if d.start is not None else
+                 (d.variable.name if d.variable is not None else f"vr {d.valueReference}")
+                 for d in getattr(v, "dimensions", None) or ())
+    clocks = tuple(c.name if hasattr(c, "name") else str(c)
+                   for c in getattr(v, "clocks", None) or ())
+    return VariableInfo(
+        name=v.name, causality=str(v.causality), variability=str(v.variability),
+        type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
+        description=v.description or "", value_reference=int(v.valueReference),
+        shape=tuple(int(n) for n in (getattr(v, "shape", None) or ())), dimensions=dims,
+        clocks=clocks, interval=str(getattr(v, "intervalVariability", None) or ""))
+
+
 def describe_fmu(fmu_path: str | Path) -> tuple[Any, list[VariableInfo]]:
-    """``(model_description, variables)`` of an FMU (for ``fpt-cosim inspect``)."""
+    """``(model_description, variables)`` of an FMU (for ``fpt-cosim inspect``),
+    read from its modelDescription.xml alone: the FMU's binary is not loaded."""
     md, _ = _read_description(Path(fmu_path))
-    out = []
-    for v in md.modelVariables:
-        out.append(VariableInfo(
-            name=v.name, causality=str(v.causality), variability=str(v.variability),
-            type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
-            description=v.description or "", value_reference=int(v.valueReference)))
-    return md, out
+    return md, [_variable_info(v) for v in md.modelVariables]
 
 
-REAL_TYPES = {"Real", "Float64"}
+# --- roles -------------------------------------------------------------------------
+
+#: Types a role can be mapped to: x, v and a read floating-point outputs; the force
+#: u is set on a floating-point or integer input (rounded and clipped, see INT_RANGES).
+FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
+#: Integer input types and the range of their values. A force set on one is rounded
+#: to the nearest integer (halves to even) and clipped to this range and to the
+#: variable's own min/max.
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "Integer": (-2 ** 31, 2 ** 31 - 1),
+    "Int8": (-2 ** 7, 2 ** 7 - 1), "UInt8": (0, 2 ** 8 - 1),
+    "Int16": (-2 ** 15, 2 ** 15 - 1), "UInt16": (0, 2 ** 16 - 1),
+    "Int32": (-2 ** 31, 2 ** 31 - 1), "UInt32": (0, 2 ** 32 - 1),
+    "Int64": (-2 ** 63, 2 ** 63 - 1), "UInt64": (0, 2 ** 64 - 1),
+}
+INPUT_TYPES = FLOAT_TYPES | frozenset(INT_RANGES)
+#: Types read and written without conversion (the per-step fast path).
+_DOUBLE_TYPES = frozenset({"Real", "Float64"})
+
+_INDEXED = re.compile(r"(?P<name>.+?)\[(?P<index>\s*\d+\s*(?:,\s*\d+\s*)*)\]\Z")
 
 
-def _candidates(variables, role: str) -> list[str]:
-    """Real inputs (for u) or real outputs (x, v, a; locals when there are no outputs)."""
-    def pick(causality):
-        return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
-                for v in variables if _var_type(v) in REAL_TYPES and v.causality == causality]
-    if role == "u":
-        return pick("input")
-    return pick("output") or pick("local")
+def element_name(name: str, index: tuple[int, ...]) -> str:
+    """``pos[2]``: element ``index`` (1-based, one per dimension) of array ``name``."""
+    return f"{name}[{','.join(map(str, index))}]"
 
 
-def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:
-    """Role -> model variable, checked; one UserError listing the candidates."""
+def _elements(info: VariableInfo, limit: int = 4) -> list[str]:
+    """The names a role can be mapped to for ``info``: itself (a scalar) or its
+    elements, the first ``limit - 1`` and the last when there are more."""
+    if not info.shape:
+        return [info.name]
+    if info.size == 0:
+        return []
+    idx = list(itertools.islice(itertools.product(*(range(1, n + 1) for n in info.shape)),
+                                limit))
+    names = [element_name(info.name, i) for i in idx]
+    if info.size > limit:
+        names[-1:] = ["...", element_name(info.name, info.shape)]
+    return names
+
+
+def role_candidates(variables: list[VariableInfo],
+                    detail: bool = False) -> tuple[list[str], list[str]]:
+    """``(inputs, outputs)``: what the force u can be mapped to (floating-point
+    inputs first, then integer inputs), and what x, v and a can (floating-point
+    outputs; locals when there are no outputs); array elements by name; no
+    clocked variables. With
+    ``detail``, each name is followed by ``[causality, type (not Float64), unit]``."""
+    def label(v, name):
+        if not detail or name == "...":
+            return name
+        extra = [v.causality] + ([v.type] if v.type not in _DOUBLE_TYPES else []) + \
+            ([v.unit] if v.unit else [])
+        return f"{name} [{', '.join(extra)}]"
+
+    def pick(types, causality):
+        return [label(v, n) for v in variables
+                if v.type in types and v.causality == causality and not v.clocks
+                for n in _elements(v)]
+    inputs = pick(_DOUBLE_TYPES, "input") + pick({"Float32"}, "input") + pick(INT_RANGES, "input")
+    return inputs, pick(FLOAT_TYPES, "output") or pick(FLOAT_TYPES, "local")
+
+
+@dataclass(frozen=True)
+class RoleBinding:
+    """The FMU variable (or array element) a role is mapped to."""
+
+    variable: Any
+    """FMPy's model variable."""
+    label: str
+    """The name as mapped: ``pos`` or ``pos[2]``."""
+    index: int = 0
+    """The element's position in the variable's values (row-major, from 0)."""
+    size: int = 1
+    """The number of values of the variable."""
+
+    @property
+    def type(self) -> str:
+        return _var_type(self.variable)
+
+    @property
+    def direct(self) -> bool:
+        """A scalar Float64 (FMI 2 Real): read and set without conversion."""
+        return self.size == 1 and self.type in _DOUBLE_TYPES
+
+
+def _bind(role: str, text: str, by_name: dict) -> RoleBinding | str:
+    """The binding of ``role=text``, or a sentence saying why there is none."""
+    v = by_name.get(text)
+    index: tuple[int, ...] | None = None
+    if v is None:
+        m = _INDEXED.match(text)
+        if m is None or m["name"] not in by_name:
+            return f"{role}={text}: the FMU has no variable {text!r}"
+        v = by_name[m["name"]]
+        index = tuple(int(i) for i in m["index"].split(","))
+    info = _variable_info(v)
+    types = INPUT_TYPES if role == "u" else FLOAT_TYPES
+    if info.type not in types:
+        kind = "a number" if role == "u" else "a floating-point number"
+        return f"{role}={text}: {info.name!r} is of type {info.type}, not {kind}"
+    if role == "u" and info.causality != "input":
+        return f"u={text}: {info.name!r} has causality {info.causality!r}, not 'input'"
+    if role != "u" and info.causality not in ("output", "local"):
+        return f"{role}={text}: {info.name!r} has causality {info.causality!r}, not 'output'"
+    if info.clocks:
+        return (f"{role}={text}: {info.name!r} changes only when its clock "
+                f"{', '.join(info.clocks)} ticks, and fpt-cosim does not drive clocks")
+    if index is None:
+        if info.shape:
+            return (f"{role}={text}: {info.name!r} is an array of shape {info.shape}; map one "
+                    f"element, e.g. {role}={element_name(info.name, (1,) * len(info.shape))} "
+                    "(indices start at 1)")
+        return RoleBinding(v, text)
+    if not info.shape:
+        return f"{role}={text}: {info.name!r} is a scalar, not an array"
+    if len(index) != len(info.shape) or any(not 1 <= i <= n for i, n in zip(index, info.shape)):
+        return (f"{role}={text}: no such element of {info.name!r}, an array of shape "
+                f"{info.shape} (indices start at 1)")
+    flat = 0
+    for i, n in zip(index, info.shape):
+        flat = flat * n + (i - 1)
+    return RoleBinding(v, element_name(info.name, index), flat, info.size)
+
+
+
+_CTYPES = {"Real": c_double, "Float64": c_double, "Float32": ctypes.c_float,
+           "Integer": ctypes.c_int32, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
+           "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32,
+           "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64}
+
+
+def _int_bounds(v) -> tuple[int, int] | None:
+    """The values an integer input ``v`` takes: its type's range within its own
+    min/max (None for a floating-point variable)."""
+    tp = _var_type(v)
+    if tp in FLOAT_TYPES:
+        return None
+    lo, hi = INT_RANGES[tp]
+    if getattr(v, "min", None) not in (None, ""):
+        lo = max(lo, int(float(v.min)))
+    if getattr(v, "max", None) not in (None, ""):
+        hi = min(hi, int(float(v.max)))
+    return lo, hi
+
+
+def _call(f) -> int:
+    """``f()``: the FMI call of a typed accessor, in the place of an FMI function."""
+    return f()
+
+def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, RoleBinding]:
+    """Role -> model variable (or array element), checked; one UserError listing
+    the candidates."""
     unknown_roles = set(mapping) - set(ROLES)
     if unknown_roles:
         raise _fail(f"unknown role(s) {', '.join(sorted(unknown_roles))} in the mapping "
                     "(roles: u=input force, x=position, v=velocity, a=acceleration)")
     by_name = {v.name: v for v in md.modelVariables}
-    real_inputs = [v for v in md.modelVariables if _var_type(v) in REAL_TYPES and v.causality == "input"]
-    if not real_inputs:
-        inputs = [f"{v.name} ({_var_type(v)})" for v in md.modelVariables if v.causality == "input"]
-        raise _fail(f"FMU {path.name!r} has no real input variable to drive with the force "
-                    f"(its inputs: {', '.join(inputs) or 'none'})")
+    infos = [_variable_info(v) for v in md.modelVariables]
+    inputs, outputs = role_candidates(infos, detail=True)
+    if not inputs:
+        have = [f"{v.name} ({v.type}{', shape ' + str(v.shape) if v.shape else ''})"
+                for v in infos if v.causality == "input"]
+        raise _fail(f"FMU {path.name!r} has no numeric input variable to drive with the force "
+                    f"(its inputs: {', '.join(have) or 'none'})")
     problems = []
-    chosen: dict[str, Any] = {}
+    chosen: dict[str, RoleBinding] = {}
     for role in ROLES:
         name = mapping.get(role)
         if name == "" and role in ("v", "a"):
             continue  # explicitly not read: estimated
         if name is None:
-            v = by_name.get(role)
-            ok = v is not None and _var_type(v) in REAL_TYPES and (
-                v.causality == "input" if role == "u" else v.causality in ("output", "local"))
-            if ok:
-                chosen[role] = v
+            found = _bind(role, role, by_name) if role in by_name else None
+            if isinstance(found, RoleBinding):
+                chosen[role] = found
             elif role in ("u", "x"):
                 problems.append(f"role {role} is not mapped and the FMU has no suitable "
                                 f"variable named {role!r}")
             continue
-        v = by_name.get(name)
-        if v is None:
-            problems.append(f"{role}={name}: the FMU has no variable {name!r}")
-        elif _var_type(v) not in REAL_TYPES:
-            problems.append(f"{role}={name}: {name!r} is of type {_var_type(v)}, not a real")
-        elif role == "u" and v.causality != "input":
-            problems.append(f"u={name}: {name!r} has causality {v.causality!r}, not 'input'")
-        elif role != "u" and v.causality not in ("output", "local"):
-            problems.append(f"{role}={name}: {name!r} has causality {v.causality!r}, "
-                            "not 'output'")
+        found = _bind(role, name, by_name)
+        if isinstance(found, RoleBinding):
+            chosen[role] = found
         else:
-            chosen[role] = v
+            problems.append(found)
     if problems:
         lines = [f"cannot map the roles onto FMU {path.name!r}:"]
         lines += [f"  {p}" for p in problems]
-        lines.append(f"  inputs that can take u: {', '.join(_candidates(md.modelVariables, 'u'))}")
-        lines.append("  outputs that can serve x, v, a: "
-                     f"{', '.join(_candidates(md.modelVariables, 'x')) or 'none'}")
-        lines.append("  map them with --map u=NAME,x=NAME[,v=NAME][,a=NAME]")
+        lines.append(f"  inputs that can take u: {', '.join(inputs)}")
+        lines.append(f"  outputs that can serve x, v, a: {', '.join(outputs) or 'none'}")
+        lines.append("  map them with --map u=NAME,x=NAME[,v=NAME][,a=NAME] (an array "
+                     "element as NAME[i], from 1)")
         raise _fail("\n".join(lines))
     return chosen
 
-
-# --- FMU plant ---------------------------------------------------------------------
 
 _ROLE_NAMES = {
     "x": ("x", "pos", "position", "y", "q", "s", "displacement"),
@@ -361,16 +524,96 @@ _ROLE_NAMES = {
 
 
 def suggest_map(inputs: list[str], outputs: list[str]) -> str:
-    """A --map guess from variable names (first real input; usual output names)."""
+    """A --map guess from variable names (the first input; usual output names,
+    an array's first element)."""
     if not inputs:
         return ""
     parts = [f"u={inputs[0]}"]
     for role, names in _ROLE_NAMES.items():
-        hit = next((o for o in outputs if o.lower().split(".")[-1] in names), None)
+        hit = next((o for o in outputs
+                    if re.sub(r"\[.*\]\Z", "", o).lower().split(".")[-1] in names), None)
         if hit:
             parts.append(f"{role}={hit}")
     return ",".join(parts)
 
+
+# --- start values ------------------------------------------------------------------
+
+def _only_in_initialization_mode(v) -> bool:
+    """Variables FMPy sets in initialisation mode that it did not set before."""
+    from fmpy.simulation import settable_in_initialization_mode, settable_in_instantiated
+
+    return settable_in_initialization_mode(v) and not settable_in_instantiated(v)
+
+
+def _settable(v) -> bool:
+    """Whether a start value can be given to ``v``: FMPy's rules (settable when
+    instantiated or in initialisation mode) without calculated parameters,
+    outputs and structural parameters."""
+    from fmpy.simulation import settable_in_initialization_mode, settable_in_instantiated
+
+    return (v.causality not in ("calculatedParameter", "output", "independent",
+                                "structuralParameter")
+            and v.variability != "constant" and _var_type(v) not in ("Binary", "Clock")
+            and (settable_in_instantiated(v) or settable_in_initialization_mode(v)))
+
+
+def _scalar_start(v, value: Any) -> Any:
+    """One value for ``v`` of its type, or ValueError."""
+    tp = _var_type(v)
+    if tp == "Boolean":
+        if isinstance(value, bool):
+            return value
+        raise ValueError(f"{v.name!r} is of type Boolean, got {value!r} (true or false)")
+    if tp == "String":
+        if isinstance(value, str):
+            return value
+        raise ValueError(f"{v.name!r} is of type String, got {value!r} (a quoted string)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{v.name!r} is of type {tp}, got {value!r}")
+    if tp in FLOAT_TYPES:
+        if not math.isfinite(value):
+            raise ValueError(f"{v.name!r} must be finite, got {value!r}")
+        return float(value)
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"{v.name!r} is of type {tp}, got {value!r} (an integer)")
+    value = int(value)
+    lo, hi = INT_RANGES.get(tp, INT_RANGES["Int64"] if tp == "Enumeration" else
+                            INT_RANGES["Integer"])
+    if not lo <= value <= hi:
+        raise ValueError(f"{v.name!r} is of type {tp}, whose values are {lo}..{hi}; "
+                         f"got {value}")
+    return value
+
+
+def _start_value(v, value: Any, md) -> Any:
+    """``value`` as the start value of ``v`` (an array as the flat list of its
+    elements, row-major), or ValueError saying why it cannot be set."""
+    if v.causality == "structuralParameter":
+        sized = [w.name for w in md.modelVariables
+                 if any(d.variable is v for d in getattr(w, "dimensions", None) or ())]
+        what = f" (it sets the size of {', '.join(sized)})" if sized else ""
+        raise ValueError(f"{v.name!r} is a structural parameter{what}: the FMU runs with the "
+                         "sizes its model description declares")
+    if not _settable(v):
+        raise ValueError(f"{v.name!r} ({v.causality}, {v.variability}) cannot be set")
+    shape = tuple(getattr(v, "shape", None) or ())
+    if not shape:
+        if isinstance(value, (list, tuple)):
+            raise ValueError(f"{v.name!r} is a scalar, got a list of {len(value)} values")
+        return _scalar_start(v, value)
+
+    def flat(x):
+        return [e for item in x for e in flat(item)] if isinstance(x, (list, tuple)) else [x]
+    values = flat(value) if isinstance(value, (list, tuple)) else None
+    if values is None or len(values) != math.prod(shape):
+        got = f"{len(values)} values" if values is not None else repr(value)
+        raise ValueError(f"{v.name!r} is an array of shape {shape}: give all "
+                         f"{math.prod(shape)} values as a list (e.g. [1, 2, 3]), got {got}")
+    return [_scalar_start(v, e) for e in values]
+
+
+# --- FMU plant ---------------------------------------------------------------------
 
 class FMUPlant:
     """Any FMI 2.0 or 3.0 FMU as a :class:`Plant`, through FMPy.
@@ -428,7 +671,8 @@ class FMUPlant:
         md, names = _read_description(self.path)
         self.md = md
         self.fmi3 = str(md.fmiVersion).startswith("3.")
-        self.roles = _resolve_mapping(md, dict(mapping or {}), self.path)
+        self.bindings = _resolve_mapping(md, dict(mapping or {}), self.path)
+        self.roles = {role: b.variable for role, b in self.bindings.items()}
         self.parameters = self._check_parameters(dict(parameters or {}))
         if interface == "auto":
             interface = "cs" if md.coSimulation is not None else "me"
@@ -463,7 +707,7 @@ class FMUPlant:
         self.fmu_info = {"path": str(self.path.resolve()), "guid": self.guid,
                          "fmi_version": md.fmiVersion, "interface": interface,
                          "model_name": md.modelName,
-                         "mapping": {r: v.name for r, v in self.roles.items()},
+                         "mapping": {r: b.label for r, b in self.bindings.items()},
                          "default_step": float(step) if step else None,
                          "variable_step": bool(md.coSimulation is not None and md.coSimulation
                                                .canHandleVariableCommunicationStepSize)}
@@ -484,23 +728,23 @@ class FMUPlant:
     # --- setup -------------------------------------------------------------------
 
     def _check_parameters(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The start values ``params`` converted to their variables' types (arrays
+        as flat lists), or one UserError naming every value that cannot be set."""
         by_name = {v.name: v for v in self.md.modelVariables}
-        bad = []
+        bad, out = [], {}
         for name, value in params.items():
             v = by_name.get(name)
-            if v is None:
-                bad.append(f"{name!r} is not a variable of the FMU")
-            elif v.variability == "constant" or v.causality in ("output", "independent"):
-                bad.append(f"{name!r} ({v.causality}, {v.variability}) cannot be set")
-            elif (_var_type(v) == "Boolean") != isinstance(value, bool) or \
-                    not isinstance(value, (bool, int, float)):
-                bad.append(f"{name!r} is of type {_var_type(v)}, got {value!r}")
+            try:
+                if v is None:
+                    raise ValueError(f"{name!r} is not a variable of the FMU")
+                out[name] = _start_value(v, value, self.md)
+            except ValueError as exc:
+                bad.append(str(exc))
         if bad:
-            params_ = [v.name for v in self.md.modelVariables
-                       if v.causality in ("parameter", "input") and v.variability != "constant"]
+            params_ = [v.name for v in self.md.modelVariables if _settable(v)]
             raise _fail(f"cannot set parameters of FMU {self.path.name!r}: {'; '.join(bad)} "
                         f"(settable: {', '.join(params_) or 'none'})")
-        return params
+        return out
 
     def _load(self, model_identifier: str, instance_name: str) -> None:
         from fmpy import fmi2, fmi3
@@ -560,11 +804,74 @@ class FMUPlant:
         self._set_name, self._get_name = (("fmi3SetFloat64", "fmi3GetFloat64") if self.fmi3
                                           else ("fmi2SetReal", "fmi2GetReal"))
         self._set, self._get = self._fn[self._set_name], self._fn[self._get_name]
+        # Roles on Float32 or integer variables or on array elements are read and set
+        # through typed accessors (_bind_typed_calls) behind the same _set / _get
+        # calls; with scalar Float64 variables only, _set and _get are the FMI
+        # functions themselves.
+        self._typed = not all(b.direct for b in self.bindings.values())
+        if self._typed:
+            self._set = self._get = _call
         if self.fmi3:
             self._evt, self._term = ctypes.c_bool(), ctypes.c_bool()
             self._early, self._last = ctypes.c_bool(), c_double()
             self._do_step_args = (byref(self._evt), byref(self._term), byref(self._early),
                                   byref(self._last))
+
+    def _accessor(self, binding: RoleBinding, kind: str):
+        """``(name, function, vr array, value buffer)`` of the FMI getter (kind
+        "Get") or setter ("Set") of ``binding``'s variable."""
+        tp = binding.type  # FMI 2: Real or Integer, FMI 3: Float64, Float32, Int8 ...
+        name = f"fmi3{kind}{tp}" if self.fmi3 else f"fmi2{kind}{tp}"
+        return (name, self._fn[name], (c_uint * 1)(binding.variable.valueReference),
+                (_CTYPES[tp] * binding.size)())
+
+    def _reader(self, comp, bindings: list[RoleBinding], out) -> Any:
+        """A call that reads ``bindings`` into ``out[0], out[1], ...`` as floats
+        and returns the worst status (naming the failing getter in _get_name)."""
+        parts = [(*self._accessor(b, "Get"), b.index, b.size) for b in bindings]
+        n3 = self.fmi3
+
+        def read() -> int:
+            worst = 0
+            for k, (name, f, vr, buf, i, n) in enumerate(parts):
+                st = f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+                if st:
+                    if st > 1:
+                        self._get_name = name
+                        return st
+                    worst = 1
+                out[k] = buf[i]
+            return worst
+        return read
+
+    def _writer(self, comp, binding: RoleBinding) -> Any:
+        """A call that sets ``binding`` to ``_u_buf[0]``, converted to its type
+        (rounded and clipped for an integer type); an array input's other
+        elements keep the values read after initialisation."""
+        name, f, vr, buf = self._accessor(binding, "Set")
+        i, n, src, n3 = binding.index, binding.size, self._u_buf, self.fmi3
+        if n > 1:
+            get_name, get, _, _ = self._accessor(binding, "Get")
+            self._check(get(comp, vr, 1, buf, n), get_name, self._t)
+        lo_hi = _int_bounds(binding.variable)
+
+        if lo_hi is None:
+            def write() -> int:
+                buf[i] = src[0]
+                return f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+        else:
+            lo, hi = lo_hi
+
+            def write() -> int:
+                u = src[0]
+                if u != u:
+                    raise FMUError(f"FMU {self.path.name!r}: the force is not a number at "
+                                   f"t = {self._t:.6g} s; {binding.label!r} is an integer",
+                                   "fmu_error")
+                buf[i] = lo if u <= lo else hi if u >= hi else round(u)
+                return f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+        self._set_name = name
+        return write
 
     def _last_log(self) -> str:
         msgs = [m for m in self.log if not m.startswith("[OK]")]
@@ -597,29 +904,19 @@ class FMUPlant:
             if self.fmi_state != FATAL:
                 self.fmi_state = ERROR
 
-    def _set_start_values(self) -> None:
+    def _set_start_values(self, settable) -> None:
+        """Set the start values of the variables ``settable(variable)`` accepts, by
+        FMPy's own rules (fmpy.simulation.apply_start_values: the setter of the
+        variable's type, arrays as all their elements)."""
         from fmpy.fmi1 import FMICallException
+        from fmpy.simulation import apply_start_values
 
         by_name = {v.name: v for v in self.md.modelVariables}
-        fmu = self._fmu
         for name, value in self.parameters.items():
-            v = by_name[name]
-            tp = _var_type(v)
+            if not settable(by_name[name]):
+                continue
             try:
-                if self.fmi3:
-                    if tp == "Boolean":
-                        fmu.setBoolean([v.valueReference], [bool(value)])
-                    elif tp.startswith("Float"):
-                        getattr(fmu, "set" + tp)([v.valueReference], [float(value)])
-                    else:
-                        getattr(fmu, "set" + tp)([v.valueReference], [int(value)])
-                else:
-                    if tp == "Boolean":
-                        fmu.setBoolean([v.valueReference], [bool(value)])
-                    elif tp == "Integer" or tp == "Enumeration":
-                        fmu.setInteger([v.valueReference], [int(value)])
-                    else:
-                        fmu.setReal([v.valueReference], [float(value)])
+                apply_start_values(self._fmu, self.md, {name: value})
             except FMICallException as exc:
                 self._failed(exc.status, exc.function)
                 raise FMUError(f"FMU {self.path.name!r} rejected parameter {name} = {value!r}: "
@@ -630,6 +927,7 @@ class FMUPlant:
     def reset(self, t0: float = 0.0) -> None:
         """Instantiate (or reset) the FMU, set start values and initialise at t0."""
         from fmpy.fmi1 import FMICallException
+        from fmpy.simulation import settable_in_instantiated
 
         if self.fmi_state == FATAL:
             raise FMUError(f"FMU {self.path.name!r} cannot be reset: a call returned Fatal "
@@ -650,10 +948,11 @@ class FMUPlant:
             if not self.fmi3:
                 step = "fmi2SetupExperiment"
                 fmu.setupExperiment(startTime=t0)
-            self._set_start_values()
+            self._set_start_values(settable_in_instantiated)
             step = "EnterInitializationMode"
             fmu.enterInitializationMode(**({"startTime": t0} if self.fmi3 else {}))
             self.fmi_state = INITIALIZATION
+            self._set_start_values(_only_in_initialization_mode)
             step = "ExitInitializationMode"
             fmu.exitInitializationMode()
             self.fmi_state = STEP if self.interface == "cs" else EVENT
@@ -678,14 +977,24 @@ class FMUPlant:
     def _bind_calls(self) -> None:
         """Argument tuples of the per-step FMI calls (after instantiation)."""
         c, n3 = self._comp, self.fmi3
-        self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
-        self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
-            if self._has_a else ()
-        self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
-            ((self._n_out,) if n3 else ())
+        if self._typed:
+            self._bind_typed_calls(c)
+        else:
+            self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
+            self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
+                if self._has_a else ()
+            self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
+                ((self._n_out,) if n3 else ())
         if self.interface == "cs":
             self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
             self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
+
+    def _bind_typed_calls(self, c) -> None:
+        b = self.bindings
+        self._set_u_args = (self._writer(c, b["u"]),)
+        self._get_out_args = (self._reader(c, [b["x"]] + ([b["v"]] if self._has_v else []),
+                                           self._out_buf),)
+        self._get_a_args = (self._reader(c, [b["a"]], self._a_buf),) if self._has_a else ()
 
     def set_input(self, u: float) -> None:
         self._u_buf[0] = u

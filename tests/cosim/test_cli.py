@@ -69,7 +69,7 @@ def test_config_file(tmp_path):
 def test_inspect(build_fmu, fmi_version, capsys):
     assert main(["inspect", str(build_fmu("duffing", fmi_version))]) == 0
     out = capsys.readouterr().out
-    assert "real inputs (role u):        F" in out
+    assert "inputs for the force u:       F" in out
     assert "--map u=F,x=pos,v=vel,a=acc" in out
     for name in ("pos", "vel", "acc"):
         assert name in out
@@ -188,7 +188,7 @@ def _case_fmu(case, build_fmu, tmp_path):
     ("malformed", "malformed modelDescription.xml", "setup_error", 2, 0),
     ("no_binary", "no binary for this platform", "setup_error", 2, 0),
     ("missing_variable", "no variable 'force'", "setup_error", 2, 0),
-    ("no_real_input", "no real input variable", "setup_error", 2, 0),
+    ("no_real_input", "no numeric input variable", "setup_error", 2, 0),
     ("fail_init", "failed to initialise", "fmu_init_failed", 3, 0),
     ("error_mid_run", "returned Error at t = 0.02 s", "fmu_error", 3, 20),
     ("discard_mid_run", "returned Discard at t = 0.02 s", "fmu_discard", 3, 20),

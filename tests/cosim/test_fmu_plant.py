@@ -109,12 +109,12 @@ def test_mapping_wrong_causality(vdp_fmu):
 
 
 def test_mapping_wrong_type(build_fmu, fmi_version):
-    with pytest.raises(UserError, match="'fail_init' is of type Boolean, not a real"):
+    with pytest.raises(UserError, match="'fail_init' is of type Boolean, not a floating-point number"):
         FMUPlant(build_fmu("faulty", fmi_version), mapping={"x": "fail_init"})
 
 
-def test_no_real_input(vdp_fmu, tmp_path):
-    with pytest.raises(UserError, match="no real input variable"):
+def test_no_numeric_input(vdp_fmu, tmp_path):
+    with pytest.raises(UserError, match="no numeric input variable"):
         FMUPlant(without_inputs(vdp_fmu, tmp_path / "noinput.fmu"))
 
 
