@@ -31,6 +31,7 @@ def _trajectory(plant: FMUPlant, u: float, n: int) -> np.ndarray:
 
 
 def _run(fmu, mapping, u=50.0, n=200, parameters=None) -> np.ndarray:
+    """:func:`_trajectory` of a new FMUPlant of ``fmu``."""
     with FMUPlant(fmu, mapping, parameters) as p:
         return _trajectory(p, u, n)
 
@@ -54,8 +55,35 @@ def test_an_array_element_is_read_by_its_1_based_index(typed3_fmu):
     np.testing.assert_allclose(first[:, 0], ref["pos"][1:201, 0], rtol=1e-12, atol=1e-15)
 
 
+def test_an_element_of_a_2d_array_is_numbered_row_by_row(typed3_fmu):
+    """table[i, j] = i * gains[j] * x: table[2,3] is 2 * 3 = 6 times pos[1]."""
+    first = _run(typed3_fmu, {"u": "F", "x": "pos[1]"})
+    cell = _run(typed3_fmu, {"u": "F", "x": "table[2,3]"})
+    row1 = _run(typed3_fmu, {"u": "F", "x": "table[1, 2]"})
+    np.testing.assert_allclose(cell[:, 0], 6 * first[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(row1[:, 0], 2 * first[:, 0], rtol=1e-12)
+
+
+def test_the_force_on_an_array_element_keeps_the_other_elements(typed3_fmu):
+    """The FMU sums the forces F and Fv[1], Fv[2]: with Fv = [5, 0] as start
+    values and u on Fv[2], it feels 5 + u; acc = force at rest (m = 1)."""
+    with FMUPlant(typed3_fmu, {"u": "Fv[2]", "x": "pos[1]", "a": "acc"},
+                  {"Fv": [5.0, 0.0]}) as p:
+        p.reset(0.0)
+        for u in (10.0, -3.0):
+            p.set_input(u)
+            assert p.outputs()[2] == 5.0 + u
+        assert p._fmu.getFloat64([24], nValues=2) == [5.0, -3.0]
+    elements = _run(typed3_fmu, {"u": "Fv[1]", "x": "pos[1]"}, u=30.0)
+    scalar = _run(typed3_fmu, {"u": "F", "x": "pos[1]"}, u=30.0)
+    np.testing.assert_array_equal(elements, scalar)
+
+
 @pytest.mark.parametrize("name, needle", [
     ("pos", r"'pos' is an array of shape \(3,\); map one element, e.g. x=pos\[1\]"),
+    ("table", r"'table' is an array of shape \(2, 3\); map one element, e.g. x=table\[1,1\]"),
+    ("table[3,1]", r"no such element of 'table', an array of shape \(2, 3\)"),
+    ("table[1]", r"no such element of 'table'"),
     ("pos[4]", r"no such element of 'pos', an array of shape \(3,\)"),
     ("pos[0]", r"no such element of 'pos'"),
     ("pos[1,1]", r"no such element of 'pos'"),
@@ -119,11 +147,16 @@ def test_an_integer_force_is_clipped_to_the_variables_min_max(build_fmu, fmi_ver
         assert p.outputs()[2] == 2 * applied
 
 
-def test_an_integer_force_moves_the_plant_as_the_rounded_real_one(build_fmu, fmi_version):
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_an_integer_force_moves_the_plant_as_the_rounded_real_one(build_fmu, fmi_version,
+                                                                   interface):
     mapping = {"u": "F_act", "x": "s", "v": "s_dot", "a": "s_ddot"}
-    ints = _run(build_fmu("msd_int", fmi_version), mapping, u=12.3)
-    reals = _run(build_fmu("msd", fmi_version), mapping, u=12.0)
-    np.testing.assert_array_equal(ints, reals)
+    runs = []
+    for model, u in (("msd_int", 12.3), ("msd", 12.0)):
+        with FMUPlant(build_fmu(model, fmi_version), mapping, interface=interface) as p:
+            runs.append(_trajectory(p, u, 200))
+    assert abs(runs[0][-1, 0]) > 0.1
+    np.testing.assert_array_equal(runs[0], runs[1])
 
 
 def test_an_integer_input_drives_the_run_as_the_rounded_float_one(typed3_fmu):
@@ -183,7 +216,7 @@ def test_parameters_on_the_command_line(typed3_fmu, tmp_path):
 
 
 @pytest.mark.parametrize("params, needle", [
-    ({"n": 2}, "'n' is a structural parameter (it sets the size of gains, pos)"),
+    ({"n": 2}, "'n' is a structural parameter (it sets the size of gains, pos, table)"),
     ({"gains": [1.0, 2.0]}, "'gains' is an array of shape (3,): give all 3 values"),
     ({"gains": 1.0}, "'gains' is an array of shape (3,)"),
     ({"k": [1.0]}, "'k' is a scalar, got a list of 1 values"),
@@ -200,7 +233,8 @@ def test_a_parameter_that_cannot_be_set_is_refused_at_setup(typed3_fmu, params, 
     with pytest.raises(UserError) as exc:
         FMUPlant(typed3_fmu, {"u": "F", "x": "pos[1]"}, params)
     assert needle in str(exc.value)
-    assert "settable: m, k, c, gains, steps, frozen, label, F, F32, F_int, F8" in str(exc.value)
+    assert "settable: m, k, c, gains, steps, frozen, label, F, F32, F_int, F8, Fv" in \
+        str(exc.value)
 
 
 def test_a_structural_parameter_on_the_command_line(typed3_fmu, tmp_path, capsys):
@@ -227,11 +261,14 @@ def test_inspect_shows_shapes_structural_parameters_and_units(typed3_fmu, capsys
     assert _row(out, "pos")[:6] == ["pos", "output", "continuous", "Float64", "[n=3]", "m"]
     assert _row(out, "gains")[:5] == ["gains", "parameter", "fixed", "Float64", "[n=3]"]
     assert _row(out, "k")[:5] == ["k", "parameter", "fixed", "Float32", "N/m"]
-    assert "  n = 3 (UInt64; sets the size of gains, pos)" in out
+    assert _row(out, "table")[:6] == ["table", "output", "continuous", "Float64", "[2,n=3]", "m"]
+    assert _row(out, "Fv")[:7] == ["Fv", "input", "continuous", "Float64", "[2]", "N", "0"]
+    assert "  n = 3 (UInt64; sets the size of gains, pos, table)" in out
     assert "  N = kg.m.s-2 (display units: kN)" in out
     assert "  N.s/m = kg.s-1" in out
-    assert "inputs for the force u:       F, F32, F_int, F8" in out
-    assert "outputs for x, v, a:          pos[1], pos[2], pos[3], vel32, acc, pos32" in out
+    assert "inputs for the force u:       F, Fv[1], Fv[2], F32, F_int, F8" in out
+    assert ("outputs for x, v, a:          pos[1], pos[2], pos[3], table[1,1], table[1,2], "
+            "table[1,3], ..., table[2,3], vel32, acc, pos32") in out
     assert "clocks" not in out
 
 
@@ -255,5 +292,6 @@ def test_inspect_describes_clocks_without_loading_a_binary(clocked3_fmu, capsys)
     # clocked variables are not offered for the roles, and are refused when mapped
     assert "sampled" not in out.split("outputs for x, v, a:")[1].splitlines()[0]
     assert "counter" not in out.split("inputs for the force u:")[1].splitlines()[0]
+    assert "F_int" in out.split("inputs for the force u:")[1].splitlines()[0]
     with pytest.raises(UserError, match="'sampled' changes only when its clock tick ticks"):
         FMUPlant(clocked3_fmu, {"u": "F", "x": "sampled"})

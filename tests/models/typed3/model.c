@@ -5,8 +5,9 @@
  * structural parameter, Float32 and integer inputs and outputs, Float32,
  * Int32, Boolean, String and array parameters.
  *
- *     m*acc + c*vel + k*pos = F + F32 + F_int + F8,
- *     pos[i] = gains[i] * x   (i = 1..n),   vel32 = (float) v,   pos32 = (float) x
+ *     m*acc + c*vel + k*pos = F + F32 + F_int + F8 + Fv[1] + Fv[2],
+ *     pos[i] = gains[i] * x   (i = 1..n),   vel32 = (float) v,   pos32 = (float) x,
+ *     table[i, j] = i * gains[j] * x   (i = 1..2, j = 1..n, stored row by row)
  *
  * RK4 with `steps` equal sub-steps per doStep, the input held over the step.
  * modelDescription.xml (next to this file) describes the variables; the
@@ -34,7 +35,7 @@ typedef struct {
     fmi3Int32 steps;
     fmi3Boolean frozen;
     char label[64];
-    fmi3Float64 F, pos[MAX_N], acc;
+    fmi3Float64 F, Fv[2], pos[MAX_N], table[2 * MAX_N], acc;
     fmi3Float32 F32, vel32, pos32;
     fmi3Int32 F_int;
     fmi3Int8 F8;
@@ -54,7 +55,8 @@ typedef struct {
     fmi3ValueReference vr;
     Type type;
     size_t offset;
-    int is_array;     /* n elements (the structural parameter), else 1 */
+    int rows;         /* 0: a scalar; 1: n elements (n the structural parameter);
+                         2: 2 x n elements; -2: 2 elements */
     int structural;   /* settable in configuration mode only */
     int settable;     /* parameter or input */
 } Var;
@@ -71,6 +73,7 @@ static const Var VARS[] = {
     {7, T_BOOL, V(frozen), 0, 0, 1},
     {8, T_STR, V(label), 0, 0, 1},
     {10, T_F64, V(pos), 1, 0, 0},
+    {14, T_F64, V(table), 2, 0, 0},
     {11, T_F32, V(vel32), 0, 0, 0},
     {12, T_F64, V(acc), 0, 0, 0},
     {13, T_F32, V(pos32), 0, 0, 0},
@@ -78,6 +81,7 @@ static const Var VARS[] = {
     {21, T_F32, V(F32), 0, 0, 1},
     {22, T_I32, V(F_int), 0, 0, 1},
     {23, T_I8, V(F8), 0, 0, 1},
+    {24, T_F64, V(Fv), -2, 0, 1},
 };
 #define N_VARS (sizeof(VARS) / sizeof(VARS[0]))
 
@@ -110,7 +114,7 @@ static void start_values(Values *s)
 
 static double force(const Values *s)
 {
-    return s->F + (double)s->F32 + (double)s->F_int + (double)s->F8;
+    return s->F + (double)s->F32 + (double)s->F_int + (double)s->F8 + s->Fv[0] + s->Fv[1];
 }
 
 static double accel(const Values *s, double x, double v)
@@ -121,7 +125,11 @@ static double accel(const Values *s, double x, double v)
 static void evaluate(Values *s)
 {
     fmi3UInt64 i;
-    for (i = 0; i < s->n; i++) s->pos[i] = s->gains[i] * s->x;
+    for (i = 0; i < s->n; i++) {
+        s->pos[i] = s->gains[i] * s->x;
+        s->table[i] = s->pos[i];
+        s->table[s->n + i] = 2 * s->pos[i];
+    }
     s->vel32 = (fmi3Float32)s->v;
     s->pos32 = (fmi3Float32)s->x;
     s->acc = accel(s, s->x, s->v);
@@ -157,7 +165,7 @@ static fmi3Status access_values(Instance *inst, const fmi3ValueReference vrs[], 
                   "mode only", fn, (unsigned)vrs[i]);
             return fmi3Error;
         }
-        count = var->is_array ? (size_t)inst->val.n : 1;
+        count = var->rows == -2 ? 2 : var->rows == 0 ? 1 : (size_t)var->rows * inst->val.n;
         if (pos + count > nValues) {
             logf_(inst, fmi3Error, "%s: nValues = %u is too small", fn, (unsigned)nValues);
             return fmi3Error;

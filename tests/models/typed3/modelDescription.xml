@@ -36,6 +36,10 @@
     <Float64 name="pos" valueReference="10" causality="output" variability="continuous" declaredType="Position" description="positions gains[i] * x">
       <Dimension valueReference="1"/>
     </Float64>
+    <Float64 name="table" valueReference="14" causality="output" variability="continuous" unit="m" description="table[i, j] = i * gains[j] * x">
+      <Dimension start="2"/>
+      <Dimension valueReference="1"/>
+    </Float64>
     <Float32 name="vel32" valueReference="11" causality="output" variability="continuous" unit="m/s" description="velocity (single precision)"/>
     <Float64 name="acc" valueReference="12" causality="output" variability="continuous" unit="m/s2" description="acceleration at the current state and input"/>
     <Float32 name="pos32" valueReference="13" causality="output" variability="continuous" unit="m" description="position x (single precision)"/>
@@ -43,15 +47,20 @@
     <Float32 name="F32" valueReference="21" causality="input" variability="continuous" start="0" unit="N" description="force (single precision)"/>
     <Int32 name="F_int" valueReference="22" causality="input" variability="discrete" start="0" description="force in N (whole newtons)"/>
     <Int8 name="F8" valueReference="23" causality="input" variability="discrete" start="0" description="force in N (whole newtons, -128..127)"/>
+    <Float64 name="Fv" valueReference="24" causality="input" variability="continuous" start="0 0" unit="N" description="two more forces">
+      <Dimension start="2"/>
+    </Float64>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="10"/>
     <Output valueReference="11"/>
     <Output valueReference="12"/>
     <Output valueReference="13"/>
+    <Output valueReference="14"/>
     <InitialUnknown valueReference="10"/>
     <InitialUnknown valueReference="11"/>
     <InitialUnknown valueReference="12"/>
     <InitialUnknown valueReference="13"/>
+    <InitialUnknown valueReference="14"/>
   </ModelStructure>
 </fmiModelDescription>
