@@ -628,9 +628,11 @@ class FMUPlant:
     Parameters
     ----------
     fmu_path : path of the ``.fmu``.
-    mapping : role -> variable name (see the module docstring); "" for v or a
-        ignores the FMU's variable and estimates the role.
-    parameters : variable name -> start value set before initialisation.
+    mapping : role -> variable name or FMI 3 array element (``pos[2]``, see the
+        module docstring); "" for v or a ignores the FMU's variable and
+        estimates the role.
+    parameters : variable name -> start value (a list for an array), set by
+        FMPy's rules when the FMU is reset (see ``_set_start_values``).
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
     interface : "auto" (Co-Simulation when offered), "cs" or "me".
