@@ -81,7 +81,7 @@ def record(fmu: str | Path, mapping: Mapping[str, str], *, u_range: tuple[float,
     FMU; returns the experiments and the FMU's description (``fmu_info`` plus units)."""
     from fpt_controller.identify import differentiate, excitation
 
-    from .plant import FMUPlant, describe_fmu
+    from .plant import FMUPlant
 
     path = Path(fmu)
     if not path.is_file():
@@ -121,9 +121,6 @@ def record(fmu: str | Path, mapping: Mapping[str, str], *, u_range: tuple[float,
         info = dict(plant.fmu_info)
     finally:
         plant.close()
-    _, variables = describe_fmu(path)
-    units = {v.name: v.unit for v in variables}
-    info["units"] = {role: units.get(name, "") for role, name in info["mapping"].items()}
     return out, info
 
 

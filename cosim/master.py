@@ -43,7 +43,7 @@ from .scenario import (
     scenario_to_dict,
     scenario_to_toml,
 )
-from .signals import UNITS
+from .signals import plant_units
 
 __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
            "EXIT_CODES", "ProgressBar"]
@@ -510,7 +510,7 @@ def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dic
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
-                "units": UNITS, "versions": package_versions(), "summary": summary}
+                "units": plant_units(fmu_info.get("units")), "versions": package_versions(), "summary": summary}
         result.out_dir = write_run(out_dir, rec, meta, scenario_to_toml(s))
     return result
 
@@ -522,10 +522,11 @@ def _limits_lines(r: RunResult) -> list[str]:
     lim, solver = r.scenario.limits, r.scenario.horizon.solver
     if not any(math.isfinite(v) for v in (lim.u_min, lim.u_max, lim.du_max)):
         return []
-    rate = f", rate {lim.du_max:g} N/s" if math.isfinite(lim.du_max) else ""
+    force = plant_units(r.fmu.get("units"))["u"]
+    rate = f", rate {lim.du_max:g} {force}/s" if math.isfinite(lim.du_max) else ""
     planned = "" if getattr(SOLVERS.get(solver), "respects_limits", False) else \
         f"; the {solver} plans do not know the limits, only the applied force is clipped"
-    return [f"force limits        [{lim.u_min:g}, {lim.u_max:g}] N{rate}: clipped in "
+    return [f"force limits        [{lim.u_min:g}, {lim.u_max:g}] {force}{rate}: clipped in "
             f"{r.summary['saturated_steps']} of {r.summary['n_steps']} steps{planned}"]
 
 
@@ -542,6 +543,8 @@ def format_summary(r: RunResult) -> str:
     recorded to compute a figure from)."""
     m, s = r.summary, r.scenario
     dt = s.timing.dt
+    units = plant_units(r.fmu.get("units"))
+    pos, force = units["x"], units["u"]
     us = lambda v: f"{1e6 * v:8.1f} us" if math.isfinite(v) else "       n/a"  # noqa: E731
     rtf = (f"{m['real_time_factor']:.1f}x" if m["n_steps"] and math.isfinite(m["real_time_factor"])
            else "n/a (no step run)")
@@ -552,19 +555,19 @@ def format_summary(r: RunResult) -> str:
         f"simulated           {m['simulated_time']:.3f} s in {m['n_steps']} steps of "
         f"{1e3 * dt:g} ms, {m['n_horizons']} horizons (G = {s.horizon.G}, re-plan every "
         f"{s.horizon.replan_every})",
-        "tracking (m)        rms        max",
+        f"{'tracking (' + pos + ')':<20}rms        max",
         f"  x - x_opt     {_num(m['rms_track_err'], '10.3e')} {_num(m['max_track_err'], '10.3e')}",
         f"  x_opt - x_nom {_num(m['rms_plan_err'], '10.3e')} {_num(m['max_plan_err'], '10.3e')}",
         f"  x - x_nom     {_num(m['rms_nominal_err'], '10.3e')} "
         f"{_num(m['max_nominal_err'], '10.3e')}",
-        f"force               peak |u| {_num(m['peak_force'], '.4g')} N, planned "
-        f"{_num(m['peak_planned_u'], '.4g')} N",
+        f"force               peak |u| {_num(m['peak_force'], '.4g')} {force}, planned "
+        f"{_num(m['peak_planned_u'], '.4g')} {force}",
         *_limits_lines(r),
         f"{'optimiser (' + s.horizon.solver + ')':<20}||grad Psi|| horizon 1: "
         f"{_num(m['grad_norm_first_h1'], '.4g')} -> {_num(m['grad_norm_last_h1'], '.4g')}; "
         f"median {_num(m['grad_norm_first_median'], '.4g')} -> "
         f"{_num(m['grad_norm_last_median'], '.4g')}",
-        f"                    max |c_j| {_num(m['residual_max'], '.3e')} m; converged "
+        f"                    max |c_j| {_num(m['residual_max'], '.3e')} {pos}; converged "
         f"{m['horizons_converged']}, max_iter {m['horizons_max_iter']}, diverged "
         f"{m['horizons_diverged']}",
         f"controller time     median {us(m['controller_time_median'])}, p99 "

@@ -464,6 +464,7 @@ class FMUPlant:
                          "fmi_version": md.fmiVersion, "interface": interface,
                          "model_name": md.modelName,
                          "mapping": {r: v.name for r, v in self.roles.items()},
+                         "units": {r: _unit(v) for r, v in self.roles.items()},
                          "default_step": float(step) if step else None,
                          "variable_step": bool(md.coSimulation is not None and md.coSimulation
                                                .canHandleVariableCommunicationStepSize)}

@@ -28,6 +28,7 @@ __all__ = [
     "UNITS",
     "ROLE_SIGNALS",
     "ROLES",
+    "plant_units",
     "markdown_table",
 ]
 
@@ -114,6 +115,24 @@ UNITS: dict[str, str] = {s.name: s.unit for s in STEP_SIGNALS + HORIZON_SIGNALS}
 #: is the plant's input, the others are its outputs in this order.
 ROLE_SIGNALS: dict[str, str] = {"u": "u", "x": "x", "v": "xd", "a": "xdd"}
 ROLES: tuple[str, ...] = tuple(ROLE_SIGNALS)
+
+
+def plant_units(role_units: dict[str, str] | None) -> dict[str, str]:
+    """:data:`UNITS` in the plant's own units.
+
+    ``role_units`` maps roles (``u``, ``x``, ``v``, ``a``) to the units the
+    plant declares for them (an FMU's variable units; empty or missing where
+    it declares none). Every column in metres, metres per second, metres per
+    second squared or newtons takes the unit of its role, a velocity or
+    acceleration without one of its own that of the position per second or
+    per second squared; the SI units of the table stand where the plant says
+    nothing.
+    """
+    given = {r: u for r, u in (role_units or {}).items() if u}
+    x = given.get("x", "m")
+    units = {"m": x, "m/s": given.get("v", x + "/s"), "m/s^2": given.get("a", x + "/s^2"),
+             "N": given.get("u", "N")}
+    return {name: units.get(unit, unit) for name, unit in UNITS.items()}
 
 
 def markdown_table(signals: tuple[Signal, ...]) -> str:

@@ -45,12 +45,18 @@ def test_the_built_in_plant_gives_table1_exact(build_fmu, tmp_path, capsys):
     ("duffing", 2, "u=F,x=pos,v=vel,a=acc", "-20,20", []),
     ("pendulum", 3, "u=tau,x=phi,v=omega,a=alpha", "-0.5,0.5", []),
 ])
-def test_identify_then_run_tracks(build_fmu, tmp_path, name, version, mapping, u_range, extra):
+def test_identify_then_run_tracks(build_fmu, tmp_path, capsys, name, version, mapping, u_range,
+                                  extra):
     out = _identify(tmp_path, build_fmu(name, version), mapping, u_range, *extra)
     s = load_scenario(out)
     assert s.horizon.solver == "newton"
-    assert main(["run", "--config", str(out), "--no-plots", "--no-progress", "--quiet"]) == 0
-    steps = load_run(s.output.dir).steps
+    assert main(["run", "--config", str(out), "--no-plots", "--no-progress"]) == 0
+    summary = capsys.readouterr().out
+    run = load_run(s.output.dir)
+    steps = run.steps
+    if name == "pendulum":   # the plant's own units, not the paper's metres and newtons
+        assert run.meta["units"]["x"] == "rad" and run.meta["units"]["u"] == "N.m"
+        assert "tracking (rad)" in summary and "N.m" in summary
     u, x, x_opt, x_nom = steps["u"], steps["x"], steps["x_opt"], steps["x_nom"]
     assert np.all(u >= s.limits.u_min) and np.all(u <= s.limits.u_max)
     track = math.sqrt(np.mean((x - x_opt) ** 2)) / np.ptp(x_opt)
