@@ -183,6 +183,9 @@ def test_a_typed_mapping_runs_the_controller(typed3_fmu, tmp_path):
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "ok"
     assert info["fmu"]["mapping"] == {"u": "F_int", "x": "pos[1]", "v": "vel32", "a": "acc"}
+    # an element has its array's unit (pos: declared type Position, m); F_int has none
+    assert info["fmu"]["units"] == {"u": "", "x": "m", "v": "m/s", "a": "m/s2"}
+    assert info["units"]["x"] == "m" and info["units"]["u"] == "N"
     steps = np.genfromtxt(out / "steps.csv", delimiter=",", names=True)
     assert len(steps) == 300 and np.ptp(steps["x"]) > 0.01
 
