@@ -245,3 +245,19 @@ def test_a_run_without_steps_has_no_nan_in_its_summary_and_nothing_to_plot(tmp_p
     err = capsys.readouterr().err
     assert "holds no recorded step" in err and "setup_error" in err
     assert not list(out.glob("*.png"))
+
+
+def test_a_closed_stdout_ends_quietly_with_the_results_on_disk(vdp_fmu, tmp_path):
+    """`fpt-cosim run | head` with the reader gone before the summary: no
+    traceback, the exit status of a process stopped by SIGPIPE, and a complete
+    run folder."""
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--plant", str(vdp_fmu),
+                          "--t-end", "0.05", "--no-plots", "--no-progress", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    p.stdout.close()
+    err = p.stderr.read()
+    assert p.wait(timeout=120) == 141, err
+    assert "Traceback" not in err, err
+    assert json.loads((out / "run.json").read_text())["status"] == "ok"
+    assert len(pd.read_csv(out / "steps.csv")) == 50
