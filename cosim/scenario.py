@@ -122,9 +122,11 @@ class PlantSettings:
     map: dict[str, str] = setting(
         doc="Role -> FMU variable name for the roles u (input force), x (position), v "
         "(velocity, optional) and a (acceleration, optional). Missing roles fall back to the "
-        "names u, x, v, a when the FMU has them.", factory=dict)
+        "names u, x, v, a when the FMU has them. An element of an FMI 3 array is named "
+        "`NAME[i]` (`NAME[i,j]`), indices from 1, row by row.", factory=dict)
     parameters: dict[str, Any] = setting(
-        doc="FMU variable name -> start value, set before initialisation.", factory=dict)
+        doc="FMU variable name -> start value, set before initialisation (a list for an "
+        "array).", factory=dict)
     x0: float = setting(0.0, "Initial position (m) of the first plan, the generator and the "
                         "built-in plant (a user FMU starts from its own start values: set them "
                         "in `parameters`).")
