@@ -86,6 +86,8 @@ class Variable:
     """True for a continuous state (its derivative names it)."""
     derivative: str | None = None
     """For a state derivative: the name of the state it belongs to."""
+    event_indicator: bool = False
+    """True for an event indicator (Model Exchange locates its zero crossings)."""
 
     @property
     def c_name(self) -> str:
@@ -116,6 +118,15 @@ class ModelTable:
     """Named sets of parameter values, set -> parameter -> value (from ``[parameter_sets] file``)."""
     parameter_sets_file: Path | None = None
     """The file they came from, if any (it is part of the build's inputs)."""
+    events: bool = False
+    """The model has events (``[model] events = true``): its code defines
+    ``model_event_update`` and ``model_step_event`` (see ``sources/model.h``),
+    and the FMU offers Model Exchange only, since a Co-Simulation step of fixed
+    RK4 sub-steps would not locate them."""
+
+    @property
+    def event_indicators(self) -> list[Variable]:
+        return [v for v in self.variables if v.event_indicator]
 
     def by_name(self, name: str) -> Variable:
         for var in self.variables:
@@ -211,6 +222,12 @@ def load_table(model_dir: str | Path) -> ModelTable:
     name = model.get("name")
     if not isinstance(name, str) or not _IDENT.match(name):
         raise fail("[model] name must be a C identifier")
+    unknown = set(model) - {"name", "title", "description", "sources", "events"}
+    if unknown:
+        raise fail(f"unknown [model] keys {sorted(unknown)}")
+    events = model.get("events", False)
+    if not isinstance(events, bool):
+        raise fail("[model] events must be true or false")
     sources = tuple(model.get("sources", ["model.c"]))
     for src in sources:
         if not (model_dir / src).is_file():
@@ -278,6 +295,9 @@ def load_table(model_dir: str | Path) -> ModelTable:
     for d, var in derivs.items():
         if d not in {s.name for s in states}:
             raise fail(f"{var.name!r} is the derivative of {d!r}, which is not a state")
+    if any(v.event_indicator for v in variables) and not events:
+        raise fail("a table with event indicators needs [model] events = true (the model "
+                   "code then defines model_event_update and model_step_event)")
 
     return ModelTable(
         name=name,
@@ -291,6 +311,7 @@ def load_table(model_dir: str | Path) -> ModelTable:
         raw_text=text,
         parameter_sets=sets,
         parameter_sets_file=sets_file,
+        events=events,
     )
 
 
@@ -363,6 +384,10 @@ def _check_variable(var: Variable, where: str, fail, units) -> None:
             raise fail(f"{where}: min/max must be finite")
     if var.state and (var.type != "Real" or var.variability != "continuous"):
         raise fail(f"{where}: a state is a continuous Real")
+    if var.event_indicator and (var.type != "Real" or var.variability != "continuous"
+                                or var.causality not in ("local", "output") or var.state):
+        raise fail(f"{where}: an event indicator is a continuous Real local or output, "
+                   "not a state")
 
 
 # --------------------------------------------------------------------------
@@ -439,15 +464,17 @@ def _fmi2_xml(table: ModelTable, token: str) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>']
     out.append(
         "<fmiModelDescription"
-        + _attrs(fmiVersion="2.0", guid=token, **_common_header(table), numberOfEventIndicators="0")
+        + _attrs(fmiVersion="2.0", guid=token, **_common_header(table),
+                 numberOfEventIndicators=str(len(table.event_indicators)))
         + ">"
     )
     out.append(f"  <ModelExchange{_attrs(**caps)}>")
     out.append(f"    <SourceFiles>{files}</SourceFiles>")
     out.append("  </ModelExchange>")
-    out.append(f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}>")
-    out.append(f"    <SourceFiles>{files}</SourceFiles>")
-    out.append("  </CoSimulation>")
+    if not table.events:
+        out.append(f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}>")
+        out.append(f"    <SourceFiles>{files}</SourceFiles>")
+        out.append("  </CoSimulation>")
     out += _units_xml(table, "  ")
     out.append("  <LogCategories>")
     for cat, desc in _LOG_CATEGORIES:
@@ -512,9 +539,10 @@ def _fmi3_xml(table: ModelTable, token: str) -> str:
         + ">"
     )
     out.append(f"  <ModelExchange{_attrs(**caps)}/>")
-    out.append(
-        f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}/>"
-    )
+    if not table.events:
+        out.append(
+            f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}/>"
+        )
     out += _units_xml(table, "  ")
     out.append("  <LogCategories>")
     for cat, desc in _LOG_CATEGORIES:
@@ -544,6 +572,7 @@ def _fmi3_xml(table: ModelTable, token: str) -> str:
         ("Output", table.outputs),
         ("ContinuousStateDerivative", table.derivatives),
         ("InitialUnknown", table.initial_unknowns),
+        ("EventIndicator", table.event_indicators),
     ):
         for var in group:
             out.append(f'    <{tag} valueReference="{var.vr}"/>')
@@ -610,6 +639,8 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
     a(f"#define FMI_VERSION {int(fmi_version)}")
     a("#endif")
     a(f"#define MODEL_N_STATES {len(states)}")
+    a(f"#define MODEL_N_EVENT_INDICATORS {len(table.event_indicators)}")
+    a(f"#define MODEL_HAS_EVENTS {int(table.events)}")
     a(f"#define MODEL_N_VARIABLES {len(table.variables)}")
     a(f"#define MODEL_MAX_VR {max_vr}")
     a("")
@@ -653,7 +684,15 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
         a(f"    d[{i}] = mv->{v.c_name};")
     a("}")
     a("")
+    a("static inline void model_get_event_indicators(const ModelVariables *mv, double z[])")
+    a("{")
+    a("    (void)mv; (void)z;")
+    for i, v in enumerate(table.event_indicators):
+        a(f"    z[{i}] = mv->{v.c_name};")
+    a("}")
+    a("")
     a(f"#define MODEL_STATE_ARRAY_SIZE {n}")
+    a(f"#define MODEL_INDICATOR_ARRAY_SIZE {max(len(table.event_indicators), 1)}")
     a("")
     a("#ifdef MODEL_GLUE  /* the access table, for fmi_glue.c only */")
     a("")

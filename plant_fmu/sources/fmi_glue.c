@@ -275,6 +275,14 @@ static Instance *core_instantiate(const char *name, const char *token, int inter
         free(inst);
         return NULL;
     }
+    if (MODEL_HAS_EVENTS && interface == IF_CS) {
+        LOG_ERR(inst, "instantiate: %s has events and offers Model Exchange only",
+                MODEL_IDENTIFIER_STRING);
+        free(inst->name);
+        inst->magic = 0;
+        free(inst);
+        return NULL;
+    }
     model_set_start_values(&inst->mv);
     model_evaluate(&inst->mv);
     inst->mode = M_INSTANTIATED;
@@ -675,8 +683,12 @@ static Status core_event_indicators(Instance *inst, double z[], size_t nz)
 {
     CHECK_INSTANCE(inst);
     CHECK_MODE(inst, M_READABLE, "getEventIndicators");
-    CHECK_COUNT(inst, nz, 0, "the number of event indicators", "getEventIndicators");
-    (void)z;
+    CHECK_COUNT(inst, nz, MODEL_N_EVENT_INDICATORS, "the number of event indicators",
+                "getEventIndicators");
+    if (nz == 0) return ST_OK;
+    CHECK_NOT_NULL(inst, z, "getEventIndicators");
+    refresh(inst);
+    model_get_event_indicators(&inst->mv, z);
     return ST_OK;
 }
 
@@ -689,10 +701,51 @@ static Status core_enter_event_mode(Instance *inst)
     return ST_OK;
 }
 
-static Status core_update_discrete(Instance *inst, const char *fname)
+/* What one event update reports to the importer. */
+typedef struct {
+    bool need_update, terminate, values_changed, next_defined;
+    double next_time;
+} EventResult;
+
+static Status core_update_discrete(Instance *inst, EventResult *r, const char *fname)
 {
+    memset(r, 0, sizeof *r);
     CHECK_INSTANCE(inst);
     CHECK_MODE(inst, M_EVENT, fname);
+#if MODEL_HAS_EVENTS
+    {
+        const char *message = "the model refused the event";
+        ModelEventInfo info;
+        ModelStatus ms;
+        ModelVariables saved;
+        memset(&info, 0, sizeof info);
+        memcpy(&saved, &inst->mv, sizeof saved);
+        model_evaluate(&inst->mv);
+        ms = model_event_update(&inst->mv, inst->time, &info, &message);
+        if (ms != MODEL_OK) {
+            Status st = ms == MODEL_FATAL ? ST_FATAL : ms == MODEL_DISCARD ? ST_DISCARD : ST_ERROR;
+            log_message(inst, st, st == ST_DISCARD ? LOG_DISCARD : LOG_ERROR,
+                        "%s at t = %g: %s", fname, inst->time, message);
+            if (st == ST_DISCARD) memcpy(&inst->mv, &saved, sizeof saved);
+            else inst->mode = M_ERROR;
+            return st;
+        }
+        model_evaluate(&inst->mv);
+        if (info.next_event_time_defined && !(isfinite(info.next_event_time)
+                                             && info.next_event_time > inst->time)) {
+            LOG_ERR(inst, "%s at t = %g: the model's next time event %g is not after the "
+                    "current time", fname, inst->time, info.next_event_time);
+            inst->mode = M_ERROR;
+            return ST_ERROR;
+        }
+        r->need_update = info.discrete_states_need_update != 0;
+        r->terminate = info.terminate != 0;
+        r->values_changed = info.values_changed != 0;
+        r->next_defined = info.next_event_time_defined != 0;
+        r->next_time = info.next_event_time;
+        log_message(inst, ST_OK, LOG_CALLS, "%s at t = %g", fname, inst->time);
+    }
+#endif
     return ST_OK;
 }
 
@@ -719,6 +772,10 @@ static Status core_completed_step(Instance *inst, bool *enter_event, bool *termi
         inst->mode = M_ERROR;
         return ms == MODEL_FATAL ? ST_FATAL : ST_ERROR;
     }
+#if MODEL_HAS_EVENTS
+    model_evaluate(&inst->mv);
+    *enter_event = model_step_event(&inst->mv, inst->time) != 0;
+#endif
     return ST_OK;
 }
 
@@ -1033,17 +1090,18 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) { return (fmi2Status)core_enter_e
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
+    EventResult r;
     Status st;
     CHECK_INSTANCE(INST);
     CHECK_NOT_NULL(INST, eventInfo, "fmi2NewDiscreteStates");
-    st = core_update_discrete(INST, "fmi2NewDiscreteStates");
+    st = core_update_discrete(INST, &r, "fmi2NewDiscreteStates");
     if (st != ST_OK) return (fmi2Status)st;
-    eventInfo->newDiscreteStatesNeeded = fmi2False;
-    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->newDiscreteStatesNeeded = r.need_update ? fmi2True : fmi2False;
+    eventInfo->terminateSimulation = r.terminate ? fmi2True : fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
-    eventInfo->nextEventTimeDefined = fmi2False;
-    eventInfo->nextEventTime = 0.0;
+    eventInfo->valuesOfContinuousStatesChanged = r.values_changed ? fmi2True : fmi2False;
+    eventInfo->nextEventTimeDefined = r.next_defined ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = r.next_defined ? r.next_time : 0.0;
     return fmi2OK;
 }
 
@@ -1515,6 +1573,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
+    EventResult r;
     Status st;
     CHECK_INSTANCE(INST);
     CHECK_NOT_NULL(INST, discreteStatesNeedUpdate, "fmi3UpdateDiscreteStates");
@@ -1523,14 +1582,14 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     CHECK_NOT_NULL(INST, valuesOfContinuousStatesChanged, "fmi3UpdateDiscreteStates");
     CHECK_NOT_NULL(INST, nextEventTimeDefined, "fmi3UpdateDiscreteStates");
     CHECK_NOT_NULL(INST, nextEventTime, "fmi3UpdateDiscreteStates");
-    st = core_update_discrete(INST, "fmi3UpdateDiscreteStates");
+    st = core_update_discrete(INST, &r, "fmi3UpdateDiscreteStates");
     if (st != ST_OK) return (fmi3Status)st;
-    *discreteStatesNeedUpdate = false;
-    *terminateSimulation = false;
+    *discreteStatesNeedUpdate = r.need_update;
+    *terminateSimulation = r.terminate;
     *nominalsOfContinuousStatesChanged = false;
-    *valuesOfContinuousStatesChanged = false;
-    *nextEventTimeDefined = false;
-    *nextEventTime = 0.0;
+    *valuesOfContinuousStatesChanged = r.values_changed;
+    *nextEventTimeDefined = r.next_defined;
+    *nextEventTime = r.next_defined ? r.next_time : 0.0;
     return fmi3OK;
 }
 
@@ -1584,7 +1643,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 {
     CHECK_INSTANCE(INST);
     CHECK_NOT_NULL(INST, nEventIndicators, "fmi3GetNumberOfEventIndicators");
-    *nEventIndicators = 0;
+    *nEventIndicators = MODEL_N_EVENT_INDICATORS;
     return fmi3OK;
 }
 

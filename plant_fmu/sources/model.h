@@ -39,4 +39,32 @@ ModelStatus model_check_initialization(const ModelVariables *mv, const char **me
  * the step. */
 ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message);
 
+#if MODEL_HAS_EVENTS
+/* Models with events ([model] events = true in variables.toml) offer Model
+ * Exchange only. Their event indicators are variables of the table
+ * (event_indicator = true) that model_evaluate computes like any output; the
+ * importer locates their zero crossings. */
+
+/* What one event update decided (see model_event_update). */
+typedef struct {
+    int discrete_states_need_update; /* call model_event_update again at this time */
+    int terminate;                   /* the simulation should stop */
+    int values_changed;              /* a continuous state was changed (reinitialised) */
+    int next_event_time_defined;     /* next_event_time holds the next time event */
+    double next_event_time;
+} ModelEventInfo;
+
+/* Called in event mode (after initialisation, at a time event, a state event
+ * or a step event) with the FMU's time: update the discrete variables and
+ * reinitialise states, and say in *info what happened (the glue zeroes it
+ * before the call). Return a status other than MODEL_OK (with *message) to
+ * refuse the event. */
+ModelStatus model_event_update(ModelVariables *mv, double time, ModelEventInfo *info,
+                               const char **message);
+
+/* Called after every completed integrator step, with the FMU's time: return
+ * nonzero to ask for an event at this time (a step event). */
+int model_step_event(ModelVariables *mv, double time);
+#endif
+
 #endif /* FPT_MODEL_H */
