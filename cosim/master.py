@@ -106,8 +106,9 @@ def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[s
     else:
         params = {**dataclasses.asdict(resolve_model(s.models.plant, "plant")),
                   "x0": p.x0, "v0": p.v0, **p.parameters}
-    return dict(p.map), params, {"interface": p.interface, "me_substeps": p.me_substeps,
-                                 "v0": p.v0}
+    return dict(p.map), params, {"interface": p.interface, "me_solver": p.me_solver,
+                                 "me_rtol": p.me_rtol, "me_atol": p.me_atol,
+                                 "me_substeps": p.me_substeps, "v0": p.v0}
 
 
 def make_plant(s: Scenario):

@@ -84,6 +84,13 @@ FREED = "freed"                    # instance freed and library unloaded
 # allows it in the instantiated state or in initialisation mode.
 _TERMINABLE = frozenset({STEP, STEP_FAILED, EVENT, CONTINUOUS})
 
+# Model Exchange: the most discrete-state updates of one event iteration, and the
+# most events in one communication step (more means the model chatters).
+_ME_EVENT_ITERATIONS = 100
+_ME_EVENTS_PER_STEP = 1000
+#: The integrators of Model Exchange FMUs (the choices of plant.me_solver).
+ME_SOLVERS = ("dopri5", "rk4")
+
 # FMUs after Fatal: their library stays loaded (unloading runs the FMU's own
 # finalisers, code of an FMU the standard declares corrupted), and the objects
 # their callbacks point into are kept alive for the rest of the process.
@@ -620,8 +627,16 @@ class FMUPlant:
 
     Co-Simulation FMUs are stepped with doStep; Model Exchange FMUs (when
     ``interface="me"`` or the FMU offers nothing else) are integrated by the
-    master with ``me_substeps`` fixed RK4 steps per communication step (state
-    events are not located). Every FMI call's status is checked: Warning is
+    master: with ``me_solver="dopri5"`` (default) by the compiled embedded
+    Runge-Kutta integrator of :mod:`cosim.me_integrator` (tolerances
+    ``me_rtol``, ``me_atol``), which stops at time events, at state events
+    (zero crossings of the event indicators, located to 1e-12 s) and at step
+    events for the event iteration, each recorded in ``me_events`` as
+    ``(time, "time"|"state"|"step")``; with ``me_solver="rk4"`` by
+    ``me_substeps`` fixed RK4 steps per communication step in Python (no
+    event location; FMUs with event indicators are refused; a step event
+    asked for at the end of a communication step is handled there). Every
+    FMI call's status is checked: Warning is
     tolerated (counted in ``warnings``), Discard, Error and Fatal raise
     :class:`FMUError`.
 
@@ -636,12 +651,16 @@ class FMUPlant:
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
     interface : "auto" (Co-Simulation when offered), "cs" or "me".
-    me_substeps : RK4 steps per communication step for Model Exchange.
+    me_solver : Model Exchange integrator, "dopri5" or "rk4".
+    me_rtol, me_atol : relative and absolute local error tolerances of "dopri5".
+    me_substeps : RK4 steps per communication step of "rk4".
     v0 : initial velocity of the velocity estimate when the FMU has no velocity.
     instance_name : FMI instance name.
     fmi_trace : optional ``trace(function_name, result)``, called after every
         FMI function of the FMU returns (and with ``("freeLibrary", None)`` when
-        the library is unloaded): for tests of the calling sequence.
+        the library is unloaded): for tests of the calling sequence. The calls
+        the compiled "dopri5" integrator makes are not reported, except one
+        that failed.
 
     FMI state machine
     -----------------
@@ -665,7 +684,8 @@ class FMUPlant:
 
     def __init__(self, fmu_path: str | Path, mapping: Mapping[str, str] | None = None,
                  parameters: Mapping[str, Any] | None = None, unzipdir: str | Path | None = None,
-                 *, interface: str = "auto", me_substeps: int = 10, v0: float = 0.0,
+                 *, interface: str = "auto", me_solver: str = "dopri5", me_rtol: float = 1e-8,
+                 me_atol: float = 1e-10, me_substeps: int = 10, v0: float = 0.0,
                  instance_name: str = "plant", fmi_trace: Any = None):
         import fmpy
 
@@ -684,7 +704,15 @@ class FMUPlant:
         if interface == "me" and md.modelExchange is None:
             raise _fail(f"FMU {self.path.name!r} has no Model Exchange interface")
         self.interface = interface
+        if me_solver not in ME_SOLVERS:
+            raise _fail(f"unknown Model Exchange solver {me_solver!r} (choose from "
+                        f"{', '.join(ME_SOLVERS)})")
+        if not (me_rtol > 0 and me_atol > 0):
+            raise _fail(f"Model Exchange tolerances must be > 0, got rtol {me_rtol!r}, "
+                        f"atol {me_atol!r}")
+        self.me_solver, self.me_rtol, self.me_atol = me_solver, float(me_rtol), float(me_atol)
         self.me_substeps = int(me_substeps)
+        self.me_events: list[tuple[float, str]] = []
         iface = md.coSimulation if interface == "cs" else md.modelExchange
         plat = fmpy.platform_tuple if self.fmi3 else fmpy.platform
         lib = f"binaries/{plat}/{iface.modelIdentifier}{fmpy.sharedLibraryExtension}"
@@ -973,6 +1001,7 @@ class FMUPlant:
             raise FMUError(f"FMU {self.path.name!r} failed to initialise ({step}): {exc}"
                            f"{self._last_log()}", "fmu_init_failed") from None
         if self.interface == "me":
+            self.me_events = []
             self._me_prepare()
         self._bind_calls()
         self._read_initial()
@@ -1112,31 +1141,59 @@ class FMUPlant:
 
     def _me_settle(self) -> None:
         """Event iteration after initialisation, then continuous-time mode."""
+        self._me_t_next = math.inf
+        self._me_event_iteration(self._t, "initialisation")
+
+    def _me_event_iteration(self, t: float, kind: str) -> bool:
+        """Event mode at time t: iterate until the discrete states settle, take
+        the next time event, return to continuous-time mode. Whether the
+        continuous states changed."""
+        from fmpy.fmi1 import FMICallException
+
         fmu = self._fmu
-        if self.fmi3:
-            for _ in range(100):
-                need, terminate, *_ = fmu.updateDiscreteStates()
+        init = kind == "initialisation"
+        changed = False
+        try:
+            if not init:
+                fmu.enterEventMode()
+                self.fmi_state = EVENT
+            update = fmu.updateDiscreteStates if self.fmi3 else fmu.newDiscreteStates
+            for _ in range(_ME_EVENT_ITERATIONS):
+                need, terminate, _, values_changed, next_defined, next_time = update()
+                changed = changed or bool(values_changed)
                 if terminate:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
+                    word = "fmu_init_failed" if init else "fmu_terminated"
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate "
+                                   + ("during initialisation" if init else
+                                      f"the simulation at t = {t:.6g} s (in event mode)")
+                                   + self._last_log(), word)
                 if not need:
                     break
-        else:
-            for _ in range(100):
-                info = fmu.newDiscreteStates()
-                if info[1]:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
-                if not info[0]:
-                    break
-        fmu.enterContinuousTimeMode()
+            else:
+                raise FMUError(f"FMU {self.path.name!r}: the event iteration at t = {t:.6g} s "
+                               f"did not settle in {_ME_EVENT_ITERATIONS} updates",
+                               "fmu_init_failed" if init else "fmu_error")
+            self._me_t_next = float(next_time) if next_defined else math.inf
+            fmu.enterContinuousTimeMode()
+        except FMICallException as exc:
+            if init:
+                raise
+            self._failed(exc.status, exc.function)
+            raise FMUError(f"FMU {self.path.name!r}: {exc.function} returned "
+                           f"{_STATUS.get(exc.status, exc.status)} at t = {t:.6g} s (event mode)"
+                           f"{self._last_log()}", {2: "fmu_discard", 4: "fmu_fatal"}
+                           .get(exc.status, "fmu_error")) from None
         self.fmi_state = CONTINUOUS
+        if not init:
+            self.me_events.append((t, kind))
+        return changed
 
     def _me_prepare(self) -> None:
         n = int(self.md.numberOfContinuousStates)
         if n < 1:
             raise _fail(f"FMU {self.path.name!r} (Model Exchange) has no continuous states")
         self._nx = n
+        self._nz = int(self.md.numberOfEventIndicators or 0)
         self._xs = (c_double * n)()
         self._dx = (c_double * n)()
         p = "fmi3" if self.fmi3 else "fmi2"
@@ -1149,6 +1206,37 @@ class FMUPlant:
         self._terminate = (ctypes.c_bool if self.fmi3 else c_int)()
         st = self._fn[p + "GetContinuousStates"](self._comp, self._xs, n)
         self._check(st, "GetContinuousStates", self._t)
+        if self.me_solver == "dopri5":
+            from . import me_integrator as mi
+
+            der = "fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"
+            self._me_names = [der if f == "GetDerivatives" else p + f for f in mi.FUNCTIONS]
+            dll = self._fmu.dll
+            addresses = [ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+                         for name in self._me_names]
+            ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol)
+            ws.y[:] = self._xs[:n]
+            self._ws = ws
+            self._me_read_indicators()
+        elif self._nz:
+            raise _fail(f"FMU {self.path.name!r} has {self._nz} event indicator(s), which "
+                        "plant.me_solver = \"rk4\" does not locate; use \"dopri5\"")
+
+    def _me_read_indicators(self) -> None:
+        if self._nz:
+            buf = (c_double * self._nz)()
+            self._check(self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetEventIndicators"](
+                self._comp, buf, self._nz), "GetEventIndicators", self._t)
+            self._ws.z_ref[:] = buf[:]
+
+    def _me_after_event(self) -> None:
+        """States and indicators read back after an event (their values may have changed)."""
+        n = self._nx
+        st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+            self._comp, self._xs, n)
+        self._check(st, "GetContinuousStates", self._t)
+        self._ws.y[:] = self._xs[:n]
+        self._me_read_indicators()
 
     def _me_derivatives(self, t: float, states: list[float]) -> list[float]:
         xs, n, comp = self._xs, self._nx, self._comp
@@ -1166,6 +1254,70 @@ class FMUPlant:
         return self._dx[:n]
 
     def _me_step(self, t: float, dt: float) -> None:
+        if self.me_solver == "dopri5":
+            self._me_step_dopri5(t, dt)
+        else:
+            self._me_step_rk4(t, dt)
+
+    def _me_step_dopri5(self, t: float, dt: float) -> None:
+        """From t to t + dt with the compiled DOPRI5 integrator, stopping at every
+        time, state and step event for the event iteration."""
+        from . import me_integrator as mi
+
+        ws, t_end = self._ws, t + dt
+        tol = 1e-12 * max(1.0, abs(t_end))
+        t_now, events = t, 0
+        while True:
+            t_next = self._me_t_next
+            if t_next <= t_now + tol:
+                kind = "time"  # due now
+            else:
+                time_event = t_next <= t_end + tol
+                target = t_end if t_next >= t_end - tol else t_next
+                status = ws.run(t_now, target)
+                if status == mi.REACHED:
+                    t_now = target
+                    if not time_event:
+                        break
+                    kind = "time"
+                else:
+                    t_now = ws.time
+                    self._me_stopped(status, t_now)
+                    kind = "state" if status == mi.STATE_EVENT else "step"
+            events += 1
+            if events > _ME_EVENTS_PER_STEP:
+                raise FMUError(f"FMU {self.path.name!r}: more than {_ME_EVENTS_PER_STEP} events "
+                               f"between t = {t:.6g} s and {t_end:.6g} s (chattering)",
+                               "fmu_error")
+            if kind == "time":
+                self._check(self._f_set_time(self._comp, t_now), "SetTime", t_now)
+            self._me_event_iteration(t_now, kind)
+            self._me_after_event()
+            if t_now >= t_end - tol:
+                break
+        self.warnings += int(ws.stats[6])
+        ws.stats[6] = 0
+
+    def _me_stopped(self, status: int, t: float) -> None:
+        """Raise FMUError unless the integrator stopped at a state or step event."""
+        from . import me_integrator as mi
+
+        ws = self._ws
+        if status == mi.FMI_FAILED:
+            fn, st = ws.failed
+            name = self._me_names[mi.FUNCTIONS.index(fn)]
+            if self._trace is not None:
+                self._trace(name, st)
+            self._check(st, name, t)
+        if status == mi.TERMINATE:
+            raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                           f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+        if status not in (mi.STATE_EVENT, mi.STEP_EVENT):
+            raise FMUError(f"FMU {self.path.name!r}: the Model Exchange integration stopped at "
+                           f"t = {t:.6g} s: {mi.STATUS_NAMES[status]} (plant.me_rtol = "
+                           f"{self.me_rtol:g}, plant.me_atol = {self.me_atol:g})", "fmu_error")
+
+    def _me_step_rk4(self, t: float, dt: float) -> None:
         n = self._nx
         y = self._xs[:n]
         h = dt / self.me_substeps
@@ -1191,3 +1343,8 @@ class FMUPlant:
         if self._terminate.value:
             raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
                            f"t = {t + dt:.6g} s{self._last_log()}", "fmu_terminated")
+        if self._enter_event.value:
+            if self._me_event_iteration(t + dt, "step"):
+                st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+                    self._comp, self._xs, n)
+                self._check(st, "GetContinuousStates", t + dt)

@@ -114,7 +114,15 @@ class PlantSettings:
                         "ModelPlant).", choices=("fmu", "model"))
     interface: str = setting("auto", 'FMU interface: "auto" (Co-Simulation if offered), "cs" or '
                              '"me".', choices=("auto", "cs", "me"))
-    me_substeps: int = setting(10, "Model Exchange only: fixed RK4 steps per communication step.")
+    me_solver: str = setting("dopri5", 'Model Exchange only: the integrator, "dopri5" (adaptive '
+                             "embedded Runge-Kutta 5(4), compiled, locating time, state and step "
+                             'events) or "rk4" (`me_substeps` fixed RK4 steps, no event '
+                             "location).", choices=("dopri5", "rk4"))
+    me_rtol: float = setting(1e-8, 'Model Exchange, "dopri5": relative local error tolerance.')
+    me_atol: float = setting(1e-10, 'Model Exchange, "dopri5": absolute local error tolerance '
+                             "(in the units of each state).")
+    me_substeps: int = setting(10, 'Model Exchange, "rk4": fixed RK4 steps per communication '
+                               "step.")
     probe: bool = setting(True, "Before the first step, check with a short experiment on the "
                           "FMU (reset before the run) that the force drives the position's "
                           "acceleration with the sign the controller's model has (cosim.probe); "
@@ -560,6 +568,9 @@ def _validate(s: Scenario) -> Scenario:
                 from None
     if s.plant.me_substeps < 1:
         raise UserError(f"setting 'plant.me_substeps' must be >= 1, got {s.plant.me_substeps}")
+    for key in ("me_rtol", "me_atol"):
+        if not getattr(s.plant, key) > 0:
+            raise UserError(f"setting 'plant.{key}' must be > 0, got {getattr(s.plant, key)}")
     for f in dataclasses.fields(s.models):
         model = resolve_model(getattr(s.models, f.name), f.name)
         if f.name == "plant" and s.plant.kind == "fmu" and not s.plant.fmu \

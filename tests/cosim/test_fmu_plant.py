@@ -221,7 +221,7 @@ def test_model_exchange_only_fmu_is_integrated_by_the_master(vdp_fmu, tmp_path):
     f = model_exchange_only(vdp_fmu, tmp_path / "me.fmu")
     with pytest.raises(UserError, match="no Co-Simulation interface"):
         FMUPlant(f, interface="cs")
-    p = FMUPlant(f)  # auto: the only interface there is
+    p = FMUPlant(f, me_solver="rk4")  # auto: the only interface there is
     m = ModelPlant(preset("exact"))
     try:
         assert p.interface == "me"

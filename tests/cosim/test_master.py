@@ -83,9 +83,23 @@ def test_replan_every_step_and_generator_fmu(vdp_fmu, fmi_version):
 
 
 def test_model_exchange_interface(vdp_fmu, model_runs):
-    r = run(scenario(f"plant.fmu={vdp_fmu}", "plant.interface=me", "plant.me_substeps=10"))
+    r = run(scenario(f"plant.fmu={vdp_fmu}", "plant.interface=me", "plant.me_solver=rk4",
+                     "plant.me_substeps=10"))
     assert r.status == "ok" and r.fmu["interface"] == "me"
     np.testing.assert_allclose(r.steps["x"], model_runs["true"].steps["x"], rtol=0, atol=1e-9)
+
+
+def test_model_exchange_with_the_event_locating_integrator(vdp_fmu, model_runs):
+    # the controlled run end to end on the ME interface with "dopri5": the plant's
+    # trajectory stays within the local tolerance, rtol * max|x|, of the RK4 plant's
+    r = run(scenario(f"plant.fmu={vdp_fmu}", "plant.interface=me", "plant.me_solver=dopri5",
+                     "plant.me_rtol=1e-8", "plant.me_atol=1e-10"))
+    ref = model_runs["true"]
+    assert r.status == "ok" and r.fmu["interface"] == "me"
+    assert r.summary["n_steps"] == ref.summary["n_steps"]
+    scale = np.abs(ref.steps["x"]).max()
+    np.testing.assert_allclose(r.steps["x"], ref.steps["x"], rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(r.steps["u"], ref.steps["u"], rtol=1e-6, atol=1e-6)
 
 
 def test_swap_in_duffing_by_map_only(build_fmu, fmi_version, tmp_path):
