@@ -149,6 +149,60 @@ def test_bad_parameter_sets_are_table_errors(tmp_path, edit, match):
         modeltable.load_table(model)
 
 
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t.replace("events = true\n", ""), r"needs \[model\] events = true"),
+    (lambda t: t.replace('name = "z_floor"', 'name = "z_floor"\nstate = true'),
+     "an event indicator is a continuous Real local or output"),
+    (lambda t: t.replace("events = true", 'events = "yes"'), "events must be true or false"),
+    (lambda t: t.replace("events = true", "event = true"), r"unknown \[model\] keys \['event'\]"),
+])
+def test_bad_event_declarations_are_table_errors(tmp_path, edit, match):
+    model = tmp_path / "ball"
+    shutil.copytree(MODELS / "bouncing_ball", model)
+    table = model / "variables.toml"
+    table.write_text(edit(table.read_text()))
+    with pytest.raises(modeltable.TableError, match=match):
+        modeltable.load_table(model)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_model_with_events_declares_its_indicators_and_model_exchange_only(fmu_paths, version):
+    from fmpy.validation import validate_fmu
+
+    fmu = fmu_paths["bouncing_ball", version]
+    md = read_model_description(str(fmu))
+    assert md.numberOfEventIndicators == 1
+    assert md.modelExchange is not None and md.coSimulation is None
+    header = _read(fmu, "sources/model_variables.h")
+    assert "#define MODEL_N_EVENT_INDICATORS 1" in header and "#define MODEL_HAS_EVENTS 1" in header
+    assert "z[0] = mv->z_floor;" in header
+    assert validate_fmu(str(fmu)) == []
+    plain = read_model_description(str(fmu_paths["msd", version]))
+    assert plain.numberOfEventIndicators == 0 and plain.coSimulation is not None
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_binary_refuses_co_simulation_for_a_model_with_events(unzipped, version):
+    from fmpy import fmi2, fmi3
+
+    u = unzipped["bouncing_ball", version]
+    messages = []
+    token = u.md.guid if version == 2 else u.md.instantiationToken
+    cls = fmi2.FMU2Slave if version == 2 else fmi3.FMU3Slave
+    fmu = cls(guid=token, unzipDirectory=u.dir, modelIdentifier="bouncing_ball",
+              instanceName="cs")
+    try:
+        with pytest.raises(Exception, match="[Ff]ailed to instantiate"):
+            if version == 2:
+                fmu.instantiate(loggingOn=True, callbacks=None)
+            else:
+                fmu.instantiate(logMessage=lambda *a: messages.append(a[-1]))
+        if version == 3:
+            assert any(b"Model Exchange only" in m for m in messages)
+    finally:
+        fmu.freeLibrary()
+
+
 # -- one table, generated files ------------------------------------------------
 
 
@@ -159,7 +213,7 @@ def _read(fmu: Path, name: str) -> str:
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("model", ["vanderpol", "duffing", "msd_noacc", "faulty", "msd", "pendulum",
-                                   "firstorder", "feedthrough"])
+                                   "firstorder", "feedthrough", "bouncing_ball"])
 def test_header_and_model_description_come_from_one_table(fmu_paths, model, version):
     fmu = fmu_paths[model, version]
     md = read_model_description(str(fmu))
