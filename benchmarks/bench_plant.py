@@ -18,6 +18,13 @@ and FMI 3 along three paths:
                   argument a preallocated ctypes object (the time is updated
                   in place): the floor for a Python master.
 
+A second table measures ``cosim.plant.FMUPlant`` itself (``set_input`` +
+``step``, the master's calls; FMI 2 and 3) on the same FMU along its three
+ways of advancing: Co-Simulation (``cs``), Model Exchange with the compiled
+DOPRI5 integrator (``me-dopri5``, default tolerances) and Model Exchange with
+the fixed-step RK4 in Python (``me-rk4``, 10 steps per 1 ms), with the ratio
+to ``cs``.
+
 Each path runs ``--steps`` steps per repeat (reset + initialise between
 repeats, outside the timing); the median over ``--repeats`` is reported, with
 its ratio to the raw path. Usage::
@@ -234,6 +241,38 @@ def measure(version: int, steps: int, repeats: int) -> dict[str, float]:
     return {k: statistics.median(v) for k, v in samples.items()}
 
 
+PLANT_PATHS = {"cs": {"interface": "cs"},
+               "me-dopri5": {"interface": "me", "me_solver": "dopri5"},
+               "me-rk4": {"interface": "me", "me_solver": "rk4"}}
+
+
+def measure_plant(version: int, steps: int, repeats: int) -> dict[str, float]:
+    """us per FMUPlant step (set_input + step) along PLANT_PATHS, interleaved."""
+    from cosim.plant import FMUPlant
+
+    path = plant_fmu.build(version)
+    plants = {name: FMUPlant(path, **kw) for name, kw in PLANT_PATHS.items()}
+    samples: dict[str, list[float]] = {k: [] for k in plants}
+    try:
+        for name, p in plants.items():  # outside the timing: numba's first call loads its cache
+            p.reset(0.0)
+            p.set_input(300.0)
+            p.step(0.0, DT)
+        for _ in range(repeats):
+            for name, p in plants.items():
+                p.reset(0.0)
+                set_input, step = p.set_input, p.step
+                start = time.perf_counter()
+                for k in range(steps):
+                    set_input(300.0)
+                    step(k * DT, DT)
+                samples[name].append((time.perf_counter() - start) / steps * 1e6)
+    finally:
+        for p in plants.values():
+            p.close()
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per repeat (default 5000 = 5 s)")
@@ -247,6 +286,13 @@ def main(argv: list[str] | None = None) -> int:
         medians = measure(version, args.steps, args.repeats)
         for name, us in medians.items():
             print(f"{version:>3}  {name:<11} {us:8.2f}  {us / medians['raw']:6.2f}")
+    print(f"\nFMUPlant, one step = set_input + step {DT * 1e3:g} ms; "
+          f"median of {args.repeats} x {args.steps} steps")
+    print(f"{'FMI':>3}  {'path':<11} {'us/step':>8}  {'x cs':>6}")
+    for version in args.fmi:
+        medians = measure_plant(version, args.steps, args.repeats)
+        for name, us in medians.items():
+            print(f"{version:>3}  {name:<11} {us:8.2f}  {us / medians['cs']:6.2f}")
     return 0
 
 
