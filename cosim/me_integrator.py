@@ -294,29 +294,45 @@ def integrate(fn, comp, t0, t1, y, z_ref, K, ys, y_new, z, flags, opts, stats):
     return REACHED
 
 
+_N_OPTS, _N_STATS = 5, 7
+
+
+@_jit
+def _run(fn, comp, t0, t1, n, nz, W, flags):
+    """:func:`integrate` on the views of one work array (fewer arguments to
+    convert per call): opts, stats, y, z_ref, ys, y_new, z, K."""
+    a = _N_OPTS + _N_STATS
+    opts, stats = W[:_N_OPTS], W[_N_OPTS:a]
+    y, z_ref = W[a:a + n], W[a + n:a + n + nz]
+    b = a + n + nz
+    ys, y_new, z = W[b:b + n], W[b + n:b + 2 * n], W[b + 2 * n:b + 2 * n + nz]
+    c = b + 2 * n + nz
+    K = W[c:c + 7 * n].reshape((7, n))
+    return integrate(fn, comp, t0, t1, y, z_ref, K, ys, y_new, z, flags, opts, stats)
+
+
 class Workspace:
     """The arrays :func:`integrate` works in, for ``n`` states and ``nz``
     event indicators, and a call with them."""
+
+    #: the slot of ``stats`` counting the calls that returned Warning
+    WARNINGS = _WARNINGS
 
     def __init__(self, addresses, comp: int, n: int, nz: int, rtol: float, atol: float,
                  event_tol: float = 1e-12, max_steps: int = 1_000_000):
         self.fn = np.asarray(addresses, dtype=np.int64)
         self.comp = int(comp)
-        self.y = np.zeros(n)
-        self.z_ref = np.zeros(nz)
-        self.K = np.zeros((7, n))
-        self.ys = np.zeros(n)
-        self.y_new = np.zeros(n)
-        self.z = np.zeros(nz)
+        self.n, self.nz = int(n), int(nz)
+        a = _N_OPTS + _N_STATS
+        self.W = np.zeros(a + 2 * nz + 10 * n)
+        self.opts, self.stats = self.W[:_N_OPTS], self.W[_N_OPTS:a]
+        self.y, self.z_ref = self.W[a:a + n], self.W[a + n:a + n + nz]
+        self.opts[:] = (rtol, atol, 0.0, event_tol, float(max_steps))
         self.flags = np.zeros(4, dtype=np.int32)
-        self.opts = np.array([rtol, atol, 0.0, event_tol, float(max_steps)])
-        self.stats = np.zeros(7)
-        self.args_head = (self.fn, self.comp)
-        self.args_tail = (self.y, self.z_ref, self.K, self.ys, self.y_new, self.z, self.flags,
-                          self.opts, self.stats)
 
     def run(self, t0: float, t1: float) -> int:
-        return integrate(self.fn, self.comp, t0, t1, *self.args_tail)
+        """Integrate from t0 towards t1 (see :func:`integrate`); the status code."""
+        return _run(self.fn, self.comp, t0, t1, self.n, self.nz, self.W, self.flags)
 
     @property
     def time(self) -> float:

@@ -1216,7 +1216,7 @@ class FMUPlant:
                          for name in self._me_names]
             ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol)
             ws.y[:] = self._xs[:n]
-            self._ws = ws
+            self._ws, self._ws_stats = ws, ws.stats
             self._me_read_indicators()
         elif self._nz:
             raise _fail(f"FMU {self.path.name!r} has {self._nz} event indicator(s), which "
@@ -1262,28 +1262,45 @@ class FMUPlant:
     def _me_step_dopri5(self, t: float, dt: float) -> None:
         """From t to t + dt with the compiled DOPRI5 integrator, stopping at every
         time, state and step event for the event iteration."""
+        t_end = t + dt
+        tol = 1e-12 * max(1.0, abs(t_end))
+        status = None
+        if self._me_t_next > t_end + tol:
+            status = self._ws.run(t, t_end)
+            if status == 0:  # no event: the common case
+                stats, w = self._ws_stats, self._ws.WARNINGS
+                if stats[w]:
+                    self.warnings += int(stats[w])
+                    stats[w] = 0
+                return
+        self._me_step_events(t, t_end, tol, status)
+
+    def _me_step_events(self, t: float, t_end: float, tol: float, status: int | None) -> None:
+        """The step from t to t_end with its events; ``status`` is that of an
+        integration from t already made (it stopped before t_end), or None."""
         from . import me_integrator as mi
 
-        ws, t_end = self._ws, t + dt
-        tol = 1e-12 * max(1.0, abs(t_end))
+        ws = self._ws
         t_now, events = t, 0
         while True:
-            t_next = self._me_t_next
-            if t_next <= t_now + tol:
-                kind = "time"  # due now
-            else:
-                time_event = t_next <= t_end + tol
-                target = t_end if t_next >= t_end - tol else t_next
-                status = ws.run(t_now, target)
-                if status == mi.REACHED:
-                    t_now = target
-                    if not time_event:
-                        break
-                    kind = "time"
+            if status is None:
+                t_next = self._me_t_next
+                if t_next <= t_now + tol:
+                    kind = "time"  # due now
                 else:
-                    t_now = ws.time
-                    self._me_stopped(status, t_now)
-                    kind = "state" if status == mi.STATE_EVENT else "step"
+                    time_event = t_next <= t_end + tol
+                    target = t_end if t_next >= t_end - tol else t_next
+                    status = ws.run(t_now, target)
+                    if status == mi.REACHED:
+                        status, t_now = None, target
+                        if not time_event:
+                            break
+                        kind = "time"
+            if status is not None:  # stopped before the target
+                t_now = ws.time
+                self._me_stopped(status, t_now)
+                kind = "state" if status == mi.STATE_EVENT else "step"
+                status = None
             events += 1
             if events > _ME_EVENTS_PER_STEP:
                 raise FMUError(f"FMU {self.path.name!r}: more than {_ME_EVENTS_PER_STEP} events "
@@ -1295,8 +1312,8 @@ class FMUPlant:
             self._me_after_event()
             if t_now >= t_end - tol:
                 break
-        self.warnings += int(ws.stats[6])
-        ws.stats[6] = 0
+        self.warnings += int(ws.stats[ws.WARNINGS])
+        ws.stats[ws.WARNINGS] = 0
 
     def _me_stopped(self, status: int, t: float) -> None:
         """Raise FMUError unless the integrator stopped at a state or step event."""
