@@ -9,8 +9,8 @@ the local error estimate, ``sqrt(mean((e_i / (atol + rtol max(|y_i|,
 |y_new_i|)))^2))``, is at most 1, and the next step is scaled by
 ``0.9 err^(-1/5)`` within [0.2, 5]. After every accepted step the FMU's
 ``CompletedIntegratorStep`` is called and its event indicators are compared
-with their values at the previous accepted point. A sign change (``z > 0`` to
-``z <= 0`` or ``z < 0`` to ``z >= 0``) is located by bisection on the length
+with their values at the previous accepted point. A change of domain (``z > 0``
+to ``z <= 0`` or back, FMI's definition of a state event) is located by bisection on the length
 of the step, each trial a full DOPRI5 step from the step's start, until the
 bracket is shorter than ``event_tol``; the integration stops at the right end
 of the bracket (where the indicator has changed sign) with the FMU's time and
@@ -140,8 +140,9 @@ def _indicators(fn, comp, z, stats):
 
 @_jit
 def _crossed(z_ref, z):
+    """Whether an indicator changed its domain, z > 0 or z <= 0 (FMI's state event)."""
     for i in range(z.size):
-        if (z_ref[i] > 0.0 and z[i] <= 0.0) or (z_ref[i] < 0.0 and z[i] >= 0.0):
+        if (z_ref[i] > 0.0) != (z[i] > 0.0):
             return True
     return False
 

@@ -2,6 +2,7 @@
  * Test model: a bouncing ball with a state event (floor contact), a time
  * event (release) and a step event (apex). Model Exchange only.
  */
+#include <float.h>
 #include <math.h>
 
 #include "model.h"
@@ -55,7 +56,7 @@ ModelStatus model_event_update(ModelVariables *mv, double time, ModelEventInfo *
     if (mv->held && time >= mv->release) mv->held = 0;
     if (!frozen(mv) && mv->h <= 0.0 && mv->v < 0.0) {
         mv->bounces += 1;
-        mv->h = 0.0;
+        mv->h = DBL_MIN; /* just above the floor: z > 0 again, the bounce is over */
         mv->v = -mv->e * mv->v;
         mv->rising = 1;
         if (mv->v < mv->v_min) {
@@ -68,6 +69,8 @@ ModelStatus model_event_update(ModelVariables *mv, double time, ModelEventInfo *
     if (mv->resting && mv->F / mv->m - mv->g > 0.0) {
         mv->resting = 0;
         mv->rising = 1;
+        mv->h = DBL_MIN;
+        info->values_changed = 1;
     }
     if (mv->rising && !frozen(mv) && mv->v <= 0.0) {
         mv->apexes += 1;
