@@ -117,6 +117,23 @@ def test_reset_restarts_the_events(build_fmu, fmi_version):
         p.close()
 
 
+def test_a_chattering_model_stops_with_one_message_near_its_zeno_time(build_fmu, fmi_version):
+    # without a slowest rebound the bounces accumulate at
+    # t_inf = t1 + 2 e w1 / (g (1 - e)); the run stops there instead of hanging
+    from cosim.plant import FMUError
+
+    e = 0.5
+    p = ball(build_fmu, fmi_version, e=e, v_min=0.0)
+    t_inf = bounce_times(0.0, 1)[0] + 2 * e * math.sqrt(2 * G * H0) / (G * (1 - e))
+    try:
+        with pytest.raises(FMUError, match="more than 1000 events between") as ei:
+            drive(p, 2.0)
+        assert ei.value.status == "fmu_error"
+        assert p.me_events[-1][0] == pytest.approx(t_inf, abs=1e-6)
+    finally:
+        p.close()
+
+
 def test_fmpy_cvode_sees_the_same_bounces(build_fmu, fmi_version):
     # the FMU's events on their own, through FMPy's simulate_fmu (CVode)
     from fmpy import simulate_fmu
