@@ -1209,6 +1209,10 @@ class FMUPlant:
         if self.me_solver == "dopri5":
             from . import me_integrator as mi
 
+            if ctypes.sizeof(ctypes.c_void_p) != 8:
+                raise _fail("plant.me_solver = \"dopri5\" calls the FMU from compiled code "
+                            "on 64-bit platforms only; use \"rk4\" here")
+
             der = "fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"
             self._me_names = [der if f == "GetDerivatives" else p + f for f in mi.FUNCTIONS]
             dll = self._fmu.dll
