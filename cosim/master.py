@@ -12,9 +12,11 @@ plant, steps the plant by dt and reads its response.
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
-"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C); "setup_error";
-"internal_error" (an unexpected exception, re-raised after writing).
-Whatever was recorded is written to the run folder in every case.
+"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C, or SIGTERM for
+the command line); "setup_error"; "output_error" (the run folder could not be
+written); "internal_error" (an unexpected exception, re-raised after writing).
+Whatever was recorded is written to the run folder in every case: its run.json
+says "running" from the start of the run until every other file is in place.
 """
 
 from __future__ import annotations
@@ -31,10 +33,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import UserError
+from .errors import Interrupted, UserError
 from .metrics import run_metrics
 from .plant import FMUError, FMUPlant, ModelPlant
-from .results import Recorder, package_versions, write_run
+from .results import (
+    RunFolderError,
+    Recorder,
+    package_versions,
+    start_run_folder,
+    write_meta,
+    write_run,
+)
 from .scenario import (
     PAPER_SCENARIO,
     Scenario,
@@ -52,7 +61,7 @@ __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
 EXIT_CODES = {
     "ok": 0, "setup_error": 2, "controller_diverged": 4, "plant_diverged": 4,
     "fmu_discard": 3, "fmu_error": 3, "fmu_fatal": 3, "fmu_terminated": 3,
-    "fmu_init_failed": 3, "interrupted": 130,
+    "fmu_init_failed": 3, "interrupted": 130, "output_error": 5,
 }
 
 @dataclass
@@ -72,6 +81,8 @@ class RunResult:
     """What the run found worth saying before it started (also in run.json)."""
     diagnostics: list[str] = field(default_factory=list)
     """The Python warnings raised during the run, each once (also in run.json)."""
+    signum: int = 0
+    """The signal that interrupted the run (0: Ctrl-C or none)."""
 
     @property
     def ok(self) -> bool:
@@ -79,7 +90,18 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
+        """:data:`EXIT_CODES` of the status; 128 + the signal's number for a run
+        interrupted by a signal other than SIGINT (143 for SIGTERM)."""
+        if self.status == "interrupted" and self.signum:
+            return 128 + self.signum
         return EXIT_CODES.get(self.status, 1)
+
+
+def _interruption(exc: KeyboardInterrupt) -> tuple[str, int]:
+    """How the run was interrupted (for its message) and the signal's number."""
+    if isinstance(exc, Interrupted):
+        return f"interrupted ({exc.name})", exc.signum
+    return "interrupted (Ctrl-C)", 0
 
 
 # --- building the parts -----------------------------------------------------------
@@ -345,9 +367,14 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
     bar = None
 
     notes: list[str] = []
+    signum = 0
 
     def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught)
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, signum)
+
+    if out_dir is not None:  # a folder that cannot be written is refused before the run
+        start_run_folder(out_dir, {"scenario": scenario_to_dict(s), "message": "started",
+                                   "fmu": fmu_info, "versions": package_versions()})
 
     try:
         # --- setup -----------------------------------------------------------------
@@ -475,9 +502,10 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                     bar(k, n_steps)
         except FMUError as exc:
             status, message = exc.status, str(exc)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             status = "interrupted"
-            message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
+            how, signum = _interruption(exc)
+            message = f"{how} at t = {t0 + k * dt:.6g} s after {rec.k} steps"
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
             wall = clock() - wall_start
             finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
@@ -491,28 +519,53 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             if hasattr(bar, "close"):
                 bar.close()
         return finish(status, message)
-    except KeyboardInterrupt:
-        return finish("interrupted", "interrupted (Ctrl-C) during setup")
+    except KeyboardInterrupt as exc:
+        how, signum = _interruption(exc)
+        return finish("interrupted", f"{how} during setup")
     finally:
         if own_plant and plant is not None:
             plant.close()
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
-            wall: float, out_dir, notes: list[str] = (), caught: list = ()) -> RunResult:
+            wall: float, out_dir, notes: list[str] = (), caught: list = (),
+            signum: int = 0) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
                           replan_every=s.horizon.replan_every)
     diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
-                       warnings=list(notes), diagnostics=diagnostics)
+                       warnings=list(notes), diagnostics=diagnostics, signum=signum)
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
                 "units": UNITS, "versions": package_versions(), "summary": summary}
-        result.out_dir = write_run(out_dir, rec, meta, scenario_to_toml(s))
+        _write_folder(result, out_dir, rec, meta, scenario_to_toml(s))
     return result
+
+
+def _write_folder(result: RunResult, out_dir, rec: Recorder, meta: dict, toml: str) -> None:
+    """Write the run folder of ``result``. When that fails (a full disk, a
+    read-only folder) the result becomes "output_error", with the run's own
+    status in its message; when a second Ctrl-C stops the writing, the run stays
+    "interrupted". Either way run.json marks the folder ``incomplete`` if it
+    can still be written, and otherwise keeps saying "running"."""
+    try:
+        result.out_dir = write_run(out_dir, rec, meta, toml)
+        return
+    except RunFolderError as exc:
+        result.message = (f"{exc}; the run's results are not all on disk (the run itself "
+                          f"ended with status {result.status}: {result.message})")
+        result.status = "output_error"
+    except KeyboardInterrupt:
+        result.message += ("; interrupted again while the run folder was written: "
+                           "the folder is incomplete")
+    try:
+        write_meta(out_dir, {**meta, "status": result.status, "message": result.message,
+                             "incomplete": True})
+    except (RunFolderError, KeyboardInterrupt):
+        pass
 
 
 def _limits_lines(r: RunResult) -> list[str]:

@@ -22,11 +22,14 @@ A run folder holds:
 
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import math
+import os
 import platform
 import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -44,6 +47,9 @@ __all__ = [
     "RunData",
     "write_run",
     "write_meta",
+    "start_run_folder",
+    "RunFolderError",
+    "RESULT_FILES",
     "load_run",
     "package_versions",
 ]
@@ -54,6 +60,12 @@ FIGURE_FILES = (
     "fig2_trajectories.png", "fig3_grad_norm.png", "fig4_realised_vs_optimised.png",
     "fig5_accelerations.png", "fig6_eigenvalues.png", "fig7_multipliers_controls.png",
 )
+
+#: The data files :func:`write_run` writes besides run.json, in the order written.
+RESULT_FILES = ("steps.csv", "horizons.csv", "horizons_detail.npz", "scenario.toml")
+
+#: run.json's status while the run that writes the folder has not finished.
+RUNNING = "running"
 
 
 
@@ -191,20 +203,21 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
     ``message``, ``fmu``, ``versions`` and ``summary``.
     """
     out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create the output folder {str(out)!r}: {exc.strerror}") from None
+    _make_folder(out)
     for name in FIGURE_FILES:
-        (out / name).unlink(missing_ok=True)
+        _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     steps = recorder.step_columns()
     table = np.column_stack([steps[c] for c in STEP_COLUMNS]) if recorder.k else \
         np.empty((0, len(STEP_COLUMNS)))
-    with open(out / "steps.csv", "w", encoding="ascii", newline="\n") as f:
+
+    def write_steps(f):
         f.write(",".join(STEP_COLUMNS) + "\n")
         np.savetxt(f, table, delimiter=",", fmt="%.17g")
+
+    _replace(out / "steps.csv", write_steps, text=True)
     hz = recorder.horizon_columns()
-    with open(out / "horizons.csv", "w", encoding="ascii", newline="\n") as f:
+
+    def write_horizons(f):
         f.write(",".join(HORIZON_COLUMNS) + "\n")
         for i in range(recorder.h):
             cells = []
@@ -217,10 +230,13 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
                 else:
                     cells.append(_fmt(v))
             f.write(",".join(cells) + "\n")
-    np.savez_compressed(out / "horizons_detail.npz", **recorder.detail())
-    write_meta(out, meta)
+
+    _replace(out / "horizons.csv", write_horizons, text=True)
+    detail = recorder.detail()
+    _replace(out / "horizons_detail.npz", lambda f: np.savez_compressed(f, **detail))
     if scenario_toml is not None:
-        (out / "scenario.toml").write_text(scenario_toml, encoding="utf-8")
+        _replace(out / "scenario.toml", lambda f: f.write(scenario_toml), text=True)
+    write_meta(out, meta)
     return out
 
 
@@ -229,10 +245,74 @@ def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
     for a run that failed before :func:`write_run` could be called) and return
     its path. Strict JSON: a value that is not available (NaN, inf) is null."""
     path = Path(out_dir) / "run.json"
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(_strict(dict(meta)), f, indent=2, default=_json_default, allow_nan=False)
-        f.write("\n")
+    text = json.dumps(_strict(dict(meta)), indent=2, default=_json_default, allow_nan=False)
+    _replace(path, lambda f: f.write(text + "\n"), text=True)
     return path
+
+
+class RunFolderError(UserError):
+    """A file of a run folder could not be written (a full disk, a read-only
+    folder, ...): the message names the file and the cause."""
+
+    exit_code = 5
+
+    def __init__(self, path: Path, exc: OSError):
+        self.path, self.errno = Path(path), exc.errno
+        cause = exc.strerror or str(exc)
+        if exc.errno == errno.ENOSPC:
+            cause += " (the disk is full)"
+        super().__init__(f"cannot write {str(self.path)!r}: {cause}")
+
+
+def start_run_folder(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
+    """Mark ``out_dir`` as the folder of a run that has started: remove the data
+    files and figures of an earlier run there and write a run.json whose status
+    is "running" (``meta`` with that status). :func:`write_run` replaces it when
+    the run ends; a folder still marked so was left by a run that was killed,
+    and :func:`load_run` refuses it. Raises :class:`RunFolderError`."""
+    out = Path(out_dir)
+    _make_folder(out)
+    for name in (*RESULT_FILES, *FIGURE_FILES):
+        _guarded(out / name, lambda p: p.unlink(missing_ok=True))
+    for part in out.glob(".*.part"):  # left by a run killed while writing
+        _guarded(part, lambda p: p.unlink(missing_ok=True))
+    return write_meta(out, {**meta, "status": RUNNING})
+
+
+def _make_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunFolderError(out, exc) from None
+
+
+def _guarded(path: Path, action) -> None:
+    """``action(path)``, an OSError raised as RunFolderError."""
+    try:
+        action(path)
+    except OSError as exc:
+        raise RunFolderError(path, exc) from None
+
+
+def _replace(path: Path, write, text: bool = False) -> None:
+    """Write ``path`` whole or not at all: ``write(f)`` fills a temporary file
+    next to it (``.NAME.part``), which then replaces ``path`` in one rename. A
+    reader never sees a file cut off mid-row, whatever stops the writing (a
+    full disk, a signal, a killed process)."""
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        try:
+            with (open(tmp, "w", encoding="utf-8", newline="\n") if text else open(tmp, "wb")) as f:
+                write(f)
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            raise
+    except OSError as exc:
+        raise RunFolderError(path, exc) from None
 
 
 def _strict(o: Any) -> Any:
@@ -276,25 +356,47 @@ class RunData:
 
 
 def load_run(path: str | Path) -> RunData:
-    """Read the run folder ``path`` written by :func:`write_run`."""
+    """Read the run folder ``path`` written by :func:`write_run`; a folder
+    whose run never finished writing it raises UserError."""
     p = Path(path)
+    meta = _read_meta(p)
+    if meta.get("status") == RUNNING:
+        raise UserError(f"{str(p)!r} holds an incomplete run: run.json still says status "
+                        f"'running' (the run was killed, or is still going)")
+    if meta.get("incomplete"):
+        raise UserError(f"{str(p)!r} holds an incomplete run folder (status "
+                        f"{meta.get('status')}: {meta.get('message')})")
     if not (p / "steps.csv").is_file():
         raise UserError(f"{str(p)!r} is not a run folder (no steps.csv)")
-    steps = _read_numeric_csv(p / "steps.csv")
-    horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
-    if (p / "horizons.csv").is_file():
-        horizons = _read_horizons(p / "horizons.csv")
-    detail = {}
-    if (p / "horizons_detail.npz").is_file():
-        with np.load(p / "horizons_detail.npz") as z:
-            detail = {k: z[k] for k in z.files}
-    meta = {}
-    if (p / "run.json").is_file():
-        meta = json.loads((p / "run.json").read_text(encoding="utf-8"))
-        summary = meta.get("summary")
-        if isinstance(summary, dict):  # null = not available: NaN again for arithmetic
-            meta["summary"] = {k: math.nan if v is None else v for k, v in summary.items()}
+    try:
+        steps = _read_numeric_csv(p / "steps.csv")
+        horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
+        if (p / "horizons.csv").is_file():
+            horizons = _read_horizons(p / "horizons.csv")
+        detail = {}
+        if (p / "horizons_detail.npz").is_file():
+            with np.load(p / "horizons_detail.npz") as z:
+                detail = {k: z[k] for k in z.files}
+    except (OSError, ValueError, IndexError, EOFError, zipfile.BadZipFile) as exc:
+        raise UserError(f"cannot read the run folder {str(p)!r}: a file is damaged ({exc})") \
+            from None
+    summary = meta.get("summary")
+    if isinstance(summary, dict):  # null = not available: NaN again for arithmetic
+        meta["summary"] = {k: math.nan if v is None else v for k, v in summary.items()}
     return RunData(p, steps, horizons, detail, meta)
+
+
+def _read_meta(p: Path) -> dict[str, Any]:
+    """run.json of the folder ``p`` ({} when there is none)."""
+    if not (p / "run.json").is_file():
+        return {}
+    try:
+        meta = json.loads((p / "run.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise UserError(f"cannot read {str(p / 'run.json')!r}: {exc}") from None
+    if not isinstance(meta, dict):
+        raise UserError(f"{str(p / 'run.json')!r} is not a run.json (not a JSON object)")
+    return meta
 
 
 def _read_numeric_csv(path: Path) -> dict[str, np.ndarray]:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 from pathlib import Path
 
 
@@ -98,13 +101,32 @@ def _overrides(args) -> list:
     return ov
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM ends the run as Ctrl-C does (exit code 143 instead of 130)."""
+    from ..errors import Interrupted
+
+    def interrupt(signum, frame):
+        raise Interrupted(signum, "SIGTERM")
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def cmd_run(args) -> int:
     from ..master import format_summary, run
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
-    result = run(scenario, out_dir=out)
+    with _sigterm_interrupts():
+        result = run(scenario, out_dir=out)
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)
     if not args.quiet:
@@ -116,6 +138,7 @@ def cmd_run(args) -> int:
         if not args.quiet:
             print(f"figures             {len(figs)} PNG files in {out}")
     if not result.ok:
-        print(f"fpt-cosim: error: {result.message} (status {result.status}; the partial run "
-              f"is in {out})", file=sys.stderr)
+        kept = "what could be written is" if result.out_dir is None else "the partial run is"
+        print(f"fpt-cosim: error: {result.message} (status {result.status}; {kept} in {out})",
+              file=sys.stderr)
     return result.exit_code

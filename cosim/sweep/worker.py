@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import json
 import os
 import shutil
 import socket
@@ -188,6 +189,17 @@ def _write_failure_meta(out_dir: Path, task: RunTask, status: str, message: str)
                          "summary": {}})
 
 
+def _finished_meta(out_dir: Path) -> bool:
+    """Whether the master left a final run.json in ``out_dir`` (not one still
+    saying "running": the run stopped by an exception before it ended)."""
+    from ..results import RUNNING
+
+    try:
+        return json.loads((out_dir / "run.json").read_text()).get("status") != RUNNING
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def _plain(value: Any) -> Any:
     """numpy scalars as Python numbers (for JSON)."""
     item = getattr(value, "item", None)
@@ -261,7 +273,7 @@ def execute(task: RunTask, fmu: bytes | None = None, series: bytes | None = None
             message = f"{type(exc).__name__}: {exc}"
             if out_dir is not None:
                 (out_dir / "error.txt").write_text(traceback.format_exc(limit=8))
-                if not (out_dir / "run.json").exists():
+                if not _finished_meta(out_dir):
                     _write_failure_meta(out_dir, task, status, message)
         if status != "ok" and task.fmu_digest:
             # An FMU that failed may not reset cleanly: the next run gets a new one.
