@@ -25,8 +25,9 @@ __all__ = ["execute_local", "execute_dask", "Runner", "Deliver"]
 
 Runner = Callable[..., tuple[dict[str, Any], dict[str, bytes]]]
 
-#: Times a run is submitted to a Dask cluster when its result cannot be
-#: fetched (Dask itself re-runs tasks of lost workers a few times first).
+#: Attempts of a run's task on a Dask cluster when the task fails (Dask's own
+#: ``retries``); a worker lost mid-run is another matter: the scheduler runs its
+#: tasks again elsewhere, and a task that kills several workers is ``crashed``.
 DASK_ATTEMPTS = 3
 Deliver = Callable[[dict[str, Any], dict[str, bytes]], None]
 
@@ -171,7 +172,8 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     existing ``distributed.Client``. Each FMU (and nominal time series file)
     is scattered to the workers once;
     Dask re-runs the task of a worker that disappears, and a task that keeps
-    killing workers comes back as ``crashed``.
+    killing workers comes back as ``crashed``; a task that fails is retried by
+    Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as ``error``.
     """
     from distributed import Client, as_completed
 
@@ -180,34 +182,24 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     try:
         blobs = {d: client.scatter(data, broadcast=True, hash=True) for d, data in fmus.items()}
         session = uuid.uuid4().hex[:8]
-        futures: dict[str, tuple[Any, RunTask, int]] = {}
-
-        def submit(task: RunTask, attempt: int):
+        futures = {}
+        for task in tasks:
             fut = client.submit(runner, task, blobs.get(task.fmu_digest),
                                 blobs.get(task.nominal_digest),
-                                key=f"fpt-cosim-run-{task.run_id}-{session}-{attempt}",
-                                pure=False)
-            futures[fut.key] = (fut, task, attempt)
-            return fut
-
-        pending = as_completed([submit(task, 0) for task in tasks])
-        for fut in pending:
-            _, task, attempt = futures.pop(fut.key)
+                                key=f"fpt-cosim-run-{task.run_id}-{session}", pure=False,
+                                retries=DASK_ATTEMPTS - 1)
+            futures[fut.key] = (fut, task)
+        for fut in as_completed([f for f, _ in futures.values()]):
+            _, task = futures.pop(fut.key)
             # result() (not status): a result lost with its worker after the
             # task finished is computed again and waited for here.
             try:
                 record, files = fut.result()
             except Exception as exc:
                 # The runner never raises: this is the cluster (a worker that
-                # kept dying, a result that could not be fetched).
-                killed = type(exc).__name__ == "KilledWorker"
-                if not killed and attempt < DASK_ATTEMPTS - 1:
-                    fut.release()
-                    pending.add(submit(task, attempt + 1))
-                    continue
-                record = _failure(task, "crashed" if killed else "error",
-                                  f"{type(exc).__name__}: {exc}")
-                files = {}
+                # kept dying, a task that failed on every attempt).
+                status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"
+                record, files = _failure(task, status, f"{type(exc).__name__}: {exc}"), {}
             fut.release()
             deliver(record, files)
     finally:

@@ -16,12 +16,19 @@ from cosim.sweep.executors import execute_local
 from cosim.sweep.worker import RunTask, worker_name
 
 
-def stand_in(task: RunTask, fmu=None):
+def stand_in(task: RunTask, fmu=None, series=None):
     """Pretend to run: fail on request, kill the worker process on request."""
     if task.scenario == "die":
         os._exit(3)
     if task.scenario == "raise":
         raise RuntimeError("stand-in exception")
+    if isinstance(task.scenario, Path):  # fail on the first attempt only
+        try:
+            task.scenario.touch(exist_ok=False)
+        except FileExistsError:
+            pass
+        else:
+            raise RuntimeError("stand-in exception, first attempt")
     record = {"run_id": task.run_id, "index": task.index, "overrides": task.overrides,
               "status": "ok", "message": "", "summary": {"value": task.index ** 2},
               "task_time": 0.0, "worker": worker_name()}
@@ -96,3 +103,20 @@ def test_a_worker_without_the_drivers_files_uses_the_copy_it_was_sent(tmp_path):
         _with_local_files(dataclasses.replace(task, nominal_digest="0" * 64), None)
     missing.write_bytes(data)  # readable here (shared file system): left as it is
     assert _with_local_files(task, data) is task
+
+
+def test_dask_retries_a_failing_task_and_records_one_that_always_fails(tmp_path):
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    from cosim.sweep.executors import DASK_ATTEMPTS, execute_dask
+
+    flaky = tmp_path / "attempted"
+    got = {}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        execute_dask(tasks(["ok", flaky, "raise"]), {}, lambda r, f: got.update({r["index"]: r}),
+                     scheduler=client, runner=stand_in)
+    assert DASK_ATTEMPTS > 1 and flaky.exists()
+    assert got[0]["status"] == got[1]["status"] == "ok" and got[1]["summary"] == {"value": 1}
+    assert got[2]["status"] == "error" and "stand-in exception" in got[2]["message"]
