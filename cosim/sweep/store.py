@@ -149,6 +149,9 @@ class SweepStore:
         record. Returns False (and writes nothing) if this exact delivery was
         already stored in this session."""
         rid = record["run_id"]
+        if rid not in self._order:  # a run id names a folder: only the sweep's own
+            raise UserError(f"a worker returned a result for {rid!r}, which is not a run "
+                            f"of the sweep in {self.out_dir}")
         if rid in self._added:
             return False
         if files:
@@ -168,7 +171,9 @@ class SweepStore:
         for name, data in files.items():
             target = (tmp / name).resolve()
             if tmp.resolve() not in target.parents:
-                raise ValueError(f"run {rid}: file name {name!r} leaves the run folder")
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise UserError(f"run {rid}: a worker returned a file named {name!r}, "
+                                "which leaves the run folder")
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
         self._move_into_place(rid, tmp)
