@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
-import threading
 from pathlib import Path
 
 
@@ -101,31 +98,14 @@ def _overrides(args) -> list:
     return ov
 
 
-@contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM ends the run as Ctrl-C does (exit code 143 instead of 130)."""
-    from ..errors import Interrupted
-
-    def interrupt(signum, frame):
-        raise Interrupted(signum, "SIGTERM")
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def cmd_run(args) -> int:
+    from ..errors import sigterm_interrupts
     from ..master import format_summary, run
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
-    with _sigterm_interrupts():
+    with sigterm_interrupts():  # SIGTERM: as Ctrl-C, exit code 143
         result = run(scenario, out_dir=out)
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)

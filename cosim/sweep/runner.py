@@ -13,16 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import signal
 import sys
 import time
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import UserError
+from ..errors import UserError, sigterm_interrupts
 from .executors import Runner, execute_dask, execute_local
 from .spec import RunSpec, SweepSpec, expand, grid_from_strings, parse_sweep_table
 from .store import SweepStore
@@ -289,16 +288,17 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
                     last_summary[0] = now
 
         start = time.perf_counter()
-        restore = _terminate_as_interrupt()
         try:
-            if tasks:
-                if scheduler is not None:
-                    execute_dask(tasks, fmus, deliver, scheduler=scheduler, runner=runner)
-                else:
-                    n = (os.cpu_count() or 1) if workers is None else workers
-                    execute_local(tasks, fmus, deliver, workers=n, runner=runner)
+            # SIGTERM stops a sweep like Ctrl-C: records kept, summary written,
+            # workers stopped
+            with sigterm_interrupts():
+                if tasks:
+                    if scheduler is not None:
+                        execute_dask(tasks, fmus, deliver, scheduler=scheduler, runner=runner)
+                    else:
+                        n = (os.cpu_count() or 1) if workers is None else workers
+                        execute_local(tasks, fmus, deliver, workers=n, runner=runner)
         finally:
-            restore()
             wall = time.perf_counter() - start
             store.write_summary()
             bar.close()
@@ -307,19 +307,3 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
                             wall, task_time[0])
     finally:
         store.close()
-
-
-def _terminate_as_interrupt() -> Callable[[], None]:
-    """While a sweep runs, SIGTERM stops it like Ctrl-C (records kept, summary
-    written, workers stopped). Returns a function restoring the previous
-    handler. Only possible in the main thread; elsewhere it does nothing."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    return lambda: signal.signal(signal.SIGTERM, previous)

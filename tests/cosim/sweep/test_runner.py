@@ -336,7 +336,7 @@ def test_sigterm_stops_workers_and_keeps_what_finished(tmp_path, fmu_path):
             pass
     if rc == 0:
         pytest.skip("the sweep finished before SIGTERM arrived")
-    assert rc == 130 and "interrupted" in proc.stderr.read()
+    assert rc == 143 and "interrupted" in proc.stderr.read()  # 128 + SIGTERM
     recorded = [json.loads(x)["run_id"] for x in journal.read_text().splitlines()]
     assert [r["run_id"] for r in read_summary(out)] == [
         r.run_id for r in load_sweep(tmp_path / "resume.toml").runs if r.run_id in recorded]
