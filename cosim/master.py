@@ -12,7 +12,8 @@ plant, steps the plant by dt and reads its response.
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
-"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C, or SIGTERM for
+"fmu_init_failed" (an FMU call failed); "fmu_crashed" (the process of an
+isolated FMU died); "interrupted" (Ctrl-C, or SIGTERM for
 the command line); "setup_error"; "output_error" (the run folder could not be
 written); "internal_error" (an unexpected exception, re-raised after writing).
 Whatever was recorded is written to the run folder in every case: its run.json
@@ -61,7 +62,7 @@ __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
 EXIT_CODES = {
     "ok": 0, "setup_error": 2, "controller_diverged": 4, "plant_diverged": 4,
     "fmu_discard": 3, "fmu_error": 3, "fmu_fatal": 3, "fmu_terminated": 3,
-    "fmu_init_failed": 3, "interrupted": 130, "output_error": 5,
+    "fmu_init_failed": 3, "fmu_crashed": 3, "interrupted": 130, "output_error": 5,
 }
 
 @dataclass
@@ -139,6 +140,10 @@ def make_plant(s: Scenario):
         return ModelPlant(resolve_model(s.models.plant, "plant"), x0=p.x0, v0=p.v0)
     path = Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
     mapping, params, options = plant_arguments(s)
+    if p.isolate:
+        from .isolated import IsolatedPlant
+
+        return IsolatedPlant(path, mapping, params, **options)
     return FMUPlant(path, mapping, params, **options)
 
 

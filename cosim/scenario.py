@@ -119,6 +119,10 @@ class PlantSettings:
                           "FMU (reset before the run) that the force drives the position's "
                           "acceleration with the sign the controller's model has (cosim.probe); "
                           "a plant that fails is refused.")
+    isolate: bool = setting(False, "Run the FMU in a child process (cosim.isolated): an FMU "
+                            "that crashes ends the run with status fmu_crashed instead of "
+                            "taking the master down; costs one inter-process round trip per "
+                            "step. FMU plants only.")
     map: dict[str, str] = setting(
         doc="Role -> FMU variable name for the roles u (input force), x (position), v "
         "(velocity, optional) and a (acceleration, optional). Missing roles fall back to the "

@@ -16,7 +16,7 @@ ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
 #: cosim's layers, bottom up: a module imports only from its own layer or below.
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
-    {"cosim.scenario", "cosim.plant", "cosim.results"},
+    {"cosim.scenario", "cosim.plant", "cosim.isolated", "cosim.results"},
     {"cosim.master", "cosim.plots", "cosim.probe"},
     {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify"},
     {"cosim.cli", "cosim.__main__"},

@@ -43,6 +43,9 @@ def register(subparsers) -> None:
                    help="start value of an FMU variable (repeatable)")
     p.add_argument("--model-plant", action="store_true",
                    help="use the in-process model instead of an FMU")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMU in a child process, so a crashing FMU cannot take the "
+                   "run down (sets plant.isolate)")
     solvers = "; ".join(f"{name}: {cls.summary}" for name, cls in SOLVERS.items())
     for flag, key, kwargs in _KEY_FLAGS:
         kwargs = dict(kwargs, dest=key)
@@ -85,6 +88,8 @@ def _overrides(args) -> list:
     ov += [(key, value) for key, value in vars(args).items() if "." in key and value is not None]
     if args.model_plant:
         ov.append(("plant.kind", "model"))
+    if args.isolate:
+        ov.append(("plant.isolate", True))
     if args.no_adaptive:
         ov.append(("tracker.adaptive", False))
     if args.eigenvalues:

@@ -134,8 +134,11 @@ def _plant(task: RunTask, data: bytes | None):
         with _lock:
             _counter[0] += 1
             unzipdir = fmu_path.parent / f"unzipped-{_counter[0]}"
+        cls = FMUPlant
+        if task.scenario.plant.isolate:  # the FMU in a child process of this worker
+            from ..isolated import IsolatedPlant as cls
         try:
-            plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
+            plant = cls(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
         except BaseException:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise
@@ -153,7 +156,8 @@ def _plant_key(task: RunTask) -> tuple[tuple, tuple]:
     from ..master import plant_arguments
 
     args = mapping, parameters, options = plant_arguments(task.scenario)
-    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options)), args
+    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options),
+            task.scenario.plant.isolate), args
 
 
 def _forget_plant(task: RunTask) -> None:

@@ -98,7 +98,7 @@ def test_failing_pythonfmu_fmu_exits_with_code_3(pythonfmu_fmus, tmp_path, name,
     for i in range(3):
         r = subprocess.run([sys.executable, "-m", "cosim", "run", "--plant",
                             str(pythonfmu_fmus[name]), "--map", "u=u,x=x,v=v",
-                            "--t-end", "1", "--no-plots", "--quiet", "--set", "plant.probe=false",
+                            "--t-end", "1", "--no-plots", "--quiet", "--isolate",
                             "--out", str(tmp_path / f"run{i}")],
                            capture_output=True, text=True, env=env, timeout=300)
         assert r.returncode >= 0, f"killed by signal {-r.returncode}: {r.stderr[-2000:]}"

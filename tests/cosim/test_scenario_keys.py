@@ -30,6 +30,7 @@ CASES = {
     "plant.me_substeps": ("3", ("plant.interface=me",), "steps"),
     "plant.probe": ("false", ('plant.fmu="<firstorder>"', 'plant.map={u="V_in",x="q",v="q_dot"}'),
                     "accepted"),
+    "plant.isolate": ("true", (), ("fmu", "isolated", bool)),
     "plant.map": ('{u="u",x="x",v="",a=""}', (), "steps"),
     "plant.parameters": ("{k=120.0}", (), "steps"),
     "plant.x0": ("0.1", (), "steps"),

@@ -2,6 +2,8 @@
  * Test model: the van der Pol equations of eq. (9) (the same formula as
  * plant_fmu/models/vanderpol/model.c) with faults injected on demand.
  */
+#include <signal.h>
+
 #include "model.h"
 
 void model_initialize(ModelVariables *mv)
@@ -33,6 +35,8 @@ ModelStatus model_check_initialization(const ModelVariables *mv, const char **me
 
 ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
 {
+    if (time >= mv->crash_at)
+        raise(SIGSEGV); /* an FMU that crashes its process */
     if (time >= mv->fatal_at) {
         *message = "injected fault: time >= fatal_at";
         return MODEL_FATAL;
