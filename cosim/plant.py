@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 import math
 import shutil
+import weakref
 import tempfile
 import zipfile
 from ctypes import byref, c_double, c_int, c_uint
@@ -73,6 +74,12 @@ FREED = "freed"                    # instance freed and library unloaded
 # continuous-time mode, and (FMI 2 CS) after a discarded step. Neither standard
 # allows it in the instantiated state or in initialisation mode.
 _TERMINABLE = frozenset({STEP, STEP_FAILED, EVENT, CONTINUOUS})
+
+# The live instances of each FMU (by GUID / instantiationToken). FMI 2.0 allows
+# no further call to any instance of an FMU after one returned Fatal, so a Fatal
+# moves every live instance of that FMU to FATAL as well (an instance made
+# later loads the library afresh and is not affected).
+_LIVE: dict[str, "weakref.WeakSet[FMUPlant]"] = {}
 
 # FMUs after Fatal: their library stays loaded (unloading runs the FMU's own
 # finalisers, code of an FMU the standard declares corrupted), and the objects
@@ -475,6 +482,7 @@ class FMUPlant:
         self.fmi_state = LOADED
         self._trace = fmi_trace
         self._load(iface.modelIdentifier, instance_name)
+        _LIVE.setdefault(str(self.guid), weakref.WeakSet()).add(self)
         try:
             self._prepare_buffers()
         except Exception:
@@ -588,6 +596,10 @@ class FMUPlant:
         """The state after a call returned ``status`` (> Warning)."""
         if status == 4:
             self.fmi_state = FATAL
+            for other in list(_LIVE.get(str(self.guid), ())):
+                if other is not self and other._fmu is not None:
+                    other.fmi_state = FATAL
+                    other._fatal_elsewhere = True
         elif status == 2:
             # Discard leaves the instance usable, except that an FMI 2.0 CS
             # step that returned it moves the slave to stepFailed
@@ -596,6 +608,25 @@ class FMUPlant:
         else:  # Error, Pending (never asked for) or an illegal status
             if self.fmi_state != FATAL:
                 self.fmi_state = ERROR
+
+    def _fmi2_discarded(self, t: float) -> None:
+        """After fmi2DoStep returned Discard, ask fmi2GetBooleanStatus(fmi2Terminated)
+        as FMI 2.0 intends: True means the slave has ended the simulation
+        (status fmu_terminated), else the step was refused (fmu_discard)."""
+        self._failed(2, "fmi2DoStep")
+        flag = ctypes.c_int(0)
+        try:
+            st = self._fn["fmi2GetBooleanStatus"](self._comp, 3, byref(flag))  # fmi2Terminated
+        except Exception:
+            st = 3
+        if st in (3, 4):  # an Error or Fatal of the query itself decides the state
+            self._failed(st, "fmi2GetBooleanStatus")
+        terminated = st in (0, 1) and bool(flag.value)
+        what = ("; fmi2GetBooleanStatus(fmi2Terminated) says the FMU ended the simulation"
+                if terminated else "")
+        raise FMUError(f"FMU {self.path.name!r}: fmi2DoStep returned Discard at t = {t:.6g} s"
+                       f"{what}{self._last_log()}",
+                       "fmu_terminated" if terminated else "fmu_discard")
 
     def _set_start_values(self) -> None:
         from fmpy.fmi1 import FMICallException
@@ -632,7 +663,9 @@ class FMUPlant:
         from fmpy.fmi1 import FMICallException
 
         if self.fmi_state == FATAL:
-            raise FMUError(f"FMU {self.path.name!r} cannot be reset: a call returned Fatal "
+            where = "another instance of this FMU" if getattr(self, "_fatal_elsewhere", False) \
+                else "a call"
+            raise FMUError(f"FMU {self.path.name!r} cannot be reset: {where} returned Fatal "
                            "before", "fmu_fatal")
         if self._fmu is None:
             raise FMUError(f"FMU {self.path.name!r} cannot be reset: it was closed",
@@ -710,6 +743,8 @@ class FMUPlant:
             else:
                 st = self._do_step(self._comp, t, dt, 1)
                 if st:
+                    if st == 2:
+                        self._fmi2_discarded(t)
                     self._check(st, "fmi2DoStep", t)
         else:
             self._me_step(t, dt)

@@ -140,8 +140,12 @@ def test_discard_mid_run_terminates(build_fmu, fmi_version):
     # FMI 2.0: the slave is in stepFailed; FMI 3.0: it stays in step mode
     assert p.fmi_state == (plant_mod.STEP_FAILED if fmi_version == 2 else plant_mod.STEP)
     p.close()
-    assert trace.after(2) == ["Terminate", "FreeInstance", "freeLibrary"]
+    # FMI 2.0 CS: asked whether the slave ended the simulation (it did not)
+    asked = ["GetBooleanStatus"] if fmi_version == 2 else []
+    assert trace.after(2) == asked + ["Terminate", "FreeInstance", "freeLibrary"]
     assert dict(trace.calls)["Terminate"] == 0
+    if fmi_version == 2:
+        assert dict(trace.calls)["GetBooleanStatus"] == 0
     assert trace.lifecycle() == _init(fmi_version) + ["DoStep*", "Terminate", "FreeInstance",
                                                       "freeLibrary"]
 
@@ -178,3 +182,52 @@ def test_me_error_mid_run_only_frees(build_fmu, fmi_version):
     assert ei.value.status == "fmu_error"
     p.close()
     assert trace.after(3) == ["FreeInstance", "freeLibrary"]
+
+
+def test_fmi2_discard_of_a_slave_that_terminated_is_fmu_terminated(build_fmu):
+    """fmi2GetBooleanStatus(fmi2Terminated) = true after a discarded step: the
+    slave ended the simulation. The faulty model answers false, so its answer
+    is turned to true here, after the real call."""
+    p, trace = _plant(build_fmu, 2, discard_at=0.02)
+    query = p._fn["fmi2GetBooleanStatus"]
+    kinds = []
+
+    def says_terminated(c, kind, value):
+        kinds.append(kind)
+        st = query(c, kind, value)
+        value._obj.value = 1
+        return st
+
+    p._fn["fmi2GetBooleanStatus"] = says_terminated
+    with pytest.raises(FMUError) as ei:
+        _run(p)
+    assert kinds == [3]  # fmi2Terminated
+    assert ei.value.status == "fmu_terminated"
+    assert "fmi2DoStep returned Discard at t = 0.02 s; fmi2GetBooleanStatus(fmi2Terminated) " \
+           "says the FMU ended the simulation" in str(ei.value)
+    assert p.fmi_state == plant_mod.STEP_FAILED
+    p.close()
+    assert trace.after(2)[-3:] == ["Terminate", "FreeInstance", "freeLibrary"]
+
+
+def test_fatal_stops_every_live_instance_of_the_fmu(build_fmu, fmi_version):
+    """FMI 2.0: after Fatal no instance of that FMU may be called; one loaded
+    afterwards has a fresh library and runs."""
+    a, trace_a = _plant(build_fmu, fmi_version, fatal_at=0.02)
+    b, trace_b = _plant(build_fmu, fmi_version)
+    _run(b, 5)
+    with pytest.raises(FMUError) as ei:
+        _run(a)
+    assert ei.value.status == "fmu_fatal"
+    assert a.fmi_state == b.fmi_state == plant_mod.FATAL
+    n = len(trace_b.calls)
+    with pytest.raises(FMUError, match="another instance of this FMU returned Fatal") as eb:
+        b.reset(0.0)
+    assert eb.value.status == "fmu_fatal"
+    a.close()
+    b.close()
+    assert len(trace_b.calls) == n and trace_a.after(4) == []  # no call, not even Free
+    c, trace_c = _plant(build_fmu, fmi_version)
+    _run(c, 5)
+    c.close()
+    assert trace_c.lifecycle()[-3:] == ["Terminate", "FreeInstance", "freeLibrary"]
