@@ -3,13 +3,12 @@ Such FMUs abort the process (SIGSEGV / SIGABRT) when an importer calls
 fmi2Terminate after Fatal or Error, which FMI 2.0 forbids; the run has to end
 with the project's own exit code 3 instead, every time.
 
-Opt-in (``FPT_COSIM_PYTHONFMU_TESTS=1``). The calls are now the allowed ones and
-the old aborts are gone, but a pythonfmu FMU still aborts now and then at
-process exit, in its own clean-up ("corrupted double-linked list"): with the
-probe, which resets the FMU, 1-2 of 9 runs; without it 0 of 63 runs of this file
-alone, yet 1 of 9 during a full test run on a loaded machine. Only running the
-FMU in a child process can contain that; until then the suite would fail by
-chance. The runs switch the probe off (``plant.probe=false``)."""
+The calls are now the allowed ones, but a pythonfmu FMU still aborts now and
+then at process exit, in its own clean-up ("corrupted double-linked list"):
+in-process, with the probe (which resets the FMU) 1-2 of 9 runs, and 1 of 9
+during a full test run even without it. The runs here use ``--isolate``: the
+FMU's process leaves without running that clean-up, and the master never dies
+with it (108 runs of this file's cases with the probe on, none failed)."""
 
 from __future__ import annotations
 
@@ -22,9 +21,6 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("pythonfmu")
-pytestmark = pytest.mark.skipif(not os.environ.get("FPT_COSIM_PYTHONFMU_TESTS"),
-                                reason="opt-in: pythonfmu FMUs still abort now and then at exit "
-                                       "(see the module docstring)")
 
 REPO = Path(__file__).resolve().parents[2]
 
