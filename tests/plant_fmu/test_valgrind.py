@@ -3,8 +3,11 @@
 A small C driver (tests/valgrind/fmu_cycle.c), compiled against the FMU's own
 generated header, dlopens the shared library from the built .fmu and runs instantiate / initialise / 100 steps / get, set and
 serialise the FMU state / rejected calls / reset / terminate / free, for
-Co-Simulation and Model Exchange. memcheck must report no errors and no
-definite, indirect or possible leaks.
+Co-Simulation and Model Exchange. A second driver (tests/valgrind/fmu_faults.c)
+runs the fault paths of the ``faulty`` test model with the call sequences
+FMUPlant makes after Error, Discard and Fatal. memcheck must report no errors
+and no definite, indirect or possible leaks (instances abandoned after Fatal
+are never freed, by design, and stay reachable).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import pytest
 from plant_fmu.build import find_compiler, fmi_header_dir
 
 DRIVER = Path(__file__).resolve().parents[1] / "valgrind" / "fmu_cycle.c"
+FAULTS_DRIVER = DRIVER.with_name("fmu_faults.c")
 
 
 def _valgrind() -> str:
@@ -31,18 +35,17 @@ def _valgrind() -> str:
     return exe
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_lifecycle_is_clean_under_memcheck(fmu_paths, tmp_path, version):
+def _memcheck(fmu: Path, name: str, driver: Path, tmp_path: Path) -> str:
+    """memcheck's report of ``driver`` run on the FMU's binary (asserted clean)."""
     valgrind = _valgrind()
-    fmu = fmu_paths["vanderpol", version]
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(tmp_path / "u")
-    lib = next((tmp_path / "u" / "binaries").rglob("vanderpol.so"))
-    exe = tmp_path / "fmu_cycle"
+    lib = next((tmp_path / "u" / "binaries").rglob(f"{name}.so"))
+    exe = tmp_path / driver.stem
     subprocess.run(
         [*find_compiler(), "-g", "-O0", "-std=c99", "-Wall", "-Wextra", "-Werror",
          "-I", str(tmp_path / "u" / "sources"), "-I", str(fmi_header_dir()),
-         str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
+         str(driver), "-o", str(exe), "-ldl", "-lm"],
         check=True,
     )
     proc = subprocess.run(
@@ -55,6 +58,23 @@ def test_lifecycle_is_clean_under_memcheck(fmu_paths, tmp_path, version):
     report = proc.stderr
     assert proc.returncode == 0, report[-4000:]
     assert "ERROR SUMMARY: 0 errors" in report
-    assert "All heap blocks were freed" in report or "definitely lost: 0 bytes" in report
+    assert "definitely lost: 0 bytes" in report or "All heap blocks were freed" in report
+    return report
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_lifecycle_is_clean_under_memcheck(fmu_paths, tmp_path, version):
+    report = _memcheck(fmu_paths["vanderpol", version], "vanderpol", DRIVER, tmp_path)
     # the driver did reach the rejected calls (their messages went to the logger)
     assert "unknown value reference 999" in report and "not finite" in report
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fault_paths_are_clean_under_memcheck(fmu_paths, tmp_path, version):
+    report = _memcheck(fmu_paths["faulty", version], "faulty", FAULTS_DRIVER, tmp_path)
+    # every injected fault was reached (its message went to the logger)
+    for word in ("fail_init is set", "time >= error_at", "time >= discard_at",
+                 "fatal_init is set", "time >= fatal_at"):
+        assert word in report, word
+    assert "2 instances abandoned after Fatal" in report
+    assert "possibly lost: 0 bytes" in report or "All heap blocks were freed" in report
