@@ -120,3 +120,23 @@ def test_dask_retries_a_failing_task_and_records_one_that_always_fails(tmp_path)
     assert DASK_ATTEMPTS > 1 and flaky.exists()
     assert got[0]["status"] == got[1]["status"] == "ok" and got[1]["summary"] == {"value": 1}
     assert got[2]["status"] == "error" and "stand-in exception" in got[2]["message"]
+
+
+def test_a_run_that_raises_after_it_started_gets_a_final_run_json(monkeypatch):
+    """The master's run.json says "running" from the start; when the run raises
+    before it could replace it, the worker writes the failure in its place."""
+    import json
+
+    from cosim import master
+    from cosim.scenario import load_scenario
+    from cosim.sweep.worker import execute
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("metrics broke")
+
+    monkeypatch.setattr(master, "run_metrics", broken)
+    scenario = load_scenario(None, ["plant.kind=model", "timing.t_end=0.01"])
+    record, files = execute(RunTask("id0", 0, {}, scenario, None, keep_files=True))
+    meta = json.loads(files["run.json"])
+    assert record["status"] == meta["status"] == "error"
+    assert "metrics broke" in meta["message"] and "error.txt" in files
