@@ -11,7 +11,7 @@ import importlib
 import os
 import sys
 
-from ..errors import UserError
+from ..errors import Interrupted, UserError
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: list[str] = [
@@ -54,9 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"fpt-cosim: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("fpt-cosim: interrupted", file=sys.stderr)
-        return 130
+        return 128 + exc.signum if isinstance(exc, Interrupted) else 130
     except BrokenPipeError:
         # The reader of stdout went away (`fpt-cosim run | head`): whatever the
         # command wrote to disk is complete; say nothing more on the closed

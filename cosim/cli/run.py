@@ -43,6 +43,9 @@ def register(subparsers) -> None:
                    help="start value of an FMU variable (repeatable)")
     p.add_argument("--model-plant", action="store_true",
                    help="use the in-process model instead of an FMU")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMU in a child process, so a crashing FMU cannot take the "
+                   "run down (sets plant.isolate)")
     solvers = "; ".join(f"{name}: {cls.summary}" for name, cls in SOLVERS.items())
     for flag, key, kwargs in _KEY_FLAGS:
         kwargs = dict(kwargs, dest=key)
@@ -85,6 +88,8 @@ def _overrides(args) -> list:
     ov += [(key, value) for key, value in vars(args).items() if "." in key and value is not None]
     if args.model_plant:
         ov.append(("plant.kind", "model"))
+    if args.isolate:
+        ov.append(("plant.isolate", True))
     if args.no_adaptive:
         ov.append(("tracker.adaptive", False))
     if args.eigenvalues:
@@ -99,12 +104,14 @@ def _overrides(args) -> list:
 
 
 def cmd_run(args) -> int:
+    from ..errors import sigterm_interrupts
     from ..master import format_summary, run
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
-    result = run(scenario, out_dir=out)
+    with sigterm_interrupts():  # SIGTERM: as Ctrl-C, exit code 143
+        result = run(scenario, out_dir=out)
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)
     if not args.quiet:
@@ -116,6 +123,7 @@ def cmd_run(args) -> int:
         if not args.quiet:
             print(f"figures             {len(figs)} PNG files in {out}")
     if not result.ok:
-        print(f"fpt-cosim: error: {result.message} (status {result.status}; the partial run "
-              f"is in {out})", file=sys.stderr)
+        kept = "what could be written is" if result.out_dir is None else "the partial run is"
+        print(f"fpt-cosim: error: {result.message} (status {result.status}; {kept} in {out})",
+              file=sys.stderr)
     return result.exit_code

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import json
 import os
 import shutil
 import socket
@@ -133,8 +134,11 @@ def _plant(task: RunTask, data: bytes | None):
         with _lock:
             _counter[0] += 1
             unzipdir = fmu_path.parent / f"unzipped-{_counter[0]}"
+        cls = FMUPlant
+        if task.scenario.plant.isolate:  # the FMU in a child process of this worker
+            from ..isolated import IsolatedPlant as cls
         try:
-            plant = FMUPlant(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
+            plant = cls(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
         except BaseException:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise
@@ -152,7 +156,8 @@ def _plant_key(task: RunTask) -> tuple[tuple, tuple]:
     from ..master import plant_arguments
 
     args = mapping, parameters, options = plant_arguments(task.scenario)
-    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options)), args
+    return (task.fmu_digest, _freeze(mapping), _freeze(parameters), _freeze(options),
+            task.scenario.plant.isolate), args
 
 
 def _forget_plant(task: RunTask) -> None:
@@ -186,6 +191,17 @@ def _write_failure_meta(out_dir: Path, task: RunTask, status: str, message: str)
     write_meta(out_dir, {"scenario": scenario_to_dict(task.scenario), "status": status,
                          "message": message, "fmu": {"path": task.fmu_source or None},
                          "summary": {}})
+
+
+def _finished_meta(out_dir: Path) -> bool:
+    """Whether the master left a final run.json in ``out_dir`` (not one still
+    saying "running": the run stopped by an exception before it ended)."""
+    from ..results import RUNNING
+
+    try:
+        return json.loads((out_dir / "run.json").read_text()).get("status") != RUNNING
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _plain(value: Any) -> Any:
@@ -261,7 +277,7 @@ def execute(task: RunTask, fmu: bytes | None = None, series: bytes | None = None
             message = f"{type(exc).__name__}: {exc}"
             if out_dir is not None:
                 (out_dir / "error.txt").write_text(traceback.format_exc(limit=8))
-                if not (out_dir / "run.json").exists():
+                if not _finished_meta(out_dir):
                     _write_failure_meta(out_dir, task, status, message)
         if status != "ok" and task.fmu_digest:
             # An FMU that failed may not reset cleanly: the next run gets a new one.
