@@ -12,9 +12,12 @@ plant, steps the plant by dt and reads its response.
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
-"fmu_init_failed" (an FMU call failed); "interrupted" (Ctrl-C); "setup_error";
-"internal_error" (an unexpected exception, re-raised after writing).
-Whatever was recorded is written to the run folder in every case.
+"fmu_init_failed" (an FMU call failed); "fmu_crashed" (the process of an
+isolated FMU died); "interrupted" (Ctrl-C, or SIGTERM for
+the command line); "setup_error"; "output_error" (the run folder could not be
+written); "internal_error" (an unexpected exception, re-raised after writing).
+Whatever was recorded is written to the run folder in every case: its run.json
+says "running" from the start of the run until every other file is in place.
 """
 
 from __future__ import annotations
@@ -31,10 +34,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import UserError
+from .errors import Interrupted, UserError
 from .metrics import run_metrics
 from .plant import FMUError, FMUPlant, ModelPlant
-from .results import Recorder, package_versions, write_run
+from .results import (
+    RunFolderError,
+    Recorder,
+    package_versions,
+    start_run_folder,
+    write_meta,
+    write_run,
+)
 from .scenario import (
     PAPER_SCENARIO,
     Scenario,
@@ -43,7 +53,7 @@ from .scenario import (
     scenario_to_dict,
     scenario_to_toml,
 )
-from .signals import UNITS
+from .signals import plant_units
 
 __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
            "EXIT_CODES", "ProgressBar"]
@@ -52,7 +62,7 @@ __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
 EXIT_CODES = {
     "ok": 0, "setup_error": 2, "controller_diverged": 4, "plant_diverged": 4,
     "fmu_discard": 3, "fmu_error": 3, "fmu_fatal": 3, "fmu_terminated": 3,
-    "fmu_init_failed": 3, "interrupted": 130,
+    "fmu_init_failed": 3, "fmu_crashed": 3, "interrupted": 130, "output_error": 5,
 }
 
 @dataclass
@@ -72,6 +82,8 @@ class RunResult:
     """What the run found worth saying before it started (also in run.json)."""
     diagnostics: list[str] = field(default_factory=list)
     """The Python warnings raised during the run, each once (also in run.json)."""
+    signum: int = 0
+    """The signal that interrupted the run (0: Ctrl-C or none)."""
 
     @property
     def ok(self) -> bool:
@@ -79,7 +91,18 @@ class RunResult:
 
     @property
     def exit_code(self) -> int:
+        """:data:`EXIT_CODES` of the status; 128 + the signal's number for a run
+        interrupted by a signal other than SIGINT (143 for SIGTERM)."""
+        if self.status == "interrupted" and self.signum:
+            return 128 + self.signum
         return EXIT_CODES.get(self.status, 1)
+
+
+def _interruption(exc: KeyboardInterrupt) -> tuple[str, int]:
+    """How the run was interrupted (for its message) and the signal's number."""
+    if isinstance(exc, Interrupted):
+        return f"interrupted ({exc.name})", exc.signum
+    return "interrupted (Ctrl-C)", 0
 
 
 # --- building the parts -----------------------------------------------------------
@@ -106,8 +129,9 @@ def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[s
     else:
         params = {**dataclasses.asdict(resolve_model(s.models.plant, "plant")),
                   "x0": p.x0, "v0": p.v0, **p.parameters}
-    return dict(p.map), params, {"interface": p.interface, "me_substeps": p.me_substeps,
-                                 "v0": p.v0}
+    return dict(p.map), params, {"interface": p.interface, "me_solver": p.me_solver,
+                                 "me_rtol": p.me_rtol, "me_atol": p.me_atol,
+                                 "me_substeps": p.me_substeps, "v0": p.v0}
 
 
 def make_plant(s: Scenario):
@@ -117,6 +141,10 @@ def make_plant(s: Scenario):
         return ModelPlant(resolve_model(s.models.plant, "plant"), x0=p.x0, v0=p.v0)
     path = Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
     mapping, params, options = plant_arguments(s)
+    if p.isolate:
+        from .isolated import IsolatedPlant
+
+        return IsolatedPlant(path, mapping, params, **options)
     return FMUPlant(path, mapping, params, **options)
 
 
@@ -308,8 +336,8 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     progress : True / False / "auto" (a bar on stderr after ~1 s, on a terminal
         only), a callable ``progress(k, n_steps)``, or None for
         ``scenario.output.progress``.
-    keep : the files of the run folder to write (names of
-        :data:`cosim.results.RUN_FILES`; None: all).
+    keep : the data files of the run folder to write (names of
+        :data:`cosim.results.RESULT_FILES`; None: all); run.json is always written.
 
     Setup problems (bad FMU, mapping, settings) raise UserError after writing a
     run folder with status "setup_error"; failures during the run (FMU status,
@@ -348,9 +376,15 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
     bar = None
 
     notes: list[str] = []
+    signum = 0
 
     def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, keep)
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, signum,
+                       keep)
+
+    if out_dir is not None:  # a folder that cannot be written is refused before the run
+        start_run_folder(out_dir, {"scenario": scenario_to_dict(s), "message": "started",
+                                   "fmu": fmu_info, "versions": package_versions()})
 
     try:
         # --- setup -----------------------------------------------------------------
@@ -478,9 +512,10 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
                     bar(k, n_steps)
         except FMUError as exc:
             status, message = exc.status, str(exc)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             status = "interrupted"
-            message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
+            how, signum = _interruption(exc)
+            message = f"{how} at t = {t0 + k * dt:.6g} s after {rec.k} steps"
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
             wall = clock() - wall_start
             finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
@@ -494,8 +529,9 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
             if hasattr(bar, "close"):
                 bar.close()
         return finish(status, message)
-    except KeyboardInterrupt:
-        return finish("interrupted", "interrupted (Ctrl-C) during setup")
+    except KeyboardInterrupt as exc:
+        how, signum = _interruption(exc)
+        return finish("interrupted", f"{how} during setup")
     finally:
         if own_plant and plant is not None:
             plant.close()
@@ -503,21 +539,46 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
             wall: float, out_dir, notes: list[str] = (), caught: list = (),
-            keep=None) -> RunResult:
+            signum: int = 0, keep=None) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
                           replan_every=s.horizon.replan_every)
     diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
-                       warnings=list(notes), diagnostics=diagnostics)
+                       warnings=list(notes), diagnostics=diagnostics, signum=signum)
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
-                "units": UNITS, "versions": package_versions(), "summary": summary}
+                "units": plant_units(fmu_info.get("units")), "versions": package_versions(),
+                "summary": summary}
         toml = scenario_to_toml(s) if keep is None or "scenario.toml" in keep else None
-        result.out_dir = write_run(out_dir, rec, meta, toml, keep=keep)
+        _write_folder(result, out_dir, rec, meta, toml, keep)
     return result
+
+
+def _write_folder(result: RunResult, out_dir, rec: Recorder, meta: dict, toml: str | None,
+                  keep=None) -> None:
+    """Write the run folder of ``result``. When that fails (a full disk, a
+    read-only folder) the result becomes "output_error", with the run's own
+    status in its message; when a second Ctrl-C stops the writing, the run stays
+    "interrupted". Either way run.json marks the folder ``incomplete`` if it
+    can still be written, and otherwise keeps saying "running"."""
+    try:
+        result.out_dir = write_run(out_dir, rec, meta, toml, keep=keep)
+        return
+    except RunFolderError as exc:
+        result.message = (f"{exc}; the run's results are not all on disk (the run itself "
+                          f"ended with status {result.status}: {result.message})")
+        result.status = "output_error"
+    except KeyboardInterrupt:
+        result.message += ("; interrupted again while the run folder was written: "
+                           "the folder is incomplete")
+    try:
+        write_meta(out_dir, {**meta, "status": result.status, "message": result.message,
+                             "incomplete": True})
+    except (RunFolderError, KeyboardInterrupt):
+        pass
 
 
 def _limits_lines(r: RunResult) -> list[str]:
@@ -527,10 +588,11 @@ def _limits_lines(r: RunResult) -> list[str]:
     lim, solver = r.scenario.limits, r.scenario.horizon.solver
     if not any(math.isfinite(v) for v in (lim.u_min, lim.u_max, lim.du_max)):
         return []
-    rate = f", rate {lim.du_max:g} N/s" if math.isfinite(lim.du_max) else ""
+    force = plant_units(r.fmu.get("units"))["u"]
+    rate = f", rate {lim.du_max:g} {force}/s" if math.isfinite(lim.du_max) else ""
     planned = "" if getattr(SOLVERS.get(solver), "respects_limits", False) else \
         f"; the {solver} plans do not know the limits, only the applied force is clipped"
-    return [f"force limits        [{lim.u_min:g}, {lim.u_max:g}] N{rate}: clipped in "
+    return [f"force limits        [{lim.u_min:g}, {lim.u_max:g}] {force}{rate}: clipped in "
             f"{r.summary['saturated_steps']} of {r.summary['n_steps']} steps{planned}"]
 
 
@@ -547,6 +609,8 @@ def format_summary(r: RunResult) -> str:
     recorded to compute a figure from)."""
     m, s = r.summary, r.scenario
     dt = s.timing.dt
+    units = plant_units(r.fmu.get("units"))
+    pos, force = units["x"], units["u"]
     us = lambda v: f"{1e6 * v:8.1f} us" if math.isfinite(v) else "       n/a"  # noqa: E731
     rtf = (f"{m['real_time_factor']:.1f}x" if m["n_steps"] and math.isfinite(m["real_time_factor"])
            else "n/a (no step run)")
@@ -557,19 +621,19 @@ def format_summary(r: RunResult) -> str:
         f"simulated           {m['simulated_time']:.3f} s in {m['n_steps']} steps of "
         f"{1e3 * dt:g} ms, {m['n_horizons']} horizons (G = {s.horizon.G}, re-plan every "
         f"{s.horizon.replan_every})",
-        "tracking (m)        rms        max",
+        f"{'tracking (' + pos + ')':<20}rms        max",
         f"  x - x_opt     {_num(m['rms_track_err'], '10.3e')} {_num(m['max_track_err'], '10.3e')}",
         f"  x_opt - x_nom {_num(m['rms_plan_err'], '10.3e')} {_num(m['max_plan_err'], '10.3e')}",
         f"  x - x_nom     {_num(m['rms_nominal_err'], '10.3e')} "
         f"{_num(m['max_nominal_err'], '10.3e')}",
-        f"force               peak |u| {_num(m['peak_force'], '.4g')} N, planned "
-        f"{_num(m['peak_planned_u'], '.4g')} N",
+        f"force               peak |u| {_num(m['peak_force'], '.4g')} {force}, planned "
+        f"{_num(m['peak_planned_u'], '.4g')} {force}",
         *_limits_lines(r),
         f"{'optimiser (' + s.horizon.solver + ')':<20}||grad Psi|| horizon 1: "
         f"{_num(m['grad_norm_first_h1'], '.4g')} -> {_num(m['grad_norm_last_h1'], '.4g')}; "
         f"median {_num(m['grad_norm_first_median'], '.4g')} -> "
         f"{_num(m['grad_norm_last_median'], '.4g')}",
-        f"                    max |c_j| {_num(m['residual_max'], '.3e')} m; converged "
+        f"                    max |c_j| {_num(m['residual_max'], '.3e')} {pos}; converged "
         f"{m['horizons_converged']}, max_iter {m['horizons_max_iter']}, diverged "
         f"{m['horizons_diverged']}",
         f"controller time     median {us(m['controller_time_median'])}, p99 "

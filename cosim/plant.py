@@ -7,7 +7,13 @@ The master knows a plant by four roles: ``u`` (the input force, N), ``x``
 (position, m), ``v`` (velocity, m/s) and ``a`` (acceleration, m/s^2). An FMU's
 variables are mapped to roles by name (``{"u": "F", "x": "pos"}``); roles not
 mapped fall back to a variable of the role's own name when the FMU has one.
-``u`` and ``x`` are required, ``v`` and ``a`` optional:
+``u`` and ``x`` are required, ``v`` and ``a`` optional. A role can name one
+element of an FMI 3 array, numbered from 1 along each dimension (``pos[2]``,
+``pos[1,3]``); a whole array is refused. x, v and a read Float64 or Float32
+variables (FMI 2: Real); u sets a Float64, Float32 or integer variable (FMI 2:
+Real or Integer), an integer one with the force rounded to the nearest integer
+(halves to even) and clipped to the type's range and the variable's min/max.
+Roles v and a that are not read are estimated:
 
 * no velocity: v is the backward difference of the positions,
   ``v_{k+1} = (x_{k+1} - x_k) / dt`` (starting from ``v0``);
@@ -28,9 +34,12 @@ depends directly on its input (feed-through), as the van der Pol FMU's does.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
+import re
 import shutil
 import tempfile
+import weakref
 import zipfile
 from ctypes import byref, c_double, c_int, c_uint
 from dataclasses import dataclass
@@ -48,7 +57,9 @@ __all__ = [
     "ModelPlant",
     "FMUError",
     "VariableInfo",
+    "RoleBinding",
     "describe_fmu",
+    "role_candidates",
     "ROLES",
 ]
 
@@ -73,6 +84,19 @@ FREED = "freed"                    # instance freed and library unloaded
 # continuous-time mode, and (FMI 2 CS) after a discarded step. Neither standard
 # allows it in the instantiated state or in initialisation mode.
 _TERMINABLE = frozenset({STEP, STEP_FAILED, EVENT, CONTINUOUS})
+
+# Model Exchange: the most discrete-state updates of one event iteration, and the
+# most events in one communication step (more means the model chatters).
+_ME_EVENT_ITERATIONS = 100
+_ME_EVENTS_PER_STEP = 1000
+#: The integrators of Model Exchange FMUs (the choices of plant.me_solver).
+ME_SOLVERS = ("dopri5", "rk4")
+
+# The live instances of each FMU (by GUID / instantiationToken). FMI 2.0 allows
+# no further call to any instance of an FMU after one returned Fatal, so a Fatal
+# moves every live instance of that FMU to FATAL as well (an instance made
+# later loads the library afresh and is not affected).
+_LIVE: dict[str, "weakref.WeakSet[FMUPlant]"] = {}
 
 # FMUs after Fatal: their library stays loaded (unloading runs the FMU's own
 # finalisers, code of an FMU the standard declares corrupted), and the objects
@@ -206,6 +230,20 @@ class VariableInfo:
     start: str
     description: str
     value_reference: int
+    shape: tuple[int, ...] = ()
+    """FMI 3 array: the number of elements along each dimension (``()``: a scalar)."""
+    dimensions: tuple[str, ...] = ()
+    """Each dimension's size as declared: a number, or the structural parameter
+    that holds it."""
+    clocks: tuple[str, ...] = ()
+    """FMI 3: the clocks this variable is updated by."""
+    interval: str = ""
+    """A clock's ``intervalVariability``."""
+
+    @property
+    def size(self) -> int:
+        """The number of values (1 for a scalar)."""
+        return math.prod(self.shape)
 
 
 def _traced(name: str, f, trace):
@@ -275,83 +313,222 @@ def _unit(v) -> str:
     return ""
 
 
+def _variable_info(v) -> VariableInfo:
+    dims = tuple(str(d.start) if d.start is not None else
+                 (d.variable.name if d.variable is not None else f"vr {d.valueReference}")
+                 for d in getattr(v, "dimensions", None) or ())
+    clocks = tuple(c.name if hasattr(c, "name") else str(c)
+                   for c in getattr(v, "clocks", None) or ())
+    return VariableInfo(
+        name=v.name, causality=str(v.causality), variability=str(v.variability),
+        type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
+        description=v.description or "", value_reference=int(v.valueReference),
+        shape=tuple(int(n) for n in (getattr(v, "shape", None) or ())), dimensions=dims,
+        clocks=clocks, interval=str(getattr(v, "intervalVariability", None) or ""))
+
+
 def describe_fmu(fmu_path: str | Path) -> tuple[Any, list[VariableInfo]]:
-    """``(model_description, variables)`` of an FMU (for ``fpt-cosim inspect``)."""
+    """``(model_description, variables)`` of an FMU (for ``fpt-cosim inspect``),
+    read from its modelDescription.xml alone: the FMU's binary is not loaded."""
     md, _ = _read_description(Path(fmu_path))
-    out = []
-    for v in md.modelVariables:
-        out.append(VariableInfo(
-            name=v.name, causality=str(v.causality), variability=str(v.variability),
-            type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
-            description=v.description or "", value_reference=int(v.valueReference)))
-    return md, out
+    return md, [_variable_info(v) for v in md.modelVariables]
 
 
-REAL_TYPES = {"Real", "Float64"}
+# --- roles -------------------------------------------------------------------------
+
+#: Types a role can be mapped to: x, v and a read floating-point outputs; the force
+#: u is set on a floating-point or integer input (rounded and clipped, see INT_RANGES).
+FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
+#: Integer input types and the range of their values. A force set on one is rounded
+#: to the nearest integer (halves to even) and clipped to this range and to the
+#: variable's own min/max.
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "Integer": (-2 ** 31, 2 ** 31 - 1),
+    "Int8": (-2 ** 7, 2 ** 7 - 1), "UInt8": (0, 2 ** 8 - 1),
+    "Int16": (-2 ** 15, 2 ** 15 - 1), "UInt16": (0, 2 ** 16 - 1),
+    "Int32": (-2 ** 31, 2 ** 31 - 1), "UInt32": (0, 2 ** 32 - 1),
+    "Int64": (-2 ** 63, 2 ** 63 - 1), "UInt64": (0, 2 ** 64 - 1),
+}
+INPUT_TYPES = FLOAT_TYPES | frozenset(INT_RANGES)
+#: Types read and written without conversion (the per-step fast path).
+_DOUBLE_TYPES = frozenset({"Real", "Float64"})
+
+_INDEXED = re.compile(r"(?P<name>.+?)\[(?P<index>\s*\d+\s*(?:,\s*\d+\s*)*)\]\Z")
 
 
-def _candidates(variables, role: str) -> list[str]:
-    """Real inputs (for u) or real outputs (x, v, a; locals when there are no outputs)."""
-    def pick(causality):
-        return [f"{v.name} [{v.causality}{', ' + _unit(v) if _unit(v) else ''}]"
-                for v in variables if _var_type(v) in REAL_TYPES and v.causality == causality]
-    if role == "u":
-        return pick("input")
-    return pick("output") or pick("local")
+def element_name(name: str, index: tuple[int, ...]) -> str:
+    """``pos[2]``: element ``index`` (1-based, one per dimension) of array ``name``."""
+    return f"{name}[{','.join(map(str, index))}]"
 
 
-def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Any]:
-    """Role -> model variable, checked; one UserError listing the candidates."""
+def _elements(info: VariableInfo, limit: int = 4) -> list[str]:
+    """The names a role can be mapped to for ``info``: itself (a scalar) or its
+    elements, the first ``limit - 1`` and the last when there are more."""
+    if not info.shape:
+        return [info.name]
+    if info.size == 0:
+        return []
+    idx = list(itertools.islice(itertools.product(*(range(1, n + 1) for n in info.shape)),
+                                limit))
+    names = [element_name(info.name, i) for i in idx]
+    if info.size > limit:
+        names[-1:] = ["...", element_name(info.name, info.shape)]
+    return names
+
+
+def role_candidates(variables: list[VariableInfo],
+                    detail: bool = False) -> tuple[list[str], list[str]]:
+    """``(inputs, outputs)``: what the force u can be mapped to (floating-point
+    inputs first, then integer inputs), and what x, v and a can (floating-point
+    outputs; locals when there are no outputs); array elements by name; no
+    clocked variables. With
+    ``detail``, each name is followed by ``[causality, type (not Float64), unit]``."""
+    def label(v, name):
+        if not detail or name == "...":
+            return name
+        extra = [v.causality] + ([v.type] if v.type not in _DOUBLE_TYPES else []) + \
+            ([v.unit] if v.unit else [])
+        return f"{name} [{', '.join(extra)}]"
+
+    def pick(types, causality):
+        return [label(v, n) for v in variables
+                if v.type in types and v.causality == causality and not v.clocks
+                for n in _elements(v)]
+    inputs = pick(_DOUBLE_TYPES, "input") + pick({"Float32"}, "input") + pick(INT_RANGES, "input")
+    return inputs, pick(FLOAT_TYPES, "output") or pick(FLOAT_TYPES, "local")
+
+
+@dataclass(frozen=True)
+class RoleBinding:
+    """The FMU variable (or array element) a role is mapped to."""
+
+    variable: Any
+    """FMPy's model variable."""
+    label: str
+    """The name as mapped: ``pos`` or ``pos[2]``."""
+    index: int = 0
+    """The element's position in the variable's values (row-major, from 0)."""
+    size: int = 1
+    """The number of values of the variable."""
+
+    @property
+    def type(self) -> str:
+        return _var_type(self.variable)
+
+    @property
+    def direct(self) -> bool:
+        """A scalar Float64 (FMI 2 Real): read and set without conversion."""
+        return self.size == 1 and self.type in _DOUBLE_TYPES
+
+
+def _bind(role: str, text: str, by_name: dict) -> RoleBinding | str:
+    """The binding of ``role=text``, or a sentence saying why there is none."""
+    v = by_name.get(text)
+    index: tuple[int, ...] | None = None
+    if v is None:
+        m = _INDEXED.match(text)
+        if m is None or m["name"] not in by_name:
+            return f"{role}={text}: the FMU has no variable {text!r}"
+        v = by_name[m["name"]]
+        index = tuple(int(i) for i in m["index"].split(","))
+    info = _variable_info(v)
+    types = INPUT_TYPES if role == "u" else FLOAT_TYPES
+    if info.type not in types:
+        kind = "a number" if role == "u" else "a floating-point number"
+        return f"{role}={text}: {info.name!r} is of type {info.type}, not {kind}"
+    if role == "u" and info.causality != "input":
+        return f"u={text}: {info.name!r} has causality {info.causality!r}, not 'input'"
+    if role != "u" and info.causality not in ("output", "local"):
+        return f"{role}={text}: {info.name!r} has causality {info.causality!r}, not 'output'"
+    if info.clocks:
+        return (f"{role}={text}: {info.name!r} changes only when its clock "
+                f"{', '.join(info.clocks)} ticks, and fpt-cosim does not drive clocks")
+    if index is None:
+        if info.shape:
+            return (f"{role}={text}: {info.name!r} is an array of shape {info.shape}; map one "
+                    f"element, e.g. {role}={element_name(info.name, (1,) * len(info.shape))} "
+                    "(indices start at 1)")
+        return RoleBinding(v, text)
+    if not info.shape:
+        return f"{role}={text}: {info.name!r} is a scalar, not an array"
+    if len(index) != len(info.shape) or any(not 1 <= i <= n for i, n in zip(index, info.shape)):
+        return (f"{role}={text}: no such element of {info.name!r}, an array of shape "
+                f"{info.shape} (indices start at 1)")
+    flat = 0
+    for i, n in zip(index, info.shape):
+        flat = flat * n + (i - 1)
+    return RoleBinding(v, element_name(info.name, index), flat, info.size)
+
+
+
+_CTYPES = {"Real": c_double, "Float64": c_double, "Float32": ctypes.c_float,
+           "Integer": ctypes.c_int32, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
+           "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32,
+           "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64}
+
+
+def _int_bounds(v) -> tuple[int, int] | None:
+    """The values an integer input ``v`` takes: its type's range within its own
+    min/max (None for a floating-point variable)."""
+    tp = _var_type(v)
+    if tp in FLOAT_TYPES:
+        return None
+    lo, hi = INT_RANGES[tp]
+    if getattr(v, "min", None) not in (None, ""):
+        lo = max(lo, int(float(v.min)))
+    if getattr(v, "max", None) not in (None, ""):
+        hi = min(hi, int(float(v.max)))
+    return lo, hi
+
+
+def _call(f) -> int:
+    """``f()``: the FMI call of a typed accessor, in the place of an FMI function."""
+    return f()
+
+def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, RoleBinding]:
+    """Role -> model variable (or array element), checked; one UserError listing
+    the candidates."""
     unknown_roles = set(mapping) - set(ROLES)
     if unknown_roles:
         raise _fail(f"unknown role(s) {', '.join(sorted(unknown_roles))} in the mapping "
                     "(roles: u=input force, x=position, v=velocity, a=acceleration)")
     by_name = {v.name: v for v in md.modelVariables}
-    real_inputs = [v for v in md.modelVariables if _var_type(v) in REAL_TYPES and v.causality == "input"]
-    if not real_inputs:
-        inputs = [f"{v.name} ({_var_type(v)})" for v in md.modelVariables if v.causality == "input"]
-        raise _fail(f"FMU {path.name!r} has no real input variable to drive with the force "
-                    f"(its inputs: {', '.join(inputs) or 'none'})")
+    infos = [_variable_info(v) for v in md.modelVariables]
+    inputs, outputs = role_candidates(infos, detail=True)
+    if not inputs:
+        have = [f"{v.name} ({v.type}{', shape ' + str(v.shape) if v.shape else ''})"
+                for v in infos if v.causality == "input"]
+        raise _fail(f"FMU {path.name!r} has no numeric input variable to drive with the force "
+                    f"(its inputs: {', '.join(have) or 'none'})")
     problems = []
-    chosen: dict[str, Any] = {}
+    chosen: dict[str, RoleBinding] = {}
     for role in ROLES:
         name = mapping.get(role)
         if name == "" and role in ("v", "a"):
             continue  # explicitly not read: estimated
         if name is None:
-            v = by_name.get(role)
-            ok = v is not None and _var_type(v) in REAL_TYPES and (
-                v.causality == "input" if role == "u" else v.causality in ("output", "local"))
-            if ok:
-                chosen[role] = v
+            found = _bind(role, role, by_name) if role in by_name else None
+            if isinstance(found, RoleBinding):
+                chosen[role] = found
             elif role in ("u", "x"):
                 problems.append(f"role {role} is not mapped and the FMU has no suitable "
                                 f"variable named {role!r}")
             continue
-        v = by_name.get(name)
-        if v is None:
-            problems.append(f"{role}={name}: the FMU has no variable {name!r}")
-        elif _var_type(v) not in REAL_TYPES:
-            problems.append(f"{role}={name}: {name!r} is of type {_var_type(v)}, not a real")
-        elif role == "u" and v.causality != "input":
-            problems.append(f"u={name}: {name!r} has causality {v.causality!r}, not 'input'")
-        elif role != "u" and v.causality not in ("output", "local"):
-            problems.append(f"{role}={name}: {name!r} has causality {v.causality!r}, "
-                            "not 'output'")
+        found = _bind(role, name, by_name)
+        if isinstance(found, RoleBinding):
+            chosen[role] = found
         else:
-            chosen[role] = v
+            problems.append(found)
     if problems:
         lines = [f"cannot map the roles onto FMU {path.name!r}:"]
         lines += [f"  {p}" for p in problems]
-        lines.append(f"  inputs that can take u: {', '.join(_candidates(md.modelVariables, 'u'))}")
-        lines.append("  outputs that can serve x, v, a: "
-                     f"{', '.join(_candidates(md.modelVariables, 'x')) or 'none'}")
-        lines.append("  map them with --map u=NAME,x=NAME[,v=NAME][,a=NAME]")
+        lines.append(f"  inputs that can take u: {', '.join(inputs)}")
+        lines.append(f"  outputs that can serve x, v, a: {', '.join(outputs) or 'none'}")
+        lines.append("  map them with --map u=NAME,x=NAME[,v=NAME][,a=NAME] (an array "
+                     "element as NAME[i], from 1)")
         raise _fail("\n".join(lines))
     return chosen
 
-
-# --- FMU plant ---------------------------------------------------------------------
 
 _ROLE_NAMES = {
     "x": ("x", "pos", "position", "y", "q", "s", "displacement"),
@@ -361,42 +538,136 @@ _ROLE_NAMES = {
 
 
 def suggest_map(inputs: list[str], outputs: list[str]) -> str:
-    """A --map guess from variable names (first real input; usual output names)."""
+    """A --map guess from variable names (the first input; usual output names,
+    an array's first element)."""
     if not inputs:
         return ""
     parts = [f"u={inputs[0]}"]
     for role, names in _ROLE_NAMES.items():
-        hit = next((o for o in outputs if o.lower().split(".")[-1] in names), None)
+        hit = next((o for o in outputs
+                    if re.sub(r"\[.*\]\Z", "", o).lower().split(".")[-1] in names), None)
         if hit:
             parts.append(f"{role}={hit}")
     return ",".join(parts)
 
+
+# --- start values ------------------------------------------------------------------
+
+def _only_in_initialization_mode(v) -> bool:
+    """Variables FMPy sets in initialisation mode that it did not set before."""
+    from fmpy.simulation import settable_in_initialization_mode, settable_in_instantiated
+
+    return settable_in_initialization_mode(v) and not settable_in_instantiated(v)
+
+
+def _settable(v) -> bool:
+    """Whether a start value can be given to ``v``: FMPy's rules (settable when
+    instantiated or in initialisation mode) without calculated parameters,
+    outputs and structural parameters."""
+    from fmpy.simulation import settable_in_initialization_mode, settable_in_instantiated
+
+    return (v.causality not in ("calculatedParameter", "output", "independent",
+                                "structuralParameter")
+            and v.variability != "constant" and _var_type(v) not in ("Binary", "Clock")
+            and (settable_in_instantiated(v) or settable_in_initialization_mode(v)))
+
+
+def _scalar_start(v, value: Any) -> Any:
+    """One value for ``v`` of its type, or ValueError."""
+    tp = _var_type(v)
+    if tp == "Boolean":
+        if isinstance(value, bool):
+            return value
+        raise ValueError(f"{v.name!r} is of type Boolean, got {value!r} (true or false)")
+    if tp == "String":
+        if isinstance(value, str):
+            return value
+        raise ValueError(f"{v.name!r} is of type String, got {value!r} (a quoted string)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{v.name!r} is of type {tp}, got {value!r}")
+    if tp in FLOAT_TYPES:
+        if not math.isfinite(value):
+            raise ValueError(f"{v.name!r} must be finite, got {value!r}")
+        return float(value)
+    if isinstance(value, float) and not value.is_integer():
+        raise ValueError(f"{v.name!r} is of type {tp}, got {value!r} (an integer)")
+    value = int(value)
+    lo, hi = INT_RANGES.get(tp, INT_RANGES["Int64"] if tp == "Enumeration" else
+                            INT_RANGES["Integer"])
+    if not lo <= value <= hi:
+        raise ValueError(f"{v.name!r} is of type {tp}, whose values are {lo}..{hi}; "
+                         f"got {value}")
+    return value
+
+
+def _start_value(v, value: Any, md) -> Any:
+    """``value`` as the start value of ``v`` (an array as the flat list of its
+    elements, row-major), or ValueError saying why it cannot be set."""
+    if v.causality == "structuralParameter":
+        sized = [w.name for w in md.modelVariables
+                 if any(d.variable is v for d in getattr(w, "dimensions", None) or ())]
+        what = f" (it sets the size of {', '.join(sized)})" if sized else ""
+        raise ValueError(f"{v.name!r} is a structural parameter{what}: the FMU runs with the "
+                         "sizes its model description declares")
+    if not _settable(v):
+        raise ValueError(f"{v.name!r} ({v.causality}, {v.variability}) cannot be set")
+    shape = tuple(getattr(v, "shape", None) or ())
+    if not shape:
+        if isinstance(value, (list, tuple)):
+            raise ValueError(f"{v.name!r} is a scalar, got a list of {len(value)} values")
+        return _scalar_start(v, value)
+
+    def flat(x):
+        return [e for item in x for e in flat(item)] if isinstance(x, (list, tuple)) else [x]
+    values = flat(value) if isinstance(value, (list, tuple)) else None
+    if values is None or len(values) != math.prod(shape):
+        got = f"{len(values)} values" if values is not None else repr(value)
+        raise ValueError(f"{v.name!r} is an array of shape {shape}: give all "
+                         f"{math.prod(shape)} values as a list (e.g. [1, 2, 3]), got {got}")
+    return [_scalar_start(v, e) for e in values]
+
+
+# --- FMU plant ---------------------------------------------------------------------
 
 class FMUPlant:
     """Any FMI 2.0 or 3.0 FMU as a :class:`Plant`, through FMPy.
 
     Co-Simulation FMUs are stepped with doStep; Model Exchange FMUs (when
     ``interface="me"`` or the FMU offers nothing else) are integrated by the
-    master with ``me_substeps`` fixed RK4 steps per communication step (state
-    events are not located). Every FMI call's status is checked: Warning is
+    master: with ``me_solver="dopri5"`` (default) by the compiled embedded
+    Runge-Kutta integrator of :mod:`cosim.me_integrator` (tolerances
+    ``me_rtol``, ``me_atol``), which stops at time events, at state events
+    (zero crossings of the event indicators, located to 1e-12 s) and at step
+    events for the event iteration, each recorded in ``me_events`` as
+    ``(time, "time"|"state"|"step")``; with ``me_solver="rk4"`` by
+    ``me_substeps`` fixed RK4 steps per communication step in Python (no
+    event location; FMUs with event indicators are refused; a step event
+    asked for at the end of a communication step is handled there). Every
+    FMI call's status is checked: Warning is
     tolerated (counted in ``warnings``), Discard, Error and Fatal raise
     :class:`FMUError`.
 
     Parameters
     ----------
     fmu_path : path of the ``.fmu``.
-    mapping : role -> variable name (see the module docstring); "" for v or a
-        ignores the FMU's variable and estimates the role.
-    parameters : variable name -> start value set before initialisation.
+    mapping : role -> variable name or FMI 3 array element (``pos[2]``, see the
+        module docstring); "" for v or a ignores the FMU's variable and
+        estimates the role.
+    parameters : variable name -> start value (a list for an array), set by
+        FMPy's rules when the FMU is reset (see ``_set_start_values``).
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
     interface : "auto" (Co-Simulation when offered), "cs" or "me".
-    me_substeps : RK4 steps per communication step for Model Exchange.
+    me_solver : Model Exchange integrator, "dopri5" or "rk4".
+    me_rtol, me_atol : relative and absolute local error tolerances of "dopri5".
+    me_substeps : RK4 steps per communication step of "rk4".
     v0 : initial velocity of the velocity estimate when the FMU has no velocity.
     instance_name : FMI instance name.
     fmi_trace : optional ``trace(function_name, result)``, called after every
         FMI function of the FMU returns (and with ``("freeLibrary", None)`` when
-        the library is unloaded): for tests of the calling sequence.
+        the library is unloaded): for tests of the calling sequence. The calls
+        the compiled "dopri5" integrator makes are not reported, except one
+        that failed.
 
     FMI state machine
     -----------------
@@ -420,7 +691,8 @@ class FMUPlant:
 
     def __init__(self, fmu_path: str | Path, mapping: Mapping[str, str] | None = None,
                  parameters: Mapping[str, Any] | None = None, unzipdir: str | Path | None = None,
-                 *, interface: str = "auto", me_substeps: int = 10, v0: float = 0.0,
+                 *, interface: str = "auto", me_solver: str = "dopri5", me_rtol: float = 1e-8,
+                 me_atol: float = 1e-10, me_substeps: int = 10, v0: float = 0.0,
                  instance_name: str = "plant", fmi_trace: Any = None):
         import fmpy
 
@@ -428,7 +700,8 @@ class FMUPlant:
         md, names = _read_description(self.path)
         self.md = md
         self.fmi3 = str(md.fmiVersion).startswith("3.")
-        self.roles = _resolve_mapping(md, dict(mapping or {}), self.path)
+        self.bindings = _resolve_mapping(md, dict(mapping or {}), self.path)
+        self.roles = {role: b.variable for role, b in self.bindings.items()}
         self.parameters = self._check_parameters(dict(parameters or {}))
         if interface == "auto":
             interface = "cs" if md.coSimulation is not None else "me"
@@ -438,7 +711,15 @@ class FMUPlant:
         if interface == "me" and md.modelExchange is None:
             raise _fail(f"FMU {self.path.name!r} has no Model Exchange interface")
         self.interface = interface
+        if me_solver not in ME_SOLVERS:
+            raise _fail(f"unknown Model Exchange solver {me_solver!r} (choose from "
+                        f"{', '.join(ME_SOLVERS)})")
+        if not (me_rtol > 0 and me_atol > 0):
+            raise _fail(f"Model Exchange tolerances must be > 0, got rtol {me_rtol!r}, "
+                        f"atol {me_atol!r}")
+        self.me_solver, self.me_rtol, self.me_atol = me_solver, float(me_rtol), float(me_atol)
         self.me_substeps = int(me_substeps)
+        self.me_events: list[tuple[float, str]] = []
         iface = md.coSimulation if interface == "cs" else md.modelExchange
         plat = fmpy.platform_tuple if self.fmi3 else fmpy.platform
         lib = f"binaries/{plat}/{iface.modelIdentifier}{fmpy.sharedLibraryExtension}"
@@ -463,7 +744,8 @@ class FMUPlant:
         self.fmu_info = {"path": str(self.path.resolve()), "guid": self.guid,
                          "fmi_version": md.fmiVersion, "interface": interface,
                          "model_name": md.modelName,
-                         "mapping": {r: v.name for r, v in self.roles.items()},
+                         "mapping": {r: b.label for r, b in self.bindings.items()},
+                         "units": {r: _unit(v) for r, v in self.roles.items()},
                          "default_step": float(step) if step else None,
                          "variable_step": bool(md.coSimulation is not None and md.coSimulation
                                                .canHandleVariableCommunicationStepSize)}
@@ -475,6 +757,7 @@ class FMUPlant:
         self.fmi_state = LOADED
         self._trace = fmi_trace
         self._load(iface.modelIdentifier, instance_name)
+        _LIVE.setdefault(str(self.guid), weakref.WeakSet()).add(self)
         try:
             self._prepare_buffers()
         except Exception:
@@ -484,23 +767,23 @@ class FMUPlant:
     # --- setup -------------------------------------------------------------------
 
     def _check_parameters(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The start values ``params`` converted to their variables' types (arrays
+        as flat lists), or one UserError naming every value that cannot be set."""
         by_name = {v.name: v for v in self.md.modelVariables}
-        bad = []
+        bad, out = [], {}
         for name, value in params.items():
             v = by_name.get(name)
-            if v is None:
-                bad.append(f"{name!r} is not a variable of the FMU")
-            elif v.variability == "constant" or v.causality in ("output", "independent"):
-                bad.append(f"{name!r} ({v.causality}, {v.variability}) cannot be set")
-            elif (_var_type(v) == "Boolean") != isinstance(value, bool) or \
-                    not isinstance(value, (bool, int, float)):
-                bad.append(f"{name!r} is of type {_var_type(v)}, got {value!r}")
+            try:
+                if v is None:
+                    raise ValueError(f"{name!r} is not a variable of the FMU")
+                out[name] = _start_value(v, value, self.md)
+            except ValueError as exc:
+                bad.append(str(exc))
         if bad:
-            params_ = [v.name for v in self.md.modelVariables
-                       if v.causality in ("parameter", "input") and v.variability != "constant"]
+            params_ = [v.name for v in self.md.modelVariables if _settable(v)]
             raise _fail(f"cannot set parameters of FMU {self.path.name!r}: {'; '.join(bad)} "
                         f"(settable: {', '.join(params_) or 'none'})")
-        return params
+        return out
 
     def _load(self, model_identifier: str, instance_name: str) -> None:
         from fmpy import fmi2, fmi3
@@ -560,11 +843,74 @@ class FMUPlant:
         self._set_name, self._get_name = (("fmi3SetFloat64", "fmi3GetFloat64") if self.fmi3
                                           else ("fmi2SetReal", "fmi2GetReal"))
         self._set, self._get = self._fn[self._set_name], self._fn[self._get_name]
+        # Roles on Float32 or integer variables or on array elements are read and set
+        # through typed accessors (_bind_typed_calls) behind the same _set / _get
+        # calls; with scalar Float64 variables only, _set and _get are the FMI
+        # functions themselves.
+        self._typed = not all(b.direct for b in self.bindings.values())
+        if self._typed:
+            self._set = self._get = _call
         if self.fmi3:
             self._evt, self._term = ctypes.c_bool(), ctypes.c_bool()
             self._early, self._last = ctypes.c_bool(), c_double()
             self._do_step_args = (byref(self._evt), byref(self._term), byref(self._early),
                                   byref(self._last))
+
+    def _accessor(self, binding: RoleBinding, kind: str):
+        """``(name, function, vr array, value buffer)`` of the FMI getter (kind
+        "Get") or setter ("Set") of ``binding``'s variable."""
+        tp = binding.type  # FMI 2: Real or Integer, FMI 3: Float64, Float32, Int8 ...
+        name = f"fmi3{kind}{tp}" if self.fmi3 else f"fmi2{kind}{tp}"
+        return (name, self._fn[name], (c_uint * 1)(binding.variable.valueReference),
+                (_CTYPES[tp] * binding.size)())
+
+    def _reader(self, comp, bindings: list[RoleBinding], out) -> Any:
+        """A call that reads ``bindings`` into ``out[0], out[1], ...`` as floats
+        and returns the worst status (naming the failing getter in _get_name)."""
+        parts = [(*self._accessor(b, "Get"), b.index, b.size) for b in bindings]
+        n3 = self.fmi3
+
+        def read() -> int:
+            worst = 0
+            for k, (name, f, vr, buf, i, n) in enumerate(parts):
+                st = f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+                if st:
+                    if st > 1:
+                        self._get_name = name
+                        return st
+                    worst = 1
+                out[k] = buf[i]
+            return worst
+        return read
+
+    def _writer(self, comp, binding: RoleBinding) -> Any:
+        """A call that sets ``binding`` to ``_u_buf[0]``, converted to its type
+        (rounded and clipped for an integer type); an array input's other
+        elements keep the values read after initialisation."""
+        name, f, vr, buf = self._accessor(binding, "Set")
+        i, n, src, n3 = binding.index, binding.size, self._u_buf, self.fmi3
+        if n > 1:
+            get_name, get, _, _ = self._accessor(binding, "Get")
+            self._check(get(comp, vr, 1, buf, n), get_name, self._t)
+        lo_hi = _int_bounds(binding.variable)
+
+        if lo_hi is None:
+            def write() -> int:
+                buf[i] = src[0]
+                return f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+        else:
+            lo, hi = lo_hi
+
+            def write() -> int:
+                u = src[0]
+                if u != u:
+                    raise FMUError(f"FMU {self.path.name!r}: the force is not a number at "
+                                   f"t = {self._t:.6g} s; {binding.label!r} is an integer",
+                                   "fmu_error")
+                buf[i] = lo if u <= lo else hi if u >= hi else round(u)
+                return f(comp, vr, 1, buf, n) if n3 else f(comp, vr, 1, buf)
+        self._set_name = name
+        return write
 
     def _last_log(self) -> str:
         msgs = [m for m in self.log if not m.startswith("[OK]")]
@@ -588,6 +934,10 @@ class FMUPlant:
         """The state after a call returned ``status`` (> Warning)."""
         if status == 4:
             self.fmi_state = FATAL
+            for other in list(_LIVE.get(str(self.guid), ())):
+                if other is not self and other._fmu is not None:
+                    other.fmi_state = FATAL
+                    other._fatal_elsewhere = True
         elif status == 2:
             # Discard leaves the instance usable, except that an FMI 2.0 CS
             # step that returned it moves the slave to stepFailed
@@ -597,29 +947,38 @@ class FMUPlant:
             if self.fmi_state != FATAL:
                 self.fmi_state = ERROR
 
-    def _set_start_values(self) -> None:
+    def _fmi2_discarded(self, t: float) -> None:
+        """After fmi2DoStep returned Discard, ask fmi2GetBooleanStatus(fmi2Terminated)
+        as FMI 2.0 intends: True means the slave has ended the simulation
+        (status fmu_terminated), else the step was refused (fmu_discard)."""
+        self._failed(2, "fmi2DoStep")
+        flag = ctypes.c_int(0)
+        try:
+            st = self._fn["fmi2GetBooleanStatus"](self._comp, 3, byref(flag))  # fmi2Terminated
+        except Exception:
+            st = 3
+        if st in (3, 4):  # an Error or Fatal of the query itself decides the state
+            self._failed(st, "fmi2GetBooleanStatus")
+        terminated = st in (0, 1) and bool(flag.value)
+        what = ("; fmi2GetBooleanStatus(fmi2Terminated) says the FMU ended the simulation"
+                if terminated else "")
+        raise FMUError(f"FMU {self.path.name!r}: fmi2DoStep returned Discard at t = {t:.6g} s"
+                       f"{what}{self._last_log()}",
+                       "fmu_terminated" if terminated else "fmu_discard")
+
+    def _set_start_values(self, settable) -> None:
+        """Set the start values of the variables ``settable(variable)`` accepts, by
+        FMPy's own rules (fmpy.simulation.apply_start_values: the setter of the
+        variable's type, arrays as all their elements)."""
         from fmpy.fmi1 import FMICallException
+        from fmpy.simulation import apply_start_values
 
         by_name = {v.name: v for v in self.md.modelVariables}
-        fmu = self._fmu
         for name, value in self.parameters.items():
-            v = by_name[name]
-            tp = _var_type(v)
+            if not settable(by_name[name]):
+                continue
             try:
-                if self.fmi3:
-                    if tp == "Boolean":
-                        fmu.setBoolean([v.valueReference], [bool(value)])
-                    elif tp.startswith("Float"):
-                        getattr(fmu, "set" + tp)([v.valueReference], [float(value)])
-                    else:
-                        getattr(fmu, "set" + tp)([v.valueReference], [int(value)])
-                else:
-                    if tp == "Boolean":
-                        fmu.setBoolean([v.valueReference], [bool(value)])
-                    elif tp == "Integer" or tp == "Enumeration":
-                        fmu.setInteger([v.valueReference], [int(value)])
-                    else:
-                        fmu.setReal([v.valueReference], [float(value)])
+                apply_start_values(self._fmu, self.md, {name: value})
             except FMICallException as exc:
                 self._failed(exc.status, exc.function)
                 raise FMUError(f"FMU {self.path.name!r} rejected parameter {name} = {value!r}: "
@@ -630,9 +989,12 @@ class FMUPlant:
     def reset(self, t0: float = 0.0) -> None:
         """Instantiate (or reset) the FMU, set start values and initialise at t0."""
         from fmpy.fmi1 import FMICallException
+        from fmpy.simulation import settable_in_instantiated
 
         if self.fmi_state == FATAL:
-            raise FMUError(f"FMU {self.path.name!r} cannot be reset: a call returned Fatal "
+            where = "another instance of this FMU" if getattr(self, "_fatal_elsewhere", False) \
+                else "a call"
+            raise FMUError(f"FMU {self.path.name!r} cannot be reset: {where} returned Fatal "
                            "before", "fmu_fatal")
         if self._fmu is None:
             raise FMUError(f"FMU {self.path.name!r} cannot be reset: it was closed",
@@ -650,10 +1012,11 @@ class FMUPlant:
             if not self.fmi3:
                 step = "fmi2SetupExperiment"
                 fmu.setupExperiment(startTime=t0)
-            self._set_start_values()
+            self._set_start_values(settable_in_instantiated)
             step = "EnterInitializationMode"
             fmu.enterInitializationMode(**({"startTime": t0} if self.fmi3 else {}))
             self.fmi_state = INITIALIZATION
+            self._set_start_values(_only_in_initialization_mode)
             step = "ExitInitializationMode"
             fmu.exitInitializationMode()
             self.fmi_state = STEP if self.interface == "cs" else EVENT
@@ -671,6 +1034,7 @@ class FMUPlant:
             raise FMUError(f"FMU {self.path.name!r} failed to initialise ({step}): {exc}"
                            f"{self._last_log()}", "fmu_init_failed") from None
         if self.interface == "me":
+            self.me_events = []
             self._me_prepare()
         self._bind_calls()
         self._read_initial()
@@ -678,14 +1042,24 @@ class FMUPlant:
     def _bind_calls(self) -> None:
         """Argument tuples of the per-step FMI calls (after instantiation)."""
         c, n3 = self._comp, self.fmi3
-        self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
-        self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
-            if self._has_a else ()
-        self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
-            ((self._n_out,) if n3 else ())
+        if self._typed:
+            self._bind_typed_calls(c)
+        else:
+            self._set_u_args = (c, self._u_vr, 1, self._u_buf) + ((1,) if n3 else ())
+            self._get_a_args = (c, self._a_vr, 1, self._a_buf) + ((1,) if n3 else ()) \
+                if self._has_a else ()
+            self._get_out_args = (c, self._out_vr, self._n_out, self._out_buf) + \
+                ((self._n_out,) if n3 else ())
         if self.interface == "cs":
             self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
             self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
+
+    def _bind_typed_calls(self, c) -> None:
+        b = self.bindings
+        self._set_u_args = (self._writer(c, b["u"]),)
+        self._get_out_args = (self._reader(c, [b["x"]] + ([b["v"]] if self._has_v else []),
+                                           self._out_buf),)
+        self._get_a_args = (self._reader(c, [b["a"]], self._a_buf),) if self._has_a else ()
 
     def set_input(self, u: float) -> None:
         self._u_buf[0] = u
@@ -710,6 +1084,8 @@ class FMUPlant:
             else:
                 st = self._do_step(self._comp, t, dt, 1)
                 if st:
+                    if st == 2:
+                        self._fmi2_discarded(t)
                     self._check(st, "fmi2DoStep", t)
         else:
             self._me_step(t, dt)
@@ -800,31 +1176,59 @@ class FMUPlant:
 
     def _me_settle(self) -> None:
         """Event iteration after initialisation, then continuous-time mode."""
+        self._me_t_next = math.inf
+        self._me_event_iteration(self._t, "initialisation")
+
+    def _me_event_iteration(self, t: float, kind: str) -> bool:
+        """Event mode at time t: iterate until the discrete states settle, take
+        the next time event, return to continuous-time mode. Whether the
+        continuous states changed."""
+        from fmpy.fmi1 import FMICallException
+
         fmu = self._fmu
-        if self.fmi3:
-            for _ in range(100):
-                need, terminate, *_ = fmu.updateDiscreteStates()
+        init = kind == "initialisation"
+        changed = False
+        try:
+            if not init:
+                fmu.enterEventMode()
+                self.fmi_state = EVENT
+            update = fmu.updateDiscreteStates if self.fmi3 else fmu.newDiscreteStates
+            for _ in range(_ME_EVENT_ITERATIONS):
+                need, terminate, _, values_changed, next_defined, next_time = update()
+                changed = changed or bool(values_changed)
                 if terminate:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
+                    word = "fmu_init_failed" if init else "fmu_terminated"
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate "
+                                   + ("during initialisation" if init else
+                                      f"the simulation at t = {t:.6g} s (in event mode)")
+                                   + self._last_log(), word)
                 if not need:
                     break
-        else:
-            for _ in range(100):
-                info = fmu.newDiscreteStates()
-                if info[1]:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
-                if not info[0]:
-                    break
-        fmu.enterContinuousTimeMode()
+            else:
+                raise FMUError(f"FMU {self.path.name!r}: the event iteration at t = {t:.6g} s "
+                               f"did not settle in {_ME_EVENT_ITERATIONS} updates",
+                               "fmu_init_failed" if init else "fmu_error")
+            self._me_t_next = float(next_time) if next_defined else math.inf
+            fmu.enterContinuousTimeMode()
+        except FMICallException as exc:
+            if init:
+                raise
+            self._failed(exc.status, exc.function)
+            raise FMUError(f"FMU {self.path.name!r}: {exc.function} returned "
+                           f"{_STATUS.get(exc.status, exc.status)} at t = {t:.6g} s (event mode)"
+                           f"{self._last_log()}", {2: "fmu_discard", 4: "fmu_fatal"}
+                           .get(exc.status, "fmu_error")) from None
         self.fmi_state = CONTINUOUS
+        if not init:
+            self.me_events.append((t, kind))
+        return changed
 
     def _me_prepare(self) -> None:
         n = int(self.md.numberOfContinuousStates)
         if n < 1:
             raise _fail(f"FMU {self.path.name!r} (Model Exchange) has no continuous states")
         self._nx = n
+        self._nz = int(self.md.numberOfEventIndicators or 0)
         self._xs = (c_double * n)()
         self._dx = (c_double * n)()
         p = "fmi3" if self.fmi3 else "fmi2"
@@ -837,6 +1241,41 @@ class FMUPlant:
         self._terminate = (ctypes.c_bool if self.fmi3 else c_int)()
         st = self._fn[p + "GetContinuousStates"](self._comp, self._xs, n)
         self._check(st, "GetContinuousStates", self._t)
+        if self.me_solver == "dopri5":
+            from . import me_integrator as mi
+
+            if ctypes.sizeof(ctypes.c_void_p) != 8:
+                raise _fail("plant.me_solver = \"dopri5\" calls the FMU from compiled code "
+                            "on 64-bit platforms only; use \"rk4\" here")
+
+            der = "fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"
+            self._me_names = [der if f == "GetDerivatives" else p + f for f in mi.FUNCTIONS]
+            dll = self._fmu.dll
+            addresses = [ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+                         for name in self._me_names]
+            ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol)
+            ws.y[:] = self._xs[:n]
+            self._ws, self._ws_stats = ws, ws.stats
+            self._me_read_indicators()
+        elif self._nz:
+            raise _fail(f"FMU {self.path.name!r} has {self._nz} event indicator(s), which "
+                        "plant.me_solver = \"rk4\" does not locate; use \"dopri5\"")
+
+    def _me_read_indicators(self) -> None:
+        if self._nz:
+            buf = (c_double * self._nz)()
+            self._check(self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetEventIndicators"](
+                self._comp, buf, self._nz), "GetEventIndicators", self._t)
+            self._ws.z_ref[:] = buf[:]
+
+    def _me_after_event(self) -> None:
+        """States and indicators read back after an event (their values may have changed)."""
+        n = self._nx
+        st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+            self._comp, self._xs, n)
+        self._check(st, "GetContinuousStates", self._t)
+        self._ws.y[:] = self._xs[:n]
+        self._me_read_indicators()
 
     def _me_derivatives(self, t: float, states: list[float]) -> list[float]:
         xs, n, comp = self._xs, self._nx, self._comp
@@ -854,6 +1293,87 @@ class FMUPlant:
         return self._dx[:n]
 
     def _me_step(self, t: float, dt: float) -> None:
+        if self.me_solver == "dopri5":
+            self._me_step_dopri5(t, dt)
+        else:
+            self._me_step_rk4(t, dt)
+
+    def _me_step_dopri5(self, t: float, dt: float) -> None:
+        """From t to t + dt with the compiled DOPRI5 integrator, stopping at every
+        time, state and step event for the event iteration."""
+        t_end = t + dt
+        tol = 1e-12 * max(1.0, abs(t_end))
+        status = None
+        if self._me_t_next > t_end + tol:
+            status = self._ws.run(t, t_end)
+            if status == 0:  # no event: the common case
+                stats, w = self._ws_stats, self._ws.WARNINGS
+                if stats[w]:
+                    self.warnings += int(stats[w])
+                    stats[w] = 0
+                return
+        self._me_step_events(t, t_end, tol, status)
+
+    def _me_step_events(self, t: float, t_end: float, tol: float, status: int | None) -> None:
+        """The step from t to t_end with its events; ``status`` is that of an
+        integration from t already made (it stopped before t_end), or None."""
+        from . import me_integrator as mi
+
+        ws = self._ws
+        t_now, events = t, 0
+        while True:
+            if status is None:
+                t_next = self._me_t_next
+                if t_next <= t_now + tol:
+                    kind = "time"  # due now
+                else:
+                    time_event = t_next <= t_end + tol
+                    target = t_end if t_next >= t_end - tol else t_next
+                    status = ws.run(t_now, target)
+                    if status == mi.REACHED:
+                        status, t_now = None, target
+                        if not time_event:
+                            break
+                        kind = "time"
+            if status is not None:  # stopped before the target
+                t_now = ws.time
+                self._me_stopped(status, t_now)
+                kind = "state" if status == mi.STATE_EVENT else "step"
+                status = None
+            events += 1
+            if events > _ME_EVENTS_PER_STEP:
+                raise FMUError(f"FMU {self.path.name!r}: more than {_ME_EVENTS_PER_STEP} events "
+                               f"between t = {t:.6g} s and {t_end:.6g} s (chattering)",
+                               "fmu_error")
+            if kind == "time":
+                self._check(self._f_set_time(self._comp, t_now), "SetTime", t_now)
+            self._me_event_iteration(t_now, kind)
+            self._me_after_event()
+            if t_now >= t_end - tol:
+                break
+        self.warnings += int(ws.stats[ws.WARNINGS])
+        ws.stats[ws.WARNINGS] = 0
+
+    def _me_stopped(self, status: int, t: float) -> None:
+        """Raise FMUError unless the integrator stopped at a state or step event."""
+        from . import me_integrator as mi
+
+        ws = self._ws
+        if status == mi.FMI_FAILED:
+            fn, st = ws.failed
+            name = self._me_names[mi.FUNCTIONS.index(fn)]
+            if self._trace is not None:
+                self._trace(name, st)
+            self._check(st, name, t)
+        if status == mi.TERMINATE:
+            raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                           f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+        if status not in (mi.STATE_EVENT, mi.STEP_EVENT):
+            raise FMUError(f"FMU {self.path.name!r}: the Model Exchange integration stopped at "
+                           f"t = {t:.6g} s: {mi.STATUS_NAMES[status]} (plant.me_rtol = "
+                           f"{self.me_rtol:g}, plant.me_atol = {self.me_atol:g})", "fmu_error")
+
+    def _me_step_rk4(self, t: float, dt: float) -> None:
         n = self._nx
         y = self._xs[:n]
         h = dt / self.me_substeps
@@ -879,3 +1399,8 @@ class FMUPlant:
         if self._terminate.value:
             raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
                            f"t = {t + dt:.6g} s{self._last_log()}", "fmu_terminated")
+        if self._enter_event.value:
+            if self._me_event_iteration(t + dt, "step"):
+                st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+                    self._comp, self._xs, n)
+                self._check(st, "GetContinuousStates", t + dt)

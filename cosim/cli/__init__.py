@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
-from ..errors import UserError
+from ..errors import Interrupted, UserError
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES: list[str] = [
@@ -64,9 +65,15 @@ def _main(argv: list[str] | None) -> int:
     except UserError as exc:
         print(f"fpt-cosim: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("fpt-cosim: interrupted", file=sys.stderr)
-        return 130
+        return 128 + exc.signum if isinstance(exc, Interrupted) else 130
+    except BrokenPipeError:
+        # The reader of stdout went away (`fpt-cosim run | head`): whatever the
+        # command wrote to disk is complete; say nothing more on the closed
+        # pipe, and exit as a shell expects of a process stopped by SIGPIPE.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 def _end(rc: int) -> None:

@@ -43,6 +43,9 @@ def register(subparsers) -> None:
                    help="start value of an FMU variable (repeatable)")
     p.add_argument("--model-plant", action="store_true",
                    help="use the in-process model instead of an FMU")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMU in a child process, so a crashing FMU cannot take the "
+                   "run down (sets plant.isolate)")
     solvers = "; ".join(f"{name}: {cls.summary}" for name, cls in SOLVERS.items())
     for flag, key, kwargs in _KEY_FLAGS:
         kwargs = dict(kwargs, dest=key)
@@ -85,6 +88,8 @@ def _overrides(args) -> list:
     ov += [(key, value) for key, value in vars(args).items() if "." in key and value is not None]
     if args.model_plant:
         ov.append(("plant.kind", "model"))
+    if args.isolate:
+        ov.append(("plant.isolate", True))
     if args.no_adaptive:
         ov.append(("tracker.adaptive", False))
     if args.eigenvalues:
@@ -111,6 +116,7 @@ def _first_run(solver: str, quiet: bool) -> None:
 
 
 def cmd_run(args) -> int:
+    from ..errors import sigterm_interrupts
     from ..master import format_summary, run
     from ..scenario import load_scenario
 
@@ -123,7 +129,8 @@ def cmd_run(args) -> int:
 
         figures = FigureProcess.start()  # imports matplotlib while the run runs
     try:
-        result = run(scenario, out_dir=out)
+        with sigterm_interrupts():  # SIGTERM: as Ctrl-C, exit code 143
+            result = run(scenario, out_dir=out)
     except BaseException:
         if figures is not None:
             figures.close()
@@ -146,8 +153,9 @@ def cmd_run(args) -> int:
     elif figures is not None:
         figures.close()
     if not result.ok:
-        print(f"fpt-cosim: error: {result.message} (status {result.status}; the partial run "
-              f"is in {out})", file=sys.stderr)
+        kept = "what could be written is" if result.out_dir is None else "the partial run is"
+        print(f"fpt-cosim: error: {result.message} (status {result.status}; {kept} in {out})",
+              file=sys.stderr)
     return result.exit_code
 
 

@@ -4,7 +4,7 @@ A sweep file is a scenario file (the base of every run) with one more table::
 
     [sweep]
     seed = 7                       # random samples are a function of this seed
-    keep = ["run.json"]            # what each run's folder holds (default: every file)
+    keep = ["horizons.csv"]        # what each run's folder holds besides run.json (default: all)
 
     [sweep.grid]                   # every value of every field: one factor each
     "fpt.a_opt" = [-1e-5, -1e-3, -1e-2]
@@ -99,8 +99,9 @@ class SweepSpec:
     base: str | None = None
     """Optional path of the base scenario file (relative to the sweep file)."""
     keep: tuple[str, ...] | None = None
-    """The files each run's folder keeps (names of :data:`cosim.results.RUN_FILES`);
-    None: all of them, empty: no run folders (only the journal and summary.csv)."""
+    """The files each run's folder keeps: run.json and names of
+    :data:`cosim.results.RESULT_FILES`; None: all of them, empty: no run folders
+    (only the journal and summary.csv)."""
     fields: tuple[str, ...] = field(init=False)
     """All swept fields, in the order of the factors."""
 
@@ -277,21 +278,24 @@ def parse_sweep_table(table: Mapping[str, Any]) -> SweepSpec:
 
 
 def _keep(value: object) -> tuple[str, ...] | None:
-    """``[sweep] keep``: a list of run folder files, or "all" (the default) or "none"."""
-    from ..results import RUN_FILES
+    """``[sweep] keep``: the data files of each run's folder besides its run.json
+    (always written: it marks the folder complete), or "all" (the default) or
+    "none" (no run folders)."""
+    from ..results import RESULT_FILES
 
+    names = ("run.json",) + RESULT_FILES
     if value is None or value == "all":
         return None
     if value == "none":
         return ()
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise UserError(f'sweep: keep must be "all", "none" or a list of run folder files '
-                        f"({', '.join(RUN_FILES)}), got {value!r}")
-    unknown = [v for v in value if v not in RUN_FILES]
+                        f"({', '.join(names)}), got {value!r}")
+    unknown = [v for v in value if v not in names]
     if unknown:
         raise UserError(f"sweep: keep names no run folder file {', '.join(map(repr, unknown))} "
-                        f"(files: {', '.join(RUN_FILES)})")
-    return tuple(dict.fromkeys(value))
+                        f"(files: {', '.join(names)})")
+    return tuple(dict.fromkeys(["run.json"] + [v for v in value if v != "run.json"]))
 
 
 def expand(spec: SweepSpec) -> list[RunSpec]:

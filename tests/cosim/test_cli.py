@@ -69,7 +69,7 @@ def test_config_file(tmp_path):
 def test_inspect(build_fmu, fmi_version, capsys):
     assert main(["inspect", str(build_fmu("duffing", fmi_version))]) == 0
     out = capsys.readouterr().out
-    assert "real inputs (role u):        F" in out
+    assert "inputs for the force u:       F" in out
     assert "--map u=F,x=pos,v=vel,a=acc" in out
     for name in ("pos", "vel", "acc"):
         assert name in out
@@ -188,7 +188,7 @@ def _case_fmu(case, build_fmu, tmp_path):
     ("malformed", "malformed modelDescription.xml", "setup_error", 2, 0),
     ("no_binary", "no binary for this platform", "setup_error", 2, 0),
     ("missing_variable", "no variable 'force'", "setup_error", 2, 0),
-    ("no_real_input", "no real input variable", "setup_error", 2, 0),
+    ("no_real_input", "no numeric input variable", "setup_error", 2, 0),
     ("fail_init", "failed to initialise", "fmu_init_failed", 3, 0),
     ("error_mid_run", "returned Error at t = 0.02 s", "fmu_error", 3, 20),
     ("discard_mid_run", "returned Discard at t = 0.02 s", "fmu_discard", 3, 20),
@@ -245,3 +245,19 @@ def test_a_run_without_steps_has_no_nan_in_its_summary_and_nothing_to_plot(tmp_p
     err = capsys.readouterr().err
     assert "holds no recorded step" in err and "setup_error" in err
     assert not list(out.glob("*.png"))
+
+
+def test_a_closed_stdout_ends_quietly_with_the_results_on_disk(vdp_fmu, tmp_path):
+    """`fpt-cosim run | head` with the reader gone before the summary: no
+    traceback, the exit status of a process stopped by SIGPIPE, and a complete
+    run folder."""
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "cosim", "run", "--plant", str(vdp_fmu),
+                          "--t-end", "0.05", "--no-plots", "--no-progress", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    p.stdout.close()
+    err = p.stderr.read()
+    assert p.wait(timeout=120) == 141, err
+    assert "Traceback" not in err, err
+    assert json.loads((out / "run.json").read_text())["status"] == "ok"
+    assert len(pd.read_csv(out / "steps.csv")) == 50

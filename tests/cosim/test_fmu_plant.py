@@ -109,12 +109,12 @@ def test_mapping_wrong_causality(vdp_fmu):
 
 
 def test_mapping_wrong_type(build_fmu, fmi_version):
-    with pytest.raises(UserError, match="'fail_init' is of type Boolean, not a real"):
+    with pytest.raises(UserError, match="'fail_init' is of type Boolean, not a floating-point number"):
         FMUPlant(build_fmu("faulty", fmi_version), mapping={"x": "fail_init"})
 
 
-def test_no_real_input(vdp_fmu, tmp_path):
-    with pytest.raises(UserError, match="no real input variable"):
+def test_no_numeric_input(vdp_fmu, tmp_path):
+    with pytest.raises(UserError, match="no numeric input variable"):
         FMUPlant(without_inputs(vdp_fmu, tmp_path / "noinput.fmu"))
 
 
@@ -221,7 +221,7 @@ def test_model_exchange_only_fmu_is_integrated_by_the_master(vdp_fmu, tmp_path):
     f = model_exchange_only(vdp_fmu, tmp_path / "me.fmu")
     with pytest.raises(UserError, match="no Co-Simulation interface"):
         FMUPlant(f, interface="cs")
-    p = FMUPlant(f)  # auto: the only interface there is
+    p = FMUPlant(f, me_solver="rk4")  # auto: the only interface there is
     m = ModelPlant(preset("exact"))
     try:
         assert p.interface == "me"

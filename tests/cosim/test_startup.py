@@ -115,7 +115,7 @@ atexit.register(lambda: print("exit handler ran", flush=True))
 def late():  # still running when the command is done: it waits for the folder it writes
     import os, time
     for _ in range(600):
-        if os.path.exists(sys.argv[-1] + "/run.json") or "bad.key=1" in sys.argv:
+        if os.path.exists(sys.argv[-1] + "/steps.csv") or "bad.key=1" in sys.argv:
             break
         time.sleep(0.05)
     time.sleep(0.3)

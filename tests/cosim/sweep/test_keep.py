@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from cosim.errors import UserError
-from cosim.results import RUN_FILES
+from cosim.results import RESULT_FILES
 from cosim.sweep import load_sweep, run_sweep
 from cosim.sweep.spec import parse_sweep_table
 from cosim.sweep.store import read_summary
@@ -70,7 +70,7 @@ def test_keep_writes_only_the_named_files(tmp_path, workers):
     kept_runs = sorted((kept / "runs").iterdir())
     assert [p.name for p in full_runs] == [p.name for p in kept_runs] and len(kept_runs) == 2
     for f, k in zip(full_runs, kept_runs):
-        assert {p.name for p in f.iterdir()} == set(RUN_FILES)
+        assert {p.name for p in f.iterdir()} == set(RESULT_FILES) | {"run.json"}
         assert {p.name for p in k.iterdir()} == {"run.json", "horizons.csv"}
         assert _untimed(k / "horizons.csv") == _untimed(f / "horizons.csv")
     _same(_metrics(full), _metrics(kept))
@@ -111,3 +111,5 @@ def test_keep_values():
     assert parse_sweep_table({}).keep is None
     assert parse_sweep_table({"keep": "none"}).keep == ()
     assert parse_sweep_table({"keep": ["run.json", "run.json"]}).keep == ("run.json",)
+    assert parse_sweep_table({"keep": []}).keep == ("run.json",)       # run.json: always
+    assert parse_sweep_table({"keep": ["steps.csv"]}).keep == ("run.json", "steps.csv")
