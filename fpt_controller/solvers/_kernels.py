@@ -61,7 +61,7 @@ TERMS = ("1", "x", "v", "x^2", "x*v", "v^2", "x^3", "x^2*v", "x*v^2", "v^3",
 #: Offsets in ``cfg``: eps, the four flags, the blocks of f and of g.  A block holds the
 #: coefficients over TERMS, then the multiples the partials of the monomials use:
 #: 2 c[x^2], 2 c[v^2], 3 c[x^3], 6 c[x^3], 2 c[x^2*v], 2 c[x*v^2], 3 c[v^3], 6 c[v^3].
-EPS, TRIG, TANH, GVAR, GTRANS, F0 = 7, 8, 9, 10, 11, 12
+EPS, TRIG, TANH, GVAR, GTRANS, SHAPE9, F0 = 7, 8, 9, 10, 11, 12, 13
 BLOCK = len(TERMS) + 8
 G0 = F0 + BLOCK
 #: Offset in ``cfg`` of the control bounds ``u_min, u_max``.
@@ -79,8 +79,13 @@ def model_block(eps, f, g) -> tuple:
     tanh = fc[12] != 0.0 or gc[12] != 0.0
     gvar = any(c != 0.0 for c in gc[1:])
     gtrans = any(c != 0.0 for c in gc[10:])
-    return ((float(eps), float(trig), float(tanh), float(gvar), float(gtrans))
+    shape9 = not (trig or tanh or gvar) and all(fc[i] == 0.0 for i in _NOT_IN_SHAPE9)
+    return ((float(eps), float(trig), float(tanh), float(gvar), float(gtrans), float(shape9))
             + _block(fc) + _block(gc))
+
+
+#: The terms of f outside eq. (9)'s shape ``f = c_1 + c_x x + c_v v + c_x3 x^3 + c_x2v x^2 v``.
+_NOT_IN_SHAPE9 = tuple(i for i, t in enumerate(TERMS) if t not in ("1", "x", "v", "x^3", "x^2*v"))
 
 
 def _block(c) -> tuple:
@@ -88,6 +93,27 @@ def _block(c) -> tuple:
     products it would form, so the values are the same)."""
     return tuple(c) + (2.0 * c[3], 2.0 * c[5], 3.0 * c[6], 6.0 * c[6], 2.0 * c[7], 2.0 * c[8],
                        3.0 * c[9], 6.0 * c[9])
+
+
+@_jit
+def _whole(p):
+    """``p`` as an int when it is a whole number in ``[0, 64]``, else -1: the exponents
+    :func:`_apow2` raises to by repeated multiplication."""
+    if 0.0 <= p <= 64.0 and p == math.floor(p):
+        return int(p)
+    return -1
+
+
+@_jit_inline
+def _ipow(x, k):
+    """``x ** k`` for an int ``k >= 0``, by repeated squaring."""
+    r = 1.0
+    while k > 0:
+        if k & 1:
+            r *= x
+        x *= x
+        k >>= 1
+    return r
 
 
 @_jit
@@ -100,11 +126,13 @@ def _spow(x, p):
     return -((-x) ** p)
 
 
-@_jit
-def _apow2(x, alpha):
-    """``|x|^(alpha - 2)`` with the reference's convention at x = 0."""
+@_jit_inline
+def _apow2(x, alpha, k):
+    """``|x|^(alpha - 2)`` with the reference's convention at x = 0; ``k = _whole(alpha - 2)``."""
     if x == 0.0:
         return 1.0 if alpha == 2.0 else 0.0
+    if k >= 0:
+        return _ipow(abs(x), k)
     return abs(x) ** (alpha - 2.0)
 
 
@@ -133,6 +161,21 @@ def _polynomial(c, k, a, v):
     dxv = (c[k + 4] + c[d + 4] * a) + c[d + 5] * v
     dvv = (c[d + 1] + c[d + 5] * a) + c[d + 7] * v
     return val, dx, dv, dxx, dxv, dvv
+
+
+@_jit
+def _shape9(c, k, a, v):
+    """:func:`_polynomial` for a block whose only terms are ``1, x, v, x^3, x^2*v``
+    (eq. 9's shape): the same sums with the zero terms left out, so the same values."""
+    x2 = a * a
+    xv = a * v
+    d = k + 13                                  # the multiples, see BLOCK
+    val = ((c[k] + c[k + 1] * a) + c[k + 2] * v) + (c[k + 6] * (x2 * a) + c[k + 7] * (x2 * v))
+    dx = (c[k + 1] + c[d + 2] * x2) + c[d + 4] * xv
+    dv = c[k + 2] + c[k + 7] * x2
+    dxx = c[d + 3] * a + c[d + 4] * v
+    dxv = c[d + 4] * a
+    return val, dx, dv, dxx, dxv, 0.0
 
 
 @_jit
@@ -170,6 +213,8 @@ def _model(a, v, u, cfg):
     too), so that a caller pays only for the values it uses.  A member without
     ``sin``, ``cos`` or ``tanh`` terms takes the polynomial path, and a
     constant ``g`` is not evaluated as a function."""
+    if cfg[SHAPE9] != 0.0:
+        return _affine(_shape9(cfg, F0, a, v), (cfg[G0], 0.0, 0.0, 0.0, 0.0, 0.0), u, False)
     gvar = cfg[GVAR] != 0.0
     if cfg[TRIG] == 0.0 and cfg[TANH] == 0.0:
         G = _polynomial(cfg, G0, a, v) if gvar else (cfg[G0], 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -205,9 +250,9 @@ def _gradient(X, x1, x2, xn, cfg, g):
     dt2 = dt * dt
     for i in range(m):
         g[i] = 0.0
+    a = x1
+    b = x2
     for j in range(m):
-        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
-        b = x2 if j == 0 else X[j - 1]
         c = X[j]
         u = X[m + j]
         lam = X[2 * m + j]
@@ -220,6 +265,8 @@ def _gradient(X, x1, x2, xn, cfg, g):
         s = u / au
         g[m + j] = bu * alu / au * _spow(s, alu - 1.0) - lam * dt2 * fu
         g[2 * m + j] = ((c - b) - (b - a)) - dt2 * f
+        a = b
+        b = c
     # tracking, then the 1, -2, 1 part as a second difference of lambda (see problem.py)
     for i in range(m):
         e = (xn[i + 2] - X[i]) / ax
@@ -238,11 +285,18 @@ def _gradient(X, x1, x2, xn, cfg, g):
 @_jit
 def _floor(X, x1, x2, xn, cfg):
     """Round-off floor of ``||grad Psi||`` (see HorizonProblem.gradient_floor)."""
+    return _floor_into(X, x1, x2, xn, cfg, np.empty(X.shape[0] // 3))
+
+
+@_jit
+def _floor_into(X, x1, x2, xn, cfg, rx):
+    """:func:`_floor` with work space ``rx`` (at least ``G - 2`` entries)."""
     n = X.shape[0]
     m = n // 3
     dt, ax, alx, au, alu, bu, wt = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
     dt2 = dt * dt
-    rx = np.zeros(m)
+    for j in range(m):
+        rx[j] = 0.0
     acc = 0.0
     for j in range(m):
         a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
@@ -267,7 +321,7 @@ def _floor(X, x1, x2, xn, cfg):
 
 
 @_jit
-def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
+def _gradient_coefficients(X, x1, x2, xn, cfg, g, co, whole):
     """:func:`_gradient` into ``g`` (its norm returned) and the per-constraint Hessian
     coefficients into ``co`` (shape (N_COEFFICIENTS, m)), in one pass (one power per
     cost term).
@@ -284,11 +338,13 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
     dt2 = dt * dt
     cx = alx * (alx - 1.0) / (ax * ax)
     cu = bu * alu * (alu - 1.0) / (au * au)
+    kx = _whole(alx - 2.0) if whole else -1
+    ku = _whole(alu - 2.0) if whole else -1
     for i in range(m):
         g[i] = 0.0
+    a = x1
+    b = x2
     for j in range(m):
-        a = x1 if j == 0 else (x2 if j == 1 else X[j - 2])
-        b = x2 if j == 0 else X[j - 1]
         c = X[j]
         u = X[m + j]
         lam = X[2 * m + j]
@@ -299,12 +355,14 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
         if j >= 1:
             g[j - 1] += lam * (-dt * fxd)
         s = u / au
-        ps = _apow2(s, alu)
+        ps = _apow2(s, alu, ku)
         g[m + j] = bu * alu / au * (s * ps) - lam * dt2 * fu
         g[2 * m + j] = ((c - b) - (b - a)) - dt2 * f
+        a = b
+        b = c
         w = 1.0 + wt if j == m - 1 else 1.0
         e = (xn[j + 2] - c) / ax
-        pe = _apow2(e, alx)
+        pe = _apow2(e, alx, kx)
         g[j] += -w * alx / ax * (e * pe)
         co[0, j] = w * cx * pe
         co[1, j] = cu * ps
@@ -328,7 +386,7 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co):
 
 @_jit
 def _hess_vec(m, co, y, out):
-    """``out = J y`` from the coefficients (block layout)."""
+    """``out = J y`` from the coefficients (block layout); returns ``||out||``."""
     for i in range(3 * m):
         out[i] = 0.0
     for j in range(m):
@@ -349,6 +407,10 @@ def _hess_vec(m, co, y, out):
             out[ib] += co[5, j] * y[ia]
             out[il] += co[2, j] * y[ia]
             out[iu] += co[8, j] * y[ia]
+    acc = 0.0
+    for i in range(3 * m):
+        acc += out[i] * out[i]
+    return math.sqrt(acc)
 
 
 @_jit
@@ -374,47 +436,84 @@ def _finish(X, x1, x2, xn, cfg, res):
     return tracking, bu * control, lc
 
 
+#: Entries of the fpt options array (:func:`fpt_options`).
+FPT_A, FPT_SLOPE, FPT_OFFSET, FPT_XI, FPT_ITERATIONS, FPT_TOL, FPT_PRECONDITIONER, FPT_DIVERGENCE = \
+    range(8)
+
+
 @_jit
-def _fpt(X, x1, x2, xn, cfg, a_opt, slope, offset, xi, iters, tol, precond,
-         div_factor, hist, xhist, record):
-    """Eq. (8a) on ``h = J^T g`` (precond 0) or ``h = g`` (precond 1), in place on X."""
+def fpt_options(a_opt, slope, offset, xi, iterations, tol, preconditioner, divergence_factor):
+    """The options array of :func:`fpt_solve_kernel`: ``tol < 0`` for none,
+    ``preconditioner`` 0 for ``J^T``, 1 for the identity."""
+    opt = np.empty(8)
+    opt[FPT_A] = a_opt
+    opt[FPT_SLOPE] = slope
+    opt[FPT_OFFSET] = offset
+    opt[FPT_XI] = xi
+    opt[FPT_ITERATIONS] = iterations
+    opt[FPT_TOL] = tol
+    opt[FPT_PRECONDITIONER] = preconditioner
+    opt[FPT_DIVERGENCE] = divergence_factor
+    return opt
+
+
+@_jit
+def fpt_workspace(n):
+    """The work arrays of :func:`fpt_solve_kernel` for ``n`` unknowns: ``(vec, co)``."""
+    return np.empty((2, n)), np.empty((N_COEFFICIENTS, n // 3))
+
+
+@_jit
+def fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record):
+    """Eq. (8a) on ``h = J^T g`` or ``h = g``, in place on X (see the module docstring)."""
     n = X.shape[0]
     m = n // 3
-    g = np.empty(n)
-    h = np.empty(n)
-    co = np.empty((N_COEFFICIENTS, m))
-    gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+    a_opt = opt[FPT_A]
+    slope = opt[FPT_SLOPE]
+    offset = opt[FPT_OFFSET]
+    xi = opt[FPT_XI]
+    iters = int(opt[FPT_ITERATIONS])
+    tol = opt[FPT_TOL]
+    jacobian = opt[FPT_PRECONDITIONER] == 0.0
+    g = vec[0]
+    h = vec[1] if jacobian else vec[0]
+    gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
     hist[0] = gn
     if record:
         xhist[0, :] = X
     if not math.isfinite(gn):
-        return 0, DIVERGED
+        return 0, DIVERGED, gn, gn
     if tol >= 0.0 and gn <= tol:
-        return 0, CONVERGED
-    limit = div_factor * max(gn, 1e-300)
+        return 0, CONVERGED, gn, gn
+    g0 = gn
+    limit = opt[FPT_DIVERGENCE] * max(gn, 1e-300)
     for k in range(iters):
-        if precond == 0:
-            _hess_vec(m, co, g, h)
+        if jacobian:
+            hn = _hess_vec(m, co, g, h)
         else:
-            for i in range(n):
-                h[i] = g[i]
-        acc = 0.0
-        for i in range(n):
-            acc += h[i] * h[i]
-        hn = math.sqrt(acc)
+            hn = gn
         if hn > 0.0:
             s = ((slope * (a_opt * hn + xi) + offset) - xi) / hn
             for i in range(n):
                 X[i] += s * h[i]
-        gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+        gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
         hist[k + 1] = gn
         if record:
             xhist[k + 1, :] = X
         if not math.isfinite(gn) or gn > limit:
-            return k + 1, DIVERGED
+            return k + 1, DIVERGED, g0, gn
         if tol >= 0.0 and gn <= tol:
-            return k + 1, CONVERGED
-    return iters, MAX_ITER
+            return k + 1, CONVERGED, g0, gn
+    return iters, MAX_ITER, g0, gn
+
+
+@_jit
+def _fpt_finish(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record, res):
+    """:func:`fpt_solve_kernel` and :func:`_finish` in one call:
+    ``(iterations, status, tracking, control, lambda . c)``."""
+    k, code, _g0, _gk = fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record)
+    tracking, control, lc = _finish(X, x1, x2, xn, cfg, res)
+    return k, code, tracking, control, lc
 
 
 # --------------------------------------------------------------------- Newton
@@ -507,10 +606,15 @@ def _assemble(co, m, Bm):
 
 @_jit
 def _band_solve(Bm, rhs, x):
-    """Solve the banded system in place (LU with partial pivoting); False if singular."""
+    """Solve the banded system in place (LU with partial pivoting); False if singular.
+
+    As LAPACK's ``dgbtrf``, the elimination runs only over the columns up to ``ju``,
+    the last one a row swapped so far can reach (at most ``k + kl + ku``): the
+    columns beyond hold zeros, so the values are those of the full band."""
     n = rhs.shape[0]
     kl = _half_band(Bm)
     ku = kl
+    ju = 0
     for k in range(n):
         last = min(n - 1, k + kl)
         p = k
@@ -522,9 +626,9 @@ def _band_solve(Bm, rhs, x):
                 p = i
         if not (best > 0.0) or not math.isfinite(best):
             return False
-        jmax = min(n - 1, k + kl + ku)
+        ju = max(ju, min(n - 1, p + ku))
         if p != k:
-            for j in range(k, jmax + 1):
+            for j in range(k, ju + 1):
                 t = Bm[k, j - k + kl]
                 Bm[k, j - k + kl] = Bm[p, j - p + kl]
                 Bm[p, j - p + kl] = t
@@ -536,7 +640,7 @@ def _band_solve(Bm, rhs, x):
             l = Bm[i, k - i + kl] / piv
             if l != 0.0:
                 Bm[i, k - i + kl] = 0.0
-                for j in range(k + 1, jmax + 1):
+                for j in range(k + 1, ju + 1):
                     Bm[i, j - i + kl] -= l * Bm[k, j - k + kl]
                 rhs[i] -= l * rhs[k]
     for k in range(n - 1, -1, -1):
@@ -594,53 +698,91 @@ def _polish(X, g, gn, x1, x2, xn, cfg, co, Xp, gp, diag, off, rhs, cap, active):
     return gn
 
 
+#: Entries of the newton options array (:func:`newton_options`).
+NT_TOL, NT_MAX_ITER, NT_ARMIJO, NT_MIN_STEP, NT_DIVERGENCE, NT_POLISH, NT_POLISH_CAP, NT_FLOOR = \
+    range(8)
+#: Rows of the newton work array ``vec`` (:func:`newton_workspace`).
+NEWTON_VECTORS = 8
+
+
 @_jit
-def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_factor,
-            use_polish, polish_cap, use_floor, Bm, hist, xhist, record):
-    """Damped Newton on grad Psi = 0, in place on X; returns (iterations, status).
+def newton_options(tol, max_iter, armijo, min_step, divergence_factor, polish, polish_cap,
+                   roundoff_floor):
+    """The options array of :func:`newton_solve_kernel` (flags as 0.0 / 1.0)."""
+    opt = np.empty(8)
+    opt[NT_TOL] = tol
+    opt[NT_MAX_ITER] = max_iter
+    opt[NT_ARMIJO] = armijo
+    opt[NT_MIN_STEP] = min_step
+    opt[NT_DIVERGENCE] = divergence_factor
+    opt[NT_POLISH] = 1.0 if polish else 0.0
+    opt[NT_POLISH_CAP] = polish_cap
+    opt[NT_FLOOR] = 1.0 if roundoff_floor else 0.0
+    return opt
+
+
+@_jit
+def newton_workspace(n, kl):
+    """The work arrays of :func:`newton_solve_kernel` for ``n`` unknowns and half band
+    width ``kl``: ``(vec, co, band, flags)``."""
+    m = n // 3
+    return (np.empty((NEWTON_VECTORS, n)), np.empty((N_COEFFICIENTS, m)),
+            np.empty((2, n, 3 * kl + 1)), np.zeros((2, m), dtype=np.bool_))
+
+
+@_jit
+def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist,
+                        record):
+    """Damped Newton on grad Psi = 0, in place on X (see the module docstring).
 
     With control bounds in ``cfg`` (:data:`BOUNDS`), semismooth Newton on the
     natural residual (see solvers.newton): the rows of the held controls are
     identity rows and the line-search iterate is projected onto the box.
-    ``Bm`` is work space for the KKT matrix in row-wise band storage, shape
-    ``(n, 2 kl + ku + 1)`` with ``kl = ku`` its half band width.  ``hist`` and
-    ``xhist`` need room for ``max_iter + 1`` entries; Newton and polishing
-    steps both count as iterations.
+    Newton and polishing steps both count as iterations.
     """
     n = X.shape[0]
     m = n // 3
-    g = np.empty(n)
-    gt = np.empty(n)
-    Xt = np.empty(n)
-    co = np.empty((N_COEFFICIENTS, m))
+    tol = opt[NT_TOL]
+    max_iter = int(opt[NT_MAX_ITER])
+    armijo = opt[NT_ARMIJO]
+    min_step = opt[NT_MIN_STEP]
+    div_factor = opt[NT_DIVERGENCE]
+    use_polish = opt[NT_POLISH] != 0.0
+    polish_cap = opt[NT_POLISH_CAP]
+    use_floor = opt[NT_FLOOR] != 0.0
+    g = vec[0]
+    gt = vec[1]
+    Xt = vec[2]
+    rhs = vec[3]
+    dp = vec[4]
+    sign = vec[5]
+    diag = vec[6]
+    off = vec[7]
+    Bm = band[0]
+    Bw = band[1]
+    active = flags[0]
+    act_t = flags[1]
     kl = _half_band(Bm)
-    Bw = np.empty_like(Bm)
-    rhs = np.empty(n)
-    dp = np.empty(n)
-    sign = np.empty(n)
-    diag = np.empty(m)
-    off = np.empty(m)
     bounded = _bounded(cfg)
     lo = cfg[BOUNDS]
     hi = cfg[BOUNDS + 1]
-    active = np.zeros(m, dtype=np.bool_)
-    act_t = np.zeros(m, dtype=np.bool_)
     for j in range(m):
         sign[3 * j] = 1.0
         sign[3 * j + 1] = -1.0
         sign[3 * j + 2] = 1.0
     gn = _residual(X, x1, x2, xn, cfg, g, active)
+    g0 = gn
     it = 0
     hist[0] = gn
     if record:
         xhist[0, :] = X
     if not math.isfinite(gn):
-        return 0, DIVERGED
+        return 0, DIVERGED, gn, gn
     limit = div_factor * max(gn, 1e-300)
     while it < max_iter:         # every pass accepts a step or returns
         if gn <= tol:
-            return it, CONVERGED
-        _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+            return it, CONVERGED, g0, gn
+        _gradient_coefficients(X, x1, x2, xn, cfg, g, co, False)
         _assemble(co, m, Bm)
         if bounded:                 # held controls: identity rows, step -r
             _box(X, g, cfg, active)
@@ -703,11 +845,11 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
             if record:
                 xhist[it, :] = X
             if gn > limit:
-                return it, DIVERGED
+                return it, DIVERGED, g0, gn
             if not slow or gn <= tol or it >= max_iter:
                 continue
-        if use_polish and gn <= _floor(X, x1, x2, xn, cfg):
-            _gradient_coefficients(X, x1, x2, xn, cfg, g, co)
+        if use_polish and gn <= _floor_into(X, x1, x2, xn, cfg, diag):
+            _gradient_coefficients(X, x1, x2, xn, cfg, g, co, False)
             if bounded:
                 _box(X, g, cfg, active)
             gpn = _polish(X, g, gn, x1, x2, xn, cfg, co, Xt, gt, diag, off, rhs, polish_cap,
@@ -719,13 +861,23 @@ def _newton(X, x1, x2, xn, cfg, tol, max_iter, armijo, min_step, regs, div_facto
                 if record:
                     xhist[it, :] = X
                 continue
-        if use_floor and gn <= _floor(X, x1, x2, xn, cfg):
-            return it, FLOOR
+        if use_floor and gn <= _floor_into(X, x1, x2, xn, cfg, diag):
+            return it, FLOOR, g0, gn
         if not accepted:
-            return it, SINGULAR
+            return it, SINGULAR, g0, gn
     if gn <= tol:
-        return it, CONVERGED
-    return it, MAX_ITER
+        return it, CONVERGED, g0, gn
+    return it, MAX_ITER, g0, gn
+
+
+@_jit
+def _newton_finish(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist, record, res):
+    """:func:`newton_solve_kernel` and :func:`_finish` in one call:
+    ``(iterations, status, tracking, control, lambda . c)``."""
+    k, code, _g0, _gk = newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags,
+                                            hist, xhist, record)
+    tracking, control, lc = _finish(X, x1, x2, xn, cfg, res)
+    return k, code, tracking, control, lc
 
 
 @_jit
@@ -743,7 +895,7 @@ def _jtj_extremes_history(xhist, count, x1, x2, xn, cfg, Bm, emin, emax):
     co = np.empty((N_COEFFICIENTS, m))
     H = np.empty((n, n))
     for k in range(count):
-        _gradient_coefficients(xhist[k], x1, x2, xn, cfg, g, co)
+        _gradient_coefficients(xhist[k], x1, x2, xn, cfg, g, co, False)
         _assemble(co, m, Bm)
         H[:, :] = 0.0
         finite = True

@@ -319,24 +319,26 @@ def _solve_with_kernel(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x
                        eigenvalues: bool) -> HorizonResult:
     """Solve with ``solver._run_kernel`` and turn its output into a :class:`HorizonResult`.
 
-    ``solver._run_kernel(kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues)``
-    gets the :mod:`._kernels` module, a copy ``X`` of ``X0`` to iterate on in
-    place, ``cfg`` (the problem's settings and the model, :func:`_kernel_config`), room
-    ``hist`` for :attr:`HorizonSolver.history_length` norms and ``xhist`` for
-    as many iterates (if ``eigenvalues``); it returns ``(k, code, message)``:
-    the iterations done, the kernel's status code and the result's message.
+    ``solver._run_kernel(kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res)``
+    gets the :mod:`._kernels` module, ``X0`` to iterate on in place, ``cfg`` (the
+    problem's settings and the model, :func:`_kernel_config`), room ``hist`` for
+    :attr:`HorizonSolver.history_length` norms, ``xhist`` for as many iterates
+    (if ``eigenvalues``) and ``res`` for the dynamics residuals; it returns
+    ``(k, code, message, tracking, control, lambda . c)``: the iterations done, the
+    kernel's status code, the result's message and the cost terms at the final
+    iterate.  The arrays a result keeps are new for every solve; the kernels'
+    work arrays are the solver's (:func:`_workspace`).
     """
     from . import _kernels
 
-    cfg = _kernel_config(problem)
-    X = np.array(X0, dtype=float)
-    length = solver.history_length
-    hist = np.empty(length)
-    xhist = np.empty((length, X.size)) if eigenvalues else np.empty((1, 1))
-    k, code, message = solver._run_kernel(_kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues)
+    cfg = _solver_config(solver, problem)
+    X = X0
+    hist = np.empty(solver.history_length)
+    xhist = np.empty((hist.size, X.size)) if eigenvalues else _NO_HISTORY
     m = problem.m
     res = np.empty(m)
-    tracking, control, lc = _kernels._finish(X, x1, x2, x_nom, cfg, res)
+    k, code, message, tracking, control, lc = solver._run_kernel(
+        _kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res)
     emin = emax = None
     if eigenvalues:
         emin = np.empty(k + 1)
@@ -353,3 +355,29 @@ def _solve_with_kernel(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x
         grad_norm=hist[:k + 1], eig_min=emin, eig_max=emax, status=_kernels._STATUS[code],
         message=message, solver=solver.name, backend="numba",
     )
+
+
+#: ``xhist`` of a solve that records no iterates.
+_NO_HISTORY = np.empty((1, 1))
+
+
+def _solver_config(solver: HorizonSolver, problem: HorizonProblem) -> np.ndarray:
+    """:func:`_kernel_config` of ``problem``, kept by ``solver`` for the last problem it
+    solved (a master solves one problem over and over)."""
+    last = solver.__dict__.get("_last_config")
+    if last is not None and last[0] is problem:
+        return last[1]
+    cfg = _kernel_config(problem)
+    solver.__dict__["_last_config"] = (problem, cfg)
+    return cfg
+
+
+def _workspace(solver: HorizonSolver, key, make):
+    """The solver's kernel work arrays for ``key`` (a problem shape), made by ``make()`` the
+    first time.  They are reused by every later solve of that shape, so one solver object
+    serves one thread at a time."""
+    spaces = solver.__dict__.setdefault("_workspaces", {})
+    space = spaces.get(key)
+    if space is None:
+        space = spaces[key] = make()
+    return space

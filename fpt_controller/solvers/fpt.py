@@ -2,7 +2,7 @@
 
 With ``P = J^T`` (the default) this is the paper's "modified problem"
 ``J^T grad Psi = 0``.  The numpy reference below runs any model, ``phi`` and
-preconditioner; the compiled kernel (:func:`._kernels._fpt`) covers the
+preconditioner; the compiled kernel (:func:`._kernels.fpt_solve_kernel`) covers the
 model family (:class:`~fpt_controller.models.AffineModel`, and
 :class:`~fpt_controller.models.VanDerPol`) with a
 :class:`~fpt_controller.fixed_point.LinearPhi` and a named preconditioner.
@@ -18,7 +18,8 @@ import numpy as np
 
 from ..fixed_point import XI_STAR, LinearPhi, check_fixed_point, fpt_step
 from ..problem import _finite
-from .base import HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels
+from .base import (HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels,
+                   _workspace)
 
 __all__ = ["FPTOptions", "FPTSolver"]
 
@@ -168,22 +169,28 @@ class FPTSolver(HorizonSolver):
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message,
                             self.name, "numpy")
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues):
-        """The compiled iteration, :func:`._kernels._fpt` (see :func:`.base._solve_with_kernel`)."""
+    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
+        """The compiled iteration, :func:`._kernels.fpt_solve_kernel` (see
+        :func:`.base._solve_with_kernel`)."""
         options = self.options
-        iters = options.iterations
-        tol = -1.0 if options.tol is None else float(options.tol)
-        precond = 0 if options.preconditioner == "jacobian_t" else 1
-        phi = options.phi
-        k, code = kernels._fpt(X, x1, x2, x_nom, cfg, float(options.a_opt), phi.slope, phi.offset,
-                               float(options.xi_star), iters, tol, precond,
-                               float(options.divergence_factor), hist, xhist, eigenvalues)
+        cached = self.__dict__.get("_kernel_options")
+        if cached is None or cached[0] is not options:
+            phi = options.phi
+            cached = self._kernel_options = options, kernels.fpt_options(
+                float(options.a_opt), phi.slope, phi.offset, float(options.xi_star),
+                options.iterations, -1.0 if options.tol is None else float(options.tol),
+                0 if options.preconditioner == "jacobian_t" else 1,
+                float(options.divergence_factor))
+        opt = cached[1]
+        vec, co = _workspace(self, X.size, lambda: kernels.fpt_workspace(X.size))
+        k, code, tracking, control, lc = kernels._fpt_finish(
+            X, x1, x2, x_nom, cfg, opt, vec, co, hist, xhist, eigenvalues, res)
         if code == kernels.MAX_ITER:
-            message = f"ran {iters} iterations"
+            message = f"ran {options.iterations} iterations"
         elif code == kernels.CONVERGED:
-            message = f"||grad Psi|| <= {tol:g} after {k} iterations"
+            message = f"||grad Psi|| <= {options.tol:g} after {k} iterations"
         elif k == 0:
             message = "non-finite gradient at the start"
         else:
             message = f"||grad Psi|| grew from {hist[0]:.3g} to {hist[k]:.3g} at iteration {k}"
-        return k, code, message
+        return k, code, message, tracking, control, lc

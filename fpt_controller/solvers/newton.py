@@ -6,7 +6,7 @@ grid point (``u_j, lambda_j, x_{j+2}``) so that the Hessian is banded with
 by a banded LU with partial pivoting: the cost per iteration is linear in
 ``G``.  The numpy reference below runs any model (with
 :func:`scipy.linalg.solve_banded`); the compiled kernel
-(:func:`._kernels._newton`) covers the model family
+(:func:`._kernels.newton_solve_kernel`) covers the model family
 (:class:`~fpt_controller.models.AffineModel`, and
 :class:`~fpt_controller.models.VanDerPol`).
 
@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..problem import BANDWIDTH, _finite
-from .base import HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels
+from .base import (HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels,
+                   _workspace)
 
 __all__ = ["NewtonOptions", "NewtonSolver"]
 
@@ -259,16 +260,24 @@ class NewtonSolver(HorizonSolver):
                 status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {options.max_iter} iterations"
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message, self.name, "numpy")
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues):
-        """The compiled iteration, :func:`._kernels._newton` (see :func:`.base._solve_with_kernel`)."""
+    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
+        """The compiled iteration, :func:`._kernels.newton_solve_kernel` (see
+        :func:`.base._solve_with_kernel`)."""
         options = self.options
-        regs = np.asarray(options.regularization, dtype=float)
-        band = np.empty((X.size, 3 * BANDWIDTH + 1))    # kl = ku = BANDWIDTH, kl more for pivoting
-        k, code = kernels._newton(X, x1, x2, x_nom, cfg, float(options.tol), options.max_iter,
-                                  float(options.armijo), float(options.min_step), regs,
-                                  float(options.divergence_factor), bool(options.polish),
-                                  float(options.polish_residual_cap),
-                                  bool(options.roundoff_floor), band, hist, xhist, eigenvalues)
+        cached = self.__dict__.get("_kernel_options")
+        if cached is None or cached[0] is not options:
+            cached = self._kernel_options = options, kernels.newton_options(
+                float(options.tol), options.max_iter, float(options.armijo),
+                float(options.min_step), float(options.divergence_factor), bool(options.polish),
+                float(options.polish_residual_cap), bool(options.roundoff_floor)), \
+                np.asarray(options.regularization, dtype=float)
+        opt, regs = cached[1], cached[2]
+        # kl = ku = BANDWIDTH, kl more for pivoting
+        vec, co, band, flags = _workspace(self, X.size,
+                                          lambda: kernels.newton_workspace(X.size, BANDWIDTH))
+        k, code, tracking, control, lc = kernels._newton_finish(
+            X, x1, x2, x_nom, cfg, opt, regs, vec, co, band, flags, hist, xhist,
+            eigenvalues, res)
         if code == kernels.FLOOR:
             floor = kernels._floor(X, x1, x2, x_nom, cfg)
             message = (f"stalled at the round-off floor: ||grad Psi|| = {hist[k]:.3g} <= {floor:.3g} "
@@ -284,7 +293,7 @@ class NewtonSolver(HorizonSolver):
             message = "non-finite gradient at the start"
         else:
             message = f"||grad Psi|| grew to {hist[k]:.3g}"
-        return k, code, message
+        return k, code, message, tracking, control, lc
 
 
 def _polish_positions(problem, X, g, gn, x1, x2, x_nom, cap):

@@ -56,8 +56,12 @@ def test_kernel_pieces_agree_with_the_reference(name, G):
         close(g, ref)
         co = np.empty((_kernels.N_COEFFICIENTS, m))
         g2 = np.empty(n)
-        _kernels._gradient_coefficients(X, x1, x2, x_nom, cfg, g2, co)
+        _kernels._gradient_coefficients(X, x1, x2, x_nom, cfg, g2, co, True)   # fpt's powers
         close(g2, ref)
+        co_pow = np.empty_like(co)
+        _kernels._gradient_coefficients(X, x1, x2, x_nom, cfg, g2, co_pow, False)
+        close(g2, ref)
+        close(co, co_pow, rtol=1e-13)
         for y in (RNG.normal(size=n), np.eye(n)[RNG.integers(n)]):
             out = np.empty(n)
             _kernels._hess_vec(m, co, y, out)
@@ -83,7 +87,8 @@ def test_the_family_uses_every_hessian_entry():
     problem = HorizonProblem(MEMBERS["coupled"], G=6)
     X, x1, x2, x_nom = random_horizon(problem)
     co = np.empty((_kernels.N_COEFFICIENTS, problem.m))
-    _kernels._gradient_coefficients(X, x1, x2, x_nom, _kernel_config(problem), np.empty(12), co)
+    _kernels._gradient_coefficients(X, x1, x2, x_nom, _kernel_config(problem), np.empty(12), co,
+                                    False)
     assert np.all(co[4:, 2:] != 0.0)                    # caa, cab, cu, cbb, cau, cbu
     x, xd, u = 0.3, 1.2, 40.0
     model = problem.model
@@ -148,4 +153,38 @@ def test_van_der_pol_runs_the_kernels_as_its_affine_member():
                                   _kernel_config(HorizonProblem(vdp.as_affine())))
     cfg = _kernel_config(HorizonProblem(vdp))
     assert cfg[_kernels.TRIG] == cfg[_kernels.TANH] == cfg[_kernels.GVAR] == 0.0
+    assert cfg[_kernels.SHAPE9] == 1.0
     assert cfg[_kernels.G0] == vdp.e / vdp.m
+
+
+@pytest.mark.parametrize("name", sorted(MEMBERS))
+def test_the_path_of_eq9s_shape_gives_the_values_of_the_general_path(name):
+    """A member of eq. (9)'s shape runs a shorter evaluation of f: the same sums without
+    their zero terms, so bit for bit the values of the general polynomial."""
+    problem = HorizonProblem(MEMBERS[name], G=12, terminal_weight=0.5)
+    cfg = _kernel_config(problem)
+    model = problem.model
+    terms = set((model.as_affine() if hasattr(model, "as_affine") else model).f_terms)
+    in_shape = (terms <= {"1", "x", "v", "x^3", "x^2*v"} and cfg[_kernels.TRIG] == 0.0
+                and cfg[_kernels.TANH] == 0.0 and cfg[_kernels.GVAR] == 0.0)
+    assert cfg[_kernels.SHAPE9] == float(in_shape)
+    general = cfg.copy()
+    general[_kernels.SHAPE9] = 0.0
+    n, m = problem.n_unknowns, problem.m
+    for _ in range(3):
+        X, x1, x2, x_nom = random_horizon(problem)
+        out = []
+        for c in (cfg, general):
+            g = np.empty(n)
+            co = np.empty((_kernels.N_COEFFICIENTS, m))
+            _kernels._gradient_coefficients(X, x1, x2, x_nom, c, g, co, True)
+            out.append((g, co))
+        np.testing.assert_array_equal(out[0][0], out[1][0])
+        np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_the_shape_of_eq9_takes_its_path_for_members_outside_van_der_pol():
+    inside = AffineModel({"1": 0.3, "x": -2.0, "x^3": -0.1}, {"1": 0.5})
+    outside = AffineModel({"x": -2.0, "x*v": 0.1}, {"1": 0.5})
+    assert _kernel_config(HorizonProblem(inside))[_kernels.SHAPE9] == 1.0
+    assert _kernel_config(HorizonProblem(outside))[_kernels.SHAPE9] == 0.0
