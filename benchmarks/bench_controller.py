@@ -4,19 +4,26 @@ Prints medians over many chained horizons (G = 10, dt = 1 ms, Table 1 presets,
 nominal from the generator under 300 N, re-planned every 8 steps with u and
 lambda reused) of the per-horizon wall time of
 
-* ``fpt``    G = 10, 100 iterations, A_opt = -1e-2       (target <= 100 us)
-* ``newton`` G = 10 to ||grad Psi|| < 1e-9               (target <= 150 us)
-* ``newton`` G = 200 to ||grad Psi|| < 1e-9              (target <= 3 ms)
+* ``fpt``    G = 10, 100 iterations, A_opt = -1e-2       (target <= 20 us)
+* ``newton`` G = 10 to ||grad Psi|| < 1e-9               (target <= 30 us)
+* ``newton`` G = 200 to ||grad Psi|| < 1e-9              (target <= 300 us)
 * the adaptive tracker, per step                          (target <= 5 us)
 
-each next to the pure-numpy reference implementation on the same horizons,
-and then the kernels alone (called directly, no wrapper), generic over the
-model family, against a baseline in the same process: the kernels as they
-were when specific to eq. (9) (``benchmarks/_vdp_kernels_baseline.py``),
+each through ``HorizonSolver.solve`` (one solver object, as the master uses it)
+next to the pure-numpy reference implementation on the same horizons; then
 
-* van der Pol on the generic kernels, fpt and newton G = 10   (target <= 1.2x)
-* an 8-term member, f = {x, v, x^3, x^2*v, sin(x), tanh(v/eps)},
-  g = {1, x^2}, fpt and newton G = 10                         (target <= 1.5x)
+* the kernels alone (``fpt_solve_kernel``, ``newton_solve_kernel``, called
+  directly with their work arrays) against the kernels as they were before
+  them (``benchmarks/_kernels_baseline.py``), interleaved in one process, with
+  the floor of the fpt iteration: its non-integer powers alone (8 per
+  iteration at G = 10, the tracking term's ``|e|^(alpha_x - 2)``, alpha_x = 6.1);
+* a G-scan of ``newton`` (G = 10, 25, 50, 100, 200, 400): us per horizon and
+  per grid point, through ``solve`` and for the kernels before and after;
+* generic over the model family, against the kernels as they were when
+  specific to eq. (9) (``benchmarks/_vdp_kernels_baseline.py``):
+  van der Pol on the generic kernels, fpt and newton G = 10   (target <= 1.2x),
+  an 8-term member, f = {x, v, x^3, x^2*v, sin(x), tanh(v/eps)},
+  g = {1, x^2}, fpt and newton G = 10                         (target <= 1.5x).
 
 Run:  python benchmarks/bench_controller.py [--quick]
 """
@@ -33,14 +40,17 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+import numba as nb  # noqa: E402
+
 from fpt_controller import (  # noqa: E402
-    AdaptiveTracker, AffineModel, FPTOptions, HorizonProblem, NewtonOptions, NominalTrajectory,
-    initial_guess, preset, solve_horizon, warm_start,
+    SOLVERS, AdaptiveTracker, AffineModel, FPTOptions, HorizonProblem, NewtonOptions,
+    NominalTrajectory, initial_guess, preset, solve_horizon, warm_start,
 )
 from fpt_controller.problem import BANDWIDTH  # noqa: E402
 from fpt_controller.solvers import _kernels  # noqa: E402
 from fpt_controller.solvers.base import _kernel_config  # noqa: E402
 
+import _kernels_baseline as before  # noqa: E402
 import _vdp_kernels_baseline as baseline  # noqa: E402
 
 REPLAN = 8
@@ -62,14 +72,15 @@ def chained_horizons(problem, nominal, solver, options, n):
 
 
 def time_solves(problem, cases, solver, options, backend, repeat=1):
+    """Best-of-``repeat`` wall time of ``solve`` on each case, one solver object for all."""
     times = []
     results = []
+    solve = SOLVERS[solver](options).solve
     for (x1, x2, x_nom, X0), _ in cases:
         best = math.inf
         for _ in range(repeat):
             t0 = time.perf_counter()
-            r = solve_horizon(problem, x1, x2, x_nom, X0=X0, solver=solver, options=options,
-                              backend=backend)
+            r = solve(problem, x1, x2, x_nom, X0, False, backend)
             best = min(best, time.perf_counter() - t0)
         times.append(best)
         results.append(r)
@@ -140,27 +151,68 @@ EIGHT_TERMS = AffineModel(
 
 
 def _fpt_kernel(module, cfg, options):
+    """A run of the fpt kernel of ``module``: the entry point of _kernels, or the ``_fpt`` of a
+    baseline (which allocates its work arrays on every call)."""
     phi = options.phi
+    hist = np.empty(options.iterations + 1)
+    none = np.empty((1, 1))
+    if module is _kernels:
+        opt = _kernels.fpt_options(options.a_opt, phi.slope, phi.offset, options.xi_star,
+                                   options.iterations, -1.0, 0, options.divergence_factor)
+        spaces = {}
+
+        def run(X, x1, x2, xn):
+            if X.size not in spaces:
+                spaces[X.size] = _kernels.fpt_workspace(X.size)
+            vec, co = spaces[X.size]
+            return _kernels.fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, none,
+                                             False)[:2]
+        return run
 
     def run(X, x1, x2, xn):
-        hist = np.empty(options.iterations + 1)
         return module._fpt(X, x1, x2, xn, cfg, options.a_opt, phi.slope, phi.offset,
                            options.xi_star, options.iterations, -1.0, 0,
-                           options.divergence_factor, hist, np.empty((1, 1)), False)
+                           options.divergence_factor, hist, none, False)
     return run
 
 
 def _newton_kernel(module, cfg, options):
+    """A run of the newton kernel of ``module`` (see :func:`_fpt_kernel`)."""
     regs = np.asarray(options.regularization, dtype=float)
+    hist = np.empty(options.max_iter + 1)
+    none = np.empty((1, 1))
+    if module is _kernels:
+        opt = _kernels.newton_options(options.tol, options.max_iter, options.armijo,
+                                      options.min_step, options.divergence_factor,
+                                      options.polish, options.polish_residual_cap,
+                                      options.roundoff_floor)
+        spaces = {}
+
+        def run(X, x1, x2, xn):
+            if X.size not in spaces:
+                spaces[X.size] = _kernels.newton_workspace(X.size, BANDWIDTH)
+            vec, co, band, flags = spaces[X.size]
+            return _kernels.newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band,
+                                                flags, hist, none, False)[:2]
+        return run
 
     def run(X, x1, x2, xn):
-        hist = np.empty(options.max_iter + 1)
         band = np.empty((X.size, 3 * BANDWIDTH + 1))
         return module._newton(X, x1, x2, xn, cfg, options.tol, options.max_iter, options.armijo,
                               options.min_step, regs, options.divergence_factor, options.polish,
                               options.polish_residual_cap, options.roundoff_floor, band, hist,
-                              np.empty((1, 1)), False)
+                              none, False)
     return run
+
+
+def _before_config(problem):
+    """``cfg`` of benchmarks/_kernels_baseline.py (its layout of the model block)."""
+    model = problem.model
+    affine = model.as_affine() if hasattr(model, "as_affine") else model
+    return np.array((problem.dt, problem.a_x, problem.alpha_x, problem.a_u, problem.alpha_u,
+                     problem.b_u, problem.terminal_weight)
+                    + before.model_block(affine.eps, affine.f_terms, affine.g_terms)
+                    + (problem.u_min, problem.u_max))
 
 
 def _time_kernels(runs, cases, repeat=5):
@@ -225,6 +277,101 @@ def bench_generic_kernels(nominal, n):
               f"{np.median(its):.0f}")
 
 
+@nb.njit(cache=True)
+def _power_floor(e, alpha, iterations):
+    """The non-integer powers of ``iterations`` fpt iterations alone: one ``|e_j|^(alpha - 2)``
+    per grid point per iteration, as the tracking term needs (e varied so nothing is hoisted)."""
+    acc = 0.0
+    for k in range(iterations):
+        d = k * 1e-12
+        for j in range(e.shape[0]):
+            acc += abs(e[j] + d) ** (alpha - 2.0)
+    return acc
+
+
+@nb.njit(cache=True)
+def _pass_floor(X, x1, x2, xn, cfg, g, co, iterations):
+    """The gradient and coefficients pass of the fpt kernel alone, ``iterations`` times."""
+    acc = 0.0
+    for _ in range(iterations):
+        acc += _kernels._gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
+    return acc
+
+
+def _best(fn, repeat):
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_before_after(nominal, n):
+    """The kernels alone against benchmarks/_kernels_baseline.py, and the fpt floor."""
+    fpt, newton = FPTOptions(a_opt=-1e-2), NewtonOptions(tol=1e-9)
+    print()
+    print(f"kernels alone against the kernels before the entry points (_kernels_baseline.py), "
+          f"medians over chained horizons (best of 5 each, interleaved)")
+    print(f"{'case':<34} {'before [us]':>11} {'after [us]':>11} {'ratio':>7} {'target':>7}  met  "
+          f"iterations median")
+    for label, G, solver, options, count, target in (
+            ("fpt G=10 x 100", 10, "fpt", fpt, n, 20e-6),
+            ("newton G=10", 10, "newton", newton, n, 30e-6),
+            ("newton G=200", 200, "newton", newton, max(10, n // 2), 300e-6)):
+        problem = HorizonProblem(preset("approx"), G=G)
+        cases = [inputs for inputs, _ in chained_horizons(problem, nominal, solver, options, count)]
+        make = _fpt_kernel if solver == "fpt" else _newton_kernel
+        runs = [make(before, _before_config(problem), options),
+                make(_kernels, _kernel_config(problem), options)]
+        times, iters = _time_kernels(runs, [cases] * 2)
+        old, new = np.median(times[0]), np.median(times[1])
+        print(f"{label:<34} {old * 1e6:>11.1f} {new * 1e6:>11.1f} {old / new:>6.2f}x "
+              f"{target * 1e6:>7.0f}  {'yes' if new <= target else 'NO ':<4} "
+              f"{np.median(iters[1]):.0f} (before {np.median(iters[0]):.0f})")
+    # the floor of fpt G = 10 x 100: its powers alone, and its gradient pass alone
+    problem = HorizonProblem(preset("approx"), G=10)
+    (x1, x2, x_nom, X0), _ = chained_horizons(problem, nominal, "fpt", fpt, 1)[0]
+    e = (x_nom[2:] - X0[:problem.m]) / problem.a_x
+    cfg = _kernel_config(problem)
+    g, co = _kernels.fpt_workspace(problem.n_unknowns)
+    g = g[0]
+    _power_floor(e, problem.alpha_x, 100)
+    _pass_floor(X0, x1, x2, x_nom, cfg, g, co, 100)
+    powers = _best(lambda: _power_floor(e, problem.alpha_x, 100), 200)
+    passes = _best(lambda: _pass_floor(X0, x1, x2, x_nom, cfg, g, co, 100), 200)
+    print(f"{'floor: fpt G=10 x 100 powers':<34} {'':>11} {powers * 1e6:>11.1f}   "
+          f"({problem.m * 100} powers |e|^{problem.alpha_x - 2:g}, "
+          f"{powers / (problem.m * 100) * 1e9:.1f} ns each)")
+    print(f"{'floor: fpt G=10 x 100 grad passes':<34} {'':>11} {passes * 1e6:>11.1f}   "
+          f"(the gradient and Hessian coefficients pass alone, 100 times)")
+
+
+GSCAN = (10, 25, 50, 100, 200, 400)
+
+
+def bench_gscan(nominal, n):
+    """newton to 1e-9 for G = 10 .. 400: us per horizon and per grid point, through solve
+    (one solver object) and for the kernels alone before and after."""
+    options = NewtonOptions(tol=1e-9)
+    print()
+    print(f"newton G-scan, medians over chained horizons ({n} per G, best of 3)")
+    print(f"{'G':>5} {'solve [us]':>11} {'per G [us]':>11} {'kernel [us]':>12} "
+          f"{'before [us]':>12} {'ratio':>7} {'per G after':>12}  iterations median")
+    for G in GSCAN:
+        problem = HorizonProblem(preset("approx"), G=G)
+        chain = chained_horizons(problem, nominal, "newton", options, n)
+        fast, res = time_solves(problem, chain, "newton", options, "auto", repeat=3)
+        cases = [inputs for inputs, _ in chain]
+        runs = [_newton_kernel(before, _before_config(problem), options),
+                _newton_kernel(_kernels, _kernel_config(problem), options)]
+        times, iters = _time_kernels(runs, [cases] * 2, repeat=3)
+        med, old, new = np.median(fast), np.median(times[0]), np.median(times[1])
+        print(f"{G:>5} {med * 1e6:>11.1f} {med / G * 1e6:>11.2f} {new * 1e6:>12.1f} "
+              f"{old * 1e6:>12.1f} {old / new:>6.2f}x {new / G * 1e6:>12.2f}  "
+              f"{np.median([r.iterations for r in res]):.0f}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer horizons")
@@ -234,10 +381,12 @@ def main(argv=None) -> int:
     print(f"fpt_controller benchmark, paper scenario; medians over chained horizons "
           f"({n10} for G=10, {n200} for G=200); numpy reference on a subset")
     print(f"{'':<28} {'fast [us]':>10} {'numpy [us]':>12} {'ratio':>9} {'target':>9}  met")
-    bench_solver("fpt  G=10, 100 iterations", 10, "fpt", FPTOptions(a_opt=-1e-2), n10, 60, 100e-6, nominal)
-    bench_solver("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), n10, 60, 150e-6, nominal)
-    bench_solver("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), n200, 30, 3e-3, nominal)
+    bench_solver("fpt  G=10, 100 iterations", 10, "fpt", FPTOptions(a_opt=-1e-2), n10, 60, 20e-6, nominal)
+    bench_solver("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), n10, 60, 30e-6, nominal)
+    bench_solver("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), n200, 30, 300e-6, nominal)
     bench_tracker(5000)
+    bench_before_after(nominal, n10)
+    bench_gscan(nominal, 20 if args.quick else 100)
     bench_generic_kernels(nominal, n10)
     return 0
 

@@ -197,7 +197,7 @@ class HorizonProblem:
         x_nom = np.asarray(x_nom, dtype=float).ravel()
         if x_nom.size != self.G:
             raise ValueError(f"x_nom must have G = {self.G} entries, got {x_nom.size}")
-        if not np.all(np.isfinite(x_nom)):
+        if not np.isfinite(x_nom).all():
             raise ValueError("x_nom must be finite (NaN or inf found)")
         return x1, x2, x_nom
 

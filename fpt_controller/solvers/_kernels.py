@@ -15,9 +15,11 @@ the tests compare both) for any model affine in the force,
 terms :data:`TERMS` (:class:`fpt_controller.models.AffineModel`; eq. (9) is a
 member).  The model travels in ``cfg`` as data, not as code: ``cfg[0:7]`` are
 the problem's settings (``dt, A_x, alpha_x, A_u, alpha_u, B_u, w_T``), then
-``eps`` of ``tanh(v/eps)``, four flags (any ``sin``/``cos`` term, any
+``eps`` of ``tanh(v/eps)``, five flags (any ``sin``/``cos`` term, any
 ``tanh`` term, ``g`` not constant, ``g`` with a ``sin``/``cos``/``tanh``
-term) and a block each for ``f`` and ``g``: the coefficients over
+term, and :data:`SHAPE9`: ``f`` has only the terms ``1, x, v, x^3, x^2*v``
+of eq. (9) and ``g`` is constant, the van der Pol presets) and a block each
+for ``f`` and ``g``: the coefficients over
 :data:`TERMS` (zeros for absent terms) and the multiples ``2 c``, ``3 c``,
 ``6 c`` the partials use (:data:`BLOCK`); last (at :data:`BOUNDS`) the control
 bounds ``u_min, u_max`` (infinite for none; only the Newton kernel reads them).  :func:`model_block` builds that
@@ -25,7 +27,8 @@ part.  :func:`_model` evaluates ``f`` and the partials the problem needs at
 one grid point: monomials by repeated multiplication, every term of a sum
 evaluated and summed in a fixed order (the same expressions as the numpy
 model's), the flags only choosing between whole paths (no transcendental
-functions; a constant ``g``).  Since the family is affine in ``u``,
+functions; a constant ``g``; eq. (9)'s shape, whose path leaves out the zero
+terms of the same sums and so gives the same values bit for bit).  Since the family is affine in ``u``,
 ``f_uu = 0`` and the Hessian's ``cuu`` entries vanish; every other second
 partial (``f_xx, f_xxd, f_xdxd`` and the cross terms ``f_xu = g_x``,
 ``f_xdu = g_v``) enters.  The unknown vector uses the block layout
@@ -35,6 +38,55 @@ factorisation with partial pivoting, so each iteration costs O(G).  The band
 width is not a constant here: the caller allocates the band storage, of shape
 ``(n, 2 kl + ku + 1)`` with ``kl = ku`` sub- and super-diagonals (``kl`` more
 for the fill-in of pivoting), and the kernels read ``kl`` from its shape.
+
+Entry points
+------------
+One njit function per solver runs a whole horizon solve: every iteration, with
+no Python in between and no allocation (the caller passes the work arrays, made
+once per problem shape), callable from Python and from other numba code (a
+compiled master loop).  The options arrays and work arrays are made by plain
+Python functions (nothing more to compile), once, before such a loop.  Both work in place on ``X`` (float64, ``n = 3 (G - 2)``
+unknowns in the block layout), take the fixed positions ``x1, x2`` (float),
+``xn`` the nominal positions at the grid points 1..G (float64, G entries) and
+``cfg`` as above, write ``||grad Psi||`` of iterate ``k`` to ``hist[k]`` (room
+for ``iterations + 1``, resp. ``max_iter + 1``) and, when ``record`` is true,
+the iterate itself to ``xhist[k, :]`` (else ``xhist`` may be any 2-d float64
+array, e.g. ``np.empty((1, 1))``), and return the tuple of plain numbers
+``(iterations, status, grad_norm_first, grad_norm_last)``, ``status`` one of
+:data:`CONVERGED`, :data:`MAX_ITER`, :data:`DIVERGED`, :data:`SINGULAR`,
+:data:`FLOOR` (named by :data:`_STATUS`):
+
+``fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record)``
+    Eq. (8a) on ``h = J^T grad Psi`` (or ``grad Psi``).  ``opt`` from
+    :func:`fpt_options` ``(a_opt, slope, offset, xi_star, iterations, tol,
+    preconditioner, divergence_factor)``: the linear ``phi(x) = slope x +
+    offset``, ``tol < 0`` for none, ``preconditioner`` 0 for ``J^T``, 1 for the
+    identity.  ``vec, co = fpt_workspace(n)``: shapes ``(2, n)`` and
+    ``(N_COEFFICIENTS, n // 3)``.
+``newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist, record)``
+    Damped (with control bounds in ``cfg``, semismooth) Newton on
+    ``grad Psi = 0``.  ``opt`` from :func:`newton_options` ``(tol, max_iter,
+    armijo, min_step, divergence_factor, polish, polish_cap, roundoff_floor)``,
+    ``regs`` the regularisation shifts (float64, any length), ``vec, co, band,
+    flags = newton_workspace(n, kl)``: shapes ``(NEWTON_VECTORS, n)``,
+    ``(N_COEFFICIENTS, n // 3)``, ``(n, 3 kl + 1)`` (the band storage above) and
+    ``(2, n // 3)``
+    (bool), ``kl`` the half band width (``fpt_controller.problem.BANDWIDTH``).
+
+The work arrays hold nothing between calls that a call reads before writing:
+one set serves any number of solves of that shape, one at a time.  The
+solvers keep one set per shape (:func:`fpt_controller.solvers.base._workspace`)
+and call :func:`_fpt_finish` / :func:`_newton_finish`, the entry point and the
+final costs (:func:`_finish`) in one call.
+
+Powers: the fpt kernel raises to whole exponents (``alpha_u = 8`` of the
+paper: ``|u/A_u|^6``) by repeated multiplication and computes one ``pow`` per
+tracking term (``|e|^(alpha_x - 2)``, from which the gradient's
+``sign(e) |e|^(alpha_x - 1)`` is ``e`` times it); that can change the last
+bits of its iterates, within the tests' 1e-9 of the reference.  The
+Newton kernel keeps ``pow`` for every power: its controls are barely
+determined (they act through ``dt^2 g``), and last-bit changes of the gradient
+move the controls of a converged plan by ~1e-9 N.
 
 This module imports nothing of :mod:`fpt_controller` (only math, numpy and
 numba): the wrappers that turn the kernels' output into results live with the
@@ -58,7 +110,7 @@ _jit_inline = nb.njit(cache=True, nogil=True, fastmath=False, inline="always")
 #: (the names and order of ``fpt_controller.models.TERMS``; a test checks).
 TERMS = ("1", "x", "v", "x^2", "x*v", "v^2", "x^3", "x^2*v", "x*v^2", "v^3",
          "sin(x)", "cos(x)", "tanh(v/eps)")
-#: Offsets in ``cfg``: eps, the four flags, the blocks of f and of g.  A block holds the
+#: Offsets in ``cfg``: eps, the five flags, the blocks of f and of g.  A block holds the
 #: coefficients over TERMS, then the multiples the partials of the monomials use:
 #: 2 c[x^2], 2 c[v^2], 3 c[x^3], 6 c[x^3], 2 c[x^2*v], 2 c[x*v^2], 3 c[v^3], 6 c[v^3].
 EPS, TRIG, TANH, GVAR, GTRANS, SHAPE9, F0 = 7, 8, 9, 10, 11, 12, 13
@@ -104,7 +156,7 @@ def _whole(p):
     return -1
 
 
-@_jit_inline
+@_jit
 def _ipow(x, k):
     """``x ** k`` for an int ``k >= 0``, by repeated squaring."""
     r = 1.0
@@ -126,7 +178,7 @@ def _spow(x, p):
     return -((-x) ** p)
 
 
-@_jit_inline
+@_jit
 def _apow2(x, alpha, k):
     """``|x|^(alpha - 2)`` with the reference's convention at x = 0; ``k = _whole(alpha - 2)``."""
     if x == 0.0:
@@ -441,23 +493,14 @@ FPT_A, FPT_SLOPE, FPT_OFFSET, FPT_XI, FPT_ITERATIONS, FPT_TOL, FPT_PRECONDITIONE
     range(8)
 
 
-@_jit
 def fpt_options(a_opt, slope, offset, xi, iterations, tol, preconditioner, divergence_factor):
-    """The options array of :func:`fpt_solve_kernel`: ``tol < 0`` for none,
-    ``preconditioner`` 0 for ``J^T``, 1 for the identity."""
-    opt = np.empty(8)
-    opt[FPT_A] = a_opt
-    opt[FPT_SLOPE] = slope
-    opt[FPT_OFFSET] = offset
-    opt[FPT_XI] = xi
-    opt[FPT_ITERATIONS] = iterations
-    opt[FPT_TOL] = tol
-    opt[FPT_PRECONDITIONER] = preconditioner
-    opt[FPT_DIVERGENCE] = divergence_factor
-    return opt
+    """The options array of :func:`fpt_solve_kernel` (entries at ``FPT_A`` .. ``FPT_DIVERGENCE``):
+    ``tol < 0`` for none, ``preconditioner`` 0 for ``J^T``, 1 for the identity.  Plain
+    Python (nothing to compile): made once, before a loop that calls the kernel."""
+    return np.array((a_opt, slope, offset, xi, iterations, tol, preconditioner,
+                     divergence_factor), dtype=np.float64)
 
 
-@_jit
 def fpt_workspace(n):
     """The work arrays of :func:`fpt_solve_kernel` for ``n`` unknowns: ``(vec, co)``."""
     return np.empty((2, n)), np.empty((N_COEFFICIENTS, n // 3))
@@ -705,29 +748,20 @@ NT_TOL, NT_MAX_ITER, NT_ARMIJO, NT_MIN_STEP, NT_DIVERGENCE, NT_POLISH, NT_POLISH
 NEWTON_VECTORS = 8
 
 
-@_jit
 def newton_options(tol, max_iter, armijo, min_step, divergence_factor, polish, polish_cap,
                    roundoff_floor):
-    """The options array of :func:`newton_solve_kernel` (flags as 0.0 / 1.0)."""
-    opt = np.empty(8)
-    opt[NT_TOL] = tol
-    opt[NT_MAX_ITER] = max_iter
-    opt[NT_ARMIJO] = armijo
-    opt[NT_MIN_STEP] = min_step
-    opt[NT_DIVERGENCE] = divergence_factor
-    opt[NT_POLISH] = 1.0 if polish else 0.0
-    opt[NT_POLISH_CAP] = polish_cap
-    opt[NT_FLOOR] = 1.0 if roundoff_floor else 0.0
-    return opt
+    """The options array of :func:`newton_solve_kernel` (entries at ``NT_TOL`` .. ``NT_FLOOR``,
+    flags as 0.0 / 1.0).  Plain Python, as :func:`fpt_options`."""
+    return np.array((tol, max_iter, armijo, min_step, divergence_factor, 1.0 if polish else 0.0,
+                     polish_cap, 1.0 if roundoff_floor else 0.0), dtype=np.float64)
 
 
-@_jit
 def newton_workspace(n, kl):
     """The work arrays of :func:`newton_solve_kernel` for ``n`` unknowns and half band
     width ``kl``: ``(vec, co, band, flags)``."""
     m = n // 3
     return (np.empty((NEWTON_VECTORS, n)), np.empty((N_COEFFICIENTS, m)),
-            np.empty((2, n, 3 * kl + 1)), np.zeros((2, m), dtype=np.bool_))
+            np.empty((n, 3 * kl + 1)), np.zeros((2, m), dtype=np.bool_))
 
 
 @_jit
@@ -758,11 +792,10 @@ def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, his
     sign = vec[5]
     diag = vec[6]
     off = vec[7]
-    Bm = band[0]
-    Bw = band[1]
+    Bw = band
     active = flags[0]
     act_t = flags[1]
-    kl = _half_band(Bm)
+    kl = _half_band(Bw)
     bounded = _bounded(cfg)
     lo = cfg[BOUNDS]
     hi = cfg[BOUNDS + 1]
@@ -783,20 +816,21 @@ def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, his
         if gn <= tol:
             return it, CONVERGED, g0, gn
         _gradient_coefficients(X, x1, x2, xn, cfg, g, co, False)
-        _assemble(co, m, Bm)
-        if bounded:                 # held controls: identity rows, step -r
+        if bounded:
             _box(X, g, cfg, active)
-            for j in range(m):
-                if active[j]:
-                    p = 3 * j
-                    for q in range(max(0, p - kl), min(n, p + kl + 1)):
-                        Bm[p, q - p + kl] = 0.0
-                    Bm[p, kl] = 1.0
         accepted = False
         gtn = 0.0
         for r in range(regs.shape[0] + 1):
             delta = 0.0 if r == 0 else regs[r - 1]
-            Bw[:, :] = Bm
+            # the KKT matrix, assembled again for each shift (the factorisation overwrites it)
+            _assemble(co, m, Bw)
+            if bounded:                 # held controls: identity rows, step -r
+                for j in range(m):
+                    if active[j]:
+                        p = 3 * j
+                        for q in range(max(0, p - kl), min(n, p + kl + 1)):
+                            Bw[p, q - p + kl] = 0.0
+                        Bw[p, kl] = 1.0
             if delta != 0.0:
                 for i in range(n):
                     Bw[i, kl] += delta * sign[i]

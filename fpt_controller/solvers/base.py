@@ -153,7 +153,7 @@ class HorizonSolver:
             X0 = np.array(X0, dtype=float).ravel()
             if X0.shape != (problem.n_unknowns,):
                 raise ValueError(f"X0 must have {problem.n_unknowns} entries, got {X0.size}")
-            if not np.all(np.isfinite(X0)):
+            if not np.isfinite(X0).all():
                 raise ValueError("X0 must be finite (NaN or inf found)")
         t0 = time.perf_counter()
         result = self._solve_impl(problem, x1, x2, x_nom, X0, bool(eigenvalues), backend)
