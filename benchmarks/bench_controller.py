@@ -163,10 +163,10 @@ def _fpt_kernel(module, cfg, options):
 
         def run(X, x1, x2, xn):
             if X.size not in spaces:
-                spaces[X.size] = _kernels.fpt_workspace(X.size)
-            vec, co = spaces[X.size]
+                spaces[X.size] = _kernels.fpt_workspace(X.size) + (np.empty(X.size // 3),)
+            vec, co, res = spaces[X.size]
             return _kernels.fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, none,
-                                             False)[:2]
+                                             False, res)[:2]
         return run
 
     def run(X, x1, x2, xn):
@@ -190,10 +190,11 @@ def _newton_kernel(module, cfg, options):
 
         def run(X, x1, x2, xn):
             if X.size not in spaces:
-                spaces[X.size] = _kernels.newton_workspace(X.size, BANDWIDTH)
-            vec, co, band, flags = spaces[X.size]
+                spaces[X.size] = (_kernels.newton_workspace(X.size, BANDWIDTH)
+                                  + (np.empty(X.size // 3),))
+            vec, co, band, flags, res = spaces[X.size]
             return _kernels.newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band,
-                                                flags, hist, none, False)[:2]
+                                                flags, hist, none, False, res)[:2]
         return run
 
     def run(X, x1, x2, xn):

@@ -51,19 +51,21 @@ unknowns in the block layout), take the fixed positions ``x1, x2`` (float),
 ``cfg`` as above, write ``||grad Psi||`` of iterate ``k`` to ``hist[k]`` (room
 for ``iterations + 1``, resp. ``max_iter + 1``) and, when ``record`` is true,
 the iterate itself to ``xhist[k, :]`` (else ``xhist`` may be any 2-d float64
-array, e.g. ``np.empty((1, 1))``), and return the tuple of plain numbers
-``(iterations, status, grad_norm_first, grad_norm_last)``, ``status`` one of
-:data:`CONVERGED`, :data:`MAX_ITER`, :data:`DIVERGED`, :data:`SINGULAR`,
+array, e.g. ``np.empty((1, 1))``), write the dynamics residuals ``c_j`` of the
+final iterate to ``res`` (G - 2 entries), and return the tuple of plain numbers
+``(iterations, status, grad_norm_first, grad_norm_last, tracking, control,
+lambda_c)`` (the cost terms at the final iterate, ``Psi`` their sum), ``status``
+one of :data:`CONVERGED`, :data:`MAX_ITER`, :data:`DIVERGED`, :data:`SINGULAR`,
 :data:`FLOOR` (named by :data:`_STATUS`):
 
-``fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record)``
+``fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record, res)``
     Eq. (8a) on ``h = J^T grad Psi`` (or ``grad Psi``).  ``opt`` from
     :func:`fpt_options` ``(a_opt, slope, offset, xi_star, iterations, tol,
     preconditioner, divergence_factor)``: the linear ``phi(x) = slope x +
     offset``, ``tol < 0`` for none, ``preconditioner`` 0 for ``J^T``, 1 for the
     identity.  ``vec, co = fpt_workspace(n)``: shapes ``(2, n)`` and
     ``(N_COEFFICIENTS, n // 3)``.
-``newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist, record)``
+``newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist, record, res)``
     Damped (with control bounds in ``cfg``, semismooth) Newton on
     ``grad Psi = 0``.  ``opt`` from :func:`newton_options` ``(tol, max_iter,
     armijo, min_step, divergence_factor, polish, polish_cap, roundoff_floor)``,
@@ -75,9 +77,7 @@ array, e.g. ``np.empty((1, 1))``), and return the tuple of plain numbers
 
 The work arrays hold nothing between calls that a call reads before writing:
 one set serves any number of solves of that shape, one at a time.  The
-solvers keep one set per shape (:func:`fpt_controller.solvers.base._workspace`)
-and call :func:`_fpt_finish` / :func:`_newton_finish`, the entry point and the
-final costs (:func:`_finish`) in one call.
+solvers keep one set per shape (:func:`fpt_controller.solvers.base._workspace`).
 
 Powers: the fpt kernel raises to whole exponents (``alpha_u = 8`` of the
 paper: ``|u/A_u|^6``) by repeated multiplication and computes one ``pow`` per
@@ -507,7 +507,7 @@ def fpt_workspace(n):
 
 
 @_jit
-def fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record):
+def fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record, res):
     """Eq. (8a) on ``h = J^T g`` or ``h = g``, in place on X (see the module docstring)."""
     n = X.shape[0]
     m = n // 3
@@ -521,42 +521,40 @@ def fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record):
     g = vec[0]
     h = vec[1] if jacobian else vec[0]
     gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
+    g0 = gn
     hist[0] = gn
     if record:
         xhist[0, :] = X
+    k = 0
+    code = MAX_ITER
     if not math.isfinite(gn):
-        return 0, DIVERGED, gn, gn
-    if tol >= 0.0 and gn <= tol:
-        return 0, CONVERGED, gn, gn
-    g0 = gn
-    limit = opt[FPT_DIVERGENCE] * max(gn, 1e-300)
-    for k in range(iters):
-        if jacobian:
-            hn = _hess_vec(m, co, g, h)
-        else:
-            hn = gn
-        if hn > 0.0:
-            s = ((slope * (a_opt * hn + xi) + offset) - xi) / hn
-            for i in range(n):
-                X[i] += s * h[i]
-        gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
-        hist[k + 1] = gn
-        if record:
-            xhist[k + 1, :] = X
-        if not math.isfinite(gn) or gn > limit:
-            return k + 1, DIVERGED, g0, gn
-        if tol >= 0.0 and gn <= tol:
-            return k + 1, CONVERGED, g0, gn
-    return iters, MAX_ITER, g0, gn
-
-
-@_jit
-def _fpt_finish(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record, res):
-    """:func:`fpt_solve_kernel` and :func:`_finish` in one call:
-    ``(iterations, status, tracking, control, lambda . c)``."""
-    k, code, _g0, _gk = fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, xhist, record)
+        code = DIVERGED
+    elif tol >= 0.0 and gn <= tol:
+        code = CONVERGED
+    else:
+        limit = opt[FPT_DIVERGENCE] * max(gn, 1e-300)
+        for it in range(iters):
+            if jacobian:
+                hn = _hess_vec(m, co, g, h)
+            else:
+                hn = gn
+            if hn > 0.0:
+                s = ((slope * (a_opt * hn + xi) + offset) - xi) / hn
+                for i in range(n):
+                    X[i] += s * h[i]
+            gn = _gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
+            k = it + 1
+            hist[k] = gn
+            if record:
+                xhist[k, :] = X
+            if not math.isfinite(gn) or gn > limit:
+                code = DIVERGED
+                break
+            if tol >= 0.0 and gn <= tol:
+                code = CONVERGED
+                break
     tracking, control, lc = _finish(X, x1, x2, xn, cfg, res)
-    return k, code, tracking, control, lc
+    return k, code, g0, gn, tracking, control, lc
 
 
 # --------------------------------------------------------------------- Newton
@@ -766,7 +764,7 @@ def newton_workspace(n, kl):
 
 @_jit
 def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist,
-                        record):
+                        record, res):
     """Damped Newton on grad Psi = 0, in place on X (see the module docstring).
 
     With control bounds in ``cfg`` (:data:`BOUNDS`), semismooth Newton on the
@@ -809,12 +807,15 @@ def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, his
     hist[0] = gn
     if record:
         xhist[0, :] = X
+    code = -1
     if not math.isfinite(gn):
-        return 0, DIVERGED, gn, gn
+        code = DIVERGED
+        max_iter = 0
     limit = div_factor * max(gn, 1e-300)
-    while it < max_iter:         # every pass accepts a step or returns
+    while it < max_iter:         # every pass accepts a step or ends with a status
         if gn <= tol:
-            return it, CONVERGED, g0, gn
+            code = CONVERGED
+            break
         _gradient_coefficients(X, x1, x2, xn, cfg, g, co, False)
         if bounded:
             _box(X, g, cfg, active)
@@ -879,7 +880,8 @@ def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, his
             if record:
                 xhist[it, :] = X
             if gn > limit:
-                return it, DIVERGED, g0, gn
+                code = DIVERGED
+                break
             if not slow or gn <= tol or it >= max_iter:
                 continue
         if use_polish and gn <= _floor_into(X, x1, x2, xn, cfg, diag):
@@ -896,22 +898,15 @@ def newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, his
                     xhist[it, :] = X
                 continue
         if use_floor and gn <= _floor_into(X, x1, x2, xn, cfg, diag):
-            return it, FLOOR, g0, gn
+            code = FLOOR
+            break
         if not accepted:
-            return it, SINGULAR, g0, gn
-    if gn <= tol:
-        return it, CONVERGED, g0, gn
-    return it, MAX_ITER, g0, gn
-
-
-@_jit
-def _newton_finish(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist, xhist, record, res):
-    """:func:`newton_solve_kernel` and :func:`_finish` in one call:
-    ``(iterations, status, tracking, control, lambda . c)``."""
-    k, code, _g0, _gk = newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, flags,
-                                            hist, xhist, record)
+            code = SINGULAR
+            break
+    if code < 0:
+        code = CONVERGED if gn <= tol else MAX_ITER
     tracking, control, lc = _finish(X, x1, x2, xn, cfg, res)
-    return k, code, tracking, control, lc
+    return it, code, g0, gn, tracking, control, lc
 
 
 @_jit

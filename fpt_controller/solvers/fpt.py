@@ -183,7 +183,7 @@ class FPTSolver(HorizonSolver):
                 float(options.divergence_factor))
         opt = cached[1]
         vec, co = _workspace(self, X.size, lambda: kernels.fpt_workspace(X.size))
-        k, code, tracking, control, lc = kernels._fpt_finish(
+        k, code, _first, _last, tracking, control, lc = kernels.fpt_solve_kernel(
             X, x1, x2, x_nom, cfg, opt, vec, co, hist, xhist, eigenvalues, res)
         if code == kernels.MAX_ITER:
             message = f"ran {options.iterations} iterations"

@@ -275,7 +275,7 @@ class NewtonSolver(HorizonSolver):
         # kl = ku = BANDWIDTH, kl more for pivoting
         vec, co, band, flags = _workspace(self, X.size,
                                           lambda: kernels.newton_workspace(X.size, BANDWIDTH))
-        k, code, tracking, control, lc = kernels._newton_finish(
+        k, code, _first, _last, tracking, control, lc = kernels.newton_solve_kernel(
             X, x1, x2, x_nom, cfg, opt, regs, vec, co, band, flags, hist, xhist,
             eigenvalues, res)
         if code == kernels.FLOOR:

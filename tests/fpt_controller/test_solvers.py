@@ -370,17 +370,22 @@ def test_the_entry_points_are_callable_from_compiled_code(nominal):
 
     @nb.njit
     def both(X, x1, x2, xn, cfg, fopt, nopt, regs, fpt_work, newton_work):
+        n = X.shape[0]
         vec, co = fpt_work
         hist = np.empty(int(fopt[K.FPT_ITERATIONS]) + 1)
         none = np.empty((1, 1))
         Xf = X.copy()
-        kf, sf, f0, f1 = K.fpt_solve_kernel(Xf, x1, x2, xn, cfg, fopt, vec, co, hist, none, False)
+        res = np.empty(n // 3)
+        kf, sf, f0, f1, tf, cf, lf = K.fpt_solve_kernel(Xf, x1, x2, xn, cfg, fopt, vec, co, hist,
+                                                        none, False, res)
+        psi_f = tf + cf + lf
         nvec, nco, band, flags = newton_work
         nhist = np.empty(int(nopt[K.NT_MAX_ITER]) + 1)
         Xn = X.copy()
-        kn, sn, n0, n1 = K.newton_solve_kernel(Xn, x1, x2, xn, cfg, nopt, regs, nvec, nco, band,
-                                               flags, nhist, none, False)
-        return Xf, kf, sf, f0, f1, Xn, kn, sn, n0, n1
+        kn, sn, n0, n1, tn, cn, ln = K.newton_solve_kernel(Xn, x1, x2, xn, cfg, nopt, regs, nvec,
+                                                           nco, band, flags, nhist, none, False,
+                                                           res)
+        return Xf, kf, sf, f0, f1, psi_f, Xn, kn, sn, n0, n1, tn + cn + ln, res
 
     problem = HorizonProblem(APPROX)
     x_nom = nominal.window(40, 10) + 0.05
@@ -390,7 +395,7 @@ def test_the_entry_points_are_callable_from_compiled_code(nominal):
                          0, fo.divergence_factor)
     nopt = K.newton_options(no.tol, no.max_iter, no.armijo, no.min_step, no.divergence_factor,
                             no.polish, no.polish_residual_cap, no.roundoff_floor)
-    Xf, kf, sf, f0, f1, Xn, kn, sn, n0, n1 = both(
+    Xf, kf, sf, f0, f1, psi_f, Xn, kn, sn, n0, n1, psi_n, res = both(
         X0, 0.01, 0.012, x_nom, _kernel_config(problem), fopt, nopt,
         np.asarray(no.regularization), K.fpt_workspace(X0.size),
         K.newton_workspace(X0.size, BANDWIDTH))
@@ -401,3 +406,5 @@ def test_the_entry_points_are_callable_from_compiled_code(nominal):
     assert (kf, K._STATUS[sf], f0, f1) == (rf.iterations, rf.status, rf.grad_norm[0], rf.grad_norm[-1])
     assert (kn, K._STATUS[sn], n0, n1) == (rn.iterations, rn.status, rn.grad_norm[0], rn.grad_norm[-1])
     assert rn.status == "converged" and n1 <= no.tol
+    assert (psi_f, psi_n) == (rf.psi, rn.psi)
+    np.testing.assert_array_equal(res, rn.residuals)
