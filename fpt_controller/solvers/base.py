@@ -284,14 +284,27 @@ def _use_kernels(problem: HorizonProblem, backend: str, options_ok: bool = True,
     if backend == "numba" and not ok:
         raise ValueError(f"backend='numba' needs an AffineModel or VanDerPol model{needs}, "
                          f"got {type(problem.model).__name__}")
-    if ok:
+    if ok and _KERNELS is None:
         try:
-            from . import _kernels  # noqa: F401  (imports numba; compiles lazily, cached)
+            _load_kernels()
         except ImportError:  # pragma: no cover - numba is a core dependency
             if backend == "numba":
                 raise
             return False
     return ok
+
+
+#: :mod:`._kernels` once loaded (it imports numba; its functions compile lazily, cached).
+_KERNELS = None
+
+
+def _load_kernels():
+    """:mod:`._kernels`, imported the first time it is needed."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import _kernels
+        _KERNELS = _kernels
+    return _KERNELS
 
 
 #: The model classes the compiled kernels run.
@@ -329,8 +342,7 @@ def _solve_with_kernel(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x
     iterate.  The arrays a result keeps are new for every solve; the kernels'
     work arrays are the solver's (:func:`_workspace`).
     """
-    from . import _kernels
-
+    _kernels = _KERNELS or _load_kernels()
     cfg = _solver_config(solver, problem)
     X = X0
     hist = np.empty(solver.history_length)
