@@ -28,8 +28,8 @@ one grid point: monomials by repeated multiplication, every term of a sum
 evaluated and summed in a fixed order (the same expressions as the numpy
 model's), the flags only choosing between whole paths (no transcendental
 functions; a constant ``g``; eq. (9)'s shape, whose path leaves out the zero
-terms of the same sums and so gives the same values bit for bit).  Since the family is affine in ``u``,
-``f_uu = 0`` and the Hessian's ``cuu`` entries vanish; every other second
+terms of the same sums and so gives the same values bit for bit).  Since the
+family is affine in ``u``, ``f_uu = 0`` and the Hessian's ``cuu`` entries vanish; every other second
 partial (``f_xx, f_xxd, f_xdxd`` and the cross terms ``f_xu = g_x``,
 ``f_xdu = g_v``) enters.  The unknown vector uses the block layout
 ``(x_3..x_G, u_1..u_{G-2}, lambda_1..lambda_{G-2})``; the Newton kernel works
@@ -45,8 +45,9 @@ One njit function per solver runs a whole horizon solve: every iteration, with
 no Python in between and no allocation (the caller passes the work arrays, made
 once per problem shape), callable from Python and from other numba code (a
 compiled master loop).  The options arrays and work arrays are made by plain
-Python functions (nothing more to compile), once, before such a loop.  Both work in place on ``X`` (float64, ``n = 3 (G - 2)``
-unknowns in the block layout), take the fixed positions ``x1, x2`` (float),
+Python functions (nothing more to compile), once, before such a loop.  Both
+work in place on ``X`` (float64, ``n = 3 (G - 2)`` unknowns in the block
+layout), take the fixed positions ``x1, x2`` (float),
 ``xn`` the nominal positions at the grid points 1..G (float64, G entries) and
 ``cfg`` as above, write ``||grad Psi||`` of iterate ``k`` to ``hist[k]`` (room
 for ``iterations + 1``, resp. ``max_iter + 1``) and, when ``record`` is true,
@@ -72,8 +73,8 @@ one of :data:`CONVERGED`, :data:`MAX_ITER`, :data:`DIVERGED`, :data:`SINGULAR`,
     ``regs`` the regularisation shifts (float64, any length), ``vec, co, band,
     flags = newton_workspace(n, kl)``: shapes ``(NEWTON_VECTORS, n)``,
     ``(N_COEFFICIENTS, n // 3)``, ``(n, 3 kl + 1)`` (the band storage above) and
-    ``(2, n // 3)``
-    (bool), ``kl`` the half band width (``fpt_controller.problem.BANDWIDTH``).
+    ``(2, n // 3)`` (bool), ``kl`` the half band width
+    (``fpt_controller.problem.BANDWIDTH``).
 
 The work arrays hold nothing between calls that a call reads before writing:
 one set serves any number of solves of that shape, one at a time.  The
@@ -85,8 +86,9 @@ tracking term (``|e|^(alpha_x - 2)``, from which the gradient's
 ``sign(e) |e|^(alpha_x - 1)`` is ``e`` times it); that can change the last
 bits of its iterates, within the tests' 1e-9 of the reference.  The
 Newton kernel keeps ``pow`` for every power: its controls are barely
-determined (they act through ``dt^2 g``), and last-bit changes of the gradient
-move the controls of a converged plan by ~1e-9 N.
+determined (they act through ``dt^2 g``), and with whole powers the last-bit
+changes of its gradient moved the recorded 2 s paper run's newton plans by
+1.6e-12 m and its forces by 1.3e-9 N, beyond that comparison's tolerance.
 
 This module imports nothing of :mod:`fpt_controller` (only math, numpy and
 numba): the wrappers that turn the kernels' output into results live with the
@@ -376,7 +378,7 @@ def _floor_into(X, x1, x2, xn, cfg, rx):
 def _gradient_coefficients(X, x1, x2, xn, cfg, g, co, whole):
     """:func:`_gradient` into ``g`` (its norm returned) and the per-constraint Hessian
     coefficients into ``co`` (shape (N_COEFFICIENTS, m)), in one pass (one power per
-    cost term).
+    cost term; with ``whole``, a whole exponent by multiplication, see :func:`_whole`).
 
     Rows of ``co``: 0 tracking curvature at x_{j+2}, 1 control curvature at u_j,
     2 dc_j/dx_j, 3 dc_j/dx_{j+1}, 4 lambda_j d2c_j/dx_j^2, 5 lambda_j d2c_j/dx_j dx_{j+1},
