@@ -394,8 +394,10 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co, whole):
     cu = bu * alu * (alu - 1.0) / (au * au)
     kx = _whole(alx - 2.0) if whole else -1
     ku = _whole(alu - 2.0) if whole else -1
-    for i in range(m):
-        g[i] = 0.0
+    # each row is complete at a known grid point: the u and c rows of j at j, the x row
+    # of j at j + 2 (its lambda terms of j + 1 and j + 2, then the second difference):
+    # there it joins the norm, and no row is cleared first (each is set where first met)
+    acc = 0.0
     a = x1
     b = x2
     for j in range(m):
@@ -405,19 +407,26 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co, whole):
         v = (b - a) / dt
         f, fx, fxd, fu, fxx, fxxd, fxdxd, fxu, fxdu = _model(a, v, u, cfg)
         if j >= 2:
-            g[j - 2] += lam * (-dt2 * fx + dt * fxd)
+            r = g[j - 2] + lam * (-dt2 * fx + dt * fxd)
+            l1 = X[2 * m + j - 1]
+            r += (lam - l1) - (l1 - X[2 * m + j - 2])
+            g[j - 2] = r
+            acc += r * r
         if j >= 1:
             g[j - 1] += lam * (-dt * fxd)
         s = u / au
         ps = _apow2(s, alu, ku)
-        g[m + j] = bu * alu / au * (s * ps) - lam * dt2 * fu
-        g[2 * m + j] = ((c - b) - (b - a)) - dt2 * f
+        gu = bu * alu / au * (s * ps) - lam * dt2 * fu
+        gc = ((c - b) - (b - a)) - dt2 * f
+        g[m + j] = gu
+        g[2 * m + j] = gc
+        acc += gu * gu + gc * gc
         a = b
         b = c
         w = 1.0 + wt if j == m - 1 else 1.0
         e = (xn[j + 2] - c) / ax
         pe = _apow2(e, alx, kx)
-        g[j] += -w * alx / ax * (e * pe)
+        g[j] = -w * alx / ax * (e * pe)
         co[0, j] = w * cx * pe
         co[1, j] = cu * ps
         co[2, j] = 1.0 - dt2 * fx + dt * fxd
@@ -428,41 +437,46 @@ def _gradient_coefficients(X, x1, x2, xn, cfg, g, co, whole):
         co[7, j] = lam * (-fxdxd)
         co[8, j] = lam * (-dt2 * fxu + dt * fxdu)
         co[9, j] = lam * (-dt * fxdu)
-    for i in range(m):
-        l2 = X[2 * m + i + 2] if i + 2 < m else 0.0
+    for i in range(max(0, m - 2), m):
         l1 = X[2 * m + i + 1] if i + 1 < m else 0.0
-        g[i] += (l2 - l1) - (l1 - X[2 * m + i])
-    acc = 0.0
-    for i in range(n):
-        acc += g[i] * g[i]
+        r = g[i] + ((0.0 - l1) - (l1 - X[2 * m + i]))
+        g[i] = r
+        acc += r * r
     return math.sqrt(acc)
 
 
 @_jit
 def _hess_vec(m, co, y, out):
-    """``out = J y`` from the coefficients (block layout); returns ``||out||``."""
-    for i in range(3 * m):
-        out[i] = 0.0
+    """``out = J y`` from the coefficients (block layout); returns ``||out||``.
+
+    The u and lambda rows of grid point j are complete at j, its x row at j + 2: each
+    joins the norm there, and each row is set where it is first met (nothing cleared)."""
+    acc = 0.0
     for j in range(m):
         ia = j - 2
         ib = j - 1
         ic = j
         iu = m + j
         il = 2 * m + j
-        out[ic] += co[0, j] * y[ic] + y[il]
-        out[il] += y[ic] + co[6, j] * y[iu]
-        out[iu] += co[1, j] * y[iu] + co[6, j] * y[il]
+        out[ic] = co[0, j] * y[ic] + y[il]
+        rl = y[ic] + co[6, j] * y[iu]
+        ru = co[1, j] * y[iu] + co[6, j] * y[il]
         if ib >= 0:
             out[ib] += co[3, j] * y[il] + co[7, j] * y[ib] + co[9, j] * y[iu]
-            out[il] += co[3, j] * y[ib]
-            out[iu] += co[9, j] * y[ib]
+            rl += co[3, j] * y[ib]
+            ru += co[9, j] * y[ib]
         if ia >= 0:
-            out[ia] += co[4, j] * y[ia] + co[5, j] * y[ib] + co[2, j] * y[il] + co[8, j] * y[iu]
+            ra = (out[ia] + (co[4, j] * y[ia] + co[5, j] * y[ib] + co[2, j] * y[il]
+                             + co[8, j] * y[iu]))
+            out[ia] = ra
+            acc += ra * ra
             out[ib] += co[5, j] * y[ia]
-            out[il] += co[2, j] * y[ia]
-            out[iu] += co[8, j] * y[ia]
-    acc = 0.0
-    for i in range(3 * m):
+            rl += co[2, j] * y[ia]
+            ru += co[8, j] * y[ia]
+        out[il] = rl
+        out[iu] = ru
+        acc += rl * rl + ru * ru
+    for i in range(max(0, m - 2), m):
         acc += out[i] * out[i]
     return math.sqrt(acc)
 
