@@ -72,6 +72,10 @@ class RunResult:
     """What the run found worth saying before it started (also in run.json)."""
     diagnostics: list[str] = field(default_factory=list)
     """The Python warnings raised during the run, each once (also in run.json)."""
+    loop: str = "python"
+    """The loop that ran the steps: "compiled" or "python" (run.json's ``master``)."""
+    loop_note: str = ""
+    """Why the Python loop ran where ``master.loop`` is "auto" ("" otherwise)."""
 
     @property
     def ok(self) -> bool:
@@ -290,6 +294,27 @@ def _progress(progress, s: Scenario):
 
 # --- the loop ---------------------------------------------------------------------------
 
+def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
+    """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.fastloop`,
+    compiled or loaded here, before the clock starts) when ``master.loop`` is
+    "compiled", or "auto" and the run allows it; None runs the Python loop below,
+    and the note says why where "auto" chose it. "compiled" for a run that does not
+    allow it is a UserError saying why."""
+    if s.master.loop == "python":
+        return None, ""
+    from .fastloop import CompiledLoop, compiled_loop
+
+    why = compiled_loop(s, plant, solver, problem, tracker)
+    if why:
+        if s.master.loop == "compiled":
+            raise UserError(f"master.loop = compiled, but {why} (master.loop = auto runs "
+                            "such a run in the Python loop)")
+        return None, why
+    fast = CompiledLoop(s, plant, solver, problem, tracker, positions, rec)
+    fast.prepare()
+    return fast, ""
+
+
 def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         progress: bool | str | Callable[[int, int], None] | None = None) -> RunResult:
     """Run ``scenario`` and return its :class:`RunResult`.
@@ -345,9 +370,11 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
     bar = None
 
     notes: list[str] = []
+    fast, loop_note = None, ""
 
     def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught)
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught,
+                       ("compiled" if fast is not None else "python", loop_note))
 
     try:
         # --- setup -----------------------------------------------------------------
@@ -389,6 +416,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             first = solver.solve(problem, 0.0, 0.0, nominal.positions[:G],
                                  initial_guess(problem, 0.0, 0.0), eigenvalues=h.eigenvalues)
             warm_start(problem, first, float(first.x[R]), float(first.x[R + 1]), h.warm_shift)
+            fast, loop_note = _choose_loop(s, plant, solver, problem, tracker, nominal.positions,
+                                           rec)
         except FMUError as exc:
             return finish(exc.status, str(exc))
         except UserError as exc:
@@ -419,7 +448,9 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
         wall_start = clock()
         try:
-            for k in range(n_steps):
+            if fast is not None:
+                status, message = fast.run(bar)
+            for k in range(0 if fast is not None else n_steps):  # the Python loop
                 t = t0 + k * dt
                 c0 = clock()
                 j = k % R
@@ -476,9 +507,11 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         except FMUError as exc:
             status, message = exc.status, str(exc)
         except KeyboardInterrupt:
+            k = k if fast is None else fast.k
             status = "interrupted"
             message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
+            k = k if fast is None else fast.k
             wall = clock() - wall_start
             finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
             raise
@@ -499,17 +532,20 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
-            wall: float, out_dir, notes: list[str] = (), caught: list = ()) -> RunResult:
+            wall: float, out_dir, notes: list[str] = (), caught: list = (),
+            loop: tuple[str, str] = ("python", "")) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
                           replan_every=s.horizon.replan_every)
     diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
-                       warnings=list(notes), diagnostics=diagnostics)
+                       warnings=list(notes), diagnostics=diagnostics, loop=loop[0],
+                       loop_note=loop[1])
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
+                "master": {"loop": loop[0], "note": loop[1]},
                 "units": UNITS, "versions": package_versions(), "summary": summary}
         result.out_dir = write_run(out_dir, rec, meta, scenario_to_toml(s))
     return result

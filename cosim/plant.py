@@ -353,6 +353,30 @@ def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, An
 
 # --- FMU plant ---------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class StepCalls:
+    """What a master needs to make a Co-Simulation step from compiled code
+    (:meth:`FMUPlant.step_calls`): the instance, the addresses of its
+    set/get/doStep functions (FMI 2.0 ``fmi2SetReal``, ``fmi2GetReal``,
+    ``fmi2DoStep``; FMI 3.0 the ``Float64`` ones and ``fmi3DoStep``), their
+    names for error messages, and the value references of the roles."""
+
+    fmi3: bool
+    component: int
+    set_real: int
+    get_real: int
+    do_step: int
+    set_name: str
+    get_name: str
+    do_step_name: str
+    u_vr: int
+    a_vr: int | None
+    out_vrs: tuple[int, ...]
+    has_v: bool
+    has_a: bool
+    v0: float
+
+
 _ROLE_NAMES = {
     "x": ("x", "pos", "position", "y", "q", "s", "displacement"),
     "v": ("v", "vel", "velocity", "xd", "xdot", "ydot", "qd", "speed"),
@@ -687,6 +711,44 @@ class FMUPlant:
             self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
             self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
 
+    def step_calls(self) -> StepCalls | None:
+        """The per-step FMI calls of this Co-Simulation instance as C entry points,
+        for a master that makes them from compiled code (:mod:`cosim.fastloop`);
+        None for Model Exchange, a traced instance, or one not in step mode."""
+        if self.interface != "cs" or self._trace is not None or self.fmi_state != STEP:
+            return None
+        address = lambda name: ctypes.cast(self._fn[name], ctypes.c_void_p).value  # noqa: E731
+        return StepCalls(
+            fmi3=self.fmi3, component=int(self._comp), set_real=address(self._set_name),
+            get_real=address(self._get_name), do_step=address(self._do_step_name),
+            set_name=self._set_name, get_name=self._get_name, do_step_name=self._do_step_name,
+            u_vr=int(self._u_vr[0]), a_vr=int(self._a_vr[0]) if self._has_a else None,
+            out_vrs=tuple(int(v) for v in self._out_vr), has_v=self._has_v, has_a=self._has_a,
+            v0=self.v0)
+
+    def step_state(self) -> tuple[float, float, float, float]:
+        """``(x, v, a, t)``: the outputs of the last step and the plant's time."""
+        return self._x, self._v, self._a, self._t
+
+    def resume(self, x: float, v: float, a: float, t: float, warnings: int = 0) -> None:
+        """Take over the state after steps made through :meth:`step_calls`: the
+        outputs, the time, and the number of calls that returned Warning."""
+        self._x, self._v, self._a, self._t = x, v, a, t
+        self.warnings += warnings
+
+    def raise_status(self, status: int, function: str, t: float) -> None:
+        """The FMUError of an FMI call made through :meth:`step_calls` that
+        returned ``status`` (> Warning), as :meth:`set_input` and :meth:`step` raise it."""
+        self._check(status, function, t)
+
+    def _terminated(self, t: float) -> FMUError:
+        return FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                        f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+
+    def raise_terminated(self, t: float) -> None:
+        """The FMUError of an FMI 3.0 doStep at ``t`` that asked to terminate."""
+        raise self._terminated(t)
+
     def set_input(self, u: float) -> None:
         self._u_buf[0] = u
         st = self._set(*self._set_u_args)
@@ -705,8 +767,7 @@ class FMUPlant:
                 if st:
                     self._check(st, "fmi3DoStep", t)
                 if self._term.value:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
-                                   f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+                    raise self._terminated(t)
             else:
                 st = self._do_step(self._comp, t, dt, 1)
                 if st:

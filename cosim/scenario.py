@@ -1,7 +1,7 @@
 """One run of fpt-cosim as a tree of frozen dataclasses.
 
 The tree has the sections ``plant``, ``models``, ``nominal``, ``horizon``,
-``tracker``, ``timing`` and ``output``. :data:`PAPER_SCENARIO` is the scenario of
+``tracker``, ``limits``, ``timing``, ``output`` and ``master``. :data:`PAPER_SCENARIO` is the scenario of
 the paper (docs/method.md states the reading choices it fixes). A scenario is loaded
 from TOML with :func:`load_scenario`; every field can be overridden by a dotted
 key (``fpt.a_opt=-1e-5``) through :func:`apply_overrides`. Unknown keys and
@@ -43,6 +43,7 @@ __all__ = [
     "LimitsSettings",
     "TimingSettings",
     "OutputSettings",
+    "MasterSettings",
     "Scenario",
     "PAPER_SCENARIO",
     "load_scenario",
@@ -262,6 +263,17 @@ class OutputSettings:
 
 
 @dataclass(frozen=True)
+class MasterSettings:
+    """How the master runs the loop (not what it computes: both loops give the same steps)."""
+
+    loop: str = setting("auto", 'The master loop: "compiled" (numba, Co-Simulation FMUs with the '
+                        "fpt or newton solver and a controller model of the family; see "
+                        'docs/cosim.md), "python" (any plant, model and solver) or "auto" '
+                        "(compiled when the run allows it, else python).",
+                        choices=("auto", "compiled", "python"))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete run; :data:`PAPER_SCENARIO` is the paper's.
 
@@ -278,6 +290,7 @@ class Scenario:
     limits: LimitsSettings = field(default_factory=LimitsSettings)
     timing: TimingSettings = field(default_factory=TimingSettings)
     output: OutputSettings = field(default_factory=OutputSettings)
+    master: MasterSettings = field(default_factory=MasterSettings)
     solvers: dict[str, dict[str, Any]] = field(default_factory=lambda: _solver_defaults())
 
     @property

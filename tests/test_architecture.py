@@ -17,7 +17,7 @@ ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
     {"cosim.scenario", "cosim.plant", "cosim.results"},
-    {"cosim.master", "cosim.plots", "cosim.probe"},
+    {"cosim.master", "cosim.fastloop", "cosim.plots", "cosim.probe"},
     {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify"},
     {"cosim.cli", "cosim.__main__"},
 )

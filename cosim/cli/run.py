@@ -20,6 +20,8 @@ _KEY_FLAGS = (
     ("--replan-every", "horizon.replan_every", {"type": int, "metavar": "R",
                                                 "help": "steps per plan (1..G-2)"}),
     ("--start", "horizon.start", {"help": "start of each horizon"}),
+    ("--loop", "master.loop", {"help": "the master loop: compiled (numba, Co-Simulation FMUs), "
+                               "python (any plant), auto (compiled where it can)"}),
 )
 
 

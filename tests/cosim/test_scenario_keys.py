@@ -86,6 +86,7 @@ CASES = {
     "timing.t0": ("1.0", ("timing.t_end=1.05",), "steps"),
     "timing.t_end": ("0.04", (), "steps"),
     "timing.dt": ("0.002", (), "steps"),
+    "master.loop": ("python", (), ("master", "loop", str)),   # the same steps either way
 }
 #: Keys whose effect is on what a run writes, not on its numbers (tested below).
 OUTPUT_KEYS = ("output.dir", "output.plots", "output.progress")
