@@ -600,6 +600,9 @@ class CompiledLoop:
         self._steps = rec.steps.view(np.float64).reshape(rec.n_steps, len(STEP_COLUMNS))
         self._names = _status_names()
         self.k = 0
+        #: The step a Ctrl-C arriving now interrupts (in the messages): the next one to
+        #: run, or during the progress callback the one it follows, as in the Python loop.
+        self.at = 0
 
     @property
     def _args(self) -> tuple:
@@ -637,7 +640,9 @@ class CompiledLoop:
                 if code != _GO:
                     return self._ended(code)
                 if bar is not None and not (self.k - 1) & 255:
-                    bar(self.k - 1, n_steps)     # where the Python loop draws it
+                    self.at = self.k - 1         # the step the Python loop draws it after
+                    bar(self.at, n_steps)
+                    self.at = self.k
                 if self.k >= n_steps:
                     return "ok", "completed"
                 end = self.k + CHUNK
@@ -651,7 +656,7 @@ class CompiledLoop:
         for i in range(rec.h, int(cnt[C_H])):
             rec.h_status[i] = names[self._codes[i]]
         rec.h = int(cnt[C_H])
-        rec.k = self.k = int(cnt[C_K])
+        rec.k = self.k = self.at = int(cnt[C_K])
         warnings = int(st[S_WARNINGS])
         st[S_WARNINGS] = 0.0
         self.plant.resume(float(st[S_PLANT_X]), float(st[S_PLANT_V]), float(st[S_PLANT_A]),

@@ -507,11 +507,11 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         except FMUError as exc:
             status, message = exc.status, str(exc)
         except KeyboardInterrupt:
-            k = k if fast is None else fast.k
+            k = k if fast is None else fast.at
             status = "interrupted"
             message = f"interrupted (Ctrl-C) at t = {t0 + k * dt:.6g} s after {rec.k} steps"
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
-            k = k if fast is None else fast.k
+            k = k if fast is None else fast.at
             wall = clock() - wall_start
             finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
             raise

@@ -1,0 +1,164 @@
+"""The compiled master loop (cosim.fastloop) against the Python loop, on the real
+compiled FMUs: the same run folder bit for bit (every column but the timing
+columns controller_time and solve_time), the same status, message and partial
+rows when the run fails, and the choice between the two loops."""
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from cosim.errors import UserError
+from cosim.master import run
+from cosim.scenario import load_scenario
+from fpt_controller import VanDerPol, preset
+
+SHORT = ["timing.t_end=0.2", "output.progress=off"]
+TIMING = ("controller_time", "solve_time")
+LIMITS = ("limits.u_min=-150", "limits.u_max=250", "limits.du_max=30000")
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [i for i, c in enumerate(rows[0]) if c not in TIMING]
+    return [[r[i] for i in keep] for r in rows]
+
+
+def both(tmp_path, *overrides):
+    """The runs of the Python and of the compiled loop with ``overrides``."""
+    out = {}
+    for loop in ("python", "compiled"):
+        s = load_scenario(None, SHORT + list(overrides) + [f"master.loop={loop}"])
+        out[loop] = run(s, out_dir=tmp_path / loop)
+    assert out["python"].loop == "python" and out["compiled"].loop == "compiled"
+    return out["python"], out["compiled"]
+
+
+def assert_same_folder(tmp_path):
+    """steps.csv and horizons.csv equal as text but for the timing columns, the
+    detail arrays equal, run.json's status and message equal."""
+    a, b = tmp_path / "python", tmp_path / "compiled"
+    for name in ("steps.csv", "horizons.csv"):
+        ra, rb = _rows(a / name), _rows(b / name)
+        assert len(ra) == len(rb) and ra == rb, name
+    da, db = np.load(a / "horizons_detail.npz"), np.load(b / "horizons_detail.npz")
+    assert sorted(da.files) == sorted(db.files)
+    for key in da.files:
+        np.testing.assert_array_equal(da[key], db[key], err_msg=key)
+    ma, mb = (json.loads((d / "run.json").read_text()) for d in (a, b))
+    assert (ma["status"], ma["message"]) == (mb["status"], mb["message"])
+    assert ma["master"]["loop"] == "python" and mb["master"]["loop"] == "compiled"
+
+
+class OwnModel(VanDerPol):
+    """A model of one's own ("module:Class"): the paper's approx set, in a class the
+    compiled loop does not know."""
+
+    def __init__(self):
+        super().__init__(**dataclasses.asdict(preset("approx")))
+
+
+CASES = {
+    "fpt": (),
+    "fpt-not-adaptive": ("tracker.adaptive=false",),
+    "fpt-limits-tanh": LIMITS + ("tracker.deformation=tanh",),
+    "newton-limits": ("horizon.solver=newton", "limits.u_min=-15", "limits.u_max=15",
+                      "limits.du_max=200"),
+    "newton-not-adaptive-measured": ("horizon.solver=newton", "tracker.adaptive=false",
+                                     "horizon.start=measured", "horizon.replan_every=3",
+                                     "horizon.warm_shift=2"),
+    "estimated-velocity-and-acceleration": ('plant.map={u="u",x="x",v="",a=""}',),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_the_same_run_in_both_loops(case, vdp_fmu, fmi_version, tmp_path):
+    a, b = both(tmp_path, f"plant.fmu={vdp_fmu}", *CASES[case])
+    assert a.status == b.status == "ok" and b.summary["n_steps"] == 200
+    assert_same_folder(tmp_path)
+    if "limits" in case:                     # the limits acted
+        assert b.summary["saturated_steps"] > 0
+
+
+def test_an_affine_model_of_the_family(tmp_path, build_fmu, fmi_version):
+    f = build_fmu("duffing", fmi_version)
+    model = '{f={x=-100.0,v=-0.4,"x^3"=-5.0},g={"1"=2.0}}'
+    a, b = both(tmp_path, f"plant.fmu={f}", 'plant.map={u="F",x="pos",v="vel",a="acc"}',
+                f"models.approx={model}")
+    assert a.status == b.status == "ok"
+    assert_same_folder(tmp_path)
+
+
+@pytest.mark.parametrize("param, status", [("error_at", "fmu_error"), ("discard_at", "fmu_discard"),
+                                           ("fatal_at", "fmu_fatal")])
+def test_a_failing_fmu_fails_the_same_way(param, status, build_fmu, fmi_version, tmp_path):
+    f = build_fmu("faulty", fmi_version)
+    a, b = both(tmp_path, f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}")
+    assert a.status == b.status == status and a.message == b.message
+    assert "at t = 0.05 s" in b.message and b.summary["n_steps"] == 50
+    assert_same_folder(tmp_path)
+
+
+def test_a_diverging_horizon_is_reported_the_same_way(vdp_fmu, tmp_path):
+    a, b = both(tmp_path, f"plant.fmu={vdp_fmu}", "fpt.a_opt=-0.5", "fpt.divergence_factor=1.5")
+    assert a.status == b.status == "controller_diverged" and a.message == b.message
+    assert b.summary["n_horizons"] == 1 and b.horizons["status"][0] == "diverged"
+    assert_same_folder(tmp_path)
+
+
+def test_the_progress_callback_sees_the_same_steps(vdp_fmu):
+    calls = {}
+    for loop in ("python", "compiled"):
+        seen = calls[loop] = []
+        s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", f"master.loop={loop}"])
+        run(s, progress=lambda k, n: seen.append((k, n)))
+    assert calls["python"] == calls["compiled"] == [(0, 600), (256, 600), (512, 600), (600, 600)]
+
+
+def test_an_interrupt_between_chunks_keeps_what_was_recorded(vdp_fmu, tmp_path):
+    """Ctrl-C reaches the compiled loop between two chunks, as here from the
+    progress callback: the same status, message and rows as the Python loop."""
+    def stop(k, n):
+        if k >= 256:
+            raise KeyboardInterrupt
+
+    out = {}
+    for loop in ("python", "compiled"):
+        s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", f"master.loop={loop}"])
+        out[loop] = run(s, progress=stop, out_dir=tmp_path / loop)
+    a, b = out["python"], out["compiled"]
+    assert a.status == b.status == "interrupted" and a.message == b.message
+    assert b.summary["n_steps"] == 257
+    assert_same_folder(tmp_path)
+
+
+def test_auto_takes_the_compiled_loop_where_it_can(vdp_fmu, tmp_path):
+    r = run(load_scenario(None, SHORT + [f"plant.fmu={vdp_fmu}"]), out_dir=tmp_path)
+    assert r.ok and r.loop == "compiled" and r.loop_note == ""
+    assert json.loads((tmp_path / "run.json").read_text())["master"] == {"loop": "compiled",
+                                                                          "note": ""}
+
+
+@pytest.mark.parametrize("overrides, why", [
+    (("plant.kind=model",), "not an FMUPlant"),
+    (("plant.interface=me",), "Model Exchange"),
+    (("horizon.eigenvalues=true",), "eigenvalues"),
+    ((f"models.approx={__name__}:OwnModel",), "not a VanDerPol or AffineModel"),
+])
+def test_auto_falls_back_to_the_python_loop_and_compiled_refuses(overrides, why, vdp_fmu,
+                                                                  tmp_path):
+    base = SHORT + ["timing.t_end=0.02", f"plant.fmu={vdp_fmu}", *overrides]
+    r = run(load_scenario(None, base))
+    assert r.ok and r.loop == "python" and why in r.loop_note
+    with pytest.raises(UserError, match=f"master.loop = compiled, but .*{why}"):
+        run(load_scenario(None, base + ["master.loop=compiled"]), out_dir=tmp_path)
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "setup_error"
+
+
+def test_a_registered_solver_runs_in_the_python_loop(toy, vdp_fmu):
+    r = run(load_scenario(None, SHORT + ["timing.t_end=0.02", f"plant.fmu={vdp_fmu}",
+                                         "horizon.solver=toy"]))
+    assert r.loop == "python" and "'toy' has no compiled loop" in r.loop_note
