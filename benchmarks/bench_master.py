@@ -4,18 +4,25 @@
 
 Each configuration runs ``--repeats`` times and the fastest run is reported
 (the machine may be shared; all repeats' real-time factors are printed too).
+The two loops of the master (``master.loop`` "python" and "compiled") run
+alternately, so that both see the same load.
 
 For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
-(FPT, G = 10, 100 iterations per horizon):
+(G = 10; FPT with 100 iterations per horizon, and Newton):
 
-1. whole-run wall time and real-time factor, re-planning every 8 steps (target
-   >= 50x real time) and every step (target >= 10x);
+1. whole-run wall time and real-time factor of both loops: FPT re-planning
+   every 8 steps (targets: Python loop >= 50x real time, compiled loop >= 150x)
+   and every step (>= 10x, >= 30x), Newton every 8 steps (compiled >= 100x);
 2. the master's per-step overhead excluding the controller: loop wall time minus
    the controller's own measured compute time, per step;
 3. the same FMU stepped in a bare FMPy loop in this process (FMU2Slave /
    FMU3Slave's setReal/getReal/doStep, the same four calls per step the master
    makes), FMUPlant alone, and the raw ctypes cost of those four calls with
-   preallocated arrays; the ratio master overhead / bare loop (target <= 1.5).
+   preallocated arrays; the ratio Python-loop overhead / bare loop (target <= 1.5);
+4. the floor of a compiled loop on this machine: the four FMI calls made from
+   compiled code (the FMU alone, per step) plus the solver's kernel alone per
+   horizon (over the horizons of the run, their inputs prepared beforehand) divided
+   by the re-planning interval; and how close the compiled loop gets to it.
 """
 
 from __future__ import annotations
@@ -32,6 +39,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.master import run  # noqa: E402
 from cosim.plant import FMUPlant  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402
+
+#: (label, scenario overrides, re-planning interval, target of the Python loop, of the compiled loop)
+CONFIGS = (
+    ("fpt, re-plan every 8", ["horizon.replan_every=8"], 8, 50.0, 150.0),
+    ("fpt, re-plan every step", ["horizon.replan_every=1"], 1, 10.0, 30.0),
+    ("newton, re-plan every 8", ["horizon.solver=newton", "horizon.replan_every=8"], 8, None, 100.0),
+)
 
 
 def bare_fmpy_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
@@ -115,6 +129,85 @@ def plant_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
     return per
 
 
+def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
+    """Seconds per step of the same four FMI calls made from compiled code, through
+    the function pointers the compiled loop uses: the FMU alone."""
+    import numba
+    import numpy as np
+
+    from cosim.fastloop import _function_pointers
+
+    @numba.njit
+    def loop(set2, get2, step2, set3, get3, step3, fmi3, comp, vrs, bufs, flags, n, dt):
+        vr = np.int64(vrs.ctypes.data)
+        b = np.int64(bufs.ctypes.data)
+        f = np.int64(flags.ctypes.data)
+        bad = 0
+        for k in range(n):
+            bufs[0] = 1.0
+            if fmi3:
+                bad += set3(comp, vr, 1, b, 1) + get3(comp, vr + 4, 1, b + 8, 1)
+                bad += step3(comp, k * dt, dt, True, f, f + 1, f + 2, b + 32)
+                bad += get3(comp, vr + 8, 2, b + 16, 2)
+            else:
+                bad += set2(comp, vr, 1, b) + get2(comp, vr + 4, 1, b + 8)
+                bad += step2(comp, k * dt, dt, 1) + get2(comp, vr + 8, 2, b + 16)
+        return bad
+
+    p = FMUPlant(fmu_path)
+    p.reset(0.0)
+    c = p.step_calls()
+    args = (*_function_pointers(c), c.fmi3, c.component,
+            np.array([c.u_vr, c.a_vr, *c.out_vrs], dtype=np.uint32), np.zeros(5),
+            np.zeros(3, dtype=np.bool_))
+    loop(*args, 0, dt)          # compile (no step)
+    t0 = time.perf_counter()
+    bad = loop(*args, n_steps, dt)
+    per = (time.perf_counter() - t0) / n_steps
+    p.close()
+    return per if bad == 0 else float("nan")
+
+
+def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
+    """Median seconds per horizon of the solver's kernel alone, called through the
+    compiled loop's adapter on the horizons of the run (inputs from the Python loop's
+    own chain of horizons, prepared before the clock)."""
+    import numpy as np
+
+    from cosim.fastloop import _kernel_band, _solve, kernel_arguments
+    from cosim.master import make_nominal
+    from cosim.scenario import resolve_model
+    from fpt_controller import SOLVERS, HorizonProblem, initial_guess, warm_start
+
+    s = load_scenario(None, base + overrides)
+    h = s.horizon
+    problem = HorizonProblem(resolve_model(s.models.approx, "approx"), G=h.G, dt=s.timing.dt,
+                             a_x=h.a_x, alpha_x=h.alpha_x, a_u=h.a_u, alpha_u=h.alpha_u,
+                             b_u=h.b_u, terminal_weight=h.terminal_weight)
+    solver = SOLVERS[h.solver](s.solver_options())
+    nominal = make_nominal(s, s.n_steps + h.G).positions
+    R, G = h.replan_every, h.G
+    inputs, prev, x1, x2 = [], None, 0.0, 0.0
+    for k in range(0, min(s.n_steps, 400 * R), R):        # up to 400 horizons
+        X0 = initial_guess(problem, x1, x2) if prev is None else warm_start(problem, prev, x1, x2)
+        inputs.append((x1, x2, np.ascontiguousarray(nominal[k:k + G]), X0))
+        prev = solver.solve(problem, x1, x2, nominal[k:k + G], X0)
+        x1, x2 = float(prev.x[R]), float(prev.x[R + 1])
+    kind, sp, si, regs, cfg = kernel_arguments(solver, problem)
+    band, hist, xhist = _kernel_band(X0.size), np.empty(solver.history_length), np.empty((1, 1))
+    X = np.empty(X0.size)
+    best = []
+    for _ in range(repeats):
+        times = []
+        for x1, x2, xn, X0 in inputs:
+            X[:] = X0
+            t0 = time.perf_counter()
+            _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist)
+            times.append(time.perf_counter() - t0)
+        best.append(float(np.median(times)))
+    return min(best)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-end", type=float, default=10.0)
@@ -132,42 +225,66 @@ def main() -> int:
     print(f"FMU {fmu} ; {args.t_end:g} s simulated at dt = 1 ms")
     base = ["plant.fmu=" + str(fmu), f"timing.t_end={args.t_end}", "output.progress=off"]
 
-    # warm-up (JIT compilation of the controller's kernels, library loading)
-    run(load_scenario(None, base + ["timing.t_end=0.05"]))
+    # warm-up (JIT compilation of the controller's kernels and of the compiled loop)
+    for loop in ("python", "compiled"):
+        run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}"]))
+        run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}",
+                                        "horizon.solver=newton"]))
 
     rows = []
-    for R, target in ((8, 50.0), (1, 10.0)):
-        runs = [run(load_scenario(None, base + [f"horizon.replan_every={R}"]))
-                for _ in range(args.repeats)]
-        runs.sort(key=lambda r: r.summary["wall_time"])
-        r = runs[0]  # the least disturbed of the repeats
-        m = r.summary
-        n = m["n_steps"]
-        overhead = (m["wall_time"] - float(r.steps["controller_time"].sum())) / n
-        rows.append((R, r, overhead))
-        rtfs = sorted(x.summary["real_time_factor"] for x in runs)
-        print(f"\nre-plan every {R} step(s): status {r.status}")
-        print(f"  wall time {m['wall_time']:.3f} s, real-time factor {m['real_time_factor']:.1f}x "
-              f"(target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'}); "
-              f"all {args.repeats} repeats: {', '.join(f'{x:.1f}x' for x in rtfs)}")
-        print(f"  controller time per step: median {1e6 * m['controller_time_median']:.1f} us, "
-              f"p99 {1e6 * m['controller_time_p99']:.1f} us, max "
-              f"{1e6 * m['controller_time_max']:.1f} us; deadline misses {m['deadline_misses']}"
-              f" of {n}; solve median {1e6 * m['solve_time_median']:.1f} us")
-        print(f"  master overhead excluding the controller: {1e6 * overhead:.2f} us/step")
+    for label, overrides, R, target_py, target_c in CONFIGS:
+        runs = {"python": [], "compiled": []}
+        for _ in range(args.repeats):
+            for loop in runs:                      # alternately: the same load for both
+                runs[loop].append(run(load_scenario(None, base + overrides
+                                                    + [f"master.loop={loop}"])))
+        print(f"\n{label}:")
+        best = {}
+        for loop, target in (("python", target_py), ("compiled", target_c)):
+            rs = sorted(runs[loop], key=lambda r: r.summary["wall_time"])
+            r = best[loop] = rs[0]  # the least disturbed of the repeats
+            m = r.summary
+            n = m["n_steps"]
+            overhead = (m["wall_time"] - float(r.steps["controller_time"].sum())) / n
+            rtfs = ", ".join(f"{x.summary['real_time_factor']:.1f}x" for x in rs)
+            verdict = "" if target is None else \
+                f" (target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'})"
+            print(f"  {loop:8s} loop: status {r.status}, wall {m['wall_time']:.3f} s, real-time "
+                  f"factor {m['real_time_factor']:.1f}x{verdict}; all repeats: {rtfs}")
+            print(f"    controller per step: median {1e6 * m['controller_time_median']:.2f} us, "
+                  f"p99 {1e6 * m['controller_time_p99']:.1f} us, max "
+                  f"{1e6 * m['controller_time_max']:.1f} us; deadline misses "
+                  f"{m['deadline_misses']} of {n}; solve median {1e6 * m['solve_time_median']:.1f} "
+                  f"us; overhead excluding the controller {1e6 * overhead:.2f} us/step")
+            if loop == "python":
+                python_overhead = overhead
+        ratio = best["compiled"].summary["real_time_factor"] / \
+            best["python"].summary["real_time_factor"]
+        print(f"  compiled / python real-time factor: {ratio:.1f}x")
+        rows.append((label, python_overhead, R, overrides, best["compiled"]))
 
     n = int(round(args.t_end / 1e-3))
     bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
     plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
     raw = min(raw_ctypes_loop(fmu, n) for _ in range(args.repeats))
+    fmu_alone = min(compiled_fmu_loop(fmu, n) for _ in range(args.repeats))
 
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
     print(f"raw ctypes, the four calls only (FMI 2): {1e6 * raw:.2f} us/step")
-    for R, _, overhead in rows:
+    print(f"the four calls from compiled code (the FMU alone): {1e6 * fmu_alone:.2f} us/step")
+    for label, overhead, *_ in rows:
         ratio = overhead / bare
-        print(f"master overhead / bare FMPy loop, re-plan every {R}: {ratio:.2f} "
+        print(f"Python-loop overhead / bare FMPy loop, {label}: {ratio:.2f} "
               f"(target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
+    print("\nfloor of a compiled loop (FMU alone + solver kernel alone / R) and the compiled loop:")
+    for label, _, R, overrides, r in rows:
+        solve = solver_alone(base, overrides, args.repeats)
+        floor = fmu_alone + solve / R
+        per = r.summary["wall_time"] / r.summary["n_steps"]
+        print(f"  {label}: solver alone {1e6 * solve:.1f} us/horizon, floor {1e6 * floor:.2f} "
+              f"us/step = {1e-3 / floor:.0f}x real time; compiled loop {1e6 * per:.2f} us/step = "
+              f"{r.summary['real_time_factor']:.0f}x, {per / floor:.2f} x the floor")
     return 0
 
 

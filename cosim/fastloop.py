@@ -56,10 +56,7 @@ from fpt_controller.solvers import _kernels
 from .plant import FMUPlant
 from .signals import STEP_COLUMNS
 
-__all__ = ["compiled_loop", "CompiledLoop", "LOOPS", "kernel_arguments"]
-
-#: Values of ``master.loop``.
-LOOPS = ("auto", "compiled", "python")
+__all__ = ["compiled_loop", "CompiledLoop", "kernel_arguments"]
 
 #: Steps per chunk (between two chunks the interpreter runs: progress, Ctrl-C).
 CHUNK = 256
@@ -184,10 +181,11 @@ _DIVERGED = _kernels.DIVERGED
 def _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist):
     """One horizon on the solver's kernel, in place on X: ``(iterations, code)``."""
     if kind == 0:
-        return _kernels._fpt(X, x1, x2, xn, cfg, sp[0], sp[1], sp[2], sp[3], si[0], sp[4], si[1],
-                          sp[5], hist, xhist, False)
+        return _kernels._fpt(X, x1, x2, xn, cfg, sp[0], sp[1], sp[2], sp[3], si[0], sp[4],
+                             si[1], sp[5], hist, xhist, False)
     return _kernels._newton(X, x1, x2, xn, cfg, sp[0], si[0], sp[1], sp[2], regs, sp[3],
-                         si[1] != 0, sp[4], si[2] != 0, band, hist, xhist, False)
+                            si[1] != 0, sp[4], si[2] != 0, band, hist, xhist, False)
+
 
 @_inline
 def _model_f(kind, mp, x, xd, u):
@@ -197,12 +195,14 @@ def _model_f(kind, mp, x, xd, u):
         return (-k * x - b * (x * x - d) * xd - c * x * x * x + e * u) / m
     return _value(mp, 1, mp[0], x, xd) + _value(mp, 14, mp[0], x, xd) * u
 
+
 @_inline
 def _model_inverse(kind, mp, x, xd, xdd):
     if kind == 0:
         m, k, b, d, c, e = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5]
         return (m * xdd + k * x + b * (x * x - d) * xd + c * x * x * x) / e
     return (xdd - _value(mp, 1, mp[0], x, xd)) / _value(mp, 14, mp[0], x, xd)
+
 
 @_inline
 def _value(mp, o, eps, x, v):
@@ -224,11 +224,13 @@ def _value(mp, o, eps, x, v):
              + (mp[o + 8] * (x * v2) + mp[o + 9] * (v2 * v)))
             + ((mp[o + 10] * sn + mp[o + 11] * cs) + mp[o + 12] * t))
 
+
 @_inline
 def _clip(u, lo, hi):
     """``np.minimum(np.maximum(u, lo), hi)`` of one value."""
     u = u if u >= lo else lo
     return u if u <= hi else hi
+
 
 @_inline
 def _start(first, X0, planX, x1, x2, m, shift, bounded, lo, hi, kind, mp, dt):
@@ -260,10 +262,12 @@ def _start(first, X0, planX, x1, x2, m, shift, bounded, lo, hi, kind, mp, dt):
         a = b
         b = c
 
+
 @_inline
 def _now(clock, cid, ts):
     clock(cid, np.int64(ts.ctypes.data))
     return float(ts[0]) + float(ts[1]) * 1e-9
+
 
 @_jit
 def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, flags,
@@ -551,7 +555,7 @@ class CompiledLoop:
         self.positions = np.ascontiguousarray(positions, dtype=float)
         calls = plant.step_calls()
         self.calls = calls
-        h, tm, lim = s.horizon, s.timing, s.limits
+        h, tm = s.horizon, s.timing
         G, R, dt = h.G, h.replan_every, tm.dt
         m = G - 2
         n = 3 * m

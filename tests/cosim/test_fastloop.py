@@ -114,7 +114,7 @@ def test_the_progress_callback_sees_the_same_steps(vdp_fmu):
     for loop in ("python", "compiled"):
         seen = calls[loop] = []
         s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", f"master.loop={loop}"])
-        run(s, progress=lambda k, n: seen.append((k, n)))
+        run(s, progress=lambda k, n, seen=seen: seen.append((k, n)))
     assert calls["python"] == calls["compiled"] == [(0, 600), (256, 600), (512, 600), (600, 600)]
 
 
