@@ -31,6 +31,14 @@ plant (:meth:`~cosim.plant.FMUPlant.raise_status`, the same FMUError), a
 diverged or refused horizon by solving that horizon again through the solver
 (the same result and message, or the same exception).
 
+Why numba and not a C extension of the project's own: numba calls a C
+function pointer with a direct call, as compiled C does, and needs no compiler
+at install time. Measured on the 2-core development machine (shared, under
+load; 10 alternating runs of 10 000 steps of the built-in FMI 2.0 FMU), the four
+calls of a step took 1.19 us (fastest run; median 2.20 us) from numba and
+1.60 us (median 2.40 us) from a loop in C compiled with ``gcc -O2``: the same,
+the FMU's own doStep being the cost.
+
 The solvers' kernels are called in one place, :func:`_solve` with
 :func:`kernel_arguments` (the settings as the solvers pass them): the one
 adapter to change when the kernels' entry points change.

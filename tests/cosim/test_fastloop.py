@@ -162,3 +162,39 @@ def test_a_registered_solver_runs_in_the_python_loop(toy, vdp_fmu):
     r = run(load_scenario(None, SHORT + ["timing.t_end=0.02", f"plant.fmu={vdp_fmu}",
                                          "horizon.solver=toy"]))
     assert r.loop == "python" and "'toy' has no compiled loop" in r.loop_note
+
+
+def test_ctrl_c_stops_the_compiled_loop_within_a_chunk(vdp_fmu, tmp_path):
+    """A real SIGINT, sent once the loop runs: the run ends "interrupted" with every
+    step recorded so far on disk."""
+    import os
+    import signal
+    import threading
+
+    timer = []
+
+    def start(k, n):
+        if not timer:
+            timer.append(threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)))
+            timer[0].start()
+
+    s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=30", "horizon.replan_every=1"])
+    r = run(s, progress=start, out_dir=tmp_path)
+    timer[0].join()
+    assert r.loop == "compiled" and r.status == "interrupted"
+    assert 0 < r.summary["n_steps"] < 30000
+    assert len(_rows(tmp_path / "steps.csv")) == r.summary["n_steps"] + 1
+    assert f"after {r.summary['n_steps']} steps" in r.message
+
+
+def test_the_loop_flag_of_the_command_line(vdp_fmu, tmp_path):
+    from cosim.cli import main
+
+    for loop in ("python", "compiled"):
+        code = main(["run", "--plant", str(vdp_fmu), "--t-end", "0.02", "--loop", loop,
+                     "--no-plots", "--quiet", "--out", str(tmp_path / loop)])
+        assert code == 0
+        assert json.loads((tmp_path / loop / "run.json").read_text())["master"]["loop"] == loop
+    code = main(["run", "--model-plant", "--t-end", "0.02", "--loop", "compiled", "--no-plots",
+                 "--quiet", "--out", str(tmp_path / "refused")])
+    assert code == 2
