@@ -9,6 +9,10 @@ the planned position, velocity and acceleration at the step (finite differences
 on the planned grid), asks the adaptive tracker for the force, sets it on the
 plant, steps the plant by dt and reads its response.
 
+The steps are made by the loop below (the reference) or, for a Co-Simulation
+FMU with a compiled solver and model, by the same loop compiled
+(:mod:`cosim.fastloop`; ``master.loop`` chooses), which gives the same results.
+
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
@@ -448,7 +452,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
         wall_start = clock()
         try:
-            if fast is not None:
+            if fast is not None:  # the compiled loop (cosim.fastloop): the same steps
                 status, message = fast.run(bar)
             for k in range(0 if fast is not None else n_steps):  # the Python loop
                 t = t0 + k * dt

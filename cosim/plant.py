@@ -374,7 +374,6 @@ class StepCalls:
     out_vrs: tuple[int, ...]
     has_v: bool
     has_a: bool
-    v0: float
 
 
 _ROLE_NAMES = {
@@ -717,14 +716,15 @@ class FMUPlant:
         None for Model Exchange, a traced instance, or one not in step mode."""
         if self.interface != "cs" or self._trace is not None or self.fmi_state != STEP:
             return None
-        address = lambda name: ctypes.cast(self._fn[name], ctypes.c_void_p).value  # noqa: E731
+        def address(name: str) -> int:
+            return ctypes.cast(self._fn[name], ctypes.c_void_p).value
+
         return StepCalls(
             fmi3=self.fmi3, component=int(self._comp), set_real=address(self._set_name),
             get_real=address(self._get_name), do_step=address(self._do_step_name),
             set_name=self._set_name, get_name=self._get_name, do_step_name=self._do_step_name,
             u_vr=int(self._u_vr[0]), a_vr=int(self._a_vr[0]) if self._has_a else None,
-            out_vrs=tuple(int(v) for v in self._out_vr), has_v=self._has_v, has_a=self._has_a,
-            v0=self.v0)
+            out_vrs=tuple(int(v) for v in self._out_vr), has_v=self._has_v, has_a=self._has_a)
 
     def step_state(self) -> tuple[float, float, float, float]:
         """``(x, v, a, t)``: the outputs of the last step and the plant's time."""
