@@ -299,14 +299,14 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
     inv_dt2 = fp[F_INV_DT2]
     lam = fp[F_LAMBDA]
     bounded = ip[I_BOUNDED] != 0
-    vr_u = vrs.ctypes.data
+    vr_u = np.int64(vrs.ctypes.data)     # addresses as signed integers (as _P)
     vr_a = vr_u + 4
     vr_out = vr_u + 8
-    b_u = bufs.ctypes.data
+    b_u = np.int64(bufs.ctypes.data)
     b_a = b_u + 8
     b_out = b_u + 16
     b_last = b_u + 32
-    f_evt = flags.ctypes.data
+    f_evt = np.int64(flags.ctypes.data)
     x = st[S_X]
     xd = st[S_XD]
     hz = cnt[C_HZ]
@@ -628,14 +628,13 @@ class CompiledLoop:
 
     def prepare(self) -> None:
         """Compile (or load) the loop and take the plant's state; before the clock starts."""
-        chunk = _chunk
         x, v, a, t = self.plant.step_state()
         st = self._st
         st[S_X], st[S_XD] = x, v
         st[S_PLANT_X], st[S_PLANT_V], st[S_PLANT_A], st[S_PLANT_T] = x, v, a, t
         st[S_U_PREV] = math.nan
         self._cnt[C_K] = 0
-        chunk(0, *self._args)   # no step: the types, hence the machine code, are settled
+        _chunk(0, *self._args)   # no step: the types, hence the machine code, are settled
 
     def run(self, bar=None) -> tuple[str, str]:
         """Run every step; ``(status, message)`` as the Python loop ends, or the
@@ -644,7 +643,7 @@ class CompiledLoop:
         chunk = _chunk
         args = self._args
         n_steps = self.s.n_steps
-        end = 1
+        end = 1                 # chunks end after the steps the progress bar is drawn at: 0, 256, ...
         try:
             while True:
                 code = chunk(end, *args)
