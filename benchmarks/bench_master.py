@@ -169,8 +169,8 @@ def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
 
 
 def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
-    """Median seconds per horizon of the solver's kernel alone, called through the
-    compiled loop's adapter on the horizons of the run (inputs from the Python loop's
+    """Median seconds per horizon of the solver's kernel alone (and the plan's
+    residuals and Psi), called through the compiled loop's adapter on the horizons of the run (inputs from the Python loop's
     own chain of horizons, prepared before the clock)."""
     import numpy as np
 
@@ -195,6 +195,7 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
         x1, x2 = float(prev.x[R]), float(prev.x[R + 1])
     kind, sp, si, regs, cfg = kernel_arguments(solver, problem)
     band, hist, xhist = _kernel_band(X0.size), np.empty(solver.history_length), np.empty((1, 1))
+    res = np.empty(problem.m)
     X = np.empty(X0.size)
     best = []
     for _ in range(repeats):
@@ -202,7 +203,7 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
         for x1, x2, xn, X0 in inputs:
             X[:] = X0
             t0 = time.perf_counter()
-            _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist)
+            _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist, res)
             times.append(time.perf_counter() - t0)
         best.append(float(np.median(times)))
     return min(best)

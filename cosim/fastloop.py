@@ -40,8 +40,9 @@ calls of a step took 1.19 us (fastest run; median 2.20 us) from numba and
 the FMU's own doStep being the cost.
 
 The solvers' kernels are called in one place, :func:`_solve` with
-:func:`kernel_arguments` (the settings as the solvers pass them): the one
-adapter to change when the kernels' entry points change.
+:func:`kernel_arguments` (the settings as the solvers pass them) and
+:func:`_status_names`: the one adapter to change when the kernels' entry points
+change.
 
 The compiled function is cached on disk by numba; its cache is also renewed
 when ``fpt_controller/solvers/_kernels.py`` changes (numba itself only watches
@@ -182,17 +183,26 @@ def _kernel_band(n: int) -> np.ndarray:
 
 _jit = numba.njit(cache=True, nogil=False, fastmath=False)
 _inline = numba.njit(cache=True, fastmath=False, inline="always")
-_DIVERGED = _kernels.DIVERGED
 
 
 @_jit
-def _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist):
-    """One horizon on the solver's kernel, in place on X: ``(iterations, code)``."""
+def _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist, res):
+    """One horizon on the solver's kernel, in place on X, its ``||grad Psi||``
+    history into ``hist`` and its dynamics residuals into ``res``:
+    ``(iterations, status code, Psi, success)``, success as ``HorizonResult.success``."""
     if kind == 0:
-        return _kernels._fpt(X, x1, x2, xn, cfg, sp[0], sp[1], sp[2], sp[3], si[0], sp[4],
-                             si[1], sp[5], hist, xhist, False)
-    return _kernels._newton(X, x1, x2, xn, cfg, sp[0], si[0], sp[1], sp[2], regs, sp[3],
-                            si[1] != 0, sp[4], si[2] != 0, band, hist, xhist, False)
+        k, code = _kernels._fpt(X, x1, x2, xn, cfg, sp[0], sp[1], sp[2], sp[3], si[0], sp[4],
+                                si[1], sp[5], hist, xhist, False)
+    else:
+        k, code = _kernels._newton(X, x1, x2, xn, cfg, sp[0], si[0], sp[1], sp[2], regs, sp[3],
+                                   si[1] != 0, sp[4], si[2] != 0, band, hist, xhist, False)
+    tracking, control, lc = _kernels._finish(X, x1, x2, xn, cfg, res)
+    psi = tracking + control + lc
+    success = code != _kernels.DIVERGED and math.isfinite(psi)
+    for i in range(X.shape[0]):
+        if not math.isfinite(X[i]):
+            success = False
+    return k, code, psi, success
 
 
 @_inline
@@ -346,16 +356,9 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
                 Xw[i] = X0[i]
             xn = xnom[k:k + G]
             ts0 = _now(clock, cid, ts)
-            iters, code = _solve(ip[I_SOLVER], Xw, x1, x2, xn, cfg, sp, si, regs, band, hist,
-                                 xhist)
-            tracking, control, lc = _kernels._finish(Xw, x1, x2, xn, cfg, res)
-            psi = tracking + control + lc
-            solve_time = _now(clock, cid, ts) - ts0
-            st[S_SOLVE_TIME] = solve_time
-            success = code != _DIVERGED and math.isfinite(psi)
-            for i in range(n):
-                if not math.isfinite(Xw[i]):
-                    success = False
+            iters, code, psi, success = _solve(ip[I_SOLVER], Xw, x1, x2, xn, cfg, sp, si, regs,
+                                               band, hist, xhist, res)
+            st[S_SOLVE_TIME] = _now(clock, cid, ts) - ts0
             if not success:
                 cnt[C_K] = k
                 st[S_X] = x
