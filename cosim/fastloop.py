@@ -551,6 +551,10 @@ def _renew_cache_with_kernels(dispatcher, kernels) -> None:
         pass
 
 
+_renew_cache_with_kernels(_solve, _kernels)
+_renew_cache_with_kernels(_chunk, _kernels)
+
+
 # ------------------------------------------------------------------ the Python side
 
 class CompiledLoop:

@@ -198,3 +198,16 @@ def test_the_loop_flag_of_the_command_line(vdp_fmu, tmp_path):
     code = main(["run", "--model-plant", "--t-end", "0.02", "--loop", "compiled", "--no-plots",
                  "--quiet", "--out", str(tmp_path / "refused")])
     assert code == 2
+
+
+def test_the_compiled_loop_is_compiled_again_when_the_kernels_change():
+    """numba's cache of the compiled loop is keyed by the kernels' source too (the
+    kernels are compiled into it; numba alone watches only cosim/fastloop.py)."""
+    import os
+
+    from cosim import fastloop
+    from fpt_controller.solvers import _kernels
+
+    st = os.stat(_kernels.__file__)
+    for dispatcher in (fastloop._chunk, fastloop._solve):
+        assert dispatcher._cache._cache_file._source_stamp[1:] == (st.st_mtime, st.st_size)
