@@ -133,10 +133,10 @@ _COLUMNS = ("time", "x_nom", "x_opt", "xd_opt", "xdd_opt", "x", "xd", "xdd", "xd
 
 
 def _clock():
-    """``(clock_gettime as a function pointer, clock id)`` of the clock behind
-    ``time.perf_counter``, or None where that is not clock_gettime."""
-    info = time.get_clock_info("perf_counter").implementation
-    if "clock_gettime" not in info or not hasattr(time, "CLOCK_MONOTONIC"):
+    """``(clock_gettime as a function pointer, CLOCK_MONOTONIC)``, the clock of the
+    timing columns (on Linux also ``time.perf_counter``'s), or None where there is
+    none (Windows: the Python loop runs)."""
+    if not hasattr(time, "CLOCK_MONOTONIC"):
         return None
     try:
         libc = ctypes.CDLL(None)

@@ -610,7 +610,7 @@ def format_summary(r: RunResult) -> str:
         f"controller time     median {us(m['controller_time_median'])}, p99 "
         f"{us(m['controller_time_p99'])}, max {us(m['controller_time_max'])} (dt = "
         f"{1e6 * dt:g} us); deadline misses {m['deadline_misses']}",
-        f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf}",
+        f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf} ({r.loop} loop)",
     ]
     if r.out_dir is not None:
         lines.append(f"results             {r.out_dir}")
