@@ -108,7 +108,8 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
     if plant.interface != "cs":
         return "the FMU runs as Model Exchange (the master integrates it)"
     if plant.step_calls() is None:
-        return "the FMU's calls are traced or the instance is not in step mode"
+        return ("the FMU's roles are not all scalar Float64 (FMI 2.0 Real) variables, or its "
+                "calls are traced")
     if type(solver) not in (FPTSolver, NewtonSolver):
         return f"the solver {solver.name!r} has no compiled loop"
     if type(solver) is FPTSolver and not (isinstance(solver.options.phi, LinearPhi)
