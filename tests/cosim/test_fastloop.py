@@ -211,3 +211,15 @@ def test_the_compiled_loop_is_compiled_again_when_the_kernels_change():
     st = os.stat(_kernels.__file__)
     for dispatcher in (fastloop._chunk, fastloop._solve):
         assert dispatcher._cache._cache_file._source_stamp[1:] == (st.st_mtime, st.st_size)
+
+
+def test_an_integer_force_runs_in_the_python_loop(build_fmu, fmi_version, tmp_path):
+    """msd_int's force is an FMI 2.0 Integer / FMI 3.0 Int32: set through the plant's
+    typed accessors, in the Python loop."""
+    f = build_fmu("msd_int", fmi_version)
+    base = SHORT + ["timing.t_end=0.02", f"plant.fmu={f}", "plant.probe=false",
+                    'plant.map={u="F_act",x="s",v="s_dot",a="s_ddot"}']
+    r = run(load_scenario(None, base))
+    assert r.ok and r.loop == "python" and "scalar Float64" in r.loop_note
+    with pytest.raises(UserError, match="master.loop = compiled, but .*scalar Float64"):
+        run(load_scenario(None, base + ["master.loop=compiled"]), out_dir=tmp_path)
