@@ -39,6 +39,7 @@ import math
 import re
 import shutil
 import tempfile
+import weakref
 import zipfile
 from ctypes import byref, c_double, c_int, c_uint
 from dataclasses import dataclass
@@ -83,6 +84,19 @@ FREED = "freed"                    # instance freed and library unloaded
 # continuous-time mode, and (FMI 2 CS) after a discarded step. Neither standard
 # allows it in the instantiated state or in initialisation mode.
 _TERMINABLE = frozenset({STEP, STEP_FAILED, EVENT, CONTINUOUS})
+
+# Model Exchange: the most discrete-state updates of one event iteration, and the
+# most events in one communication step (more means the model chatters).
+_ME_EVENT_ITERATIONS = 100
+_ME_EVENTS_PER_STEP = 1000
+#: The integrators of Model Exchange FMUs (the choices of plant.me_solver).
+ME_SOLVERS = ("dopri5", "rk4")
+
+# The live instances of each FMU (by GUID / instantiationToken). FMI 2.0 allows
+# no further call to any instance of an FMU after one returned Fatal, so a Fatal
+# moves every live instance of that FMU to FATAL as well (an instance made
+# later loads the library afresh and is not affected).
+_LIVE: dict[str, "weakref.WeakSet[FMUPlant]"] = {}
 
 # FMUs after Fatal: their library stays loaded (unloading runs the FMU's own
 # finalisers, code of an FMU the standard declares corrupted), and the objects
@@ -643,8 +657,16 @@ class FMUPlant:
 
     Co-Simulation FMUs are stepped with doStep; Model Exchange FMUs (when
     ``interface="me"`` or the FMU offers nothing else) are integrated by the
-    master with ``me_substeps`` fixed RK4 steps per communication step (state
-    events are not located). Every FMI call's status is checked: Warning is
+    master: with ``me_solver="dopri5"`` (default) by the compiled embedded
+    Runge-Kutta integrator of :mod:`cosim.me_integrator` (tolerances
+    ``me_rtol``, ``me_atol``), which stops at time events, at state events
+    (zero crossings of the event indicators, located to 1e-12 s) and at step
+    events for the event iteration, each recorded in ``me_events`` as
+    ``(time, "time"|"state"|"step")``; with ``me_solver="rk4"`` by
+    ``me_substeps`` fixed RK4 steps per communication step in Python (no
+    event location; FMUs with event indicators are refused; a step event
+    asked for at the end of a communication step is handled there). Every
+    FMI call's status is checked: Warning is
     tolerated (counted in ``warnings``), Discard, Error and Fatal raise
     :class:`FMUError`.
 
@@ -659,12 +681,16 @@ class FMUPlant:
     unzipdir : where to extract the FMU (default: a temporary folder removed by
         :meth:`close`).
     interface : "auto" (Co-Simulation when offered), "cs" or "me".
-    me_substeps : RK4 steps per communication step for Model Exchange.
+    me_solver : Model Exchange integrator, "dopri5" or "rk4".
+    me_rtol, me_atol : relative and absolute local error tolerances of "dopri5".
+    me_substeps : RK4 steps per communication step of "rk4".
     v0 : initial velocity of the velocity estimate when the FMU has no velocity.
     instance_name : FMI instance name.
     fmi_trace : optional ``trace(function_name, result)``, called after every
         FMI function of the FMU returns (and with ``("freeLibrary", None)`` when
-        the library is unloaded): for tests of the calling sequence.
+        the library is unloaded): for tests of the calling sequence. The calls
+        the compiled "dopri5" integrator makes are not reported, except one
+        that failed.
 
     FMI state machine
     -----------------
@@ -688,7 +714,8 @@ class FMUPlant:
 
     def __init__(self, fmu_path: str | Path, mapping: Mapping[str, str] | None = None,
                  parameters: Mapping[str, Any] | None = None, unzipdir: str | Path | None = None,
-                 *, interface: str = "auto", me_substeps: int = 10, v0: float = 0.0,
+                 *, interface: str = "auto", me_solver: str = "dopri5", me_rtol: float = 1e-8,
+                 me_atol: float = 1e-10, me_substeps: int = 10, v0: float = 0.0,
                  instance_name: str = "plant", fmi_trace: Any = None):
         import fmpy
 
@@ -707,7 +734,15 @@ class FMUPlant:
         if interface == "me" and md.modelExchange is None:
             raise _fail(f"FMU {self.path.name!r} has no Model Exchange interface")
         self.interface = interface
+        if me_solver not in ME_SOLVERS:
+            raise _fail(f"unknown Model Exchange solver {me_solver!r} (choose from "
+                        f"{', '.join(ME_SOLVERS)})")
+        if not (me_rtol > 0 and me_atol > 0):
+            raise _fail(f"Model Exchange tolerances must be > 0, got rtol {me_rtol!r}, "
+                        f"atol {me_atol!r}")
+        self.me_solver, self.me_rtol, self.me_atol = me_solver, float(me_rtol), float(me_atol)
         self.me_substeps = int(me_substeps)
+        self.me_events: list[tuple[float, str]] = []
         iface = md.coSimulation if interface == "cs" else md.modelExchange
         plat = fmpy.platform_tuple if self.fmi3 else fmpy.platform
         lib = f"binaries/{plat}/{iface.modelIdentifier}{fmpy.sharedLibraryExtension}"
@@ -745,6 +780,7 @@ class FMUPlant:
         self.fmi_state = LOADED
         self._trace = fmi_trace
         self._load(iface.modelIdentifier, instance_name)
+        _LIVE.setdefault(str(self.guid), weakref.WeakSet()).add(self)
         try:
             self._prepare_buffers()
         except Exception:
@@ -921,6 +957,10 @@ class FMUPlant:
         """The state after a call returned ``status`` (> Warning)."""
         if status == 4:
             self.fmi_state = FATAL
+            for other in list(_LIVE.get(str(self.guid), ())):
+                if other is not self and other._fmu is not None:
+                    other.fmi_state = FATAL
+                    other._fatal_elsewhere = True
         elif status == 2:
             # Discard leaves the instance usable, except that an FMI 2.0 CS
             # step that returned it moves the slave to stepFailed
@@ -929,6 +969,25 @@ class FMUPlant:
         else:  # Error, Pending (never asked for) or an illegal status
             if self.fmi_state != FATAL:
                 self.fmi_state = ERROR
+
+    def _fmi2_discarded(self, t: float) -> None:
+        """After fmi2DoStep returned Discard, ask fmi2GetBooleanStatus(fmi2Terminated)
+        as FMI 2.0 intends: True means the slave has ended the simulation
+        (status fmu_terminated), else the step was refused (fmu_discard)."""
+        self._failed(2, "fmi2DoStep")
+        flag = ctypes.c_int(0)
+        try:
+            st = self._fn["fmi2GetBooleanStatus"](self._comp, 3, byref(flag))  # fmi2Terminated
+        except Exception:
+            st = 3
+        if st in (3, 4):  # an Error or Fatal of the query itself decides the state
+            self._failed(st, "fmi2GetBooleanStatus")
+        terminated = st in (0, 1) and bool(flag.value)
+        what = ("; fmi2GetBooleanStatus(fmi2Terminated) says the FMU ended the simulation"
+                if terminated else "")
+        raise FMUError(f"FMU {self.path.name!r}: fmi2DoStep returned Discard at t = {t:.6g} s"
+                       f"{what}{self._last_log()}",
+                       "fmu_terminated" if terminated else "fmu_discard")
 
     def _set_start_values(self, settable) -> None:
         """Set the start values of the variables ``settable(variable)`` accepts, by
@@ -956,7 +1015,9 @@ class FMUPlant:
         from fmpy.simulation import settable_in_instantiated
 
         if self.fmi_state == FATAL:
-            raise FMUError(f"FMU {self.path.name!r} cannot be reset: a call returned Fatal "
+            where = "another instance of this FMU" if getattr(self, "_fatal_elsewhere", False) \
+                else "a call"
+            raise FMUError(f"FMU {self.path.name!r} cannot be reset: {where} returned Fatal "
                            "before", "fmu_fatal")
         if self._fmu is None:
             raise FMUError(f"FMU {self.path.name!r} cannot be reset: it was closed",
@@ -996,6 +1057,7 @@ class FMUPlant:
             raise FMUError(f"FMU {self.path.name!r} failed to initialise ({step}): {exc}"
                            f"{self._last_log()}", "fmu_init_failed") from None
         if self.interface == "me":
+            self.me_events = []
             self._me_prepare()
         self._bind_calls()
         self._read_initial()
@@ -1085,6 +1147,8 @@ class FMUPlant:
             else:
                 st = self._do_step(self._comp, t, dt, 1)
                 if st:
+                    if st == 2:
+                        self._fmi2_discarded(t)
                     self._check(st, "fmi2DoStep", t)
         else:
             self._me_step(t, dt)
@@ -1175,31 +1239,59 @@ class FMUPlant:
 
     def _me_settle(self) -> None:
         """Event iteration after initialisation, then continuous-time mode."""
+        self._me_t_next = math.inf
+        self._me_event_iteration(self._t, "initialisation")
+
+    def _me_event_iteration(self, t: float, kind: str) -> bool:
+        """Event mode at time t: iterate until the discrete states settle, take
+        the next time event, return to continuous-time mode. Whether the
+        continuous states changed."""
+        from fmpy.fmi1 import FMICallException
+
         fmu = self._fmu
-        if self.fmi3:
-            for _ in range(100):
-                need, terminate, *_ = fmu.updateDiscreteStates()
+        init = kind == "initialisation"
+        changed = False
+        try:
+            if not init:
+                fmu.enterEventMode()
+                self.fmi_state = EVENT
+            update = fmu.updateDiscreteStates if self.fmi3 else fmu.newDiscreteStates
+            for _ in range(_ME_EVENT_ITERATIONS):
+                need, terminate, _, values_changed, next_defined, next_time = update()
+                changed = changed or bool(values_changed)
                 if terminate:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
+                    word = "fmu_init_failed" if init else "fmu_terminated"
+                    raise FMUError(f"FMU {self.path.name!r} asked to terminate "
+                                   + ("during initialisation" if init else
+                                      f"the simulation at t = {t:.6g} s (in event mode)")
+                                   + self._last_log(), word)
                 if not need:
                     break
-        else:
-            for _ in range(100):
-                info = fmu.newDiscreteStates()
-                if info[1]:
-                    raise FMUError(f"FMU {self.path.name!r} asked to terminate during "
-                                   "initialisation", "fmu_init_failed")
-                if not info[0]:
-                    break
-        fmu.enterContinuousTimeMode()
+            else:
+                raise FMUError(f"FMU {self.path.name!r}: the event iteration at t = {t:.6g} s "
+                               f"did not settle in {_ME_EVENT_ITERATIONS} updates",
+                               "fmu_init_failed" if init else "fmu_error")
+            self._me_t_next = float(next_time) if next_defined else math.inf
+            fmu.enterContinuousTimeMode()
+        except FMICallException as exc:
+            if init:
+                raise
+            self._failed(exc.status, exc.function)
+            raise FMUError(f"FMU {self.path.name!r}: {exc.function} returned "
+                           f"{_STATUS.get(exc.status, exc.status)} at t = {t:.6g} s (event mode)"
+                           f"{self._last_log()}", {2: "fmu_discard", 4: "fmu_fatal"}
+                           .get(exc.status, "fmu_error")) from None
         self.fmi_state = CONTINUOUS
+        if not init:
+            self.me_events.append((t, kind))
+        return changed
 
     def _me_prepare(self) -> None:
         n = int(self.md.numberOfContinuousStates)
         if n < 1:
             raise _fail(f"FMU {self.path.name!r} (Model Exchange) has no continuous states")
         self._nx = n
+        self._nz = int(self.md.numberOfEventIndicators or 0)
         self._xs = (c_double * n)()
         self._dx = (c_double * n)()
         p = "fmi3" if self.fmi3 else "fmi2"
@@ -1212,6 +1304,41 @@ class FMUPlant:
         self._terminate = (ctypes.c_bool if self.fmi3 else c_int)()
         st = self._fn[p + "GetContinuousStates"](self._comp, self._xs, n)
         self._check(st, "GetContinuousStates", self._t)
+        if self.me_solver == "dopri5":
+            from . import me_integrator as mi
+
+            if ctypes.sizeof(ctypes.c_void_p) != 8:
+                raise _fail("plant.me_solver = \"dopri5\" calls the FMU from compiled code "
+                            "on 64-bit platforms only; use \"rk4\" here")
+
+            der = "fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"
+            self._me_names = [der if f == "GetDerivatives" else p + f for f in mi.FUNCTIONS]
+            dll = self._fmu.dll
+            addresses = [ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+                         for name in self._me_names]
+            ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol)
+            ws.y[:] = self._xs[:n]
+            self._ws, self._ws_stats = ws, ws.stats
+            self._me_read_indicators()
+        elif self._nz:
+            raise _fail(f"FMU {self.path.name!r} has {self._nz} event indicator(s), which "
+                        "plant.me_solver = \"rk4\" does not locate; use \"dopri5\"")
+
+    def _me_read_indicators(self) -> None:
+        if self._nz:
+            buf = (c_double * self._nz)()
+            self._check(self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetEventIndicators"](
+                self._comp, buf, self._nz), "GetEventIndicators", self._t)
+            self._ws.z_ref[:] = buf[:]
+
+    def _me_after_event(self) -> None:
+        """States and indicators read back after an event (their values may have changed)."""
+        n = self._nx
+        st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+            self._comp, self._xs, n)
+        self._check(st, "GetContinuousStates", self._t)
+        self._ws.y[:] = self._xs[:n]
+        self._me_read_indicators()
 
     def _me_derivatives(self, t: float, states: list[float]) -> list[float]:
         xs, n, comp = self._xs, self._nx, self._comp
@@ -1229,6 +1356,87 @@ class FMUPlant:
         return self._dx[:n]
 
     def _me_step(self, t: float, dt: float) -> None:
+        if self.me_solver == "dopri5":
+            self._me_step_dopri5(t, dt)
+        else:
+            self._me_step_rk4(t, dt)
+
+    def _me_step_dopri5(self, t: float, dt: float) -> None:
+        """From t to t + dt with the compiled DOPRI5 integrator, stopping at every
+        time, state and step event for the event iteration."""
+        t_end = t + dt
+        tol = 1e-12 * max(1.0, abs(t_end))
+        status = None
+        if self._me_t_next > t_end + tol:
+            status = self._ws.run(t, t_end)
+            if status == 0:  # no event: the common case
+                stats, w = self._ws_stats, self._ws.WARNINGS
+                if stats[w]:
+                    self.warnings += int(stats[w])
+                    stats[w] = 0
+                return
+        self._me_step_events(t, t_end, tol, status)
+
+    def _me_step_events(self, t: float, t_end: float, tol: float, status: int | None) -> None:
+        """The step from t to t_end with its events; ``status`` is that of an
+        integration from t already made (it stopped before t_end), or None."""
+        from . import me_integrator as mi
+
+        ws = self._ws
+        t_now, events = t, 0
+        while True:
+            if status is None:
+                t_next = self._me_t_next
+                if t_next <= t_now + tol:
+                    kind = "time"  # due now
+                else:
+                    time_event = t_next <= t_end + tol
+                    target = t_end if t_next >= t_end - tol else t_next
+                    status = ws.run(t_now, target)
+                    if status == mi.REACHED:
+                        status, t_now = None, target
+                        if not time_event:
+                            break
+                        kind = "time"
+            if status is not None:  # stopped before the target
+                t_now = ws.time
+                self._me_stopped(status, t_now)
+                kind = "state" if status == mi.STATE_EVENT else "step"
+                status = None
+            events += 1
+            if events > _ME_EVENTS_PER_STEP:
+                raise FMUError(f"FMU {self.path.name!r}: more than {_ME_EVENTS_PER_STEP} events "
+                               f"between t = {t:.6g} s and {t_end:.6g} s (chattering)",
+                               "fmu_error")
+            if kind == "time":
+                self._check(self._f_set_time(self._comp, t_now), "SetTime", t_now)
+            self._me_event_iteration(t_now, kind)
+            self._me_after_event()
+            if t_now >= t_end - tol:
+                break
+        self.warnings += int(ws.stats[ws.WARNINGS])
+        ws.stats[ws.WARNINGS] = 0
+
+    def _me_stopped(self, status: int, t: float) -> None:
+        """Raise FMUError unless the integrator stopped at a state or step event."""
+        from . import me_integrator as mi
+
+        ws = self._ws
+        if status == mi.FMI_FAILED:
+            fn, st = ws.failed
+            name = self._me_names[mi.FUNCTIONS.index(fn)]
+            if self._trace is not None:
+                self._trace(name, st)
+            self._check(st, name, t)
+        if status == mi.TERMINATE:
+            raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
+                           f"t = {t:.6g} s{self._last_log()}", "fmu_terminated")
+        if status not in (mi.STATE_EVENT, mi.STEP_EVENT):
+            raise FMUError(f"FMU {self.path.name!r}: the Model Exchange integration stopped at "
+                           f"t = {t:.6g} s: {mi.STATUS_NAMES[status]} (plant.me_rtol = "
+                           f"{self.me_rtol:g}, plant.me_atol = {self.me_atol:g})", "fmu_error")
+
+    def _me_step_rk4(self, t: float, dt: float) -> None:
         n = self._nx
         y = self._xs[:n]
         h = dt / self.me_substeps
@@ -1254,3 +1462,8 @@ class FMUPlant:
         if self._terminate.value:
             raise FMUError(f"FMU {self.path.name!r} asked to terminate the simulation at "
                            f"t = {t + dt:.6g} s{self._last_log()}", "fmu_terminated")
+        if self._enter_event.value:
+            if self._me_event_iteration(t + dt, "step"):
+                st = self._fn[("fmi3" if self.fmi3 else "fmi2") + "GetContinuousStates"](
+                    self._comp, self._xs, n)
+                self._check(st, "GetContinuousStates", t + dt)
