@@ -104,7 +104,7 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
     from fpt_controller.models import AffineModel, VanDerPol
 
     if type(plant) is not FMUPlant:
-        return f"the plant is a {type(plant).__name__}, not an FMUPlant"
+        return f"the plant is not an FMUPlant (it is {type(plant).__name__})"
     if plant.interface != "cs":
         return "the FMU runs as Model Exchange (the master integrates it)"
     if plant.step_calls() is None:
