@@ -9,6 +9,10 @@ the planned position, velocity and acceleration at the step (finite differences
 on the planned grid), asks the adaptive tracker for the force, sets it on the
 plant, steps the plant by dt and reads its response.
 
+The steps are made by the loop below (the reference) or, for a Co-Simulation
+FMU with a compiled solver and model, by the same loop compiled
+(:mod:`cosim.fastloop`; ``master.loop`` chooses), which gives the same results.
+
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
@@ -82,6 +86,10 @@ class RunResult:
     """What the run found worth saying before it started (also in run.json)."""
     diagnostics: list[str] = field(default_factory=list)
     """The Python warnings raised during the run, each once (also in run.json)."""
+    loop: str = "python"
+    """The loop that ran the steps: "compiled" or "python" (run.json's ``master``)."""
+    loop_note: str = ""
+    """Why the Python loop ran where ``master.loop`` is "auto" ("" otherwise)."""
     signum: int = 0
     """The signal that interrupted the run (0: Ctrl-C or none)."""
 
@@ -318,6 +326,27 @@ def _progress(progress, s: Scenario):
 
 # --- the loop ---------------------------------------------------------------------------
 
+def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
+    """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.fastloop`,
+    compiled or loaded here, before the clock starts) when ``master.loop`` is
+    "compiled", or "auto" and the run allows it; None runs the Python loop below,
+    and the note says why where "auto" chose it. "compiled" for a run that does not
+    allow it is a UserError saying why."""
+    if s.master.loop == "python":
+        return None, ""
+    from .fastloop import CompiledLoop, compiled_loop
+
+    why = compiled_loop(s, plant, solver, problem, tracker)
+    if why:
+        if s.master.loop == "compiled":
+            raise UserError(f"master.loop = compiled, but {why} (master.loop = auto runs "
+                            "such a run in the Python loop)")
+        return None, why
+    fast = CompiledLoop(s, plant, solver, problem, tracker, positions, rec)
+    fast.prepare()
+    return fast, ""
+
+
 def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         progress: bool | str | Callable[[int, int], None] | None = None) -> RunResult:
     """Run ``scenario`` and return its :class:`RunResult`.
@@ -373,10 +402,12 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
     bar = None
 
     notes: list[str] = []
+    fast, loop_note = None, ""
     signum = 0
 
     def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, signum)
+        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, signum,
+                       ("compiled" if fast is not None else "python", loop_note))
 
     if out_dir is not None:  # a folder that cannot be written is refused before the run
         start_run_folder(out_dir, {"scenario": scenario_to_dict(s), "message": "started",
@@ -422,6 +453,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             first = solver.solve(problem, 0.0, 0.0, nominal.positions[:G],
                                  initial_guess(problem, 0.0, 0.0), eigenvalues=h.eigenvalues)
             warm_start(problem, first, float(first.x[R]), float(first.x[R + 1]), h.warm_shift)
+            fast, loop_note = _choose_loop(s, plant, solver, problem, tracker, nominal.positions,
+                                           rec)
         except FMUError as exc:
             return finish(exc.status, str(exc))
         except UserError as exc:
@@ -452,7 +485,9 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
         wall_start = clock()
         try:
-            for k in range(n_steps):
+            if fast is not None:  # the compiled loop (cosim.fastloop): the same steps
+                status, message = fast.run(bar)
+            for k in range(0 if fast is not None else n_steps):  # the Python loop
                 t = t0 + k * dt
                 c0 = clock()
                 j = k % R
@@ -509,10 +544,12 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         except FMUError as exc:
             status, message = exc.status, str(exc)
         except KeyboardInterrupt as exc:
+            k = k if fast is None else fast.at
             status = "interrupted"
             how, signum = _interruption(exc)
             message = f"{how} at t = {t0 + k * dt:.6g} s after {rec.k} steps"
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
+            k = k if fast is None else fast.at
             wall = clock() - wall_start
             finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
             raise
@@ -535,17 +572,19 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
             wall: float, out_dir, notes: list[str] = (), caught: list = (),
-            signum: int = 0) -> RunResult:
+            signum: int = 0, loop: tuple[str, str] = ("python", "")) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
                           replan_every=s.horizon.replan_every)
     diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
-                       warnings=list(notes), diagnostics=diagnostics, signum=signum)
+                       warnings=list(notes), diagnostics=diagnostics, signum=signum,
+                       loop=loop[0], loop_note=loop[1])
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
+                "master": {"loop": loop[0], "note": loop[1]},
                 "units": plant_units(fmu_info.get("units")), "versions": package_versions(),
                 "summary": summary}
         _write_folder(result, out_dir, rec, meta, scenario_to_toml(s))
@@ -633,7 +672,7 @@ def format_summary(r: RunResult) -> str:
         f"controller time     median {us(m['controller_time_median'])}, p99 "
         f"{us(m['controller_time_p99'])}, max {us(m['controller_time_max'])} (dt = "
         f"{1e6 * dt:g} us); deadline misses {m['deadline_misses']}",
-        f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf}",
+        f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf} ({r.loop} loop)",
     ]
     if r.out_dir is not None:
         lines.append(f"results             {r.out_dir}")

@@ -169,9 +169,9 @@ class FPTSolver(HorizonSolver):
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message,
                             self.name, "numpy")
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
-        """The compiled iteration, :func:`._kernels.fpt_solve_kernel` (see
-        :func:`.base._solve_with_kernel`)."""
+    def kernel_options(self, kernels) -> np.ndarray:
+        """The options array of :func:`._kernels.fpt_solve_kernel` for these options
+        (made once per options object)."""
         options = self.options
         cached = self.__dict__.get("_kernel_options")
         if cached is None or cached[0] is not options:
@@ -181,7 +181,13 @@ class FPTSolver(HorizonSolver):
                 options.iterations, -1.0 if options.tol is None else float(options.tol),
                 0 if options.preconditioner == "jacobian_t" else 1,
                 float(options.divergence_factor))
-        opt = cached[1]
+        return cached[1]
+
+    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
+        """The compiled iteration, :func:`._kernels.fpt_solve_kernel` (see
+        :func:`.base._solve_with_kernel`)."""
+        options = self.options
+        opt = self.kernel_options(kernels)
         vec, co = _workspace(self, X.size, lambda: kernels.fpt_workspace(X.size))
         k, code, _first, _last, tracking, control, lc = kernels.fpt_solve_kernel(
             X, x1, x2, x_nom, cfg, opt, vec, co, hist, xhist, eigenvalues, res)

@@ -260,9 +260,9 @@ class NewtonSolver(HorizonSolver):
                 status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {options.max_iter} iterations"
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message, self.name, "numpy")
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
-        """The compiled iteration, :func:`._kernels.newton_solve_kernel` (see
-        :func:`.base._solve_with_kernel`)."""
+    def kernel_options(self, kernels) -> tuple[np.ndarray, np.ndarray]:
+        """The options and regularisation arrays of :func:`._kernels.newton_solve_kernel`
+        for these options (made once per options object)."""
         options = self.options
         cached = self.__dict__.get("_kernel_options")
         if cached is None or cached[0] is not options:
@@ -271,7 +271,13 @@ class NewtonSolver(HorizonSolver):
                 float(options.min_step), float(options.divergence_factor), bool(options.polish),
                 float(options.polish_residual_cap), bool(options.roundoff_floor)), \
                 np.asarray(options.regularization, dtype=float)
-        opt, regs = cached[1], cached[2]
+        return cached[1], cached[2]
+
+    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
+        """The compiled iteration, :func:`._kernels.newton_solve_kernel` (see
+        :func:`.base._solve_with_kernel`)."""
+        options = self.options
+        opt, regs = self.kernel_options(kernels)
         # kl = ku = BANDWIDTH, kl more for pivoting
         vec, co, band, flags = _workspace(self, X.size,
                                           lambda: kernels.newton_workspace(X.size, BANDWIDTH))
