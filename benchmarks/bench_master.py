@@ -174,7 +174,7 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
     own chain of horizons, prepared before the clock)."""
     import numpy as np
 
-    from cosim.fastloop import _kernel_band, _solve, kernel_arguments
+    from cosim.fastloop import _solve, kernel_arguments
     from cosim.master import make_nominal
     from cosim.scenario import resolve_model
     from fpt_controller import SOLVERS, HorizonProblem, initial_guess, warm_start
@@ -193,8 +193,8 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
         inputs.append((x1, x2, np.ascontiguousarray(nominal[k:k + G]), X0))
         prev = solver.solve(problem, x1, x2, nominal[k:k + G], X0)
         x1, x2 = float(prev.x[R]), float(prev.x[R + 1])
-    kind, sp, si, regs, cfg = kernel_arguments(solver, problem)
-    band, hist, xhist = _kernel_band(X0.size), np.empty(solver.history_length), np.empty((1, 1))
+    args = kernel_arguments(solver, problem, X0.size)
+    hist, xhist = np.empty(solver.history_length), np.empty((1, 1))
     res = np.empty(problem.m)
     X = np.empty(X0.size)
     best = []
@@ -203,7 +203,7 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
         for x1, x2, xn, X0 in inputs:
             X[:] = X0
             t0 = time.perf_counter()
-            _solve(kind, X, x1, x2, xn, cfg, sp, si, regs, band, hist, xhist, res)
+            _solve(args[0], X, x1, x2, xn, args[3], *args[1:3], *args[4:], hist, xhist, res)
             times.append(time.perf_counter() - t0)
         best.append(float(np.median(times)))
     return min(best)
