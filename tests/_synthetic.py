@@ -22,13 +22,17 @@ HOR_COLS = ["index", "t_start", "status", "iterations", "grad_norm_first", "grad
 def write_run(path: Path, *, a_opt=-1e-2, adaptive=True, plan_err=0.1, track_err=0.001,
               track_err_late=None, grad0=15.0, grad1=0.13, eig_min=1e-14, eig_max=30.0,
               acc_err=0.01, deform=0.6, u_noise=50.0, lam_noise=5.0, smooth_plan=False,
-              status="ok") -> Path:
+              status="ok", u_amp=100.0, u_spike=0.0, residual=1e-12,
+              cost_gap=0.0, comparison=True) -> Path:
     """A run folder in the binding format with chosen error levels.
 
     plan_err: amplitude of x_opt - x^N; track_err: of x - x_opt (track_err_late, if
     given, in the second half); acc_err: relative size of xdd - xdd_des; deform:
     relative size of r - xdd_des; u_noise/lam_noise: amplitude of the planned
-    controls/multipliers (white noise, or a slow sine if smooth_plan).
+    controls/multipliers (white noise, or a slow sine if smooth_plan); u_amp: amplitude
+    of the applied force, u_spike: a force added on one step; residual: the plans'
+    max |c_j|; cost_gap: relative excess of the plans' cost over the exact optimum in
+    the comparison table (exact_comparison.csv, written when ``comparison``).
     """
     rng = np.random.default_rng(1)
     path.mkdir(parents=True, exist_ok=True)
@@ -43,7 +47,7 @@ def write_run(path: Path, *, a_opt=-1e-2, adaptive=True, plan_err=0.1, track_err
     r = xdd_des * (1 - deform)
     steps = {"time": t, "x_nom": x_nom, "x_opt": x_opt, "xd_opt": np.gradient(x_opt, DT),
              "xdd_opt": xdd_des, "x": x, "xd": np.gradient(x, DT), "xdd": xdd,
-             "xdd_des": xdd_des, "r": r, "u": 100 * np.cos(w * t),
+             "xdd_des": xdd_des, "r": r, "u": u_amp * np.cos(w * t) + u_spike * (t == t[N // 2]),
              "controller_time": np.full(N, 2e-4)}
     with open(path / "steps.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
@@ -63,7 +67,7 @@ def write_run(path: Path, *, a_opt=-1e-2, adaptive=True, plan_err=0.1, track_err
         wr.writerow(HOR_COLS)
         for k in range(nh):
             wr.writerow([k, k * R * DT, "converged", 100, grad0 * (1 + 0.01 * k),
-                         grad1 * (1 + 0.01 * k), 1e-12, eig_min, eig_max, 1e-3, 1.0,
+                         grad1 * (1 + 0.01 * k), residual, eig_min, eig_max, 1e-3, 1.0,
                          np.abs(lam[k]).max(), np.abs(u[k]).max()])
     np.savez(path / "horizons_detail.npz", u=u, lambda_=lam,
              grad_norm=np.tile(np.linspace(grad0, grad1, 101), (nh, 1)),
@@ -73,6 +77,22 @@ def write_run(path: Path, *, a_opt=-1e-2, adaptive=True, plan_err=0.1, track_err
                             "G": R + 2, "replan_every": R, "solver": "fpt"},
                 "tracker": {"adaptive": adaptive, "t_on": 8 * DT},
                 "timing": {"t_end": N * DT, "dt": DT}}
+    if comparison:
+        exact = 1.0 + 0.1 * np.arange(nh)
+        cols = {"horizon": np.arange(nh), "t_start": np.arange(nh) * R * DT,
+                "psi_plan": exact * (1 + cost_gap), "psi_exact": exact,
+                "grad_plan": np.full(nh, grad1), "grad_exact": np.full(nh, 1e-12),
+                "residual_plan": np.full(nh, residual), "residual_exact": np.full(nh, 1e-15),
+                "cost_plan": exact * (1 + cost_gap), "cost_exact": exact,
+                "cost_propagated": exact * (1 + cost_gap), "gap": np.full(nh, cost_gap),
+                "plan_distance": np.full(nh, 1e-9 + cost_gap * 0.1),
+                "exact_status": ["converged"] * nh, "cost_nlp": exact,
+                "plan_distance_nlp": np.full(nh, 1e-9)}
+        with open(path / "exact_comparison.csv", "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(list(cols))
+            for k in range(nh):
+                wr.writerow([cols[c][k] for c in cols])
     (path / "run.json").write_text(json.dumps({"scenario": scenario, "status": status,
                                                "message": "", "summary": {"wall_time": 1.0}}))
     return path

@@ -30,6 +30,12 @@ __all__ = [
     "CASE_SLOW",
     "CASE_FAST",
     "CASE_OFF",
+    "CASE_WELLPOSED",
+    "CASE_WELLPOSED_OFF",
+    "WELLPOSED_CLAIMS",
+    "wellposed_runs",
+    "closed_loop_cost",
+    "required_force_of",
     "HOLDS",
     "PARTLY",
     "DOES_NOT_HOLD",
@@ -49,6 +55,11 @@ __all__ = [
 CASE_SLOW = "aopt_1e-5"          # A_opt = -1e-5, Fig. 2
 CASE_FAST = "aopt_1e-2"          # A_opt = -1e-2, Figs. 3, 5, 6, 7
 CASE_OFF = "aopt_1e-2_noadapt"   # A_opt = -1e-2, adaptivity off, Fig. 4
+#: Case keys of the well-posed variant: the chosen run and the same without adaptivity.
+#: The claims about adaptivity and overloads are judged on them as well, by passing
+#: them under CASE_FAST / CASE_SLOW / CASE_OFF (:func:`wellposed_runs`).
+CASE_WELLPOSED = "wellposed"
+CASE_WELLPOSED_OFF = "wellposed_noadapt"
 
 HOLDS = "holds"
 PARTLY = "partly"
@@ -89,6 +100,20 @@ class Thresholds:
     roughness_strong: float = 0.5
     #: planned controls must reach this fraction of A_u to count as fluctuating signals.
     control_floor_of_au: float = 0.01
+    #: Fig. 2 against Fig. 3: the median final ||grad Psi|| at A_opt = -1e-5 is at least
+    #: this many times the one at A_opt = -1e-2 for "holds" ...
+    grad_contrast_holds: float = 10.0
+    #: ... and at least this many times for "partly".
+    grad_contrast_partly: float = 2.0
+    #: "FPT replaces the NLP solve": a plan is feasible when max |c_j| is at most this (m;
+    #: 1e-6 m per step is an acceleration error of 1 m/s^2 at dt = 1 ms) ...
+    feasible_residual: float = 1e-6
+    #: ... and optimal when sum |Psi_plan - Psi_exact| / sum Psi_exact over the compared
+    #: horizons is at most this.
+    optimality_gap: float = 0.01
+    #: "evades dynamical overloads": peak and RMS |u| at most this many times the larger of
+    #: A_u and what the nominal needs (peak, RMS of fpt_controller.required_force).
+    overload_factor: float = 1.5
 
 
 THRESHOLDS = Thresholds()
@@ -199,6 +224,42 @@ def _acc_metrics(run: RunView) -> dict[str, float]:
 
 def _a_x(run: RunView) -> float:
     return float(run.setting("horizon.a_x"))
+
+
+def required_force_of(run: RunView) -> np.ndarray:
+    """The force the controller's model needs to follow the run's nominal
+    (:func:`fpt_controller.required_force` of ``x_nom``), N."""
+    from fpt_controller import required_force
+
+    from ..master import resolve_model
+
+    x_nom = column(run.steps, "x_nom")
+    x_nom = x_nom[np.isfinite(x_nom)]
+    model = resolve_model(run.setting("models.approx"), "approx")
+    return required_force(model, x_nom, float(run.setting("timing.dt")))
+
+
+def closed_loop_cost(run: RunView) -> float:
+    """The horizon cost of eq. (10a) summed along the realised trajectory:
+    sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u over the run's steps
+    (a run that stopped early: over the steps it made; inf if it diverged)."""
+    x, x_nom, u = (column(run.steps, c) for c in ("x", "x_nom", "u"))
+    n = min(x.size, x_nom.size, u.size)
+    x, x_nom, u = x[:n], x_nom[:n], u[:n]
+    with np.errstate(over="ignore", invalid="ignore"):
+        terms = (np.abs((x_nom - x) / _a_x(run)) ** float(run.setting("horizon.alpha_x"))
+                 + float(run.setting("horizon.b_u"))
+                 * np.abs(u / float(run.setting("horizon.a_u"))) ** float(
+                     run.setting("horizon.alpha_u")))
+    if terms.size and not np.all(np.isfinite(terms)):
+        return math.inf
+    return float(np.sum(terms))
+
+
+def _comparison(run: RunView):
+    from .exact import read_comparison
+
+    return read_comparison(run.path)
 
 
 # ------------------------------------------------------------------------- claims
@@ -374,6 +435,71 @@ def _judge_fluct(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
     return Verdict("fluctuations", _combine(checks), vals, checks)
 
 
+def _judge_grad_contrast(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    slow, fast = case_metrics(runs[CASE_SLOW]), None
+    vals = {"grad_norm_last_median [aopt_1e-5]": slow["grad_norm_last_median"],
+            "grad_ratio_median [aopt_1e-5]": slow["grad_ratio_median"]}
+    if CASE_FAST not in runs:
+        return Verdict("fig2_grad_contrast", NOT_JUDGED, vals, {}, f"run {CASE_FAST!r} missing")
+    fast = case_metrics(runs[CASE_FAST])
+    vals["grad_norm_last_median [aopt_1e-2]"] = fast["grad_norm_last_median"]
+    vals["grad_ratio_median [aopt_1e-2]"] = fast["grad_ratio_median"]
+    contrast = slow["grad_norm_last_median"] / fast["grad_norm_last_median"] \
+        if fast["grad_norm_last_median"] > 0 else math.inf
+    vals["grad_contrast"] = contrast
+    strong = bool(contrast >= th.grad_contrast_holds)
+    clear = bool(contrast >= th.grad_contrast_partly)
+    checks = {f"median final ||grad Psi||, -1e-5 over -1e-2 >= {th.grad_contrast_holds:g}": strong,
+              f"median final ||grad Psi||, -1e-5 over -1e-2 >= {th.grad_contrast_partly:g}": clear}
+    verdict = HOLDS if strong else (PARTLY if clear else DOES_NOT_HOLD)
+    return Verdict("fig2_grad_contrast", verdict, vals, checks)
+
+
+def _judge_replaces_nlp(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_FAST]
+    m = case_metrics(run)
+    vals = {"residual_max": m["residual_max"]}
+    feasible = bool(m["residual_max"] <= th.feasible_residual)
+    checks = {f"plans feasible: max |c_j| <= {th.feasible_residual:g} m": feasible}
+    cmp = _comparison(run)
+    if cmp is None or not cmp["horizon"].size:
+        return Verdict("fpt_replaces_nlp", NOT_JUDGED, vals, checks,
+                       "no comparison with the exact solver in the run folder")
+    total = float(np.sum(np.abs(cmp["cost_exact"])))
+    gap = float(np.sum(np.abs(cmp["cost_plan"] - cmp["cost_exact"]))) / total if total > 0 \
+        else (0.0 if np.allclose(cmp["cost_plan"], 0.0) else math.inf)
+    gap_prop = float(np.sum(cmp["cost_propagated"] - cmp["cost_exact"])) / total if total > 0 \
+        else 0.0
+    vals.update({"optimality_gap": gap, "optimality_gap_propagated": gap_prop,
+                 "plan_distance_median": float(np.median(cmp["plan_distance"])),
+                 "plan_distance_max": float(np.max(cmp["plan_distance"])),
+                 "residual_exact_max": float(np.max(cmp["residual_exact"])),
+                 "grad_plan_median": float(np.median(cmp["grad_plan"])),
+                 "grad_exact_median": float(np.median(cmp["grad_exact"])),
+                 "horizons_compared": int(cmp["horizon"].size)})
+    optimal = bool(gap <= th.optimality_gap)
+    checks[f"cost within {100 * th.optimality_gap:g} % of the exact optimum"] = optimal
+    return Verdict("fpt_replaces_nlp", _combine(checks), vals, checks)
+
+
+def _judge_overloads(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
+    run = runs[CASE_FAST]
+    u = column(run.steps, "u")
+    u = u[np.isfinite(u)]
+    a_u = float(run.setting("horizon.a_u"))
+    need = required_force_of(run)
+    vals = {"peak_force": peak(np.abs(u)), "rms_force": rms(np.abs(u)), "A_u": a_u,
+            "peak_required_force": peak(np.abs(need)), "rms_required_force": rms(np.abs(need))}
+    ref_peak = max(a_u, vals["peak_required_force"])
+    ref_rms = max(a_u, vals["rms_required_force"])
+    k = th.overload_factor
+    checks = {f"peak |u| <= {k:g} max(A_u, peak force needed) = {k * ref_peak:.4g} N":
+              bool(vals["peak_force"] <= k * ref_peak),
+              f"RMS |u| <= {k:g} max(A_u, RMS force needed) = {k * ref_rms:.4g} N":
+              bool(vals["rms_force"] <= k * ref_rms)}
+    return Verdict("evades_overloads", _combine(checks), vals, checks)
+
+
 #: What the paper reports for Fig. 3: ||grad Psi|| from about 15 to about 0.13.
 PAPER_GRAD_START = 15.0
 PAPER_GRAD_END = 0.13
@@ -437,7 +563,49 @@ def _fluct_criterion(th: Thresholds) -> str:
             "partly if one of the two; does not hold if neither.")
 
 
+def _grad_contrast_criterion(th: Thresholds) -> str:
+    return ("the median over horizons of the final ||grad Psi|| at A_opt = -1e-5 divided by the "
+            f"one at A_opt = -1e-2: holds if >= {th.grad_contrast_holds:g}; partly if >= "
+            f"{th.grad_contrast_partly:g}; does not hold otherwise. (The reduction ratio "
+            "end/start within a horizon does not tell the two apart: warm starts leave "
+            "little to reduce in either.)")
+
+
+def _replaces_nlp_criterion(th: Thresholds) -> str:
+    return (f"(a) feasibility: max |c_j| of every plan <= {th.feasible_residual:g} m; (b) "
+            "optimality, on every compared horizon re-solved exactly (Newton, same x_1, x_2, "
+            "nominal window and weights): sum |cost_plan - cost_exact| / sum cost_exact <= "
+            f"{th.optimality_gap:g}. Both: holds; one: partly; neither: does not hold; not "
+            "judged without the comparison.")
+
+
+def _overloads_criterion(th: Thresholds) -> str:
+    k = f"{th.overload_factor:g}"
+    return (f"(a) peak |u| <= {k} max(A_u, peak force the nominal needs); (b) RMS |u| <= {k} "
+            "max(A_u, RMS force the nominal needs); the force needed is "
+            "fpt_controller.required_force of x^N through the controller's model. Both: holds; "
+            "one: partly; neither: does not hold.")
+
+
 CLAIMS: tuple[Claim, ...] = (
+    Claim(
+        "fpt_replaces_nlp", "Sections 2-3",
+        "The fixed point iteration replaces the solution of the constrained optimisation "
+        "(the NLP) on each horizon.",
+        (CASE_FAST,),
+        ("max |c_j| of the plans", "cost of the plan against the exact optimum of the same "
+         "horizon", "distance of the plan from the exact one"),
+        _replaces_nlp_criterion,
+        _judge_replaces_nlp,
+    ),
+    Claim(
+        "evades_overloads", "Introduction, eq. (10a)",
+        "The control-force term of the cost lets the controller evade dynamical overloads.",
+        (CASE_FAST,),
+        ("peak and RMS applied |u|", "A_u", "peak and RMS force the nominal needs"),
+        _overloads_criterion,
+        _judge_overloads,
+    ),
     Claim(
         "fig2_slow", "Fig. 2",
         "A_opt = -1e-5: the \"optimised\" trajectory is very far from the nominal one, and "
@@ -447,6 +615,15 @@ CLAIMS: tuple[Claim, ...] = (
          "median over horizons)"),
         _fig2_criterion,
         _judge_fig2,
+    ),
+    Claim(
+        "fig2_grad_contrast", "Figs. 2, 3",
+        "With A_opt = -1e-5 the iteration leaves ||grad Psi|| high, with A_opt = -1e-2 it "
+        "brings it down.",
+        (CASE_SLOW, CASE_FAST),
+        ("median final ||grad Psi|| of each case", "their ratio"),
+        _grad_contrast_criterion,
+        _judge_grad_contrast,
     ),
     Claim(
         "fig3_tracking", "Fig. 3",
@@ -507,6 +684,23 @@ CLAIMS: tuple[Claim, ...] = (
         _judge_fluct,
     ),
 )
+
+
+#: The claims that are judged on the well-posed variant as well (its runs under the
+#: paper's case keys, :func:`wellposed_runs`).
+WELLPOSED_CLAIMS = ("fpt_replaces_nlp", "evades_overloads", "fig3_tracking", "adaptive_on",
+                    "adaptive_off")
+
+
+def wellposed_runs(runs: Mapping[str, str | Path | RunView]) -> dict[str, str | Path | RunView]:
+    """The well-posed runs under the case keys the claims read: the chosen run as
+    CASE_FAST, its run without adaptivity as CASE_OFF."""
+    out = {}
+    if CASE_WELLPOSED in runs:
+        out[CASE_FAST] = runs[CASE_WELLPOSED]
+    if CASE_WELLPOSED_OFF in runs:
+        out[CASE_OFF] = runs[CASE_WELLPOSED_OFF]
+    return out
 
 
 def judge_all(runs: Mapping[str, str | Path | RunView],

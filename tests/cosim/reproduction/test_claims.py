@@ -33,7 +33,8 @@ def verdict(tmp_path: Path, claim_id: str, **changes) -> claims.Verdict:
 
 def test_every_claim_has_a_judge_and_criterion():
     ids = [c.id for c in claims.CLAIMS]
-    assert ids == ["fig2_slow", "fig3_tracking", "fig3_grad", "adaptive_on", "adaptive_off",
+    assert ids == ["fpt_replaces_nlp", "evades_overloads", "fig2_slow", "fig2_grad_contrast",
+                   "fig3_tracking", "fig3_grad", "adaptive_on", "adaptive_off",
                    "eig_min_zero", "fluctuations"]
     for c in claims.CLAIMS:
         assert c.statement and c.criterion and c.metrics and c.cases
@@ -66,6 +67,14 @@ FLIPS = [
     ("fig2_slow", {CASE_SLOW: dict(plan_err=0.1)}, PARTLY),
     ("fig2_slow", {CASE_SLOW: dict(grad1=1.0)}, PARTLY),
     ("fig2_slow", {CASE_SLOW: dict(plan_err=0.1, grad1=1.0)}, DOES_NOT_HOLD),
+    ("fig2_grad_contrast", {CASE_SLOW: dict(grad1=0.5)}, PARTLY),
+    ("fig2_grad_contrast", {CASE_SLOW: dict(grad1=0.13)}, DOES_NOT_HOLD),
+    ("fpt_replaces_nlp", {CASE_FAST: dict(residual=1e-3)}, PARTLY),      # infeasible plans
+    ("fpt_replaces_nlp", {CASE_FAST: dict(cost_gap=0.2)}, PARTLY),       # far from optimal
+    ("fpt_replaces_nlp", {CASE_FAST: dict(residual=1e-3, cost_gap=-0.2)}, DOES_NOT_HOLD),
+    ("fpt_replaces_nlp", {CASE_FAST: dict(comparison=False)}, claims.NOT_JUDGED),
+    ("evades_overloads", {CASE_FAST: dict(u_spike=5000.0)}, PARTLY),     # one overload
+    ("evades_overloads", {CASE_FAST: dict(u_amp=5000.0)}, DOES_NOT_HOLD),
     ("fig3_tracking", {CASE_FAST: dict(plan_err=0.5005)}, PARTLY),     # just over, briefly
     ("fig3_tracking", {CASE_FAST: dict(plan_err=1.0)}, DOES_NOT_HOLD),
     ("fig3_tracking", {CASE_FAST: dict(plan_err=0.1, track_err=0.8)}, DOES_NOT_HOLD),
@@ -110,7 +119,8 @@ def test_an_incomplete_run_caps_the_verdict_at_partly(tmp_path):
     meta["status"] = "controller_diverged"
     (runs[CASE_FAST] / "run.json").write_text(json.dumps(meta))
     got = {v.claim_id: v for v in claims.judge_all(runs)}
-    for cid in ("fig3_tracking", "fig3_grad", "adaptive_on", "eig_min_zero", "fluctuations"):
+    for cid in ("fig3_tracking", "fig3_grad", "adaptive_on", "eig_min_zero", "fluctuations",
+                "fpt_replaces_nlp", "evades_overloads", "fig2_grad_contrast"):
         assert got[cid].verdict == PARTLY, cid
         assert got[cid].checks["run(s) completed"] is False
     assert got["fig2_slow"].verdict == HOLDS          # reads the other run
