@@ -413,6 +413,10 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         isfinite = math.isfinite
         inv_dt, inv_dt2 = 1.0 / dt, 1.0 / (dt * dt)
         plan_x = plan_xd = plan_xdd = ()
+        # [disturbance]: noise on what the controller measures, a force it does not see
+        noise_x, noise_v, force_d = _disturbances(s, n_steps)
+        disturbed = s.disturbance.active
+        xm, xdm = x, xd
         hz = -1
         k = 0
         gc_was_enabled = gc.isenabled()
@@ -422,17 +426,21 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             for k in range(n_steps):
                 t = t0 + k * dt
                 c0 = clock()
+                if disturbed:
+                    xm, xdm = x + noise_x[k], xd + noise_v[k]
+                else:
+                    xm, xdm = x, xd
                 j = k % R
                 if j == 0:
                     # re-plan from grid index k
                     if plan is None:  # the first plan starts from the plant's state
-                        x1, x2 = x, x + dt * xd
+                        x1, x2 = xm, xm + dt * xdm
                         X0 = initial_guess(problem, x1, x2)
                     else:
                         if chained:
                             x1, x2 = float(plan.x[R]), float(plan.x[R + 1])
                         else:
-                            x1, x2 = x, x + dt * xd
+                            x1, x2 = xm, xm + dt * xdm
                         X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
                     ts = clock()
                     res = solve(problem, x1, x2, x_nom_all[k:k + G], X0, eigenvalues=eig)
@@ -450,7 +458,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                     plan_xd = [(px[i + 1] - px[i]) * inv_dt for i in range(R)]
                     plan_xdd = [(px[i + 2] - 2.0 * px[i + 1] + px[i]) * inv_dt2 for i in range(R)]
                 x_opt, xd_opt, xdd_opt = plan_x[j], plan_xd[j], plan_xdd[j]
-                u = tracker_step(t, x, xd, x_opt, xd_opt, xdd_opt, xdd_prev)
+                u = tracker_step(t, xm, xdm, x_opt, xd_opt, xdd_opt, xdd_prev)
                 controller_time = clock() - c0
                 if j == 0:
                     rec.horizon(t, plan, solve_time)  # recording is not the controller's time
@@ -460,7 +468,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                     status = "controller_diverged"
                     message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
                     break
-                set_input(u)
+                set_input(u + force_d[k] if disturbed else u)
                 step(t, dt)
                 x_next, xd_next, xdd = outputs()
                 record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, xdd,
@@ -496,6 +504,20 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
     finally:
         if own_plant and plant is not None:
             plant.close()
+
+
+def _disturbances(s: Scenario, n_steps: int) -> tuple[list[float], list[float], list[float]]:
+    """Per step: the noise on the measured position and velocity, and the force
+    added to the plant's input (``[disturbance]``; empty lists when none is set)."""
+    d = s.disturbance
+    if not d.active:
+        return [], [], []
+    rng = np.random.default_rng(d.seed)
+    noise = rng.standard_normal((2, n_steps))
+    t = s.timing.t0 + s.timing.dt * np.arange(n_steps)
+    force = (d.force_step * (t >= d.force_step_time - 1e-12)
+             + d.force_sine * np.sin(2.0 * np.pi * d.force_sine_hz * t))
+    return (d.noise_x * noise[0]).tolist(), (d.noise_v * noise[1]).tolist(), force.tolist()
 
 
 def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,

@@ -41,6 +41,7 @@ __all__ = [
     "HorizonSettings",
     "TrackerSettings",
     "LimitsSettings",
+    "DisturbanceSettings",
     "TimingSettings",
     "OutputSettings",
     "Scenario",
@@ -241,6 +242,31 @@ class LimitsSettings:
 
 
 @dataclass(frozen=True)
+class DisturbanceSettings:
+    """Perturbations of the loop (none by default, as in the paper): noise on the
+    measurement the controller is given, and a force added to the plant's input
+    that the controller does not see."""
+
+    noise_x: float = setting(0.0, "Standard deviation (m) of white noise on the position the "
+                             "controller is given (the plant and the recorded x are not "
+                             "affected).")
+    noise_v: float = setting(0.0, "Standard deviation (m/s) of white noise on the velocity the "
+                             "controller is given.")
+    seed: int = setting(0, "Seed of the measurement noise (the same seed, the same noise).")
+    force_step: float = setting(0.0, "Force (N) added to the plant's input from "
+                                "force_step_time on; the recorded u is the controller's force, "
+                                "without it.")
+    force_step_time: float = setting(0.0, "Time (s) the step force starts.")
+    force_sine: float = setting(0.0, "Amplitude (N) of a sine force added to the plant's input.")
+    force_sine_hz: float = setting(1.0, "Frequency (Hz) of the sine force.")
+
+    @property
+    def active(self) -> bool:
+        """Whether any perturbation is set."""
+        return bool(self.noise_x or self.noise_v or self.force_step or self.force_sine)
+
+
+@dataclass(frozen=True)
 class TimingSettings:
     """The master's clock."""
 
@@ -276,6 +302,7 @@ class Scenario:
     horizon: HorizonSettings = field(default_factory=HorizonSettings)
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
     limits: LimitsSettings = field(default_factory=LimitsSettings)
+    disturbance: DisturbanceSettings = field(default_factory=DisturbanceSettings)
     timing: TimingSettings = field(default_factory=TimingSettings)
     output: OutputSettings = field(default_factory=OutputSettings)
     solvers: dict[str, dict[str, Any]] = field(default_factory=lambda: _solver_defaults())
@@ -546,6 +573,12 @@ def _validate(s: Scenario) -> Scenario:
                         "u_min must be smaller than u_max")
     if not lim.du_max > 0:
         raise UserError(f"setting 'limits.du_max' must be > 0 (N/s), got {lim.du_max}")
+    d = s.disturbance
+    for name in ("noise_x", "noise_v"):
+        if not getattr(d, name) >= 0:
+            raise UserError(f"setting 'disturbance.{name}' must be >= 0, got {getattr(d, name)}")
+    if not d.force_sine_hz > 0:
+        raise UserError(f"setting 'disturbance.force_sine_hz' must be > 0, got {d.force_sine_hz}")
     n = s.nominal
     if n.shape:
         try:

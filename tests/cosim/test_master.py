@@ -290,3 +290,58 @@ def test_a_step_the_fmu_does_not_declare_is_reported():
     assert _step_notes({**cs, "variable_step": True}, 1.5e-3) == []
     assert _step_notes({**cs, "interface": "me"}, 1.5e-3) == []
     assert _step_notes({"interface": "cs", "default_step": None}, 1.5e-3) == []
+
+
+# --- [disturbance]: measurement noise and a force the controller does not see -----------------
+
+def _replay(u, force, t_end_steps):
+    """The exact plant driven by the given forces (ModelPlant, the master's RK4):
+    its positions before each step."""
+    from fpt_controller import preset
+
+    p = ModelPlant(preset("exact"))
+    p.reset(0.0)
+    xs = []
+    for k in range(t_end_steps):
+        xs.append(p.outputs()[0])
+        p.set_input(u[k] + force[k])
+        p.step(k * 1e-3, 1e-3)
+    return np.array(xs)
+
+
+@pytest.mark.parametrize("plant", ["model", "fmu"])
+def test_force_disturbance_reaches_the_plant_not_the_controller(plant, vdp_fmu):
+    where = "plant.kind=model" if plant == "model" else f"plant.fmu={vdp_fmu}"
+    sets = (where, "timing.t_end=0.1", "disturbance.force_step=40.0",
+            "disturbance.force_step_time=0.03", "disturbance.force_sine=25.0",
+            "disturbance.force_sine_hz=30.0")
+    r = run(scenario(*sets))
+    clean = run(scenario(where, "timing.t_end=0.1"))
+    assert r.status == clean.status == "ok"
+    t = r.steps["time"]
+    force = 40.0 * (t >= 0.03 - 1e-12) + 25.0 * np.sin(2 * np.pi * 30.0 * t)
+    # the recorded u is the controller's; the plant moved under u + the disturbance
+    np.testing.assert_allclose(r.steps["x"], _replay(r.steps["u"], force, t.size), atol=1e-9)
+    assert not np.allclose(r.steps["x"], _replay(r.steps["u"], 0 * force, t.size), atol=1e-6)
+    # before the step, with the sine only, the runs differ; the force did change the run
+    assert np.max(np.abs(r.steps["u"] - clean.steps["u"])) > 1.0
+
+
+@pytest.mark.parametrize("plant", ["model", "fmu"])
+def test_measurement_noise_reaches_the_controller_not_the_plant(plant, vdp_fmu):
+    where = "plant.kind=model" if plant == "model" else f"plant.fmu={vdp_fmu}"
+    sets = (where, "timing.t_end=0.05", "horizon.start=measured", "disturbance.noise_x=1e-3",
+            "disturbance.noise_v=1e-3", "disturbance.seed=7")
+    a, b = run(scenario(*sets)), run(scenario(*sets))
+    clean = run(scenario(where, "timing.t_end=0.05", "horizon.start=measured"))
+    np.testing.assert_array_equal(a.steps["u"], b.steps["u"])        # seeded: reproducible
+    # the recorded x is the plant's own, driven by the recorded u without noise
+    zero = np.zeros(a.steps["u"].size)
+    np.testing.assert_allclose(a.steps["x"], _replay(a.steps["u"], zero, zero.size), atol=1e-9)
+    # the plans start from the noisy measurement: x_1 of each plan is x + noise, not x
+    noise = 1e-3 * np.random.default_rng(7).standard_normal((2, zero.size))[0]
+    starts = np.arange(0, zero.size, 8)
+    np.testing.assert_allclose(a.horizons["t_start"], starts * 1e-3)
+    x_plan0 = a.detail["x_plan"][:, 0]
+    np.testing.assert_allclose(x_plan0, a.steps["x"][starts] + noise[starts], atol=1e-12)
+    assert np.max(np.abs(a.steps["u"] - clean.steps["u"])) > 0.0
