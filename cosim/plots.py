@@ -25,7 +25,8 @@ from .errors import UserError
 from .results import FIGURE_FILES, RunData, load_run
 from .signals import SIGNALS
 
-__all__ = ["plot_run", "plot_tradeoff", "plot_sweep", "plot_identification", "FIGURES"]
+__all__ = ["plot_run", "plot_tradeoff", "plot_exact_comparison", "plot_robustness", "plot_sweep",
+           "plot_identification", "FIGURES"]
 
 FIGURES = FIGURE_FILES
 
@@ -204,20 +205,62 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     return paths
 
 
-def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str) -> Path:
+def _place_labels(fig, ax, labels) -> list:
+    """Annotate points without overlapping text: each label (x, y, text, colour)
+    takes the first of a few offsets around its point whose box overlaps no label
+    placed before it (nor the axes' edge), else the least overlapping one.
+    Returns the labels' boxes (display coordinates)."""
+    offsets = [(6, 6), (6, -12), (-6, 6), (-6, -12), (10, 16), (10, -22), (-10, 16),
+               (-10, -22), (0, 26), (0, -32)]
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    placed = []
+    for x, y, text, colour in labels:
+        best = None
+        for dx, dy in offsets:
+            ann = ax.annotate(text, (x, y), textcoords="offset points", xytext=(dx, dy),
+                              fontsize=7, color=colour,
+                              ha="left" if dx >= 0 else "right")
+            box = ann.get_window_extent(renderer)
+            overlap = sum(max(0.0, min(box.x1, b.x1) - max(box.x0, b.x0))
+                          * max(0.0, min(box.y1, b.y1) - max(box.y0, b.y0)) for b in placed)
+            outside = box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 \
+                or box.y1 > frame.y1
+            score = overlap + (1e6 if outside else 0.0)
+            if best is None or score < best[0]:
+                if best is not None:
+                    best[1].remove()
+                best = (score, ann, box)
+            else:
+                ann.remove()
+            if score == 0.0:
+                break
+        placed.append(best[2])
+    return placed
+
+
+def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str,
+                  reference=None, logx: bool = False, logy: bool = False) -> Path:
     """A scatter of one metric against another, one joined series per key of
-    ``series`` (a mapping of label to ``[(x, y, point_label), ...]``), as PNG."""
+    ``series`` (a mapping of label to ``[(x, y, point_label), ...]``), as PNG.
+    ``reference``: points ``[(x, y, label), ...]`` drawn as stars and named in the
+    legend (e.g. another controller's operating point). Point labels do not overlap."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    labels = []
     for name, points in series.items():
         pts = [(x, y, lab) for x, y, lab in points if np.isfinite(x) and np.isfinite(y)]
         if not pts:
             continue
         line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=name)
-        for x, y, lab in pts:
-            if lab:
-                ax.annotate(lab, (x, y), textcoords="offset points", xytext=(5, 5),
-                            fontsize=7, color=line.get_color())
+        labels += [(x, y, lab, line.get_color()) for x, y, lab in pts if lab]
+    for x, y, lab in reference or ():
+        if np.isfinite(x) and np.isfinite(y):
+            ax.plot([x], [y], "k*", ms=12, label=lab)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -225,8 +268,93 @@ def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str) -> Pat
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     fig.tight_layout()
+    _place_labels(fig, ax, labels)
     out_path = Path(out_path)
     fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return out_path
+
+
+def plot_exact_comparison(series, out_path) -> Path:
+    """Recorded plans against the exact solution of the same horizons (PNG): four
+    panels over the horizon start time -- cost, ||grad Psi||, max |c_j| and the
+    distance of the plan from the exact one. ``series`` maps a label to a dict of
+    arrays ``t_start``, ``cost_plan``, ``cost_exact``, ``grad_plan``,
+    ``grad_exact``, ``residual_plan``, ``residual_exact``, ``plan_distance``
+    (:func:`cosim.reproduction.exact.read_comparison`)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    panels = (("cost", "cost (tracking + control)"), ("grad", "||grad Psi||"),
+              ("residual", "max |c_j| (m)"), (None, "max |x_plan - x_exact| (m)"))
+    floor = 1e-18     # zeros drawn at the floor of the log axes
+    for i, (name, cols) in enumerate(series.items()):
+        colour = f"C{i}"
+        t = np.asarray(cols["t_start"], dtype=float)
+        for ax, (key, ylabel) in zip(axes.flat, panels):
+            if key is None:
+                ax.plot(t, np.maximum(np.abs(cols["plan_distance"]), floor), "-", color=colour,
+                        lw=1, label=name)
+            else:
+                ax.plot(t, np.maximum(np.abs(cols[f"{key}_plan"]), floor), "-", color=colour,
+                        lw=1, label=f"{name}: plan")
+                ax.plot(t, np.maximum(np.abs(cols[f"{key}_exact"]), floor), ":", color=colour,
+                        lw=1.5, label=f"{name}: exact")
+            ax.set_yscale("log")
+            ax.set_ylabel(ylabel)
+            ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("horizon start (s)")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 1].legend(fontsize=7)
+    fig.suptitle("Recorded plans (solid) against the exact solution of the same horizons "
+                 "(dotted)", fontsize=10)
+    fig.tight_layout()
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=100)
+    plt.close(fig)
+    return out_path
+
+
+def plot_robustness(rows, out_path) -> Path:
+    """RMS tracking error and peak force per robustness case, adaptivity on and off
+    (two bar panels, PNG). ``rows``: dicts with ``case``, ``adaptive`` (bool),
+    ``rms_track_err``, ``peak_force``; a case that failed is drawn as a hatched bar
+    at the panel's top."""
+    plt = _pyplot()
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    width = 0.4
+    for ax, key, ylabel in ((axes[0], "rms_track_err", "RMS |x - x_opt| (m)"),
+                            (axes[1], "peak_force", "peak |u| (N)")):
+        vals = [float(r[key]) for r in rows if np.isfinite(float(r[key]))]
+        top = max(vals) * 3 if vals else 1.0
+        for j, adaptive in enumerate((True, False)):
+            ys, bad = [], []
+            for c in cases:
+                r = next((r for r in rows if r["case"] == c and bool(r["adaptive"]) == adaptive),
+                         None)
+                y = float(r[key]) if r is not None else float("nan")
+                failed = r is None or r.get("status", "ok") != "ok" or not np.isfinite(y)
+                ys.append(top if failed else y)
+                bad.append(failed)
+            xs = np.arange(len(cases)) + (j - 0.5) * width
+            bars = ax.bar(xs, ys, width, label="adaptivity " + ("on" if adaptive else "off"),
+                          color="C0" if adaptive else "C1")
+            for b, failed in zip(bars, bad):
+                if failed:
+                    b.set_hatch("//")
+                    b.set_alpha(0.4)
+        ax.set_yscale("log")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xticks(np.arange(len(cases)))
+    axes[1].set_xticklabels(cases, rotation=30, ha="right", fontsize=8)
+    fig.suptitle("Robustness: adaptivity on against off (hatched: the run did not complete)",
+                 fontsize=10)
+    fig.tight_layout()
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=100)
     plt.close(fig)
     return out_path
 

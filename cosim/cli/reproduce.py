@@ -26,6 +26,9 @@ def register(subparsers) -> None:
                    help="runs in parallel (default: min(2, cores))")
     p.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2,
                    help="FMI version of the built-in plant FMU (default 2)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the robustness sweeps on this Dask scheduler (tcp://HOST:8786) "
+                        "instead of the local pool")
     p.set_defaults(func=cmd_reproduce)
 
 
@@ -35,5 +38,5 @@ def cmd_reproduce(args) -> int:
     from ..reproduction.cases import reproduce
 
     reproduce(args.out, quick=args.quick, jobs=args.jobs,
-              common={"plant.fmi_version": args.fmi})
+              common={"plant.fmi_version": args.fmi}, scheduler=args.scheduler)
     return 0

@@ -40,9 +40,11 @@ import numpy as np
 
 from ..errors import UserError
 from . import claims as _claims
+from .exact import compare_exact, write_comparison
 
 __all__ = ["reproduce", "Case", "Plan", "make_plan", "choose_G",
-           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed", "grad_probe"]
+           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed", "grad_probe", "largest_stable",
+    "A_OPT_SEARCH"]
 
 #: Horizon lengths tried for the well-posed variant (full run).
 G_CANDIDATES = (10, 50, 100, 200, 400, 800, 1600)
@@ -60,6 +62,14 @@ SENSITIVITY = (
     ("identity_preconditioner", "h = grad Psi instead of J^T grad Psi",
      {"fpt.preconditioner": "identity"}),
 )
+#: A_opt values tried for the largest stable step of the paper's case (full run;
+#: --quick tries the first two): the largest |A_opt| whose closed-loop run completes
+#: with no diverged horizon is the one compared with the exact solver.
+A_OPT_SEARCH = (-2e-2, -5e-2, -1e-1, -2e-1, -5e-1, -1.0)
+#: Every how many horizons the recorded plans are compared with the exact solution
+#: (full run, --quick), and every how many of those also with the NLP solver.
+EXACT_EVERY = (5, 2)
+NLP_EVERY = (25, 25)
 #: Trade-off grid (full run).
 TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0, 800.0)
 TRADEOFF_A_X = (0.05, 0.1, 0.5, 1.0)
@@ -89,6 +99,9 @@ class Plan:
     tradeoff_a_x: tuple[float, ...]
     n_verify: int
     common: dict[str, Any] = field(default_factory=dict)
+    a_opt_search: tuple[float, ...] = A_OPT_SEARCH
+    exact_every: int = EXACT_EVERY[0]
+    nlp_every: int = NLP_EVERY[0]
 
     @property
     def quick_note(self) -> str:
@@ -116,7 +129,8 @@ def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan
              {"fpt.a_opt": -1e-2, "tracker.adaptive": False}),
     )
     if quick:
-        return Plan(True, t_end, paper, (10, 40, 80), t_end, (100.0, 400.0), (0.5,), 2, common)
+        return Plan(True, t_end, paper, (10, 40, 80), t_end, (100.0, 400.0), (0.5,), 2, common,
+                    A_OPT_SEARCH[:2], EXACT_EVERY[1], NLP_EVERY[1])
     return Plan(False, t_end, paper, G_CANDIDATES, t_end, TRADEOFF_A_U, TRADEOFF_A_X, 10, common)
 
 
@@ -130,6 +144,19 @@ def _run_case(out_dir: str, overrides: dict[str, Any]) -> tuple[str, str, float]
     scenario = load_scenario(None, overrides)
     result = run(scenario, out_dir=out_dir, progress=False)
     return result.status, result.message, time.perf_counter() - t0
+
+
+def _draw(run_dir: str) -> float:
+    """Figs 2-7 of one run folder into its figures/ (in a worker process)."""
+    from .. import plots
+
+    t0 = time.perf_counter()
+    plots.plot_run(run_dir, Path(run_dir) / "figures")
+    return time.perf_counter() - t0
+
+
+#: Roles of the cases whose figures the report shows.
+FIGURE_ROLES = ("paper", "wellposed")
 
 
 class _Runner:
@@ -146,6 +173,12 @@ class _Runner:
     def close(self):
         if self.pool is not None:
             self.pool.shutdown()
+
+    def draw(self, dirs: list[str]) -> float:
+        """Draw the figures of ``dirs`` in the workers; the longest single drawing (s)."""
+        if self.pool is None:
+            return max((_draw(d) for d in dirs), default=0.0)
+        return max(self.pool.map(_draw, dirs), default=0.0)
 
     def run(self, cases: list[Case], common: dict[str, Any], stage: str) -> None:
         n = len(cases)
@@ -173,6 +206,18 @@ def choose_G(rows: list[dict[str, float]], tolerance: float = G_TOLERANCE) -> in
         raise UserError("no well-posed run finished; cannot choose G")
     best = min(r["rms_nominal_err"] for r in ok)
     return int(min(r["G"] for r in ok if r["rms_nominal_err"] <= (1 + tolerance) * best))
+
+
+def largest_stable(rows: list[dict[str, Any]]) -> float | None:
+    """Walking ``rows`` (dicts with ``a_opt``, ``status``, ``horizons_diverged``) by
+    increasing |A_opt|: the last A_opt before the first run that did not complete
+    (status other than ok) or had a diverged horizon; None if the first did not."""
+    best = None
+    for r in sorted(rows, key=lambda r: abs(r["a_opt"])):
+        if r["status"] != "ok" or r["horizons_diverged"]:
+            break
+        best = r["a_opt"]
+    return best
 
 
 # ------------------------------------------------------------------ verification
@@ -289,10 +334,13 @@ def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
 # ------------------------------------------------------------------------- driver
 def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
               common: dict[str, Any] | None = None,
-              log: Callable[[str], None] | None = None) -> tuple[Path, Path]:
+              log: Callable[[str], None] | None = None,
+              scheduler: Any = None) -> tuple[Path, Path]:
     """Run everything into ``out`` and write the report; returns (md, html) paths.
 
-    ``common`` are scenario overrides applied to every run (e.g. the FMI version).
+    ``common`` are scenario overrides applied to every run (e.g. the FMI version);
+    ``scheduler`` (a Dask scheduler address) runs the robustness sweeps on that
+    cluster instead of the local pool.
     """
     from . import report
 
@@ -317,7 +365,43 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
             manifest["cases"][c.key] = {"dir": c.dir, "label": c.label,
                                         "overrides": c.overrides, "role": c.role}
 
-        # 1b. the single-horizon probe of ||grad Psi|| (Fig. 3's "from 15 to 0.13")
+        # 1a. the largest stable A_opt, by measurement
+        a_cases = [Case(f"aopt_search_{a:g}", f"aopt_search/aopt{a:g}",
+                        f"A_opt = {a:g} (stability search)", {"fpt.a_opt": a}, "aopt_search")
+                   for a in plan.a_opt_search]
+        runner.run(a_cases, plan.common, "largest stable A_opt")
+        fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
+        a_rows = []
+        for c in [fast] + a_cases:
+            view = _claims.open_run(root / c.dir)
+            m = _claims.case_metrics(view)
+            a_rows.append({"a_opt": float(c.overrides["fpt.a_opt"]), "status": view.status,
+                           "horizons_diverged": int(m["horizons_diverged"]),
+                           "t_last": m["t_end"], "rms_nominal_err": m["rms_nominal_err"],
+                           "peak_force": m["peak_force"], "residual_max": m["residual_max"],
+                           "grad_norm_last_median": m["grad_norm_last_median"], "dir": c.dir})
+        _write_rows(root / "aopt_search.csv", a_rows)
+        a_stable = largest_stable(a_rows)
+        manifest["a_opt_search"] = {"values": [r["a_opt"] for r in a_rows], "stable": a_stable}
+        if a_stable is not None and a_stable != fast.overrides["fpt.a_opt"]:
+            c = next(c for c in a_cases if c.overrides["fpt.a_opt"] == a_stable)
+            manifest["cases"]["aopt_stable"] = {
+                "dir": c.dir, "label": f"A_opt = {a_stable:g} (largest stable found)",
+                "overrides": c.overrides, "role": "aopt"}
+        log(f"  largest stable A_opt: {a_stable:g}" if a_stable is not None
+            else "  no A_opt of the search completed")
+
+        # 1b. the recorded plans against the exact solution of the same horizons
+        t0 = time.perf_counter()
+        for key in (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable"):
+            if key in manifest["cases"]:
+                d = root / manifest["cases"][key]["dir"]
+                write_comparison(d, compare_exact(d, plan.exact_every, nlp_every=plan.nlp_every))
+        runner.times["exact_comparison"] = time.perf_counter() - t0
+        log(f"plans against the exact solution of the same horizons "
+            f"({runner.times['exact_comparison']:.1f} s)")
+
+        # 1c. the single-horizon probe of ||grad Psi|| (Fig. 3's "from 15 to 0.13")
         probe = grad_probe({k: v for k, v in plan.common.items() if k.startswith("plant.")})
         _write_rows(root / "grad_probe.csv", probe)
         log(f"single-horizon probe of ||grad Psi||: {len(probe)} solves")
@@ -353,6 +437,8 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
         manifest["wellposed"] = "wellposed"
         manifest["tradeoff_reference"] = _claims.CASE_FAST
         runner.times["wellposed"] = runner.times[chosen.key]
+        d = root / chosen.dir
+        write_comparison(d, compare_exact(d, plan.exact_every))
 
         # 3. the independent check of sampled horizons
         log(f"well-posed variant: checking {plan.n_verify} horizons against the NLP solver")
@@ -373,11 +459,31 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
         reuse = {c.key for c in t_cases if c.overrides["horizon.a_u"] == 100.0
                  and c.overrides["horizon.a_x"] == 0.5}
         to_run = [c for c in t_cases if c.key not in reuse]
-        runner.run(to_run, plan.common, "trade-off study")
+        off = Case(_claims.CASE_WELLPOSED_OFF, f"g_study/G{G}_noadapt",
+                   f"well-posed (Newton, G = {G}), adaptivity off",
+                   {**wellposed_overrides(G), "tracker.adaptive": False}, "wellposed_off")
+        runner.run([off] + to_run, plan.common, "well-posed without adaptivity; trade-off study")
+        manifest["cases"][off.key] = {"dir": off.dir, "label": off.label,
+                                      "overrides": off.overrides, "role": off.role}
         for c in t_cases:
             d = chosen.dir if c.key in reuse else c.dir   # the paper's A_u, A_x: the run above
             manifest["tradeoff"].append({"dir": d, "a_u": c.overrides["horizon.a_u"],
                                          "a_x": c.overrides["horizon.a_x"]})
+
+        # 4b. robustness of the well-posed variant, adaptivity on and off (sweeps)
+        from .robustness import SUMMARY_DIR, run_robustness
+
+        log("robustness: model error, measurement noise, force disturbances, force limits "
+            "(sweeps, adaptivity on and off)")
+        t0 = time.perf_counter()
+        rob = run_robustness(root / SUMMARY_DIR,
+                             {**plan.common, **wellposed_overrides(G), "output.plots": False},
+                             plan.t_end, quick=plan.quick, workers=runner.jobs,
+                             scheduler=scheduler)
+        _write_rows(root / "robustness.csv", rob)
+        runner.times["robustness"] = time.perf_counter() - t0
+        manifest["robustness"] = {"dir": SUMMARY_DIR, "table": "robustness.csv"}
+        log(f"  {len(rob)} runs in {runner.times['robustness']:.1f} s")
 
         # 5. sensitivity of the A_opt = -1e-2 case to the reading choices
         fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
@@ -390,6 +496,12 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
             {"dir": c.dir, "label": c.label,
              "overrides": {k: v for k, v in c.overrides.items() if k != "fpt.a_opt"}}
             for c in s_cases]
+
+        # 6. the figures of the report's cases, drawn in the workers
+        t0 = time.perf_counter()
+        runner.draw([str(root / c["dir"]) for c in manifest["cases"].values()
+                     if c["role"] in FIGURE_ROLES])
+        runner.times["figures"] = time.perf_counter() - t0
     finally:
         runner.close()
     manifest["times"] = {**runner.times, "total_runs": time.perf_counter() - t_all}
@@ -397,15 +509,16 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
 
     log("report: drawing figures and writing report.md / report.html")
     t0 = time.perf_counter()
-    report.write_report(root)   # first pass draws the figures
+    report.write_report(root, draw_figures=False)   # the figures are drawn already
     manifest["times"]["report"] = time.perf_counter() - t0
     manifest["times"]["total"] = time.perf_counter() - t_all
     (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
     md, html = report.write_report(root, draw_figures=False)   # again, with the final times
-    verdicts = _claims.judge_all({k: root / v["dir"] for k, v in manifest["cases"].items()
-                                  if v["role"] == "paper"})
-    for v in verdicts:
-        log(f"  {v.claim_id:14s} {v.verdict}")
+    judged = json.loads((root / report.CLAIMS_FILE).read_text())
+    for v in judged["paper"]:
+        log(f"  {v['id']:18s} {v['verdict']}")
+    for v in judged["wellposed"]:
+        log(f"  {v['id'] + ' (well-posed)':18s} {v['verdict']}")
     log(f"done in {manifest['times']['total']:.1f} s: {md}, {html}")
     return md, html
 

@@ -35,6 +35,7 @@ __all__ = [
     "WELLPOSED_CLAIMS",
     "wellposed_runs",
     "closed_loop_cost",
+    "COST_WEIGHTS",
     "required_force_of",
     "HOLDS",
     "PARTLY",
@@ -239,18 +240,24 @@ def required_force_of(run: RunView) -> np.ndarray:
     return required_force(model, x_nom, float(run.setting("timing.dt")))
 
 
-def closed_loop_cost(run: RunView) -> float:
+#: The weights of eq. (10a) the closed-loop cost reads (horizon.<name>).
+COST_WEIGHTS = ("a_x", "alpha_x", "a_u", "alpha_u", "b_u")
+
+
+def closed_loop_cost(run: RunView, weights: Mapping[str, float] | None = None) -> float:
     """The horizon cost of eq. (10a) summed along the realised trajectory:
-    sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u over the run's steps
-    (a run that stopped early: over the steps it made; inf if it diverged)."""
+    sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u over the run's steps,
+    with ``weights`` (a_x, alpha_x, a_u, alpha_u, b_u; default the run's own), so
+    that runs with other weights can be compared on one scale. A run that stopped
+    early counts the steps it made; a non-finite term makes it inf."""
+    w = {k: float(run.setting(f"horizon.{k}")) for k in COST_WEIGHTS}
+    w.update({k: float(v) for k, v in (weights or {}).items()})
     x, x_nom, u = (column(run.steps, c) for c in ("x", "x_nom", "u"))
     n = min(x.size, x_nom.size, u.size)
     x, x_nom, u = x[:n], x_nom[:n], u[:n]
     with np.errstate(over="ignore", invalid="ignore"):
-        terms = (np.abs((x_nom - x) / _a_x(run)) ** float(run.setting("horizon.alpha_x"))
-                 + float(run.setting("horizon.b_u"))
-                 * np.abs(u / float(run.setting("horizon.a_u"))) ** float(
-                     run.setting("horizon.alpha_u")))
+        terms = (np.abs((x_nom - x) / w["a_x"]) ** w["alpha_x"]
+                 + w["b_u"] * np.abs(u / w["a_u"]) ** w["alpha_u"])
     if terms.size and not np.all(np.isfinite(terms)):
         return math.inf
     return float(np.sum(terms))

@@ -75,7 +75,8 @@ def _picks(n_h: int, every: int) -> list[int]:
 def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
                   nlp_every: int = 0) -> list[dict[str, Any]]:
     """Rows of the comparison (see the module text) for horizons 0, every, 2 every, ...;
-    ``nlp_every`` > 0 also solves every ``nlp_every``-th of those with the NLP."""
+    ``nlp_every`` > 0 also solves every ``nlp_every``-th of those with the NLP,
+    starting from the ``nlp_every // 2``-th (the first horizons start at rest)."""
     from fpt_controller import initial_guess, solve_horizon
 
     view = _claims.open_run(run_dir)
@@ -121,7 +122,7 @@ def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
             "plan_distance": float(np.max(np.abs(x - ex.x))),
             "exact_status": ex.status, "cost_nlp": math.nan, "plan_distance_nlp": math.nan,
         }
-        if nlp_every > 0 and n % nlp_every == 0:
+        if nlp_every > 0 and n % nlp_every == nlp_every // 2:
             try:
                 from .nlp_check import solve_nlp
             except ImportError:                 # scipy absent: the Newton column only

@@ -12,20 +12,27 @@ from __future__ import annotations
 
 import base64
 import csv
+import hashlib
 import html
 import json
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..metrics import UNITS
+import numpy as np
+
+from ..metrics import UNITS, column, rms
 from . import claims as _claims
 
-__all__ = ["MANIFEST", "write_report", "fmt"]
+__all__ = ["MANIFEST", "CLAIMS_FILE", "write_report", "fmt"]
 
 #: The file in the output folder that tells the report what is where.
 MANIFEST = "reproduce.json"
+#: The verdicts, as data: {"paper": [...], "wellposed": [...]}, one entry per claim
+#: with its id, statement, criterion, measured values, checks and verdict.
+CLAIMS_FILE = "claims.json"
 
 
 # ------------------------------------------------------------------------ blocks
@@ -33,6 +40,16 @@ MANIFEST = "reproduce.json"
 class Heading:
     text: str
     level: int = 2
+
+    @property
+    def anchor(self) -> str:
+        """The id of the heading in the HTML (and its link target in both)."""
+        return "".join(c if c.isalnum() else "-" for c in self.text.lower()).strip("-")
+
+
+@dataclass(frozen=True)
+class Contents:
+    """Links to the level-2 headings of the report."""
 
 
 @dataclass(frozen=True)
@@ -79,9 +96,13 @@ def fmt(v, digits: int = 4) -> str:
 
 
 def _md(blocks: Iterable, title: str) -> str:
+    blocks = list(blocks)
     out = [f"# {title}", ""]
     for b in blocks:
-        if isinstance(b, Heading):
+        if isinstance(b, Contents):
+            out += [f"- [{h.text}](#{h.anchor})" for h in blocks
+                    if isinstance(h, Heading) and h.level == 2] + [""]
+        elif isinstance(b, Heading):
             out += ["#" * b.level + " " + b.text, ""]
         elif isinstance(b, Para):
             out += [b.text, ""]
@@ -112,16 +133,23 @@ def _inline(text: str) -> str:
     parts = t.split("`")
     t = "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
     parts = t.split("**")
-    return "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
+    t = "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
+    return re.sub(r"\[([^\]]+)\]\((#[A-Za-z0-9_-]+)\)", r"<a href='\2'>\1</a>", t)
 
 
 def _html(blocks: Iterable, title: str, root: Path) -> str:
-    out = ["<!DOCTYPE html>", "<html><head><meta charset='utf-8'>",
+    blocks = list(blocks)
+    out = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+           "<link rel='icon' href='data:,'>",
            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
            f"<h1>{html.escape(title)}</h1>"]
     for b in blocks:
-        if isinstance(b, Heading):
-            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
+        if isinstance(b, Contents):
+            out.append("<nav><ul>" + "".join(
+                f"<li><a href='#{h.anchor}'>{_inline(h.text)}</a></li>" for h in blocks
+                if isinstance(h, Heading) and h.level == 2) + "</ul></nav>")
+        elif isinstance(b, Heading):
+            out.append(f"<h{b.level} id='{b.anchor}'>{_inline(b.text)}</h{b.level}>")
         elif isinstance(b, Para):
             out.append(f"<p>{_inline(b.text)}</p>")
         elif isinstance(b, Table):
@@ -231,14 +259,32 @@ def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
         if v.note:
             measured += f" ({v.note})"
         checks = "; ".join(f"{k}: {'yes' if ok else 'no'}" for k, ok in v.checks.items())
-        rows.append([f"{c.id} ({c.figures})", c.statement, measured, c.criterion_text(), checks,
+        rows.append([f"{c.id} ({c.figures})", c.statement, c.criterion_text(), measured, checks,
                      v.verdict])
     return rows
 
 
+#: What each of a run's figures shows (the caption after the case's label).
+_CAPTIONS = {
+    "fig2_trajectories": "nominal x^N, optimised x_opt and realised x positions over time "
+                         "(top), and the errors x_opt - x^N and x - x_opt (bottom)",
+    "fig3_grad_norm": "||grad Psi|| at the start and the end of every horizon, and its "
+                      "history over the iterations of the first and of a median horizon",
+    "fig4_realised_vs_optimised": "realised against optimised position and their difference "
+                                  "(the picture of the paper's Fig. 4)",
+    "fig5_accelerations": "desired, realised and deformed second derivatives (xdd_des, xdd, r)",
+    "fig6_eigenvalues": "smallest and largest eigenvalue of J^T J per horizon, over its "
+                        "iterations",
+    "fig7_multipliers_controls": "planned Lagrange multipliers and controls of the executed "
+                                 "plan steps, and the force applied to the plant",
+}
+
+
 def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
     """The run's Figs 2-7 (PNG from cosim.plots) in run_dir/figures, drawn anew
-    when ``draw`` (else the ones drawn before, if any)."""
+    when ``draw`` (else the ones drawn before, if any), each with a caption that
+    says what it shows. A run that recorded no eigenvalues has no Fig. 6: the
+    report says so instead of showing an empty panel."""
     from .. import plots
 
     figdir = run_dir / "figures"
@@ -246,8 +292,36 @@ def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
         paths = list(plots.plot_run(run_dir, figdir))
     else:
         paths = [figdir / name for name in plots.FIGURES if (figdir / name).is_file()]
-    return [Image(Path(p).resolve().relative_to(root.resolve()), f"{label}: {Path(p).stem}")
-            for p in paths if Path(p).suffix.lower() == ".png"]
+    view = _claims.open_run(run_dir)
+    has_eig = bool(view.setting("horizon.eigenvalues"))
+    out = []
+    for p in paths:
+        p = Path(p)
+        if p.suffix.lower() != ".png":
+            continue
+        if p.stem == "fig6_eigenvalues" and not has_eig:
+            out.append(Para(f"*{label}*: Fig. 6 (eigenvalues of J^T J) is not shown: this case "
+                            "ran without `horizon.eigenvalues`, which costs an eigen-decomposition "
+                            "per iteration; the A_opt = -1e-2 case records them."))
+            continue
+        out.append(Image(p.resolve().relative_to(root.resolve()),
+                         f"{label}: {_CAPTIONS.get(p.stem, p.stem)}."))
+    return out
+
+
+def _fmu_rows(view: _claims.RunView) -> list[list[str]]:
+    """Provenance of the plant FMU: path, FMI version, interface, GUID, sha256."""
+    fmu = view.meta.get("fmu", {}) or {}
+    path = fmu.get("path") or ""
+    digest = "-"
+    if path and Path(path).is_file():
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return [["plant FMU", f"`{path}`" if path else "-"],
+            ["FMI version, interface", f"{fmu.get('fmi_version', '-')}, "
+                                       f"{fmu.get('interface', '-')}"],
+            ["model name", str(fmu.get("model_name", "-"))],
+            ["GUID / instantiation token", str(fmu.get("guid", "-"))],
+            ["sha256 of the FMU file", digest]]
 
 
 def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
@@ -258,13 +332,28 @@ def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
             "horizon.alpha_u", "horizon.b_u", "tracker.adaptive", "tracker.lambda_",
             "tracker.a_dc", "tracker.t_on"]
     values = {k: view.setting(k) for k in keys}
+    if not values["plant.fmu"]:
+        path = (view.meta.get("fmu", {}) or {}).get("path")
+        values["plant.fmu"] = f"built-in: {path}" if path else "built-in"
     return [[k, json.dumps(v) if isinstance(v, (dict, list)) else fmt(v)]
             for k, v in values.items()]
 
 
+def _verdict_data(verdicts: Sequence[_claims.Verdict]) -> list[dict]:
+    by_id = {c.id: c for c in _claims.CLAIMS}
+    return [{"id": v.claim_id, "figures": by_id[v.claim_id].figures,
+             "statement": by_id[v.claim_id].statement,
+             "criterion": by_id[v.claim_id].criterion_text(),
+             "values": {k: (val if isinstance(val, (int, float)) and math.isfinite(val)
+                            else str(val)) for k, val in v.values.items()},
+             "checks": dict(v.checks), "verdict": v.verdict, "note": v.note}
+            for v in verdicts]
+
+
 def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, Path]:
-    """Write ``report.md`` and ``report.html`` into ``out_dir`` from what is there
-    (``draw_figures=False`` reuses the figures a previous call drew)."""
+    """Write ``report.md``, ``report.html`` and ``claims.json`` into ``out_dir``
+    from what is there (``draw_figures=False`` reuses the figures a previous call
+    drew)."""
     root = Path(out_dir)
     man = json.loads((root / MANIFEST).read_text())
     cases: dict[str, dict] = man["cases"]            # key -> {"dir", "label", ...}
@@ -274,6 +363,13 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
     verdicts = _claims.judge_all({k: views[k] for k in views
                                   if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
                                            _claims.CASE_OFF)})
+    wp_runs = _claims.wellposed_runs(views)
+    wp_verdicts = _claims.judge_all(wp_runs, claims=[
+        c for c in _claims.CLAIMS if c.id in _claims.WELLPOSED_CLAIMS]) if wp_runs else []
+    (root / CLAIMS_FILE).write_text(json.dumps(
+        {"quick": bool(man.get("quick")), "paper": _verdict_data(verdicts),
+         "wellposed": _verdict_data(wp_verdicts)}, indent=2))
+
     blocks: list = []
     if man.get("quick"):
         blocks.append(Para("**QUICK RUN**: every case was shortened (" + man.get("quick_note", "")
@@ -282,10 +378,33 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
         "Reproduction of H. Khan, J.K. Tar, I.J. Rudas, Gy. Eigner, \"Adaptive Model Predictive "
         "Control Based on Fixed Point Iteration\" against the van der Pol plant FMU. Every "
         "number is computed from the run folders beside this report; every verdict is computed "
-        "by `cosim.reproduction.claims` from those numbers against the stated criterion."))
+        "by `cosim.reproduction.claims` from those numbers against the stated criterion "
+        f"(also as data in `{CLAIMS_FILE}`)."))
+    blocks += [Heading("Conclusion")] + _conclusion(root, man, views, metrics, verdicts, wp_verdicts)
+    blocks.append(Contents())
 
-    blocks.append(Para("**Verdicts:** " + "; ".join(f"{v.claim_id}: {v.verdict}" for v in verdicts)
-                       + "."))
+    blocks += [Heading("The paper's claims"),
+               Para("Each verdict is computed by `cosim.reproduction.claims` against the "
+                    "criterion shown, whose thresholds are those of `claims.THRESHOLDS`; the "
+                    "headline claims come first. A claim whose run did not complete (status "
+                    "other than ok) is at most `partly`, except the claim about adaptivity "
+                    "off, whose point is that tracking fails."),
+               Table(["claim", "paper's statement", "criterion", "measured", "checks", "verdict"],
+                     _verdict_rows(verdicts))]
+    if wp_verdicts:
+        paper_v = {v.claim_id: v.verdict for v in verdicts}
+        blocks += [Heading("The claims judged on the well-posed variant"),
+                   Para("The same criteria on the well-posed variant (exact plans re-planned "
+                        "from the measured state, below), its run without adaptivity in place "
+                        "of Fig. 4's: adaptivity and overloads judged where the plans obey the "
+                        "dynamics, beside the verdict on the paper's run."),
+                   Table(["claim", "criterion", "measured (well-posed)", "checks (well-posed)",
+                          "verdict, paper's run", "verdict, well-posed"],
+                         [[r[0], r[2], r[3], r[4], paper_v.get(v.claim_id, "-"), r[5]]
+                          for r, v in zip(_verdict_rows(wp_verdicts), wp_verdicts)])]
+    blocks += _exact_section(root, man, views, draw_figures)
+    blocks += _cost_section(root, man, views, metrics, labels)
+    blocks += _timing_section(views, metrics, labels)
 
     first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
     blocks += [Heading("Scenario"),
@@ -297,14 +416,6 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                      [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
                                                        c.get("overrides", {}).items()) or "-"]
                       for c in cases.values()])]
-
-    blocks += [Heading("The paper's claims"),
-               Para("Each verdict is computed by `cosim.reproduction.claims` against the criterion shown; "
-                    "the checks column lists each sub-check. A claim whose run did not "
-                    "complete (status other than ok) is at most `partly`, except the claim "
-                    "about adaptivity off, whose point is that tracking fails."),
-               Table(["claim", "paper's statement", "measured", "criterion", "checks", "verdict"],
-                      _verdict_rows(verdicts))]
     probe = _read_table(root / "grad_probe.csv")
     if probe:
         blocks += [Heading("Probe: one horizon started off the nominal", 3),
@@ -319,24 +430,25 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                    Table(list(probe[0].keys()), [[_num(r[k]) for k in r] for r in probe])]
     blocks += [Heading("Metrics per case"), _metrics_table(views, metrics, labels)]
 
+    blocks.append(Heading("Figures of each case"))
+    blocks.append(Para("Figs. 2-7 of the paper's three cases and of the well-posed variant; the "
+                       "other runs' folders hold the same data (`fpt-cosim plot FOLDER` draws "
+                       "them)."))
     for k, c in cases.items():
-        if c.get("role") == "tradeoff":
+        if c.get("role") not in ("paper", "wellposed"):
             continue
         blocks.append(Heading(f"Figures: {c['label']}", 3))
         blocks += _figures(root / c["dir"], root, c["label"], draw_figures)
 
     blocks += _wellposed_section(root, man, views, metrics)
     blocks += _tradeoff_section(root, man)
-
+    blocks += _robustness_section(root, man, draw_figures)
     blocks += _sensitivity_section(root, man)
 
-    blocks.append(Heading("Software and run times"))
+    blocks.append(Heading("Provenance and run times"))
+    blocks.append(Table(["item", "value"], _fmu_rows(first)))
     versions = first.meta.get("versions", {}) or {}
     blocks.append(Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]))
-    fmu = first.meta.get("fmu", {}) or {}
-    if fmu:
-        blocks.append(Para(f"Plant FMU: `{fmu.get('path')}` (FMI {fmu.get('fmi_version')}, "
-                           f"guid {fmu.get('guid')})."))
     times = man.get("times", {})
     names = {k: c["label"] for k, c in cases.items()}
     blocks.append(Table(["stage or run", "wall time [s]"],
@@ -449,6 +561,7 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
         series.setdefault(f"A_x = {fmt(a_x)} m", []).append(
             (m["peak_force"], m["rms_nominal_err"], f"A_u={fmt(a_u)}"))
     ref_key = man.get("tradeoff_reference")
+    reference = []
     if ref_key and ref_key in man.get("cases", {}):
         ref = man["cases"][ref_key]
         view = _claims.open_run(root / ref["dir"])
@@ -457,10 +570,13 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
                      fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]), fmt(m["rms_plan_err"]),
                      fmt(m["peak_force"]), fmt(m["peak_planned_u"]), fmt(m["residual_max"]),
                      view.status + f" ({ref['label']}, for reference)", ref["dir"]])
+        reference.append((m["peak_force"], m["rms_nominal_err"],
+                          f"the paper's operating point ({ref['label']})"))
     from ..plots import plot_tradeoff
 
     plot_tradeoff(series, root / "tradeoff.png", "peak applied force |u| [N]",
-                  "RMS |x - x^N| [m]", "Well-posed variant: tracking error against peak force")
+                  "RMS |x - x^N| [m]", "Well-posed variant: tracking error against peak force",
+                  reference=reference, logx=True, logy=True)
     return [Heading("Trade-off study"),
             Para("The well-posed variant over a grid of the control-force tolerance A_u and the "
                  "tracking tolerance A_x (all else as above): how close the plant follows the "
@@ -469,7 +585,9 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
             Table(["A_u [N]", "A_x [m]", "RMS |x - x^N| [m]", "max |x - x^N| [m]",
                    "RMS |x_opt - x^N| [m]", "peak force [N]", "peak planned u [N]",
                    "max |c_j| [m]", "status", "folder"], rows),
-            Image(Path("tradeoff.png"), "Tracking error against peak force, one line per A_x")]
+            Image(Path("tradeoff.png"), "Tracking error against peak force: the well-posed "
+                  "variant, one line per A_x through the A_u values, and the paper's operating "
+                  "point (star); both axes logarithmic")]
 
 
 _SENS_CLAIMS = ("fig3_tracking", "fig3_grad", "adaptive_on", "fluctuations")
@@ -497,3 +615,255 @@ def _sensitivity_section(root: Path, man: Mapping) -> list:
             Table(["variant", "overrides", "status", "RMS |x - x^N| [m]",
                    "max |x_opt - x^N| [m]", "max |c_j| [m]", "peak force [N]",
                    "||grad Psi|| median start -> end"] + list(_SENS_CLAIMS), rows)]
+
+
+# ------------------------------------------------------------------ new sections
+def _v(verdicts: Sequence[_claims.Verdict], claim_id: str) -> _claims.Verdict | None:
+    return next((v for v in verdicts if v.claim_id == claim_id), None)
+
+
+def _pct(x: float) -> str:
+    return fmt(100.0 * x, 3) + " %"
+
+
+def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts) -> list:
+    """Five to ten sentences a reader can quote, each built from measured values."""
+    lines = []
+    fast = metrics.get(_claims.CASE_FAST)
+    if fast is None:
+        return [Para("The A_opt = -1e-2 case is missing: no conclusion.")]
+    view = views[_claims.CASE_FAST]
+    a_u, a_x = float(view.setting("horizon.a_u")), float(view.setting("horizon.a_x"))
+    dt = float(view.setting("timing.dt"))
+    tr = _v(verdicts, "fig3_tracking")
+    lines.append(f"On its own scenario (A_opt = -1e-2) the paper's controller keeps the plant "
+                 f"within max |x - x^N| = {fmt(fast['max_nominal_err'])} m (RMS "
+                 f"{fmt(fast['rms_nominal_err'])} m) of the nominal, against A_x = {fmt(a_x)} m: "
+                 f"fig3_tracking: **{tr.verdict if tr else 'not judged'}**.")
+    rn = _v(verdicts, "fpt_replaces_nlp")
+    if rn is not None:
+        gap = rn.values.get("optimality_gap", math.nan)
+        lines.append(f"Its plans violate the model's dynamics by up to "
+                     f"{fmt(fast['residual_max'])} m per step (an acceleration error of "
+                     f"{fmt(fast['residual_max'] / dt ** 2)} m/s^2), and their cost is "
+                     f"{_pct(gap) if math.isfinite(gap) else 'n/a'} away from the exact optimum "
+                     "of the same horizons (fpt_replaces_nlp: "
+                     f"**{rn.verdict}**).")
+    ov = _v(verdicts, "evades_overloads")
+    if ov is not None:
+        lines.append(f"The adaptive tracker makes the plant follow these plans with forces up to "
+                     f"{fmt(ov.values['peak_force'])} N ({fmt(ov.values['peak_force'] / a_u)} A_u; "
+                     f"the nominal needs {fmt(ov.values['peak_required_force'])} N at most), RMS "
+                     f"{fmt(ov.values['rms_force'])} N (evades_overloads: **{ov.verdict}**).")
+    off = _v(verdicts, "adaptive_off")
+    if off is not None and _claims.CASE_OFF in metrics:
+        lines.append(f"Without adaptivity the realised trajectory departs from the optimised one "
+                     f"(max |x - x_opt| = {fmt(off.values['max_track_err'])} m, run status "
+                     f"{views[_claims.CASE_OFF].status}; adaptive_off: **{off.verdict}**).")
+    gc = _v(verdicts, "fig2_grad_contrast")
+    if gc is not None and gc.verdict != _claims.NOT_JUDGED:
+        lines.append("A_opt = -1e-5 leaves the median final ||grad Psi|| at "
+                     f"{fmt(gc.values['grad_norm_last_median [aopt_1e-5]'])}, "
+                     f"{fmt(gc.values['grad_contrast'])} times the "
+                     f"{fmt(gc.values['grad_norm_last_median [aopt_1e-2]'])} of A_opt = -1e-2 "
+                     f"(fig2_grad_contrast: **{gc.verdict}**); the paper's \"from about 15 to about "
+                     f"0.13\" within a horizon: **{_v(verdicts, 'fig3_grad').verdict}**.")
+    stable = (man.get("a_opt_search") or {}).get("stable")
+    if stable is not None:
+        lines.append(f"The largest A_opt whose closed loop still completes, found by running "
+                     f"{', '.join(fmt(a) for a in man['a_opt_search']['values'])}, is "
+                     f"{fmt(stable)}.")
+    wp = metrics.get(_claims.CASE_WELLPOSED)
+    if wp is not None:
+        wv = views[_claims.CASE_WELLPOSED]
+        wp_on = _v(wp_verdicts, "adaptive_on")
+        wp_ov = _v(wp_verdicts, "evades_overloads")
+        lines.append(f"The well-posed variant (Newton, G = {fmt(wv.setting('horizon.G'))}, "
+                     "re-planned from the measured state) plans obey the dynamics to "
+                     f"{fmt(wp['residual_max'])} m, apply at most {fmt(wp['peak_force'])} N "
+                     f"({fmt(wp['peak_force'] / a_u)} A_u; evades_overloads: "
+                     f"**{wp_ov.verdict if wp_ov else 'not judged'}**) and follow the nominal to "
+                     f"RMS {fmt(wp['rms_nominal_err'])} m (adaptive_on there: **"
+                     f"{wp_on.verdict if wp_on else 'not judged'}**).")
+        best = _best_tradeoff(root, man)
+        if best is not None:
+            lines.append(f"Its tracking is bounded by the cost weights, not by the solver: with "
+                         f"A_u = {fmt(best[0])} N and A_x = {fmt(best[1])} m it follows the "
+                         f"nominal to RMS {fmt(best[2])} m with a peak force of {fmt(best[3])} N "
+                         "(trade-off study).")
+    return [Para(" ".join(lines))]
+
+
+def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float] | None:
+    """(A_u, A_x, RMS |x - x^N|, peak force) of the trade-off run closest to the
+    nominal among those that completed."""
+    best = None
+    for entry in man.get("tradeoff") or []:
+        view = _claims.open_run(root / entry["dir"])
+        m = view.metrics
+        if view.status == "ok" and (best is None or m["rms_nominal_err"] < best[2]):
+            best = (float(entry["a_u"]), float(entry["a_x"]), m["rms_nominal_err"],
+                    m["peak_force"])
+    return best
+
+
+#: The cases the comparison with the exact solver is shown for, in order.
+_EXACT_CASES = (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable", _claims.CASE_WELLPOSED)
+
+
+def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
+    from .exact import read_comparison
+
+    series, rows = {}, []
+    for key in _EXACT_CASES:
+        if key not in views:
+            continue
+        cmp = read_comparison(views[key].path)
+        if cmp is None or not cmp["horizon"].size:
+            continue
+        label = man["cases"][key]["label"]
+        series[label] = cmp
+        total = float(np.sum(np.abs(cmp["cost_exact"])))
+        gap = float(np.sum(np.abs(cmp["cost_plan"] - cmp["cost_exact"]))) / total \
+            if total > 0 else math.nan
+        gap_p = float(np.sum(cmp["cost_propagated"] - cmp["cost_exact"])) / total \
+            if total > 0 else math.nan
+        rows.append([label, str(cmp["horizon"].size),
+                     fmt(float(np.median(cmp["grad_plan"]))) + " / "
+                     + fmt(float(np.median(cmp["grad_exact"]))),
+                     fmt(float(np.max(cmp["residual_plan"]))) + " / "
+                     + fmt(float(np.max(cmp["residual_exact"]))),
+                     fmt(gap), fmt(gap_p),
+                     fmt(float(np.median(cmp["plan_distance"]))) + " / "
+                     + fmt(float(np.max(cmp["plan_distance"]))),
+                     _nlp_cell(cmp)])
+    if not series:
+        return []
+    out = [Heading("Plans against the exact solution of the same horizons"),
+           Para("Every k-th horizon of each run is solved again exactly -- the same x_1, x_2, "
+                "nominal window, weights and model, by Newton from a cold start "
+                "(`cosim.reproduction.exact`) and, on some of them, by the independent NLP "
+                "solver (`cosim.reproduction.nlp_check`, scipy). The cost gap is sum |cost_plan "
+                "- cost_exact| / sum cost_exact; the propagated gap is the cost of the "
+                "trajectory the plan's controls give when the model is run with them (a "
+                "feasible plan) over the exact optimum, minus 1."),
+           Table(["case", "horizons compared", "median ||grad Psi||, plan / exact",
+                  "max |c_j| [m], plan / exact", "cost gap", "propagated gap",
+                  "max |x_plan - x_exact| [m], median / max",
+                  "NLP: cost vs Newton, max |x_plan - x_nlp| [m]"], rows)]
+    search = _read_table(root / "aopt_search.csv")
+    if search:
+        out += [Para("The largest stable A_opt was searched by measurement: the paper's case "
+                     "was run with each A_opt below (all else as the paper's), in increasing "
+                     "|A_opt|; the largest before the first run that did not complete or had a "
+                     "diverged horizon is compared above as \"largest stable found\"."),
+                Table(list(search[0].keys()), [[_num(r[k]) for k in r] for r in search])]
+    if draw or not (root / "exact_comparison.png").is_file():
+        from ..plots import plot_exact_comparison
+
+        plot_exact_comparison(series, root / "exact_comparison.png")
+    out.append(Image(Path("exact_comparison.png"),
+                     "Per compared horizon: cost, ||grad Psi||, max |c_j| of the recorded plan "
+                     "(solid) and of the exact solution of the same horizon (dotted), and the "
+                     "largest distance between the two plans; zeros drawn at 1e-18"))
+    return out
+
+
+def _nlp_cell(cmp) -> str:
+    ok = np.isfinite(cmp["cost_nlp"])
+    if not np.any(ok):
+        return "not solved"
+    rel = np.abs(cmp["cost_nlp"][ok] - cmp["cost_exact"][ok]) / np.maximum(
+        np.abs(cmp["cost_exact"][ok]), 1e-300)
+    return (f"{int(ok.sum())} horizons: max rel. cost difference NLP - Newton {fmt(float(np.max(rel)))}, "
+            f"max |x_plan - x_nlp| {fmt(float(np.max(cmp['plan_distance_nlp'][ok])))}")
+
+
+def _paper_weights() -> dict[str, float]:
+    from ..scenario import PAPER_SCENARIO
+
+    return {k: float(_claims.scenario_setting(PAPER_SCENARIO, f"horizon.{k}"))
+            for k in _claims.COST_WEIGHTS}
+
+
+def _cost_section(root: Path, man: Mapping, views, metrics, labels) -> list:
+    w = _paper_weights()
+    rows = []
+    keys = [k for k in views if man["cases"][k].get("role") != "tradeoff"]
+    for k in keys:
+        v, m = views[k], metrics[k]
+        rows.append([labels[k], v.status, fmt(_claims.closed_loop_cost(v, w)),
+                     fmt(m["rms_nominal_err"]), fmt(m["peak_force"]),
+                     fmt(rms(np.abs(column(v.steps, "u"))))])
+    for entry in man.get("tradeoff") or []:
+        v = _claims.open_run(root / entry["dir"])
+        m = v.metrics
+        rows.append([f"trade-off A_u = {fmt(float(entry['a_u']))} N, A_x = "
+                     f"{fmt(float(entry['a_x']))} m", v.status,
+                     fmt(_claims.closed_loop_cost(v, w)), fmt(m["rms_nominal_err"]),
+                     fmt(m["peak_force"]), fmt(rms(np.abs(column(v.steps, "u"))))])
+    return [Heading("Closed-loop cost"),
+            Para("The closed-loop cost is the horizon cost of eq. (10a) summed along the "
+                 "realised trajectory, sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u "
+                 f"over the steps of the run, always with the paper's weights (A_x = "
+                 f"{fmt(w['a_x'])} m, alpha_x = {fmt(w['alpha_x'])}, A_u = {fmt(w['a_u'])} N, "
+                 f"alpha_u = {fmt(w['alpha_u'])}, B_u = {fmt(w['b_u'])}), so that runs with other "
+                 "weights are measured on the same scale (`claims.closed_loop_cost`). A run that "
+                 "did not complete counts the steps it made."),
+            Table(["run", "status", "closed-loop cost", "RMS |x - x^N| [m]", "peak |u| [N]",
+                   "RMS |u| [N]"], rows)]
+
+
+def _timing_section(views, metrics, labels) -> list:
+    rows = []
+    for k, v in views.items():
+        m = metrics[k]
+        dt = float(v.setting("timing.dt"))
+        n = max(int(m["n_steps"]), 1)
+        rows.append([labels[k], fmt(dt * 1e3), fmt(m["controller_time_median"] * 1e3),
+                     fmt(m["controller_time_p99"] * 1e3), fmt(m["controller_time_max"] * 1e3),
+                     f"{int(m['deadline_misses'])} ({_pct(m['deadline_misses'] / n)})",
+                     fmt(m["solve_time_median"] * 1e3), fmt(m["solve_time_max"] * 1e3),
+                     fmt(m["real_time_factor"])])
+    return [Heading("Controller timing and deadline misses"),
+            Para("Controller time is the wall time per step of the re-plan (on re-planning "
+                 "steps) and the tracker, measured by the master; a deadline miss is a step "
+                 "whose controller time exceeded dt. The run itself does not wait for the "
+                 "clock, so a miss does not change the result: it says the controller would not "
+                 "keep up in real time on this machine (timings of runs done in parallel "
+                 "share its 2 cores)."),
+            Table(["run", "dt [ms]", "controller time median [ms]", "p99 [ms]", "max [ms]",
+                   "deadline misses", "solve time median [ms]", "solve time max [ms]",
+                   "real-time factor"], rows)]
+
+
+def _robustness_section(root: Path, man: Mapping, draw: bool) -> list:
+    rob = man.get("robustness")
+    if not rob or not (root / rob["table"]).is_file():
+        return []
+    table = [{**r, "adaptive": r["adaptive"] == "True",
+              **{k: float(r[k]) for k in ("rms_track_err", "rms_nominal_err", "peak_force")}}
+             for r in _read_table(root / rob["table"])]
+    if not table:
+        return []
+    if draw or not (root / "robustness.png").is_file():
+        from ..plots import plot_robustness
+
+        plot_robustness(table, root / "robustness.png")
+    return [Heading("Robustness"),
+            Para("The well-posed variant with adaptivity on and off under one perturbation at "
+                 "a time: each parameter of the controller's model scaled, white noise on the "
+                 "measured position (m) and velocity (m/s) fed to the controller, a force "
+                 "disturbance added to the plant's input and unseen by the controller, and "
+                 "force limits (`[disturbance]`, `[limits]`; the peak force is the "
+                 "controller's, without the disturbance). The runs went through the sweep "
+                 f"machinery (`cosim.sweep`, sweep folders under `{rob['dir']}/`), so they also "
+                 "run on a Dask cluster (`fpt-cosim reproduce --scheduler`)."),
+            Table(["case", "adaptivity", "status", "RMS |x - x_opt| [m]", "RMS |x - x^N| [m]",
+                   "peak |u| [N]"],
+                  [[r["case"], "on" if r["adaptive"] else "off", r["status"],
+                    fmt(r["rms_track_err"]), fmt(r["rms_nominal_err"]), fmt(r["peak_force"])]
+                   for r in table]),
+            Image(Path("robustness.png"), "RMS tracking error |x - x_opt| (top) and peak force "
+                  "(bottom) per robustness case, adaptivity on (blue) and off (orange); hatched "
+                  "bars: the run did not complete")]

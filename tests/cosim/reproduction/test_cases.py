@@ -68,8 +68,10 @@ def test_report_has_a_verdict_for_every_claim(repro):
     assert set(got.values()) <= VERDICTS
     assert "QUICK RUN" in md                         # --quick says so
     html = (repro / "report.html").read_text()
-    # Figs 2-7 of four cases and the trade-off figure, all embedded
-    assert html.count("data:image/png;base64,") >= 4 * 6 + 1
+    # Figs 2-7 of four cases (Fig. 6 only where eigenvalues were recorded: one case),
+    # the trade-off, exact-comparison and robustness figures, all embedded
+    assert html.count("data:image/png;base64,") == 4 * 5 + 1 + 3
+    assert html.count("Fig. 6 (eigenvalues of J^T J) is not shown") == 3
     assert "alt='Tracking error against peak force" in html
     assert "src='" not in html.replace("src='data:", "")   # nothing linked from outside
 
@@ -175,3 +177,114 @@ def test_choose_G_takes_the_smallest_within_tolerance():
             {"G": 200, "rms_nominal_err": 1.0}, {"G": 50, "rms_nominal_err": math.nan}]
     assert choose_G(rows, 0.10) == 100
     assert choose_G(rows, 0.01) == 200
+
+
+def test_claims_json_holds_every_verdict_of_the_report(repro):
+    data = json.loads((repro / "claims.json").read_text())
+    assert [v["id"] for v in data["paper"]] == [c.id for c in claims.CLAIMS]
+    assert {v["id"] for v in data["wellposed"]} == set(claims.WELLPOSED_CLAIMS)
+    rows = _table((repro / "report.md").read_text(), "## The paper's claims")[1:]
+    assert {r[0].split(" ")[0]: r[-1] for r in rows} == {v["id"]: v["verdict"]
+                                                          for v in data["paper"]}
+    for v in data["paper"] + data["wellposed"]:
+        assert v["verdict"] in VERDICTS | {claims.NOT_JUDGED}
+        assert v["criterion"] and v["statement"]
+    # the headline claims come first in the conclusion, with their measured numbers
+    md = (repro / "report.md").read_text()
+    conclusion = md.split("## Conclusion", 1)[1].split("\n## ", 1)[0]
+    fast = claims.case_metrics(repro / claims.CASE_FAST)
+    assert fmt(fast["residual_max"]) in conclusion and fmt(fast["peak_force"]) in conclusion
+    for cid in ("fpt_replaces_nlp", "evades_overloads"):
+        assert f"{cid}: **" in conclusion
+
+
+def test_exact_comparison_of_the_recorded_plans(repro):
+    from cosim.reproduction.exact import read_comparison
+
+    man = json.loads((repro / "reproduce.json").read_text())
+    paper = read_comparison(repro / claims.CASE_FAST)
+    wp = read_comparison(repro / man["cases"]["wellposed"]["dir"])
+    for cmp in (paper, wp):
+        assert cmp["horizon"].size >= 10
+        assert np.all(cmp["exact_status"] == "converged")
+        assert np.max(cmp["residual_exact"]) <= 1e-9       # the exact plans are feasible
+        # a feasible plan costs at least the optimum of its horizon (to the solver's tolerance)
+        assert np.all(cmp["cost_propagated"] >= cmp["cost_exact"] * (1 - 1e-6) - 1e-12)
+    # the well-posed plans are the exact ones; the paper's are neither feasible nor optimal
+    assert np.max(wp["plan_distance"]) <= 1e-6
+    assert np.max(paper["residual_plan"]) > 1e-6
+    assert np.max(paper["plan_distance"]) > 1e-3
+    # the same numbers as the recorded plans: residuals of the paper's run as horizons.csv has them
+    h = claims.open_run(repro / claims.CASE_FAST).horizons
+    idx = paper["horizon"].astype(int)
+    np.testing.assert_allclose(paper["residual_plan"], h["residual_max"][idx], rtol=1e-6,
+                               atol=1e-15)
+    # the independent NLP solver agrees with Newton where it was run
+    ok = np.isfinite(paper["cost_nlp"])
+    assert ok.any()
+    np.testing.assert_allclose(paper["cost_nlp"][ok], paper["cost_exact"][ok], rtol=1e-6,
+                               atol=1e-12)
+
+
+def test_the_grad_contrast_tells_the_two_step_sizes_apart(repro):
+    """Within a horizon both A_opt reduce ||grad Psi|| by a similar ratio (warm starts
+    leave little to reduce), so the old ratio does not discriminate; the final level
+    does, by more than the criterion's factor."""
+    slow = claims.case_metrics(repro / claims.CASE_SLOW)
+    fast = claims.case_metrics(repro / claims.CASE_FAST)
+    assert abs(slow["grad_ratio_median"] - fast["grad_ratio_median"]) < 0.3
+    v = next(v for v in claims.judge_all({claims.CASE_SLOW: repro / claims.CASE_SLOW,
+                                          claims.CASE_FAST: repro / claims.CASE_FAST})
+             if v.claim_id == "fig2_grad_contrast")
+    assert v.values["grad_contrast"] >= claims.THRESHOLDS.grad_contrast_holds
+    assert v.verdict == claims.HOLDS
+    # the same run against itself gives no contrast
+    same = next(v for v in claims.judge_all({claims.CASE_SLOW: repro / claims.CASE_FAST,
+                                             claims.CASE_FAST: repro / claims.CASE_FAST})
+                if v.claim_id == "fig2_grad_contrast")
+    assert same.verdict == claims.DOES_NOT_HOLD
+
+
+def test_robustness_runs_through_the_sweep_and_matches_the_wellposed_run(repro):
+    from cosim.reproduction.robustness import cases as robustness_cases
+
+    rows = _read_csv(repro / "robustness.csv")
+    names = [c.name for c in robustness_cases(0.4, quick=True)]
+    assert len(rows["case"]) == 2 * len(names)
+    assert set(rows["case"]) == set(names)
+    assert (repro / "robustness" / "perturbations" / "summary.csv").is_file()
+    # the unperturbed case with adaptivity on is the well-posed run itself
+    man = json.loads((repro / "reproduce.json").read_text())
+    wp = claims.case_metrics(repro / man["cases"]["wellposed"]["dir"])
+    i = [k for k, (c, a) in enumerate(zip(rows["case"], rows["adaptive"]))
+         if c == "nominal" and a == "True"][0]
+    assert rows["rms_track_err"][i] == pytest.approx(wp["rms_track_err"], rel=1e-9)
+    assert rows["peak_force"][i] == pytest.approx(wp["peak_force"], rel=1e-9)
+    # force limits hold the controller's force inside them
+    j = [k for k, c in enumerate(rows["case"]) if c.startswith("limits")]
+    assert all(rows["peak_force"][k] <= 60.0 + 1e-9 for k in j)
+    table = _table((repro / "report.md").read_text(), "## Robustness")
+    assert len(table) - 1 == len(rows["case"])
+
+
+def test_report_provenance_and_trade_off_reference(repro):
+    import hashlib
+
+    md = (repro / "report.md").read_text()
+    meta = json.loads((repro / claims.CASE_FAST / "run.json").read_text())
+    path = meta["fmu"]["path"]
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    rows = {r[0]: r[1] for r in _table(md, "## Provenance")[1:]}
+    assert rows["sha256 of the FMU file"] == digest
+    assert rows["GUID / instantiation token"] == meta["fmu"]["guid"]
+    scen = {r[0]: r[1] for r in _table(md, "## Scenario")[1:]}
+    assert path in scen["plant.fmu"]
+    for section in ("## Closed-loop cost", "## Controller timing and deadline misses",
+                    "## Plans against the exact solution of the same horizons"):
+        assert section in md
+    # every internal link of the markdown leads to a heading
+    import re as _re
+
+    anchors = set(_re.findall(r"\]\(#([a-z0-9-]+)\)", md))
+    html = (repro / "report.html").read_text()
+    assert anchors and all(f"id='{a}'" in html for a in anchors)

@@ -156,3 +156,48 @@ def test_a_setting_the_run_lacks_is_the_paper_scenario(tmp_path):
     assert claims.scenario_setting(PAPER_SCENARIO, "timing.dt") == PAPER_SCENARIO.timing.dt
     with pytest.raises(KeyError):
         run.setting("horizon.no_such_key")
+
+
+def test_closed_loop_cost_sums_the_horizon_cost_along_the_run(tmp_path):
+    view = claims.open_run(write_run(tmp_path / "r", plan_err=0.3, track_err=0.01))
+    x, x_nom, u = (np.asarray(view.steps[c], dtype=float) for c in ("x", "x_nom", "u"))
+    own = float(np.sum(np.abs((x_nom - x) / 0.5) ** 6.1 + 100.0 * np.abs(u / 100.0) ** 8.0))
+    assert claims.closed_loop_cost(view) == pytest.approx(own, rel=1e-12)
+    # other weights: the cost on that scale
+    w = dict(a_x=1.0, alpha_x=2.0, a_u=50.0, alpha_u=2.0, b_u=1.0)
+    other = float(np.sum((x_nom - x) ** 2 + (u / 50.0) ** 2))
+    assert claims.closed_loop_cost(view, w) == pytest.approx(other, rel=1e-12)
+
+
+def test_the_wellposed_runs_are_judged_under_the_paper_case_keys(tmp_path):
+    good = write_run(tmp_path / "wp", residual=1e-12)
+    off = write_run(tmp_path / "wp_off", adaptive=False, track_err=0.3)
+    runs = claims.wellposed_runs({claims.CASE_WELLPOSED: good, claims.CASE_WELLPOSED_OFF: off,
+                                  CASE_FAST: tmp_path / "unused"})
+    assert runs == {CASE_FAST: good, CASE_OFF: off}
+    wanted = [c for c in claims.CLAIMS if c.id in claims.WELLPOSED_CLAIMS]
+    got = {v.claim_id: v.verdict for v in claims.judge_all(runs, claims=wanted)}
+    assert set(got) == set(claims.WELLPOSED_CLAIMS)
+    assert set(got.values()) == {HOLDS}
+    # an infeasible "well-posed" plan flips its verdict as for the paper's run
+    bad = write_run(tmp_path / "bad", residual=1e-2)
+    got = {v.claim_id: v.verdict for v in claims.judge_all(
+        claims.wellposed_runs({claims.CASE_WELLPOSED: bad}), claims=wanted)}
+    assert got["fpt_replaces_nlp"] == PARTLY
+    assert got["adaptive_off"] == claims.NOT_JUDGED          # its run is absent
+
+
+def test_the_overload_reference_is_the_force_the_nominal_needs(tmp_path):
+    from fpt_controller import preset, required_force
+
+    view = claims.open_run(write_run(tmp_path / "r"))
+    need = claims.required_force_of(view)
+    np.testing.assert_allclose(need, required_force(preset("approx"), view.steps["x_nom"], 1e-3))
+    (v,) = [v for v in claims.judge_all({CASE_FAST: view}) if v.claim_id == "evades_overloads"]
+    assert v.values["peak_required_force"] == pytest.approx(float(np.max(np.abs(need))))
+    # a force just over 1.5 times the larger of A_u and the need: one check fails
+    limit = 1.5 * max(100.0, v.values["peak_required_force"])
+    over = claims.judge_all({CASE_FAST: write_run(tmp_path / "o", u_spike=limit * 1.01)})
+    assert next(x for x in over if x.claim_id == "evades_overloads").verdict == PARTLY
+    under = claims.judge_all({CASE_FAST: write_run(tmp_path / "u", u_spike=limit * 0.95 - 100)})
+    assert next(x for x in under if x.claim_id == "evades_overloads").verdict == HOLDS
