@@ -16,7 +16,8 @@ import typing
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["TABLES", "scenario_table", "solvers_table", "metrics_table", "render", "update"]
+__all__ = ["TABLES", "scenario_table", "solvers_table", "metrics_table", "claims_table", "render",
+           "update"]
 
 
 def _cell(text: str) -> str:
@@ -76,6 +77,19 @@ def metrics_table() -> str:
     return "\n".join(rows)
 
 
+def claims_table() -> str:
+    """The paper's claims the reproduction judges, with their criteria (thresholds
+    formatted from ``cosim.reproduction.claims.THRESHOLDS``)."""
+    from .reproduction.claims import CLAIMS, WELLPOSED_CLAIMS
+
+    rows = ["| id | paper | the paper says | criterion | also on the well-posed variant |",
+            "|---|---|---|---|---|"]
+    rows += [f"| `{c.id}` | {_cell(c.figures)} | {_cell(c.statement)} | "
+             f"{_cell(c.criterion_text())} | {'yes' if c.id in WELLPOSED_CLAIMS else '-'} |"
+             for c in CLAIMS]
+    return "\n".join(rows)
+
+
 def _signals(which: str) -> Callable[[], str]:
     def table() -> str:
         from . import signals
@@ -89,6 +103,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "scenario-keys": scenario_table,
     "solvers": solvers_table,
     "metrics": metrics_table,
+    "claims": claims_table,
     "step-columns": _signals("STEP_SIGNALS"),
     "horizon-columns": _signals("HORIZON_SIGNALS"),
 }

@@ -471,14 +471,16 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
                                          "a_x": c.overrides["horizon.a_x"]})
 
         # 4b. robustness of the well-posed variant, adaptivity on and off (sweeps)
-        from .robustness import SUMMARY_DIR, run_robustness
+        from .robustness import SUMMARY_DIR, T_END, run_robustness
 
         log("robustness: model error, measurement noise, force disturbances, force limits "
             "(sweeps, adaptivity on and off)")
         t0 = time.perf_counter()
+        t_rob = min(plan.t_end, T_END)
         rob = run_robustness(root / SUMMARY_DIR,
-                             {**plan.common, **wellposed_overrides(G), "output.plots": False},
-                             plan.t_end, quick=plan.quick, workers=runner.jobs,
+                             {**plan.common, **wellposed_overrides(G), "output.plots": False,
+                              "timing.t_end": t_rob},
+                             t_rob, quick=plan.quick, workers=runner.jobs,
                              scheduler=scheduler)
         _write_rows(root / "robustness.csv", rob)
         runner.times["robustness"] = time.perf_counter() - t0

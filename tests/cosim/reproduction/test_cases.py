@@ -14,21 +14,11 @@ import numpy as np
 import pytest
 
 from cosim.reproduction import claims
-from cosim.cli import main
 from cosim.reproduction.report import fmt
 from cosim.reproduction.cases import choose_G, verify_wellposed
 from cosim.reproduction.nlp_check import _vdp
 
 VERDICTS = {claims.HOLDS, claims.PARTLY, claims.DOES_NOT_HOLD}
-
-
-@pytest.fixture(scope="module")
-def repro(tmp_path_factory) -> Path:
-    """One quick reproduction into a temporary folder, through the CLI, against the
-    plant FMU the master builds (or finds in its cache) as in real use."""
-    out = tmp_path_factory.mktemp("repro") / "out"
-    assert main(["reproduce", "--quick", "--out", str(out), "--jobs", "2"]) == 0
-    return out
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -142,14 +132,19 @@ def _max_dynamics_residual(view: claims.RunView, params: dict) -> float:
 
 
 def test_wellposed_plans_satisfy_the_dynamics(repro):
+    import dataclasses
+
+    from cosim.scenario import resolve_model
+
     params = dict(m=2.0, k=130.0, b=1.5, d=1.3, c=0.8, e=1.5)      # the approx preset
     folders = [p.parent for p in repro.glob("**/run.json")]
     wellposed = [claims.open_run(p) for p in folders]
     wellposed = [v for v in wellposed if v.setting("horizon.solver") == "newton"]
-    assert len(wellposed) >= 4        # the G study and the trade-off runs
+    assert len(wellposed) >= 4        # the G study, the trade-off and robustness runs
     for view in wellposed:
         assert view.meta["status"] == "ok", view.path
-        assert _max_dynamics_residual(view, params) <= 1e-9, view.path
+        own = dataclasses.asdict(resolve_model(view.setting("models.approx"), "approx"))
+        assert _max_dynamics_residual(view, own) <= 1e-9, view.path
         assert np.nanmax(view.horizons["residual_max"]) <= 1e-9, view.path
     # the paper's plans, by contrast, do not obey them (what the report says)
     fast = claims.open_run(repro / claims.CASE_FAST)
