@@ -205,16 +205,17 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None) -> li
     return paths
 
 
-def _place_labels(fig, ax, labels) -> list:
+def _place_labels(fig, ax, labels, avoid=()) -> list:
     """Annotate points without overlapping text: each label (x, y, text, colour)
     takes the first of a few offsets around its point whose box overlaps no label
-    placed before it (nor the axes' edge), else the least overlapping one.
-    Returns the labels' boxes (display coordinates)."""
+    placed before it nor a box of ``avoid`` (the legend) and stays inside the
+    axes, else the least overlapping one. Returns the labels' boxes (display
+    coordinates)."""
     offsets = [(6, 6), (6, -12), (-6, 6), (-6, -12), (10, 16), (10, -22), (-10, 16),
                (-10, -22), (0, 26), (0, -32)]
     renderer = fig.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
-    placed = []
+    placed, others = [], list(avoid)
     for x, y, text, colour in labels:
         best = None
         for dx, dy in offsets:
@@ -223,7 +224,8 @@ def _place_labels(fig, ax, labels) -> list:
                               ha="left" if dx >= 0 else "right")
             box = ann.get_window_extent(renderer)
             overlap = sum(max(0.0, min(box.x1, b.x1) - max(box.x0, b.x0))
-                          * max(0.0, min(box.y1, b.y1) - max(box.y0, b.y0)) for b in placed)
+                          * max(0.0, min(box.y1, b.y1) - max(box.y0, b.y0))
+                          for b in placed + others)
             outside = box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 \
                 or box.y1 > frame.y1
             score = overlap + (1e6 if outside else 0.0)
@@ -265,10 +267,10 @@ def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str,
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+    legend = ax.legend(fontsize=8) if ax.get_legend_handles_labels()[0] else None
     fig.tight_layout()
-    _place_labels(fig, ax, labels)
+    renderer = fig.canvas.get_renderer()
+    _place_labels(fig, ax, labels, [legend.get_window_extent(renderer)] if legend else [])
     out_path = Path(out_path)
     fig.savefig(out_path, dpi=110)
     plt.close(fig)
@@ -277,14 +279,14 @@ def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str,
 
 def plot_exact_comparison(series, out_path) -> Path:
     """Recorded plans against the exact solution of the same horizons (PNG): four
-    panels over the horizon start time -- cost, ||grad Psi||, max |c_j| and the
+    panels over the horizon start time -- Psi, ||grad Psi||, max |c_j| and the
     distance of the plan from the exact one. ``series`` maps a label to a dict of
-    arrays ``t_start``, ``cost_plan``, ``cost_exact``, ``grad_plan``,
+    arrays ``t_start``, ``psi_plan``, ``psi_exact``, ``grad_plan``,
     ``grad_exact``, ``residual_plan``, ``residual_exact``, ``plan_distance``
     (:func:`cosim.reproduction.exact.read_comparison`)."""
     plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    panels = (("cost", "cost (tracking + control)"), ("grad", "||grad Psi||"),
+    panels = (("psi", "|Psi|"), ("grad", "||grad Psi||"),
               ("residual", "max |c_j| (m)"), (None, "max |x_plan - x_exact| (m)"))
     floor = 1e-18     # zeros drawn at the floor of the log axes
     for i, (name, cols) in enumerate(series.items()):

@@ -443,7 +443,7 @@ def _judge_fluct(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
 
 
 def _judge_grad_contrast(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
-    slow, fast = case_metrics(runs[CASE_SLOW]), None
+    slow = case_metrics(runs[CASE_SLOW])
     vals = {"grad_norm_last_median [aopt_1e-5]": slow["grad_norm_last_median"],
             "grad_ratio_median [aopt_1e-5]": slow["grad_ratio_median"]}
     if CASE_FAST not in runs:

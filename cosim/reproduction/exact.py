@@ -128,7 +128,7 @@ def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
             except ImportError:                 # scipy absent: the Newton column only
                 solve_nlp = None
             if solve_nlp is not None:
-                params = _claims_params(view)
+                params = _vdp_parameters(view)
                 if params is not None:
                     sol = solve_nlp(params, x1, x2, x_nom, dt=dt, **weights)
                     row["cost_nlp"] = float(sol.cost)
@@ -137,7 +137,7 @@ def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
     return rows
 
 
-def _claims_params(view: _claims.RunView) -> dict[str, float] | None:
+def _vdp_parameters(view: _claims.RunView) -> dict[str, float] | None:
     """The van der Pol parameters of the run's model (None for another model)."""
     import dataclasses
 

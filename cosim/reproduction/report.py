@@ -751,6 +751,19 @@ def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
                   "max |c_j| [m], plan / exact", "cost gap", "propagated gap",
                   "max |x_plan - x_exact| [m], median / max",
                   "NLP: cost vs Newton, max |x_plan - x_nlp| [m]"], rows)]
+    out += [Para("Per horizon, a few evenly spaced compared horizons of each case (all of them "
+                 "are in the run folder's `exact_comparison.csv`; Psi of the exact solution is "
+                 "its cost, since its dynamics residuals vanish):"),
+            Table(["case", "horizon", "t_start [s]", "Psi plan / exact",
+                   "||grad Psi|| plan / exact", "max |c_j| [m] plan / exact",
+                   "max |x_plan - x_exact| [m]"],
+                  [[label, str(int(cmp["horizon"][i])), fmt(float(cmp["t_start"][i])),
+                    f"{fmt(float(cmp['psi_plan'][i]))} / {fmt(float(cmp['psi_exact'][i]))}",
+                    f"{fmt(float(cmp['grad_plan'][i]))} / {fmt(float(cmp['grad_exact'][i]))}",
+                    f"{fmt(float(cmp['residual_plan'][i]))} / "
+                    f"{fmt(float(cmp['residual_exact'][i]))}",
+                    fmt(float(cmp["plan_distance"][i]))]
+                   for label, cmp in series.items() for i in _spread(cmp["horizon"].size)])]
     search = _read_table(root / "aopt_search.csv")
     if search:
         out += [Para("The largest stable A_opt was searched by measurement: the paper's case "
@@ -763,10 +776,21 @@ def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
 
         plot_exact_comparison(series, root / "exact_comparison.png")
     out.append(Image(Path("exact_comparison.png"),
-                     "Per compared horizon: cost, ||grad Psi||, max |c_j| of the recorded plan "
+                     "Per compared horizon: |Psi|, ||grad Psi||, max |c_j| of the recorded plan "
                      "(solid) and of the exact solution of the same horizon (dotted), and the "
                      "largest distance between the two plans; zeros drawn at 1e-18"))
     return out
+
+
+#: Rows per case of the per-horizon comparison table.
+_PER_HORIZON_ROWS = 6
+
+
+def _spread(n: int) -> list[int]:
+    """Up to :data:`_PER_HORIZON_ROWS` evenly spaced indices of ``n``."""
+    if n <= _PER_HORIZON_ROWS:
+        return list(range(n))
+    return sorted(set(np.linspace(0, n - 1, _PER_HORIZON_ROWS).round().astype(int).tolist()))
 
 
 def _nlp_cell(cmp) -> str:
