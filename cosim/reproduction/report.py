@@ -242,12 +242,30 @@ _VALUE_LABELS = {
     "roughness_lambda_plan": "roughness of planned lambda", "roughness_u_plan": "roughness of planned u",
     "peak_lambda": "peak |lambda|", "peak_planned_u": "peak planned |u| [N]",
     "roughness_force": "roughness of applied force", "peak_force": "peak applied force [N]",
+    "rms_force": "RMS applied force [N]", "A_u": "A_u [N]",
+    "peak_required_force": "peak force the nominal needs [N]",
+    "rms_required_force": "RMS force the nominal needs [N]",
+    "residual_max": "max |c_j| of the plans [m]", "optimality_gap": "cost gap to the exact optimum",
+    "optimality_gap_propagated": "cost gap of the propagated controls",
+    "plan_distance_median": "median max |x_plan - x_exact| [m]",
+    "plan_distance_max": "max |x_plan - x_exact| [m]",
+    "residual_exact_max": "max |c_j| of the exact plans [m]",
+    "grad_plan_median": "median ||grad Psi|| of the plans",
+    "grad_exact_median": "median ||grad Psi|| of the exact plans",
+    "horizons_compared": "horizons compared", "grad_contrast": "ratio -1e-5 / -1e-2",
 }
 
 
 def _value_label(key: str) -> str:
     base, sep, case = key.partition(" [")
     return _VALUE_LABELS.get(base, base) + (f" [{case}" if sep else "")
+
+
+def _as_wellposed(text: str) -> str:
+    """Case keys in a verdict's text named as the well-posed runs judged under them."""
+    return (text.replace(f"[{_claims.CASE_FAST}]", "[well-posed]")
+            .replace(f"{_claims.CASE_FAST}: ", "well-posed: ")
+            .replace(f"[{_claims.CASE_OFF}]", "[well-posed, adaptivity off]"))
 
 
 def _verdict_rows(verdicts: Sequence[_claims.Verdict]) -> list[list[str]]:
@@ -400,7 +418,8 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                         "dynamics, beside the verdict on the paper's run."),
                    Table(["claim", "criterion", "measured (well-posed)", "checks (well-posed)",
                           "verdict, paper's run", "verdict, well-posed"],
-                         [[r[0], r[2], r[3], r[4], paper_v.get(v.claim_id, "-"), r[5]]
+                         [[r[0], r[2], _as_wellposed(r[3]), _as_wellposed(r[4]),
+                           paper_v.get(v.claim_id, "-"), r[5]]
                           for r, v in zip(_verdict_rows(wp_verdicts), wp_verdicts)])]
     blocks += _exact_section(root, man, views, draw_figures)
     blocks += _cost_section(root, man, views, metrics, labels)
