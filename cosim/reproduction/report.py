@@ -58,6 +58,11 @@ class Para:
 
 
 @dataclass(frozen=True)
+class Bullets:
+    items: Sequence[str]
+
+
+@dataclass(frozen=True)
 class Table:
     header: Sequence[str]
     rows: Sequence[Sequence[str]]
@@ -106,6 +111,8 @@ def _md(blocks: Iterable, title: str) -> str:
             out += ["#" * b.level + " " + b.text, ""]
         elif isinstance(b, Para):
             out += [b.text, ""]
+        elif isinstance(b, Bullets):
+            out += [f"- {item}" for item in b.items] + [""]
         elif isinstance(b, Table):
             out.append("| " + " | ".join(str(h).replace("|", "\\|") for h in b.header) + " |")
             out.append("|" + "---|" * len(b.header))
@@ -152,6 +159,8 @@ def _html(blocks: Iterable, title: str, root: Path) -> str:
             out.append(f"<h{b.level} id='{b.anchor}'>{_inline(b.text)}</h{b.level}>")
         elif isinstance(b, Para):
             out.append(f"<p>{_inline(b.text)}</p>")
+        elif isinstance(b, Bullets):
+            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b.items) + "</ul>")
         elif isinstance(b, Table):
             out.append("<table><tr>" + "".join(f"<th>{_inline(h)}</th>" for h in b.header)
                        + "</tr>")
@@ -689,16 +698,19 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                      f"0.13\" within a horizon: **{_v(verdicts, 'fig3_grad').verdict}**.")
     stable = (man.get("a_opt_search") or {}).get("stable")
     if stable is not None:
+        tried = man["a_opt_search"]["values"]
+        last = stable == max(tried, key=abs)
         lines.append(f"The largest A_opt whose closed loop still completes, found by running "
-                     f"{', '.join(fmt(a) for a in man['a_opt_search']['values'])}, is "
-                     f"{fmt(stable)}.")
+                     f"{', '.join(fmt(a) for a in tried)}, is {fmt(stable)}"
+                     + (" (the largest tried)." if last else "."))
     wp = metrics.get(_claims.CASE_WELLPOSED)
     if wp is not None:
         wv = views[_claims.CASE_WELLPOSED]
         wp_on = _v(wp_verdicts, "adaptive_on")
         wp_ov = _v(wp_verdicts, "evades_overloads")
-        lines.append(f"The well-posed variant (Newton, G = {fmt(wv.setting('horizon.G'))}, "
-                     "re-planned from the measured state) plans obey the dynamics to "
+        lines.append(f"The well-posed variant's plans (Newton, G = "
+                     f"{fmt(wv.setting('horizon.G'))}, re-planned from the measured state) obey "
+                     "the dynamics to "
                      f"{fmt(wp['residual_max'])} m, apply at most {fmt(wp['peak_force'])} N "
                      f"({fmt(wp['peak_force'] / a_u)} A_u; evades_overloads: "
                      f"**{wp_ov.verdict if wp_ov else 'not judged'}**) and follow the nominal to "
@@ -710,7 +722,14 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                          f"A_u = {fmt(best[0])} N and A_x = {fmt(best[1])} m it follows the "
                          f"nominal to RMS {fmt(best[2])} m with a peak force of {fmt(best[3])} N "
                          "(trade-off study).")
-    return [Para(" ".join(lines))]
+    w = _paper_weights()
+    if wp is not None:
+        lines.append("Closed-loop cost with the paper's weights (the horizon cost summed along "
+                     f"the realised trajectory): {fmt(_claims.closed_loop_cost(view, w))} for the "
+                     "paper's controller, "
+                     f"{fmt(_claims.closed_loop_cost(views[_claims.CASE_WELLPOSED], w))} for the "
+                     "well-posed variant.")
+    return [Bullets(lines)]
 
 
 def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float] | None:
