@@ -69,7 +69,7 @@ A_OPT_SEARCH = (-2e-2, -5e-2, -1e-1, -2e-1, -5e-1, -1.0)
 #: Every how many horizons the recorded plans are compared with the exact solution
 #: (full run, --quick), and every how many of those also with the NLP solver.
 EXACT_EVERY = (5, 2)
-NLP_EVERY = (25, 25)
+NLP_EVERY = (50, 25)
 #: Trade-off grid (full run).
 TRADEOFF_A_U = (50.0, 100.0, 200.0, 400.0, 800.0)
 TRADEOFF_A_X = (0.05, 0.1, 0.5, 1.0)
@@ -94,7 +94,6 @@ class Plan:
     t_end: float
     paper: tuple[Case, ...]
     g_candidates: tuple[int, ...]
-    g_t_end: float
     tradeoff_a_u: tuple[float, ...]
     tradeoff_a_x: tuple[float, ...]
     n_verify: int
@@ -129,9 +128,9 @@ def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan
              {"fpt.a_opt": -1e-2, "tracker.adaptive": False}),
     )
     if quick:
-        return Plan(True, t_end, paper, (10, 40, 80), t_end, (100.0, 400.0), (0.5,), 2, common,
+        return Plan(True, t_end, paper, (10, 40, 80), (100.0, 400.0), (0.5,), 2, common,
                     A_OPT_SEARCH[:2], EXACT_EVERY[1], NLP_EVERY[1])
-    return Plan(False, t_end, paper, G_CANDIDATES, t_end, TRADEOFF_A_U, TRADEOFF_A_X, 10, common)
+    return Plan(False, t_end, paper, G_CANDIDATES, TRADEOFF_A_U, TRADEOFF_A_X, 10, common)
 
 
 # --------------------------------------------------------------------------- runs
@@ -155,6 +154,13 @@ def _draw(run_dir: str) -> float:
     return time.perf_counter() - t0
 
 
+def _compare(run_dir: str, every: int, nlp_every: int) -> float:
+    """Write the run folder's comparison with the exact solver (in a worker process)."""
+    t0 = time.perf_counter()
+    write_comparison(run_dir, compare_exact(run_dir, every, nlp_every=nlp_every))
+    return time.perf_counter() - t0
+
+
 #: Roles of the cases whose figures the report shows.
 FIGURE_ROLES = ("paper", "wellposed")
 
@@ -174,11 +180,11 @@ class _Runner:
         if self.pool is not None:
             self.pool.shutdown()
 
-    def draw(self, dirs: list[str]) -> float:
-        """Draw the figures of ``dirs`` in the workers; the longest single drawing (s)."""
+    def map(self, fn: Callable, *iterables) -> list:
+        """``fn`` over the arguments, in the workers (here without a pool)."""
         if self.pool is None:
-            return max((_draw(d) for d in dirs), default=0.0)
-        return max(self.pool.map(_draw, dirs), default=0.0)
+            return list(map(fn, *iterables))
+        return list(self.pool.map(fn, *iterables))
 
     def run(self, cases: list[Case], common: dict[str, Any], stage: str) -> None:
         n = len(cases)
@@ -369,7 +375,12 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
         a_cases = [Case(f"aopt_search_{a:g}", f"aopt_search/aopt{a:g}",
                         f"A_opt = {a:g} (stability search)", {"fpt.a_opt": a}, "aopt_search")
                    for a in plan.a_opt_search]
-        runner.run(a_cases, plan.common, "largest stable A_opt")
+        g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",
+                        wellposed_overrides(G), "g_study") for G in plan.g_candidates]
+        # one stage with the G study, longest runs first: the short ones fill the workers
+        # beside the long ones
+        runner.run(g_cases[::-1] + a_cases, plan.common,
+                   "largest stable A_opt; well-posed variant: choice of G")
         fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
         a_rows = []
         for c in [fast] + a_cases:
@@ -393,10 +404,10 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
 
         # 1b. the recorded plans against the exact solution of the same horizons
         t0 = time.perf_counter()
-        for key in (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable"):
-            if key in manifest["cases"]:
-                d = root / manifest["cases"][key]["dir"]
-                write_comparison(d, compare_exact(d, plan.exact_every, nlp_every=plan.nlp_every))
+        dirs = [str(root / manifest["cases"][key]["dir"])
+                for key in (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable")
+                if key in manifest["cases"]]
+        runner.map(_compare, dirs, [plan.exact_every] * len(dirs), [plan.nlp_every] * len(dirs))
         runner.times["exact_comparison"] = time.perf_counter() - t0
         log(f"plans against the exact solution of the same horizons "
             f"({runner.times['exact_comparison']:.1f} s)")
@@ -407,10 +418,6 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
         log(f"single-horizon probe of ||grad Psi||: {len(probe)} solves")
 
         # 2. the well-posed variant: G by measurement
-        g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",
-                        wellposed_overrides(G), "g_study") for G in plan.g_candidates]
-        runner.run(g_cases, {**plan.common, "timing.t_end": plan.g_t_end},
-                   "well-posed variant: choice of G")
         g_rows = []
         for c in g_cases:
             view = _claims.open_run(root / c.dir)
@@ -501,8 +508,8 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
 
         # 6. the figures of the report's cases, drawn in the workers
         t0 = time.perf_counter()
-        runner.draw([str(root / c["dir"]) for c in manifest["cases"].values()
-                     if c["role"] in FIGURE_ROLES])
+        runner.map(_draw, [str(root / c["dir"]) for c in manifest["cases"].values()
+                           if c["role"] in FIGURE_ROLES])
         runner.times["figures"] = time.perf_counter() - t0
     finally:
         runner.close()

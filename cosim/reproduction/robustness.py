@@ -36,8 +36,8 @@ FORCE_SINE = (50.0, 2.0)
 #: The force limits (N, symmetric).
 SATURATION = 60.0
 #: Length (s) of each robustness run in the full reproduction (--quick: its own
-#: t_end): 2 s hold the transient and the settling of the nominal, at 36 runs.
-T_END = 2.0
+#: t_end): the transient of the nominal and its approach to the plateau, at 36 runs.
+T_END = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
