@@ -7,8 +7,13 @@ cases
     variant, the trade-off and sensitivity studies) and how they are chosen.
 claims
     Every claim of the paper as data with a verdict computed from run folders.
+exact
+    The recorded plans of a run against the exact solution of the same horizons.
 nlp_check
     An independent NLP solve of single horizons (scipy), to check the plans.
+robustness
+    The well-posed variant under model error, noise, disturbances and limits,
+    adaptivity on and off, as sweeps.
 report
     ``report.md`` and ``report.html`` from the run folders and the verdicts.
 """
