@@ -14,7 +14,12 @@ What it runs (each a normal run folder under ``--out``):
    (:mod:`cosim.reproduction.nlp_check`, ``verification.csv``);
 4. the **trade-off study**: the well-posed variant over a grid of A_u and A_x;
 5. a **sensitivity check**: the A_opt = -1e-2 case with one reading choice of
-   docs/method.md changed at a time (:data:`SENSITIVITY`).
+   docs/method.md changed at a time (:data:`SENSITIVITY`);
+6. the **largest stable A_opt** (:data:`A_OPT_SEARCH`, :func:`largest_stable`),
+   the **recorded plans against the exact solve** of the same horizons
+   (:mod:`cosim.reproduction.exact`) for A_opt = -1e-5, -1e-2, the largest stable
+   A_opt and the well-posed run, the well-posed run **without adaptivity**, and the
+   **robustness sweeps** (:mod:`cosim.reproduction.robustness`).
 
 ``--quick`` shortens every run (and the candidate lists) and the report says so.
 """
