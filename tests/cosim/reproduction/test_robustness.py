@@ -3,6 +3,8 @@ case changing only what it names (the runs themselves: test_cases.py)."""
 
 import math
 
+import pytest
+
 from cosim.reproduction import robustness
 from cosim.reproduction.cases import wellposed_overrides
 
@@ -53,3 +55,21 @@ def test_case_rows_name_each_summary_row():
         ("nominal", True), ("noise 0.001", True), ("nominal", False), ("noise 0.001", False)]
     assert math.isclose(rows[3]["rms_track_err"], 0.3)
     assert math.isnan(rows[0]["peak_force"])
+
+
+def test_robustness_runs_on_a_dask_cluster_as_on_the_local_pool(tmp_path):
+    pytest.importorskip("distributed")
+    from distributed import LocalCluster
+
+    base = {**wellposed_overrides(40), "timing.t_end": 0.03, "output.progress": "off",
+            "output.plots": False}
+    local = robustness.run_robustness(tmp_path / "local", base, 0.03, quick=True, workers=1)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as cluster:
+        dask = robustness.run_robustness(tmp_path / "dask", base, 0.03, quick=True,
+                                         scheduler=cluster.scheduler_address)
+    assert len(local) == len(dask) == 2 * len(robustness.cases(0.03, quick=True))
+    for a, b in zip(local, dask):
+        assert (a["case"], a["adaptive"], a["status"]) == (b["case"], b["adaptive"], "ok")
+        for key in ("rms_track_err", "rms_nominal_err", "peak_force"):
+            assert a[key] == b[key], (a["case"], key)
