@@ -133,6 +133,18 @@ def chain(problem, nominal, solver, options, n_horizons, replan=8):
 
 
 @pytest.fixture(scope="session")
+def repro(tmp_path_factory) -> Path:
+    """One quick reproduction into a temporary folder, through the CLI, against the
+    plant FMU the master builds (or finds in its cache) as in real use (shared by
+    the report tests of tests/cosim/reproduction/)."""
+    from cosim.cli import main
+
+    out = tmp_path_factory.mktemp("repro") / "out"
+    assert main(["reproduce", "--quick", "--out", str(out), "--jobs", "2"]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
 def nominal():
     return NominalTrajectory.from_model(preset("generator"), 300.0, DT, 3.0)
 
