@@ -122,6 +122,8 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
         return "the tracker has a phi of its own"
     if s.horizon.eigenvalues:
         return "horizon.eigenvalues asks for the eigenvalues of every iterate"
+    if s.disturbance.active:
+        return "[disturbance] perturbs the loop (noise, an added force)"
     if set(STEP_COLUMNS) != set(_COLUMNS):
         return "the step record has other columns"
     if _clock() is None:
