@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import UserError
-from .plant import FMUError
+from .plant import ClosingPlant, FMUError
 
 __all__ = ["IsolatedPlant"]
 
@@ -66,7 +66,7 @@ def _receive(fd: int) -> tuple:
     return pickle.loads(_read_exactly(fd, n))
 
 
-class IsolatedPlant:
+class IsolatedPlant(ClosingPlant):
     """An :class:`~cosim.plant.FMUPlant` (same arguments) run in a child process.
 
     ``fmu_info`` (with ``"isolated": True`` added), ``fmi_state`` and
@@ -226,18 +226,6 @@ class IsolatedPlant:
             return
         if text and self.fmi_state != "died":  # a dead child's last words are in the error
             sys.stderr.write(text.decode("utf-8", "replace"))
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
 
 
 # --- the child ----------------------------------------------------------------------

@@ -652,7 +652,26 @@ def _start_value(v, value: Any, md) -> Any:
 
 # --- FMU plant ---------------------------------------------------------------------
 
-class FMUPlant:
+class ClosingPlant:
+    """A plant that is closed by ``with`` and, failing that, when it is collected."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class FMUPlant(ClosingPlant):
     """Any FMI 2.0 or 3.0 FMU as a :class:`Plant`, through FMPy.
 
     Co-Simulation FMUs are stepped with doStep; Model Exchange FMUs (when
@@ -1223,17 +1242,6 @@ class FMUPlant:
         if getattr(self, "_own_unzipdir", False):
             shutil.rmtree(self.unzipdir, ignore_errors=True)
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
 
     # --- Model Exchange ---------------------------------------------------------------
 
