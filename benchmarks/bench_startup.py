@@ -39,7 +39,7 @@ _COUNTS = """
 import json, sys
 from cosim.cli import main
 rc = main(sys.argv[1:])
-from fpt_controller.solvers.warmup import compile_counts
+from cosim.cli.warmup import compile_counts
 print(json.dumps([rc, *compile_counts()]))
 """
 

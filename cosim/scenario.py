@@ -1,7 +1,7 @@
 """One run of fpt-cosim as a tree of frozen dataclasses.
 
 The tree has the sections ``plant``, ``models``, ``nominal``, ``horizon``,
-``tracker``, ``timing`` and ``output``. :data:`PAPER_SCENARIO` is the scenario of
+``tracker``, ``limits``, ``timing``, ``output`` and ``master``. :data:`PAPER_SCENARIO` is the scenario of
 the paper (docs/method.md states the reading choices it fixes). A scenario is loaded
 from TOML with :func:`load_scenario`; every field can be overridden by a dotted
 key (``fpt.a_opt=-1e-5``) through :func:`apply_overrides`. Unknown keys and
@@ -41,8 +41,10 @@ __all__ = [
     "HorizonSettings",
     "TrackerSettings",
     "LimitsSettings",
+    "DisturbanceSettings",
     "TimingSettings",
     "OutputSettings",
+    "MasterSettings",
     "Scenario",
     "PAPER_SCENARIO",
     "load_scenario",
@@ -255,6 +257,31 @@ class LimitsSettings:
 
 
 @dataclass(frozen=True)
+class DisturbanceSettings:
+    """Perturbations of the loop (none by default, as in the paper): noise on the
+    measurement the controller is given, and a force added to the plant's input
+    that the controller does not see."""
+
+    noise_x: float = setting(0.0, "Standard deviation (m) of white noise on the position the "
+                             "controller is given (the plant and the recorded x are not "
+                             "affected).")
+    noise_v: float = setting(0.0, "Standard deviation (m/s) of white noise on the velocity the "
+                             "controller is given.")
+    seed: int = setting(0, "Seed of the measurement noise (the same seed, the same noise).")
+    force_step: float = setting(0.0, "Force (N) added to the plant's input from "
+                                "force_step_time on; the recorded u is the controller's force, "
+                                "without it.")
+    force_step_time: float = setting(0.0, "Time (s) the step force starts.")
+    force_sine: float = setting(0.0, "Amplitude (N) of a sine force added to the plant's input.")
+    force_sine_hz: float = setting(1.0, "Frequency (Hz) of the sine force.")
+
+    @property
+    def active(self) -> bool:
+        """Whether any perturbation is set."""
+        return bool(self.noise_x or self.noise_v or self.force_step or self.force_sine)
+
+
+@dataclass(frozen=True)
 class TimingSettings:
     """The master's clock."""
 
@@ -276,6 +303,17 @@ class OutputSettings:
 
 
 @dataclass(frozen=True)
+class MasterSettings:
+    """How the master runs the loop (not what it computes: both loops give the same steps)."""
+
+    loop: str = setting("auto", 'The master loop: "compiled" (numba, Co-Simulation FMUs with the '
+                        "fpt or newton solver and a controller model of the family; see "
+                        'docs/cosim.md), "python" (any plant, model and solver) or "auto" '
+                        "(compiled when the run allows it, else python).",
+                        choices=("auto", "compiled", "python"))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete run; :data:`PAPER_SCENARIO` is the paper's.
 
@@ -290,8 +328,10 @@ class Scenario:
     horizon: HorizonSettings = field(default_factory=HorizonSettings)
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
     limits: LimitsSettings = field(default_factory=LimitsSettings)
+    disturbance: DisturbanceSettings = field(default_factory=DisturbanceSettings)
     timing: TimingSettings = field(default_factory=TimingSettings)
     output: OutputSettings = field(default_factory=OutputSettings)
+    master: MasterSettings = field(default_factory=MasterSettings)
     solvers: dict[str, dict[str, Any]] = field(default_factory=lambda: _solver_defaults())
 
     @property
@@ -560,6 +600,12 @@ def _validate(s: Scenario) -> Scenario:
                         "u_min must be smaller than u_max")
     if not lim.du_max > 0:
         raise UserError(f"setting 'limits.du_max' must be > 0 (N/s), got {lim.du_max}")
+    d = s.disturbance
+    for name in ("noise_x", "noise_v"):
+        if not getattr(d, name) >= 0:
+            raise UserError(f"setting 'disturbance.{name}' must be >= 0, got {getattr(d, name)}")
+    if not d.force_sine_hz > 0:
+        raise UserError(f"setting 'disturbance.force_sine_hz' must be > 0, got {d.force_sine_hz}")
     n = s.nominal
     if n.shape:
         try:

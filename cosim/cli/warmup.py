@@ -18,7 +18,9 @@ def register(subparsers) -> None:
         "install this takes about 20 s; afterwards about a second.")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="processes compiling at once (default: up to 2)")
-    p.add_argument("--no-fmu", action="store_true", help="do not build the plant FMUs")
+    p.add_argument("--no-fmu", action="store_true",
+                   help="do not build the plant FMUs (nor prepare the master's compiled loop, "
+                   "which runs them)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     p.set_defaults(func=cmd_warmup)
 
@@ -28,6 +30,34 @@ def warm_up_kernels(jobs: int = 1):
     from fpt_controller.solvers.warmup import warm_up_parallel
 
     return warm_up_parallel(jobs=max(1, jobs))
+
+
+def compile_counts() -> tuple[int, int]:
+    """``(loaded, compiled)`` kernel signatures of this process, the controller's
+    and the master's compiled loop's (:mod:`cosim.fastloop`)."""
+    from fpt_controller.solvers.warmup import compile_counts as counts
+
+    from .. import fastloop
+
+    return counts(fastloop)
+
+
+def warm_up_loop() -> tuple[int, int]:
+    """Load or compile the master's compiled loop: a 20 ms run of each solver on
+    each built-in plant FMU (they build on first use); ``(loaded, compiled)`` in it."""
+    import plant_fmu
+
+    from ..master import run
+    from ..scenario import load_scenario
+
+    before = compile_counts()
+    for version in plant_fmu.FMI_VERSIONS:
+        for solver in ("fpt", "newton"):
+            run(load_scenario(None, [f"plant.fmi_version={version}", f"horizon.solver={solver}",
+                                     "timing.t_end=0.02", "output.progress=off",
+                                     "output.plots=false", "master.loop=compiled"]))
+    after = compile_counts()
+    return after[0] - before[0], after[1] - before[1]
 
 
 def _compile_bytecode() -> int:
@@ -72,5 +102,12 @@ def cmd_warmup(args) -> int:
     w = warm_up_kernels(args.jobs)
     say(f"controller kernels  {w.loaded} loaded from the cache, {w.compiled} compiled into it, "
         f"{w.seconds:.1f} s")
+    if not args.no_fmu:
+        import time
+
+        t = time.perf_counter()
+        loaded, compiled = warm_up_loop()
+        say(f"compiled loop       {loaded} loaded from the cache, {compiled} compiled into it, "
+            f"{time.perf_counter() - t:.1f} s")
     sys.stdout.flush()
     return 0

@@ -34,24 +34,25 @@ class WarmUp:
     seconds: float
 
 
-def kernel_dispatchers() -> list:
+def kernel_dispatchers(*modules) -> list:
     """The compiled kernels of the package: the solvers' (:mod:`._kernels`) and the
-    nominal's (:mod:`fpt_controller._generator_kernel`); importing numba."""
+    nominal's (:mod:`fpt_controller._generator_kernel`), and those of ``modules``
+    (other modules with numba functions); importing numba."""
     from numba.core.dispatcher import Dispatcher
 
     from .. import _generator_kernel
     from . import _kernels
 
-    return [obj for module in (_kernels, _generator_kernel) for obj in vars(module).values()
-            if isinstance(obj, Dispatcher)]
+    return [obj for module in (_kernels, _generator_kernel, *modules)
+            for obj in vars(module).values() if isinstance(obj, Dispatcher)]
 
 
-def compile_counts() -> tuple[int, int]:
+def compile_counts(*modules) -> tuple[int, int]:
     """``(loaded, compiled)``: kernel signatures this process has loaded from the
-    on-disk cache and compiled, over all kernels (a kernel compiled as part of
-    another counts too)."""
+    on-disk cache and compiled, over all kernels of :func:`kernel_dispatchers`
+    (a kernel compiled as part of another counts too)."""
     loaded = compiled = 0
-    for d in kernel_dispatchers():
+    for d in kernel_dispatchers(*modules):
         stats = d.stats
         loaded += sum(stats.cache_hits.values())
         compiled += sum(stats.cache_misses.values())
@@ -121,7 +122,7 @@ def cached(part: str) -> bool:
     solver ``part``, up to date with its source (False when it cannot tell)."""
     from . import _kernels
 
-    name = {"fpt": "_fpt", "newton": "_newton"}[part]
+    name = {"fpt": "fpt_solve_kernel", "newton": "newton_solve_kernel"}[part]
     try:
         cache = getattr(_kernels, name)._cache
         return bool(cache._cache_file._load_index())

@@ -87,9 +87,17 @@ CASES = {
     "limits.u_max": ("5.0", (), "steps"),
     "limits.du_max": ("1000.0", (), "steps"),
     "limits.strict": ("true", ("limits.u_max=5.0",), "refused"),
+    "disturbance.noise_x": ("1e-3", (), "steps"),
+    "disturbance.noise_v": ("1e-3", (), "steps"),
+    "disturbance.seed": ("3", ("disturbance.noise_x=1e-3",), "steps"),
+    "disturbance.force_step": ("50.0", (), "steps"),
+    "disturbance.force_step_time": ("0.02", ("disturbance.force_step=50.0",), "steps"),
+    "disturbance.force_sine": ("50.0", (), "steps"),
+    "disturbance.force_sine_hz": ("20.0", ("disturbance.force_sine=50.0",), "steps"),
     "timing.t0": ("1.0", ("timing.t_end=1.05",), "steps"),
     "timing.t_end": ("0.04", (), "steps"),
     "timing.dt": ("0.002", (), "steps"),
+    "master.loop": ("python", (), ("master", "loop", str)),   # the same steps either way
 }
 #: Keys whose effect is on what a run writes, not on its numbers (tested below).
 OUTPUT_KEYS = ("output.dir", "output.plots", "output.progress")

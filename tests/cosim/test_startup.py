@@ -18,7 +18,7 @@ PROBE = """
 import json, sys
 from cosim.cli import main
 rc = main(sys.argv[1:])
-from fpt_controller.solvers.warmup import compile_counts
+from cosim.cli.warmup import compile_counts
 loaded, compiled = compile_counts()
 print(json.dumps({"rc": rc, "modules": sorted(sys.modules), "loaded": loaded,
                   "compiled": compiled}))
@@ -42,10 +42,10 @@ def _roots(modules) -> set[str]:
 def warm():
     """`fpt-cosim warmup` once, in its own process (compiles what is not cached yet)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
-    out = subprocess.run([sys.executable, "-m", "cosim", "warmup", "--no-fmu"], cwd=ROOT,
+    out = subprocess.run([sys.executable, "-m", "cosim", "warmup"], cwd=ROOT,
                          env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
-    assert "controller kernels" in out.stdout
+    assert "controller kernels" in out.stdout and "compiled loop" in out.stdout
 
 
 def test_run_without_figures_imports_no_plotting_or_table_library(tmp_path, warm):
@@ -76,11 +76,13 @@ def test_run_draws_its_figures_in_another_process_and_without_pyplot(tmp_path, w
 
 @pytest.mark.parametrize("argv", [
     ["run", "--t-end", "0.05"],
+    ["run", "--t-end", "0.05", "--fmi", "3", "--solver", "newton"],
+    ["run", "--t-end", "0.05", "--set", "master.loop=python"],
     ["run", "--t-end", "0.05", "--solver", "newton", "--eigenvalues",
      "--set", "limits.u_min=-2000", "--set", "limits.u_max=2000"],
     ["run", "--t-end", "0.05", "--model-plant",
      "--set", 'models.approx={ f = { x = -80.0, v = -1.6, "x^2*v" = -0.5 }, g = { "1" = 2.0 } }'],
-], ids=["fpt", "newton-eigenvalues-limits", "family-model"])
+], ids=["fpt", "newton-fmi3", "python-loop", "newton-eigenvalues-limits", "family-model"])
 def test_after_warmup_a_run_compiles_nothing(argv, tmp_path, warm):
     r = _probe(*argv, "--no-plots", "--quiet", "--out", tmp_path / "r")
     assert r["rc"] == 0
