@@ -34,6 +34,7 @@ depends directly on its input (feed-through), as the van der Pol FMU's does.
 from __future__ import annotations
 
 import ctypes
+import difflib
 import itertools
 import math
 import re
@@ -421,44 +422,65 @@ class RoleBinding:
         return self.size == 1 and self.type in _DOUBLE_TYPES
 
 
-def _bind(role: str, text: str, by_name: dict) -> RoleBinding | str:
-    """The binding of ``role=text``, or a sentence saying why there is none."""
+def _bind(role: str | None, text: str, by_name: dict) -> RoleBinding | str:
+    """The binding of ``role=text``, or a sentence saying why there is none.
+    ``role`` None binds a recorded variable (``output.variables``): any
+    floating-point or integer variable that is not clocked."""
+    where, hint = (f"{role}={text}", f"{role}=") if role else (repr(text), "")
     v = by_name.get(text)
     index: tuple[int, ...] | None = None
     if v is None:
         m = _INDEXED.match(text)
         if m is None or m["name"] not in by_name:
-            return f"{role}={text}: the FMU has no variable {text!r}"
+            near = difflib.get_close_matches(m["name"] if m else text, list(by_name), n=3)
+            return (f"{where}: the FMU has no variable {text!r}"
+                    + (f" (near names: {', '.join(near)})" if near else ""))
         v = by_name[m["name"]]
         index = tuple(int(i) for i in m["index"].split(","))
     info = _variable_info(v)
-    types = INPUT_TYPES if role == "u" else FLOAT_TYPES
+    types = INPUT_TYPES if role in ("u", None) else FLOAT_TYPES
     if info.type not in types:
-        kind = "a number" if role == "u" else "a floating-point number"
-        return f"{role}={text}: {info.name!r} is of type {info.type}, not {kind}"
+        kind = "a number" if role in ("u", None) else "a floating-point number"
+        return f"{where}: {info.name!r} is of type {info.type}, not {kind}"
     if role == "u" and info.causality != "input":
         return f"u={text}: {info.name!r} has causality {info.causality!r}, not 'input'"
-    if role != "u" and info.causality not in ("output", "local"):
+    if role not in ("u", None) and info.causality not in ("output", "local"):
         return f"{role}={text}: {info.name!r} has causality {info.causality!r}, not 'output'"
     if info.clocks:
-        return (f"{role}={text}: {info.name!r} changes only when its clock "
+        return (f"{where}: {info.name!r} changes only when its clock "
                 f"{', '.join(info.clocks)} ticks, and fpt-cosim does not drive clocks")
     if index is None:
         if info.shape:
-            return (f"{role}={text}: {info.name!r} is an array of shape {info.shape}; map one "
-                    f"element, e.g. {role}={element_name(info.name, (1,) * len(info.shape))} "
+            return (f"{where}: {info.name!r} is an array of shape {info.shape}; "
+                    f"{'map' if role else 'name'} one "
+                    f"element, e.g. {hint}{element_name(info.name, (1,) * len(info.shape))} "
                     "(indices start at 1)")
         return RoleBinding(v, text)
     if not info.shape:
-        return f"{role}={text}: {info.name!r} is a scalar, not an array"
+        return f"{where}: {info.name!r} is a scalar, not an array"
     if len(index) != len(info.shape) or any(not 1 <= i <= n for i, n in zip(index, info.shape)):
-        return (f"{role}={text}: no such element of {info.name!r}, an array of shape "
+        return (f"{where}: no such element of {info.name!r}, an array of shape "
                 f"{info.shape} (indices start at 1)")
     flat = 0
     for i, n in zip(index, info.shape):
         flat = flat * n + (i - 1)
     return RoleBinding(v, element_name(info.name, index), flat, info.size)
 
+
+def resolve_recorded(md, names, path: Path) -> list[RoleBinding]:
+    """The variables (or array elements) ``names`` to record at every step,
+    checked as the roles are; one UserError naming every name that is not one."""
+    by_name = {v.name: v for v in md.modelVariables}
+    found = [_bind(None, str(n).strip(), by_name) for n in names]
+    problems = [f for f in found if isinstance(f, str)]
+    labels = [b.label for b in found if isinstance(b, RoleBinding)]
+    twice = sorted({n for n in labels if labels.count(n) > 1})
+    if twice:
+        problems.append(f"{', '.join(map(repr, twice))} named more than once")
+    if problems:
+        raise _fail(f"output.variables: cannot record from FMU {path.name!r}: "
+                    + "; ".join(problems))
+    return found
 
 
 _CTYPES = {"Real": c_double, "Float64": c_double, "Float32": ctypes.c_float,
@@ -779,6 +801,7 @@ class FMUPlant:
         self._instantiated = False
         self.fmi_state = LOADED
         self._trace = fmi_trace
+        self.recorded: list[RoleBinding] = []
         self._load(iface.modelIdentifier, instance_name)
         _LIVE.setdefault(str(self.guid), weakref.WeakSet()).add(self)
         try:
@@ -1076,6 +1099,8 @@ class FMUPlant:
         if self.interface == "cs":
             self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
             self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
+        if self.recorded:
+            self._read_recorded = self._reader(c, self.recorded, self._recorded_buf)
 
     def _bind_typed_calls(self, c) -> None:
         b = self.bindings
@@ -1083,6 +1108,25 @@ class FMUPlant:
         self._get_out_args = (self._reader(c, [b["x"]] + ([b["v"]] if self._has_v else []),
                                            self._out_buf),)
         self._get_a_args = (self._reader(c, [b["a"]], self._a_buf),) if self._has_a else ()
+
+    def record_variables(self, names) -> dict[str, str]:
+        """Read the variables (or array elements, ``pos[2]``) ``names`` at every
+        :meth:`recorded_values` from now on; checked against the model
+        description (UserError naming the ones that are not there). Returns
+        each one's name as recorded and its unit ("" when it declares none)."""
+        self.recorded = resolve_recorded(self.md, names, self.path)
+        self._recorded_buf = (c_double * len(self.recorded))()
+        if self._instantiated:
+            self._read_recorded = self._reader(self._comp, self.recorded, self._recorded_buf)
+        return {b.label: _unit(b.variable) for b in self.recorded}
+
+    def recorded_values(self) -> list[float]:
+        """The values of the variables of :meth:`record_variables`, read from the
+        FMU now (after :meth:`step`: at the new time, as :meth:`outputs`)."""
+        st = self._read_recorded()
+        if st:
+            self._check(st, self._get_name, self._t)
+        return self._recorded_buf[:]
 
     def step_calls(self) -> StepCalls | None:
         """The per-step FMI calls of this Co-Simulation instance as C entry points,
