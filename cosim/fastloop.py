@@ -124,6 +124,8 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
         return "horizon.eigenvalues asks for the eigenvalues of every iterate"
     if s.disturbance.active:
         return "[disturbance] perturbs the loop (noise, an added force)"
+    if s.output.variables:
+        return "output.variables records FMU variables, which the compiled loop does not read"
     if set(STEP_COLUMNS) != set(_COLUMNS):
         return "the step record has other columns"
     if _clock() is None:

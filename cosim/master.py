@@ -92,6 +92,8 @@ class RunResult:
     """Why the Python loop ran where ``master.loop`` is "auto" ("" otherwise)."""
     signum: int = 0
     """The signal that interrupted the run (0: Ctrl-C or none)."""
+    outputs: dict[str, np.ndarray] = field(default_factory=dict)
+    """``time`` and the recorded FMU variables (``output.variables``; outputs.csv)."""
 
     @property
     def ok(self) -> bool:
@@ -432,6 +434,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
+            if s.output.variables:
+                rec.record_outputs(_recorded_units(plant, s.output.variables))
             # the run starts from where the plant is: its state after initialisation
             # starts the generated nominal and the first plan
             plant.reset(t0)
@@ -473,6 +477,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         solve, eig = solver.solve, h.eigenvalues
         chained = h.start == "chained"
         set_input, step, outputs = plant.set_input, plant.step, plant.outputs
+        if rec.output_units and fast is None:
+            step = _recording_step(plant, rec)
         tracker_step = tracker.step
         record = rec.step
         clock = time.perf_counter
@@ -578,6 +584,29 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
             plant.close()
 
 
+def _recorded_units(plant, names: list[str]) -> dict[str, str]:
+    """Name -> unit of the FMU variables ``output.variables`` records, checked
+    against the plant's model description."""
+    if not hasattr(plant, "record_variables"):
+        raise UserError(f"output.variables records variables of an FMU, which this run's plant "
+                        f"({type(plant).__name__}) does not offer: it needs plant.kind = "
+                        "\"fmu\" run in-process (plant.isolate = false)")
+    return plant.record_variables(names)
+
+
+def _recording_step(plant, rec: Recorder):
+    """``plant.step`` that then reads the recorded FMU variables into the row of
+    the next step (row 0, the values after initialisation, read now): row k
+    holds the values at t_k, the same instant as the step's x."""
+    read, inner, rows = plant.recorded_values, plant.step, rec.outputs
+    rows[rec.k] = read()
+
+    def step(t: float, dt: float) -> None:
+        inner(t, dt)
+        rows[rec.k + 1] = read()
+    return step
+
+
 def _disturbances(s: Scenario, n_steps: int) -> tuple[list[float], list[float], list[float]]:
     """Per step: the noise on the measured position and velocity, and the force
     added to the plant's input (``[disturbance]``; empty lists when none is set)."""
@@ -602,13 +631,15 @@ def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dic
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
                        warnings=list(notes), diagnostics=diagnostics, signum=signum,
-                       loop=loop[0], loop_note=loop[1])
+                       loop=loop[0], loop_note=loop[1], outputs=rec.output_columns())
     if out_dir is not None:
         meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
                 "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
                 "master": {"loop": loop[0], "note": loop[1]},
                 "units": plant_units(fmu_info.get("units")), "versions": package_versions(),
                 "summary": summary}
+        if rec.output_units:
+            meta["outputs"] = {"file": "outputs.csv", "units": rec.output_units}
         _write_folder(result, out_dir, rec, meta, scenario_to_toml(s))
     return result
 
@@ -620,7 +651,7 @@ def _write_folder(result: RunResult, out_dir, rec: Recorder, meta: dict, toml: s
     "interrupted". Either way run.json marks the folder ``incomplete`` if it
     can still be written, and otherwise keeps saying "running"."""
     try:
-        result.out_dir = write_run(out_dir, rec, meta, toml)
+        result.out_dir = write_run(out_dir, rec, meta, toml, result.scenario.output.format)
         return
     except RunFolderError as exc:
         result.message = (f"{exc}; the run's results are not all on disk (the run itself "

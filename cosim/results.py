@@ -18,16 +18,34 @@ A run folder holds:
     summary metrics (:func:`cosim.metrics.run_metrics`).
 ``scenario.toml``
     the resolved scenario, readable by ``fpt-cosim run --config``.
+``outputs.csv``
+    with ``output.variables`` only: one row per row of steps.csv, first column
+    ``time``, then one column per recorded FMU variable, named as the variable
+    (``pos[2]`` for an array element): its value at that time, the same
+    instant as the row's ``x`` (read after initialisation for the first row,
+    after the step to that time for the others). Units: run.json's
+    ``outputs.units``.
+``run.mat``
+    with ``output.format`` "mat" or "both": the columns of steps.csv and
+    horizons.csv as MATLAB variables of the same names (``status`` a cell array
+    of strings), ``units`` a struct of their units, and with recorded variables
+    ``outputs``, a struct with one field per variable (its name with every
+    character that MATLAB does not allow in a name replaced by ``_``),
+    ``output_names`` (the names as in outputs.csv, in the same order) and
+    ``output_units`` (a struct of their units). Written by
+    ``scipy.io.savemat`` (MAT version 5).
 """
 
 from __future__ import annotations
 
+import csv
 import errno
 import functools
 import json
 import math
 import os
 import platform
+import re
 import warnings
 import zipfile
 from dataclasses import dataclass, field
@@ -37,7 +55,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .errors import UserError
-from .signals import HORIZON_COLUMNS, STEP_COLUMNS, STEP_DTYPE
+from .signals import HORIZON_COLUMNS, STEP_COLUMNS, STEP_DTYPE, UNITS
 
 __all__ = [
     "STEP_COLUMNS",
@@ -62,7 +80,11 @@ FIGURE_FILES = (
 )
 
 #: The data files :func:`write_run` writes besides run.json, in the order written.
-RESULT_FILES = ("steps.csv", "horizons.csv", "horizons_detail.npz", "scenario.toml")
+RESULT_FILES = ("steps.csv", "horizons.csv", "horizons_detail.npz", "scenario.toml",
+                "outputs.csv", "run.mat")
+
+#: The choices of ``output.format`` that add run.mat.
+MAT_FORMATS = ("mat", "both")
 
 #: run.json's status while the run that writes the folder has not finished.
 RUNNING = "running"
@@ -95,6 +117,15 @@ class Recorder:
         self.eig_max: np.ndarray | None = None
         self.k = 0  # steps recorded
         self.h = 0  # horizons recorded
+        # recorded FMU variables (output.variables): row k at t_k, as the step's x
+        self.output_units: dict[str, str] = {}
+        self.outputs = np.full((n_steps + 1, 0), np.nan)
+
+    def record_outputs(self, units: Mapping[str, str]) -> None:
+        """Keep a column per recorded FMU variable (name -> unit), each row
+        filled by the master: row ``k`` holds the values at ``t_k``."""
+        self.output_units = dict(units)
+        self.outputs = np.full((self.n_steps + 1, len(units)), np.nan)
 
     def step(self, row: tuple) -> None:
         """Record the next step: ``row`` holds the values of the fields of
@@ -136,6 +167,14 @@ class Recorder:
 
     def step_columns(self) -> dict[str, np.ndarray]:
         return {c: self.steps[c][: self.k] for c in STEP_COLUMNS}
+
+    def output_columns(self) -> dict[str, np.ndarray]:
+        """``time`` and one column per recorded FMU variable ({} when none)."""
+        if not self.output_units:
+            return {}
+        cols = {"time": self.steps["time"][: self.k]}
+        cols.update((n, self.outputs[: self.k, i]) for i, n in enumerate(self.output_units))
+        return cols
 
     def horizon_columns(self) -> dict[str, np.ndarray]:
         h = self.h
@@ -196,25 +235,19 @@ def _fmt(v: float) -> str:
 
 
 def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
-              scenario_toml: str | None = None) -> Path:
+              scenario_toml: str | None = None, fmt: str = "csv") -> Path:
     """Write the run folder (see the module docstring) and return its path.
 
     ``meta`` becomes run.json; it should hold the keys ``scenario``, ``status``,
-    ``message``, ``fmu``, ``versions`` and ``summary``.
+    ``message``, ``fmu``, ``versions`` and ``summary``. ``fmt`` is
+    ``output.format``: "mat" or "both" add run.mat.
     """
     out = Path(out_dir)
     _make_folder(out)
     for name in FIGURE_FILES:
         _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     steps = recorder.step_columns()
-    table = np.column_stack([steps[c] for c in STEP_COLUMNS]) if recorder.k else \
-        np.empty((0, len(STEP_COLUMNS)))
-
-    def write_steps(f):
-        f.write(",".join(STEP_COLUMNS) + "\n")
-        np.savetxt(f, table, delimiter=",", fmt="%.17g")
-
-    _replace(out / "steps.csv", write_steps, text=True)
+    _replace(out / "steps.csv", lambda f: _write_columns(f, steps), text=True)
     hz = recorder.horizon_columns()
 
     def write_horizons(f):
@@ -236,8 +269,56 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
     _replace(out / "horizons_detail.npz", lambda f: np.savez_compressed(f, **detail))
     if scenario_toml is not None:
         _replace(out / "scenario.toml", lambda f: f.write(scenario_toml), text=True)
+    outputs = recorder.output_columns()
+    if outputs:
+        _replace(out / "outputs.csv", lambda f: _write_columns(f, outputs), text=True)
+    else:
+        _guarded(out / "outputs.csv", lambda p: p.unlink(missing_ok=True))
+    if fmt in MAT_FORMATS:
+        _replace(out / "run.mat", lambda f: _write_mat(f, steps, hz, outputs, recorder,
+                                                        meta.get("units") or {}))
+    else:
+        _guarded(out / "run.mat", lambda p: p.unlink(missing_ok=True))
     write_meta(out, meta)
     return out
+
+
+def _write_columns(f, columns: Mapping[str, np.ndarray]) -> None:
+    """``columns`` as CSV: a header line of their names, then rows of floats."""
+    names = list(columns)
+    n = len(next(iter(columns.values())))
+    table = np.column_stack([columns[c] for c in names]) if n else np.empty((0, len(names)))
+    csv.writer(f, lineterminator="\n").writerow(names)  # "table[1,2]" quoted
+    np.savetxt(f, table, delimiter=",", fmt="%.17g")
+
+
+def mat_name(name: str) -> str:
+    """``name`` as a MATLAB field name: letters, digits and ``_``, starting with
+    a letter (``pos[2]`` -> ``pos_2_``, ``der(z)`` -> ``der_z_``)."""
+    out = re.sub(r"\W", "_", name, flags=re.ASCII)
+    return out if out[:1].isalpha() else "v" + out
+
+
+def _write_mat(f, steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarray],
+               outputs: Mapping[str, np.ndarray], recorder: Recorder,
+               units: Mapping[str, str]) -> None:
+    """run.mat (see the module docstring) into the binary file ``f``."""
+    from scipy.io import savemat
+
+    data: dict[str, Any] = {c: np.asarray(steps[c], dtype=float).reshape(-1, 1)
+                            for c in STEP_COLUMNS}
+    for c in HORIZON_COLUMNS:
+        v = horizons[c]
+        data[c] = np.array(list(v), dtype=object).reshape(-1, 1) if c == "status" else \
+            np.asarray(v, dtype=float).reshape(-1, 1)
+    data["units"] = {c: units.get(c, UNITS[c]) for c in (*STEP_COLUMNS, *HORIZON_COLUMNS)}
+    if outputs:
+        names = list(recorder.output_units)
+        fields = [mat_name(n) for n in names]
+        data["outputs"] = {m: outputs[n].reshape(-1, 1) for m, n in zip(fields, names)}
+        data["output_names"] = np.array(names, dtype=object).reshape(-1, 1)
+        data["output_units"] = {m: recorder.output_units[n] for m, n in zip(fields, names)}
+    savemat(f, data, format="5", oned_as="column")
 
 
 def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
@@ -349,6 +430,9 @@ class RunData:
     horizons: dict[str, np.ndarray]
     detail: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    outputs: dict[str, np.ndarray] = field(default_factory=dict)
+    """outputs.csv's columns (``time`` and the recorded FMU variables; {} when
+    the run recorded none)."""
 
     @property
     def summary(self) -> dict[str, Any]:
@@ -373,6 +457,7 @@ def load_run(path: str | Path) -> RunData:
         horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
         if (p / "horizons.csv").is_file():
             horizons = _read_horizons(p / "horizons.csv")
+        outputs = _read_numeric_csv(p / "outputs.csv") if (p / "outputs.csv").is_file() else {}
         detail = {}
         if (p / "horizons_detail.npz").is_file():
             with np.load(p / "horizons_detail.npz") as z:
@@ -383,7 +468,7 @@ def load_run(path: str | Path) -> RunData:
     summary = meta.get("summary")
     if isinstance(summary, dict):  # null = not available: NaN again for arithmetic
         meta["summary"] = {k: math.nan if v is None else v for k, v in summary.items()}
-    return RunData(p, steps, horizons, detail, meta)
+    return RunData(p, steps, horizons, detail, meta, outputs)
 
 
 def _read_meta(p: Path) -> dict[str, Any]:
@@ -400,8 +485,8 @@ def _read_meta(p: Path) -> dict[str, Any]:
 
 
 def _read_numeric_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, encoding="ascii") as f:
-        names = f.readline().strip().split(",")
+    with open(path, encoding="utf-8") as f:
+        names = next(csv.reader([f.readline().strip()]), [])
         body = f.read()
     if body.strip():
         data = np.loadtxt(body.splitlines(), delimiter=",", ndmin=2)

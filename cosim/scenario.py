@@ -300,6 +300,15 @@ class OutputSettings:
     progress: str = setting("auto", 'Progress bar on stderr: "auto" (on a terminal, once a '
                             'run takes over 1 s), "on" (always, also into a log) or "off".',
                             choices=("auto", "on", "off"))
+    variables: list[str] = setting(
+        doc="FMU variables to record at every step besides the roles (any floating-point or "
+        "integer variable; an array element as `NAME[i]`), into `outputs.csv` with their units "
+        "in run.json; checked against the model description before the run. FMU plants run "
+        "in-process only; the run takes the Python loop.", factory=list)
+    format: str = setting("csv", 'Result files: "csv" (the CSV files), "mat" or "both" (the '
+                          "CSV files and `run.mat`, the same columns for MATLAB; the CSV files "
+                          "are always written, as every reader of a run folder needs them).",
+                          choices=("csv", "mat", "both"))
 
 
 @dataclass(frozen=True)
@@ -477,6 +486,11 @@ def _coerce(key: str, value: Any, tp, unbounded: bool = False) -> Any:
         raise UserError(f"setting '{key}' must be "
                         f"{' or '.join(_type_name(a) for a in alts if a is not type(None))}, "
                         f"got {value!r}")
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise UserError(f"setting '{key}' must be a list, got {value!r}")
+        (it,) = typing.get_args(tp)
+        return [_coerce(f"{key}[{i}]", v, it) for i, v in enumerate(value)]
     if origin is dict:
         if not isinstance(value, Mapping):
             raise UserError(f"setting '{key}' must be a table, got {value!r}")

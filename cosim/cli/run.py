@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -22,6 +23,8 @@ _KEY_FLAGS = (
     ("--start", "horizon.start", {"help": "start of each horizon"}),
     ("--loop", "master.loop", {"help": "the master loop: compiled (numba, Co-Simulation FMUs), "
                                "python (any plant), auto (compiled where it can)"}),
+    ("--format", "output.format", {"help": "result files: csv, or mat / both (the CSV files "
+                                   "and run.mat)"}),
 )
 
 
@@ -43,6 +46,9 @@ def register(subparsers) -> None:
                    help="roles to FMU variables: u=INPUT,x=POS[,v=VEL][,a=ACC]")
     p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[],
                    help="start value of an FMU variable (repeatable)")
+    p.add_argument("--output-variables", metavar="NAMES",
+                   help="FMU variables to record at every step into outputs.csv, e.g. "
+                   "temp,current,pos[2] (sets output.variables)")
     p.add_argument("--model-plant", action="store_true",
                    help="use the in-process model instead of an FMU")
     p.add_argument("--isolate", action="store_true",
@@ -73,6 +79,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def split_names(text: str) -> list[str]:
+    """``"a,b,pos[1,2]"`` as ``["a", "b", "pos[1,2]"]``: commas inside brackets
+    belong to an element's index."""
+    return [n.strip() for n in re.split(r",(?![^\[]*\])", text) if n.strip()]
+
+
 def _overrides(args) -> list:
     ov: list = list(args.sets)
     if args.plant:
@@ -81,6 +93,8 @@ def _overrides(args) -> list:
         from ..scenario import parse_map
 
         ov.append(("plant.map", parse_map(args.map)))
+    if args.output_variables is not None:
+        ov.append(("output.variables", split_names(args.output_variables)))
     for item in args.param:
         from ..scenario import parse_override
 

@@ -100,7 +100,8 @@ CASES = {
     "master.loop": ("python", (), ("master", "loop", str)),   # the same steps either way
 }
 #: Keys whose effect is on what a run writes, not on its numbers (tested below).
-OUTPUT_KEYS = ("output.dir", "output.plots", "output.progress")
+OUTPUT_KEYS = ("output.dir", "output.plots", "output.progress", "output.variables",
+               "output.format")
 
 
 def _fill(text: str, subst: dict) -> str:
@@ -189,3 +190,21 @@ def test_output_keys(runner, tmp_path):
         main(["run", "--model-plant", "--set", "timing.t_end=0.02", "--set", f'output.dir="{out}"',
               "--set", "output.plots=false", "--set", "output.progress=on"])
     assert "%" in err.getvalue()          # the progress bar was drawn
+
+
+def test_output_variables_and_format_keys(runner):
+    """Both keys leave steps.csv as it is and add their files (the variables'
+    values: tests/cosim/test_output_variables.py)."""
+    base = runner(())
+    out = runner(('output.variables=["a", "k"]', "output.format=both"))
+    assert _fingerprint(out, "steps.csv") == _fingerprint(base, "steps.csv")
+    assert not (base / "outputs.csv").exists() and not (base / "run.mat").exists()
+    assert (out / "run.mat").is_file()
+    rows = _fingerprint(out, "outputs.csv")
+    assert rows[0] == ["time", "a", "k"] and len(rows) == 51
+    assert {r[2] for r in rows[1:]} == {"100"}  # k, a parameter: its start value
+    assert [r[0] for r in rows] == [r[0] for r in _fingerprint(out, "steps.csv")]
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["scenario"]["output"]["variables"] == ["a", "k"]
+    assert meta["scenario"]["output"]["format"] == "both"
+    assert meta["outputs"]["units"] == {"a": "m/s2", "k": "N/m"}
