@@ -169,3 +169,22 @@ def test_format_csv_writes_no_mat_and_removes_an_old_one(tmp_path):
                                          ("a.b", "a_b"), ("2x", "v2x"), ("_x", "v_x")])
 def test_mat_names(name, field):
     assert mat_name(name) == field
+
+
+def test_a_run_that_fails_keeps_the_rows_recorded_so_far(build_fmu, tmp_path, capsys):
+    """faulty's doStep returns Error at t = 0.02 s: outputs.csv has a row for
+    every row of steps.csv, as far as the run got."""
+    out = tmp_path / "run"
+    rc = main(["run", "--plant", str(build_fmu("faulty", 2)), "--param", "error_at=0.02",
+               "--t-end", "0.05", "--no-plots", "--output-variables", "a,der(x)",
+               "--format", "mat", "--out", str(out), "--quiet"])
+    assert rc == 3 and "Traceback" not in capsys.readouterr().err
+    data = load_run(out)
+    assert data.meta["status"] == "fmu_error"
+    n = len(data.steps["time"])
+    assert 0 < n < 50 and len(data.outputs["a"]) == n
+    np.testing.assert_array_equal(data.outputs["time"], data.steps["time"])
+    np.testing.assert_array_equal(data.outputs["der(x)"][1:], data.steps["xd"][1:])
+    from scipy.io import loadmat
+
+    assert loadmat(out / "run.mat", simplify_cells=True)["outputs"]["der_x_"].size == n
