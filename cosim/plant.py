@@ -1100,7 +1100,7 @@ class FMUPlant:
             self._do_step = self._fn["fmi3DoStep" if n3 else "fmi2DoStep"]
             self._do_step_name = "fmi3DoStep" if n3 else "fmi2DoStep"
         if self.recorded:
-            self._read_recorded = self._reader(c, self.recorded, self._recorded_buf)
+            self._read_recorded = self._recorded_reader(c)
 
     def _bind_typed_calls(self, c) -> None:
         b = self.bindings
@@ -1117,8 +1117,27 @@ class FMUPlant:
         self.recorded = resolve_recorded(self.md, names, self.path)
         self._recorded_buf = (c_double * len(self.recorded))()
         if self._instantiated:
-            self._read_recorded = self._reader(self._comp, self.recorded, self._recorded_buf)
+            self._read_recorded = self._recorded_reader(self._comp)
         return {b.label: _unit(b.variable) for b in self.recorded}
+
+    def _recorded_reader(self, comp):
+        """The call that reads the recorded variables into ``_recorded_buf``: one
+        FMI call when they are all scalar Float64 (FMI 2: Real), else one typed
+        call per variable (:meth:`_reader`)."""
+        b, buf = self.recorded, self._recorded_buf
+        if not all(x.direct for x in b):
+            return self._reader(comp, b, buf)
+        name = "fmi3GetFloat64" if self.fmi3 else "fmi2GetReal"
+        get, n = self._fn[name], len(b)
+        vrs = (c_uint * n)(*[x.variable.valueReference for x in b])
+        args = (comp, vrs, n, buf) + ((n,) if self.fmi3 else ())
+
+        def read() -> int:
+            st = get(*args)
+            if st > 1:
+                self._get_name = name
+            return st
+        return read
 
     def recorded_values(self) -> list[float]:
         """The values of the variables of :meth:`record_variables`, read from the
