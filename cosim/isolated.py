@@ -79,6 +79,8 @@ class IsolatedPlant:
         self.fmi_state, self.warnings = "loaded", 0
         self._u: float | None = None
         self._outputs = (float("nan"),) * 3
+        self._recording = False  # output.variables: their values follow the outputs
+        self._recorded: tuple = ()
         self._t = None
         self._pending = False  # a request whose reply was not read (an interrupt)
         self._proc = None
@@ -164,14 +166,32 @@ class IsolatedPlant:
     def reset(self, t0: float = 0.0) -> None:
         self._t = float(t0)
         self._u = None
-        self._outputs = self._call("reset", "initialising", float(t0))
+        self._take(self._call("reset", "initialising", float(t0)))
 
     def set_input(self, u: float) -> None:
         self._u = u
 
     def step(self, t: float, dt: float) -> None:
         self._t = t
-        self._outputs = self._call("step", "stepping", self._u, t, dt)
+        self._take(self._call("step", "stepping", self._u, t, dt))
+
+    def _take(self, values: tuple) -> None:
+        """The reply of reset or step: the outputs, then the recorded values."""
+        if self._recording:
+            self._outputs, self._recorded = values[:3], values[3:]
+        else:
+            self._outputs = values
+
+    def record_variables(self, names) -> dict[str, str]:
+        """:meth:`FMUPlant.record_variables` in the child; their values come back
+        with every reset and step."""
+        units = self._call("record", "checking output.variables", list(names))
+        self._recording = True
+        return units
+
+    def recorded_values(self) -> list[float]:
+        """The recorded variables' values at the last reset or step."""
+        return list(self._recorded)
 
     def outputs(self) -> tuple[float, float, float]:
         return self._outputs
@@ -246,6 +266,10 @@ def _serve(rfd: int, wfd: int) -> None:
     from .plant import FMUPlant
 
     plant = None
+    recording = False
+
+    def values():
+        return plant.outputs() + tuple(plant.recorded_values()) if recording else plant.outputs()
     while True:
         try:
             message = _receive(rfd)
@@ -257,15 +281,18 @@ def _serve(rfd: int, wfd: int) -> None:
                 path, mapping, parameters, options = args
                 plant = FMUPlant(path, mapping, parameters, **options)
                 value = plant.fmu_info
+            elif op == "record":
+                value = plant.record_variables(args[0])
+                recording = True
             elif op == "reset":
                 plant.reset(args[0])
-                value = plant.outputs()
+                value = values()
             elif op == "step":
                 u, t, dt = args
                 if u is not None:
                     plant.set_input(u)
                 plant.step(t, dt)
-                value = plant.outputs()
+                value = values()
             elif op == "read":
                 if args[0] is not None:
                     plant.set_input(args[0])

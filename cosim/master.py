@@ -590,7 +590,7 @@ def _recorded_units(plant, names: list[str]) -> dict[str, str]:
     if not hasattr(plant, "record_variables"):
         raise UserError(f"output.variables records variables of an FMU, which this run's plant "
                         f"({type(plant).__name__}) does not offer: it needs plant.kind = "
-                        "\"fmu\" run in-process (plant.isolate = false)")
+                        "\"fmu\"")
     return plant.record_variables(names)
 
 

@@ -303,8 +303,8 @@ class OutputSettings:
     variables: list[str] = setting(
         doc="FMU variables to record at every step besides the roles (any floating-point or "
         "integer variable; an array element as `NAME[i]`), into `outputs.csv` with their units "
-        "in run.json; checked against the model description before the run. FMU plants run "
-        "in-process only; the run takes the Python loop.", factory=list)
+        "in run.json; checked against the model description before the run. FMU plants only; "
+        "the run takes the Python loop.", factory=list)
     format: str = setting("csv", 'Result files: "csv" (the CSV files), "mat" or "both" (the '
                           "CSV files and `run.mat`, the same columns for MATLAB; the CSV files "
                           "are always written, as every reader of a run folder needs them).",

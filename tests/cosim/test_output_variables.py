@@ -123,14 +123,28 @@ def test_an_array_element_out_of_range_is_refused(typed3_fmu):
                                  'output.variables=["pos[4]"]', "timing.t_end=0.01"]))
 
 
-@pytest.mark.parametrize("setting, plant", [("plant.kind=model", "ModelPlant"),
-                                            ("plant.isolate=true", "IsolatedPlant")])
-def test_a_plant_without_fmu_variables_is_refused(setting, plant, tmp_path):
-    with pytest.raises(UserError, match=f"output.variables records variables of an FMU, which "
-                       f"this run's plant \\({plant}\\) does not offer"):
-        run(load_scenario(None, [setting, 'output.variables=["k"]', "timing.t_end=0.01"]),
-            out_dir=tmp_path)
+def test_a_model_plant_is_refused(tmp_path):
+    with pytest.raises(UserError, match=r"output.variables records variables of an FMU, which "
+                       r"this run's plant \(ModelPlant\) does not offer"):
+        run(load_scenario(None, ["plant.kind=model", 'output.variables=["k"]',
+                                 "timing.t_end=0.01"]), out_dir=tmp_path)
     assert json.loads((tmp_path / "run.json").read_text())["status"] == "setup_error"
+
+
+def test_an_isolated_plant_records_the_same_values(build_fmu, tmp_path):
+    """plant.isolate: the values come back from the child process with each step."""
+    fmu = build_fmu("feedthrough", 2)
+    base = [f"plant.fmu={fmu}", *FEEDTHROUGH, "timing.t_end=0.05",
+            f"output.variables={json.dumps(RECORDED)}"]
+    here = run(load_scenario(None, base), out_dir=tmp_path / "here")
+    there = run(load_scenario(None, base + ["plant.isolate=true"]), out_dir=tmp_path / "there")
+    assert here.ok and there.ok and there.fmu["isolated"]
+    assert list(there.outputs) == ["time", *RECORDED]
+    for name in RECORDED:
+        np.testing.assert_array_equal(there.outputs[name], here.outputs[name], err_msg=name)
+    assert np.ptp(there.outputs["y"]) > 0
+    with pytest.raises(UserError, match="the FMU has no variable 'yy'"):
+        run(load_scenario(None, base[:-1] + ['output.variables=["yy"]', "plant.isolate=true"]))
 
 
 def test_run_mat_holds_the_columns_of_the_csv_files(build_fmu, tmp_path):
