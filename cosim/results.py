@@ -30,7 +30,8 @@ A run folder holds:
     horizons.csv as MATLAB variables of the same names (``status`` a cell array
     of strings), ``units`` a struct of their units, and with recorded variables
     ``outputs``, a struct with one field per variable (its name with every
-    character that MATLAB does not allow in a name replaced by ``_``),
+    character that MATLAB does not allow in a name replaced by ``_``, made
+    unique by a number),
     ``output_names`` (the names as in outputs.csv, in the same order) and
     ``output_units`` (a struct of their units). Written by
     ``scipy.io.savemat`` (MAT version 5).
@@ -314,11 +315,24 @@ def _write_mat(f, steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.nda
     data["units"] = {c: units.get(c, UNITS[c]) for c in (*STEP_COLUMNS, *HORIZON_COLUMNS)}
     if outputs:
         names = list(recorder.output_units)
-        fields = [mat_name(n) for n in names]
+        fields = _unique([mat_name(n) for n in names])
         data["outputs"] = {m: outputs[n].reshape(-1, 1) for m, n in zip(fields, names)}
         data["output_names"] = np.array(names, dtype=object).reshape(-1, 1)
         data["output_units"] = {m: recorder.output_units[n] for m, n in zip(fields, names)}
-    savemat(f, data, format="5", oned_as="column")
+    savemat(f, data, format="5", oned_as="column", long_field_names=True)
+
+
+def _unique(fields: list[str]) -> list[str]:
+    """``fields`` cut to MATLAB's 63 characters, a later one equal to an earlier
+    one (``a.b`` and ``a_b``) numbered: ``a_b_2``."""
+    out: list[str] = []
+    for base in fields:
+        name, n = base[:63], 1
+        while name in out:
+            n += 1
+            name = f"{base[:63 - len(str(n)) - 1]}_{n}"
+        out.append(name)
+    return out
 
 
 def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:

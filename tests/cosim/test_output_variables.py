@@ -16,7 +16,7 @@ from fmpy import simulate_fmu
 from cosim.cli import main
 from cosim.errors import UserError
 from cosim.master import run
-from cosim.results import load_run, mat_name
+from cosim.results import _unique, load_run, mat_name
 from cosim.scenario import load_scenario
 from cosim.signals import HORIZON_COLUMNS, STEP_COLUMNS
 
@@ -202,3 +202,9 @@ def test_a_run_that_fails_keeps_the_rows_recorded_so_far(build_fmu, tmp_path, ca
     from scipy.io import loadmat
 
     assert loadmat(out / "run.mat", simplify_cells=True)["outputs"]["der_x_"].size == n
+
+
+def test_mat_field_names_are_unique_and_at_most_63_characters():
+    long = "x" * 70
+    assert _unique(["a_b", "a_b", "a_b", long, long]) == \
+        ["a_b", "a_b_2", "a_b_3", "x" * 63, "x" * 61 + "_2"]
