@@ -208,3 +208,11 @@ def test_mat_field_names_are_unique_and_at_most_63_characters():
     long = "x" * 70
     assert _unique(["a_b", "a_b", "a_b", long, long]) == \
         ["a_b", "a_b_2", "a_b_3", "x" * 63, "x" * 61 + "_2"]
+
+
+def test_a_mapped_role_the_fmu_lacks_names_the_near_names_too(build_fmu):
+    """plant.map and output.variables share one lookup."""
+    from cosim.plant import FMUPlant
+
+    with pytest.raises(UserError, match=r"x=zz: the FMU has no variable 'zz' \(near names: z"):
+        FMUPlant(build_fmu("feedthrough", 2), {"u": "F_in", "x": "zz"})
