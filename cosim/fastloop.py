@@ -103,6 +103,8 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
     from fpt_controller.solvers import FPTSolver, NewtonSolver
     from fpt_controller.models import AffineModel, VanDerPol
 
+    if s.master.realtime > 0:
+        return "master.realtime paces the steps against the wall clock (the Python loop paces)"
     if type(plant) is not FMUPlant:
         return f"the plant is not an FMUPlant (it is {type(plant).__name__})"
     if plant.interface != "cs":
@@ -124,7 +126,7 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
         return "horizon.eigenvalues asks for the eigenvalues of every iterate"
     if s.disturbance.active:
         return "[disturbance] perturbs the loop (noise, an added force)"
-    if set(STEP_COLUMNS) != set(_COLUMNS):
+    if set(STEP_COLUMNS) != set(_COLUMNS) | set(_UNPACED):
         return "the step record has other columns"
     if _clock() is None:
         return f"no monotonic clock for compiled code on {sys.platform}"
@@ -133,6 +135,8 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
 
 _COLUMNS = ("time", "x_nom", "x_opt", "xd_opt", "xdd_opt", "x", "xd", "xdd", "xdd_des", "r", "u",
             "controller_time", "horizon", "saturated")
+#: Columns of a paced run only, which the compiled loop leaves NaN (it does not pace).
+_UNPACED = ("lateness",)
 
 
 def _clock():

@@ -60,7 +60,7 @@ from .scenario import (
 from .signals import plant_units
 
 __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
-           "EXIT_CODES", "ProgressBar"]
+           "EXIT_CODES", "ProgressBar", "Pacer"]
 
 #: Process exit code of ``fpt-cosim run`` per run status.
 EXIT_CODES = {
@@ -324,6 +324,52 @@ def _progress(progress, s: Scenario):
     return ProgressBar(delay=0.0 if progress is True else 1.0)
 
 
+# --- pacing ---------------------------------------------------------------------------
+
+class Pacer:
+    """Soft real-time pacing of the steps (``master.realtime``), as OMSimulator's
+    ``--realTime``: :meth:`wait` holds step ``k`` until its start time
+    ``start + k * period`` on ``clock`` and returns how late the step starts.
+
+    The schedule is fixed by the first step and never shifted: a step whose
+    start time has passed starts at once and is late by the difference; the
+    steps after it start as soon as each one's own start time has come, never
+    before it, so a run behind its schedule runs only the steps already due
+    back to back until it has caught up, and ends when its schedule does.
+
+    The wait sleeps until ``spin`` seconds before the start time, then polls the
+    clock until it has come (``time.sleep`` wakes up tens of microseconds late
+    on Linux; docs/cosim.md has the figures). ``clock`` and ``sleep`` can be
+    replaced (the tests drive a simulated clock).
+    """
+
+    #: Seconds before a start time at which the wait stops sleeping and polls.
+    SPIN = 1e-4
+
+    def __init__(self, period: float, clock: Callable[[], float] = time.perf_counter,
+                 sleep: Callable[[float], None] = time.sleep, spin: float = SPIN):
+        if not period > 0:
+            raise ValueError(f"the period must be > 0, got {period}")
+        self.period, self.clock, self.sleep, self.spin = period, clock, sleep, spin
+        self.start = math.nan
+
+    def begin(self, start: float | None = None) -> None:
+        """Fix the schedule: step 0 starts at ``start`` (default: now)."""
+        self.start = self.clock() if start is None else start
+
+    def wait(self, k: int) -> float:
+        """Wait for the start time of step ``k``; how late it starts (s, >= 0)."""
+        due = self.start + k * self.period
+        clock = self.clock
+        now = clock()
+        if due - now > self.spin:
+            self.sleep(due - now - self.spin)
+            now = clock()
+        while now < due:
+            now = clock()
+        return now - due
+
+
 # --- the loop ---------------------------------------------------------------------------
 
 def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
@@ -483,16 +529,24 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
         noise_x, noise_v, force_d = _disturbances(s, n_steps)
         disturbed = s.disturbance.active
         xm, xdm = x, xd
+        # master.realtime: each step waits for its start time on the wall clock
+        pacer = Pacer(dt / s.master.realtime, clock) if s.master.realtime > 0 else None
+        pace = pacer.wait if pacer is not None else None
+        lateness = math.nan
         hz = -1
         k = 0
         gc_was_enabled = gc.isenabled()
         gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
         wall_start = clock()
+        if pacer is not None:
+            pacer.begin(wall_start)
         try:
             if fast is not None:  # the compiled loop (cosim.fastloop): the same steps
                 status, message = fast.run(bar)
             for k in range(0 if fast is not None else n_steps):  # the Python loop
                 t = t0 + k * dt
+                if pace is not None:
+                    lateness = pace(k)
                 c0 = clock()
                 if disturbed:
                     xm, xdm = x + noise_x[k], xd + noise_v[k]
@@ -532,7 +586,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                     rec.horizon(t, plan, solve_time)  # recording is not the controller's time
                 if not isfinite(u):
                     record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, math.nan,
-                            tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated))
+                            tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
+                        lateness))
                     status = "controller_diverged"
                     message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
                     break
@@ -540,7 +595,8 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                 step(t, dt)
                 x_next, xd_next, xdd = outputs()
                 record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, xdd,
-                        tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated))
+                        tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
+                        lateness))
                 if not (isfinite(x_next) and isfinite(xd_next)):
                     status = "plant_diverged"
                     message = (f"the plant's outputs are not finite (x = {x_next}, xd = {xd_next}) "
@@ -597,7 +653,7 @@ def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dic
             signum: int = 0, loop: tuple[str, str] = ("python", "")) -> RunResult:
     steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
     summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
-                          replan_every=s.horizon.replan_every)
+                          replan_every=s.horizon.replan_every, realtime=s.master.realtime)
     diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
                                      f":{w.lineno})" for w in caught))
     result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
@@ -651,6 +707,16 @@ def _limits_lines(r: RunResult) -> list[str]:
             f"{r.summary['saturated_steps']} of {r.summary['n_steps']} steps{planned}"]
 
 
+def _pacing_lines(r: RunResult, us) -> list[str]:
+    """The summary's line on the pacing (none when ``master.realtime`` is off)."""
+    factor, m = r.scenario.master.realtime, r.summary
+    if not factor > 0:
+        return []
+    return [f"{f'pacing ({factor:g}x)':<20}lateness median {us(m['lateness_median'])}, p99 "
+            f"{us(m['lateness_p99'])}, max {us(m['lateness_max'])}; started after their slot "
+            f"{m['realtime_misses']} of {m['n_steps']} steps"]
+
+
 def _num(value, spec: str) -> str:
     """``value`` formatted by ``spec``; "n/a" (right-aligned as wide) when it is NaN."""
     if isinstance(value, float) and math.isnan(value):
@@ -695,6 +761,7 @@ def format_summary(r: RunResult) -> str:
         f"{us(m['controller_time_p99'])}, max {us(m['controller_time_max'])} (dt = "
         f"{1e6 * dt:g} us); deadline misses {m['deadline_misses']}",
         f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf} ({r.loop} loop)",
+        *_pacing_lines(r, us),
     ]
     if r.out_dir is not None:
         lines.append(f"results             {r.out_dir}")

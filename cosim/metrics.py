@@ -87,6 +87,14 @@ METRICS: tuple[Metric, ...] = (
     Metric("controller_time_max", "s", "largest controller time per step"),
     Metric("deadline_misses", "", "number of steps whose controller time exceeded dt"),
     Metric("real_time_factor", "", "simulated_time / wall_time"),
+    Metric("lateness_median", "s",
+           "median lateness of a step's start against its start time on the wall clock "
+           "(master.realtime; NaN when not paced)"),
+    Metric("lateness_p99", "s", "99th percentile of the lateness per step"),
+    Metric("lateness_max", "s", "largest lateness of a step"),
+    Metric("realtime_misses", "",
+           "number of steps that started after their slot: later than the start time of the "
+           "next step (lateness >= dt / master.realtime)"),
     Metric("wall_time", "s", "wall-clock time of the step loop (setup excluded)"),
     Metric("simulated_time", "s", "n_steps * dt"),
     Metric("t_end", "s", "time of the last recorded step"),
@@ -170,25 +178,29 @@ def _max_abs(a) -> float:
 # ------------------------------------------------------------------ the metrics
 def run_metrics(steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarray],
                 detail: Mapping[str, np.ndarray], *, dt: float, wall_time: float = math.nan,
-                replan_every: int | None = None) -> dict:
+                replan_every: int | None = None, realtime: float = 0.0) -> dict:
     """Every metric of :data:`METRICS` of one run (NaN rule: module docstring).
 
     ``steps`` and ``horizons`` are the columns of steps.csv and horizons.csv
     (:class:`cosim.results.Recorder` or :func:`cosim.results.load_run`),
     ``detail`` the arrays of horizons_detail.npz; ``dt`` the communication
     step (s), ``wall_time`` the run's wall-clock time (s), ``replan_every`` the
-    steps executed per plan (for the roughness of the planned signals).
+    steps executed per plan (for the roughness of the planned signals),
+    ``realtime`` the run's ``master.realtime`` (0: not paced; the slot of a
+    step is dt / realtime of wall-clock time).
     """
     # the samples of a diverging run overflow on squaring: inf, by the NaN rule
     with np.errstate(over="ignore", invalid="ignore"):
-        return _run_metrics(steps, horizons, detail, dt, wall_time, replan_every)
+        return _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime)
 
 
-def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every) -> dict:
+def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime) -> dict:
     x, x_opt, x_nom = column(steps, "x"), column(steps, "x_opt"), column(steps, "x_nom")
     track, plan, nominal = abs_error(x, x_opt), abs_error(x_opt, x_nom), abs_error(x, x_nom)
     force = column(steps, "u")
     ct = column(steps, "controller_time")
+    late = column(steps, "lateness")
+    slot = dt / realtime if realtime > 0 else math.inf
     t = column(steps, "time")
     g0, g1 = column(horizons, "grad_norm_first"), column(horizons, "grad_norm_last")
     eig_min, eig_max = column(horizons, "eig_min"), column(horizons, "eig_max")
@@ -228,6 +240,10 @@ def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every) -> dict:
         "controller_time_max": finite_stat(np.max, ct),
         "deadline_misses": int(np.sum(ct > dt)),
         "real_time_factor": simulated / wall_time if wall_time > 0 else math.nan,
+        "lateness_median": finite_stat(np.median, late),
+        "lateness_p99": finite_stat(lambda a: np.percentile(a, 99), late),
+        "lateness_max": finite_stat(np.max, late),
+        "realtime_misses": int(np.sum(late >= slot)),
         "wall_time": float(wall_time),
         "simulated_time": simulated,
         "t_end": float(t[-1]) if t.size else math.nan,

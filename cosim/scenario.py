@@ -311,6 +311,12 @@ class MasterSettings:
                         'docs/cosim.md), "python" (any plant, model and solver) or "auto" '
                         "(compiled when the run allows it, else python).",
                         choices=("auto", "compiled", "python"))
+    realtime: float = setting(0.0, "Pace the steps against the wall clock: 0 runs them as "
+                              "fast as it can; FACTOR > 0 starts step k no earlier than "
+                              "t_start + k dt / FACTOR, so simulated time runs FACTOR times "
+                              "as fast as the wall clock (1: real time). A late step starts "
+                              "at once and the schedule is kept (docs/cosim.md). Paced runs "
+                              "take the Python loop.")
 
 
 @dataclass(frozen=True)
@@ -606,6 +612,9 @@ def _validate(s: Scenario) -> Scenario:
             raise UserError(f"setting 'disturbance.{name}' must be >= 0, got {getattr(d, name)}")
     if not d.force_sine_hz > 0:
         raise UserError(f"setting 'disturbance.force_sine_hz' must be > 0, got {d.force_sine_hz}")
+    if not s.master.realtime >= 0:
+        raise UserError(f"setting 'master.realtime' must be >= 0 (0: not paced), "
+                        f"got {s.master.realtime}")
     n = s.nominal
     if n.shape:
         try:

@@ -76,6 +76,9 @@ STEP_SIGNALS: tuple[Signal, ...] = (
     Signal("horizon", "1", "horizon", "index of the plan this step executes"),
     Signal("saturated", "1", "saturated",
            "1 when the force was clipped to the force limits (`[limits]`), else 0"),
+    Signal("lateness", "s", "lateness",
+           "how late the step started against the wall clock: its start minus "
+           "`t_start + k dt / master.realtime` (NaN unless `master.realtime` paces the run)"),
 )
 
 #: One row of ``horizons.csv`` per planned horizon.

@@ -63,6 +63,9 @@ def register(subparsers) -> None:
                 hint = f"; a negative value needs the = form, {st.cli}=-1" if kind is float else ""
                 p.add_argument(st.cli, dest=st.key, type=kind, metavar=st.name.upper(),
                                help=f"{st.doc} (sets {st.key}{hint})")
+    p.add_argument("--realtime", dest="master.realtime", type=float, nargs="?", const=1.0,
+                   metavar="FACTOR", help="pace the steps against the wall clock, simulated time "
+                   "running FACTOR times as fast (default 1: real time; sets master.realtime)")
     p.add_argument("--no-adaptive", action="store_true", help="switch the adaptive deformation off")
     p.add_argument("--eigenvalues", action="store_true", help="record eigenvalues of J^T J (Fig. 6)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the figures")

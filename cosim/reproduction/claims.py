@@ -176,7 +176,8 @@ class RunView:
         return run_metrics(self.steps, self.horizons, self.detail,
                            dt=float(self.setting("timing.dt")),
                            wall_time=float(summary.get("wall_time", math.nan)),
-                           replan_every=int(self.setting("horizon.replan_every")))
+                           replan_every=int(self.setting("horizon.replan_every")),
+                           realtime=float(self.setting("master.realtime")))
 
     def setting(self, dotted: str):
         """The run's scenario value by dotted key (``"horizon.a_x"``), the paper

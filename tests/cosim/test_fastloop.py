@@ -149,6 +149,7 @@ def test_auto_takes_the_compiled_loop_where_it_can(vdp_fmu, tmp_path):
     ((f"models.approx={__name__}:OwnModel",), "not a VanDerPol or AffineModel"),
     (("disturbance.noise_x=1e-4",), "perturbs the loop"),
     (("disturbance.force_step=5",), "perturbs the loop"),
+    (("master.realtime=50",), "master.realtime paces the steps"),
 ])
 def test_auto_falls_back_to_the_python_loop_and_compiled_refuses(overrides, why, vdp_fmu,
                                                                   tmp_path):

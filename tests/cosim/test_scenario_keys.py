@@ -98,6 +98,7 @@ CASES = {
     "timing.t_end": ("0.04", (), "steps"),
     "timing.dt": ("0.002", (), "steps"),
     "master.loop": ("python", (), ("master", "loop", str)),   # the same steps either way
+    "master.realtime": ("50.0", (), "steps"),                 # the lateness column is filled
 }
 #: Keys whose effect is on what a run writes, not on its numbers (tested below).
 OUTPUT_KEYS = ("output.dir", "output.plots", "output.progress")
