@@ -329,7 +329,8 @@ def _progress(progress, s: Scenario):
 class Pacer:
     """Soft real-time pacing of the steps (``master.realtime``), as OMSimulator's
     ``--realTime``: :meth:`wait` holds step ``k`` until its start time
-    ``start + k * period`` on ``clock`` and returns how late the step starts.
+    ``start + k * period`` on ``clock`` and returns how late the step starts; a
+    run of n steps ends with ``wait(n)``, so it lasts its schedule.
 
     The schedule is fixed by the first step and never shifted: a step whose
     start time has passed starts at once and is late by the difference; the
@@ -343,14 +344,16 @@ class Pacer:
     replaced (the tests drive a simulated clock).
     """
 
-    #: Seconds before a start time at which the wait stops sleeping and polls.
-    SPIN = 1e-4
+    #: Seconds before a start time at which the wait stops sleeping and polls
+    #: (longer than time.sleep's usual overshoot; docs/cosim.md has the measurements).
+    SPIN = 2e-4
 
     def __init__(self, period: float, clock: Callable[[], float] = time.perf_counter,
-                 sleep: Callable[[float], None] = time.sleep, spin: float = SPIN):
+                 sleep: Callable[[float], None] = time.sleep, spin: float | None = None):
         if not period > 0:
             raise ValueError(f"the period must be > 0, got {period}")
-        self.period, self.clock, self.sleep, self.spin = period, clock, sleep, spin
+        self.period, self.clock, self.sleep = period, clock, sleep
+        self.spin = self.SPIN if spin is None else spin
         self.start = math.nan
 
     def begin(self, start: float | None = None) -> None:
@@ -605,6 +608,9 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                 xdd_prev, x, xd = xdd, x_next, xd_next
                 if bar is not None and not (k & 255):
                     bar(k, n_steps)
+            else:
+                if pace is not None:  # a paced run ends when its last step's slot does
+                    pace(n_steps)
         except FMUError as exc:
             status, message = exc.status, str(exc)
         except KeyboardInterrupt as exc:

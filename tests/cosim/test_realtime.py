@@ -116,8 +116,8 @@ def test_a_paced_run_records_the_lateness_of_every_step(tmp_path):
     m = r.summary
     assert m["lateness_max"] == late.max() and m["lateness_median"] == np.median(late)
     assert m["realtime_misses"] == int(np.sum(late >= 1e-3 / 20))
-    # the steps take at least their schedule: the last starts 49 slots after the first
-    assert m["wall_time"] >= 49 * 1e-3 / 20
+    # the run lasts at least its schedule: 50 slots
+    assert m["wall_time"] >= 50 * 1e-3 / 20
     # the folder read back and the claims give the same metrics
     meta = json.loads((tmp_path / "run.json").read_text())
     data = load_run(tmp_path)
@@ -168,7 +168,7 @@ def test_a_2_s_run_in_real_time_takes_2_s(build_fmu):
     m = r.summary
     assert r.ok and r.loop == "python"
     assert m["wall_time"] == pytest.approx(2.0, rel=0.05) and total >= m["wall_time"]
-    # the last step starts at 1.999 s plus its lateness, and the loop ends soon after
-    assert m["wall_time"] >= 1.999 + r.steps["lateness"][-1]
+    # the last step starts at 1.999 s plus its lateness; the loop ends at 2 s, or later
+    assert m["wall_time"] >= max(2.0, 1.999 + r.steps["lateness"][-1])
     assert 0 <= m["lateness_median"] <= m["lateness_p99"] <= m["lateness_max"] < 0.1
     assert m["realtime_misses"] == int(np.sum(r.steps["lateness"] >= 1e-3))
