@@ -339,9 +339,9 @@ class Pacer:
     back to back until it has caught up, and ends when its schedule does.
 
     The wait sleeps until ``spin`` seconds before the start time, then polls the
-    clock until it has come (``time.sleep`` wakes up tens of microseconds late
-    on Linux; docs/cosim.md has the figures). ``clock`` and ``sleep`` can be
-    replaced (the tests drive a simulated clock).
+    clock until it has come (``time.sleep`` wakes up late, about 0.1 ms on the
+    development machine; docs/cosim.md has the figures). ``clock`` and
+    ``sleep`` can be replaced (the tests drive a simulated clock).
     """
 
     #: Seconds before a start time at which the wait stops sleeping and polls
@@ -590,7 +590,7 @@ def _run(scenario, plant, out_dir, progress, caught: list) -> RunResult:
                 if not isfinite(u):
                     record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, math.nan,
                             tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
-                        lateness))
+                            lateness))
                     status = "controller_diverged"
                     message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
                     break

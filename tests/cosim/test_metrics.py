@@ -14,8 +14,8 @@ from cosim.results import STEP_COLUMNS, Recorder, load_run
 from cosim.scenario import PAPER_SCENARIO, load_scenario
 
 DT = 1e-3
-COUNTS = {"deadline_misses", "realtime_misses", "saturated_steps", "n_steps", "n_horizons", "horizons_converged",
-          "horizons_max_iter", "horizons_diverged", "horizons_singular"}
+COUNTS = {"deadline_misses", "realtime_misses", "saturated_steps", "n_steps", "n_horizons",
+          "horizons_converged", "horizons_max_iter", "horizons_diverged", "horizons_singular"}
 SIGNALS = {"rms_track_err", "max_track_err", "rms_plan_err", "max_plan_err",
            "rms_nominal_err", "max_nominal_err", "peak_force"}
 

@@ -7,7 +7,7 @@ import json
 import math
 import os
 import time
-from contextlib import redirect_stderr, redirect_stdout
+from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
@@ -160,8 +160,8 @@ def test_a_2_s_run_in_real_time_takes_2_s(build_fmu):
     if os.getloadavg()[0] > 0.75 * (os.cpu_count() or 1):
         pytest.skip(f"machine loaded (load average {os.getloadavg()[0]:.1f}): wall-clock "
                     "pacing not measurable")
-    s = load_scenario(None, [f"plant.fmu={build_fmu('vanderpol', 2)}", "timing.t_end=2", "master.realtime=1",
-                             "output.progress=off"])
+    s = load_scenario(None, [f"plant.fmu={build_fmu('vanderpol', 2)}", "timing.t_end=2",
+                             "master.realtime=1", "output.progress=off"])
     t0 = time.perf_counter()
     r = run(s)
     total = time.perf_counter() - t0
