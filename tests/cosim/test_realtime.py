@@ -172,3 +172,17 @@ def test_a_2_s_run_in_real_time_takes_2_s(build_fmu):
     assert m["wall_time"] >= max(2.0, 1.999 + r.steps["lateness"][-1])
     assert 0 <= m["lateness_median"] <= m["lateness_p99"] <= m["lateness_max"] < 0.1
     assert m["realtime_misses"] == int(np.sum(r.steps["lateness"] >= 1e-3))
+
+
+def test_an_interrupted_paced_run_keeps_the_lateness_recorded(tmp_path):
+    def progress(k, n):
+        if k >= 256:
+            raise KeyboardInterrupt
+
+    s = load_scenario(None, MODEL + ["timing.t_end=1", "master.realtime=50"])
+    r = run(s, out_dir=tmp_path, progress=progress)
+    assert r.status == "interrupted" and r.exit_code == 130
+    data = load_run(tmp_path)
+    late = data.steps["lateness"]
+    assert late.size == 257 and np.all(np.isfinite(late)) and np.all(late >= 0)
+    assert data.summary["lateness_max"] == late.max()
