@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -22,6 +23,8 @@ _KEY_FLAGS = (
     ("--start", "horizon.start", {"help": "start of each horizon"}),
     ("--loop", "master.loop", {"help": "the master loop: compiled (numba, Co-Simulation FMUs), "
                                "python (any plant), auto (compiled where it can)"}),
+    ("--format", "output.format", {"help": "result files: csv, or mat / both (the CSV files "
+                                   "and run.mat)"}),
 )
 
 
@@ -43,6 +46,9 @@ def register(subparsers) -> None:
                    help="roles to FMU variables: u=INPUT,x=POS[,v=VEL][,a=ACC]")
     p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[],
                    help="start value of an FMU variable (repeatable)")
+    p.add_argument("--output-variables", metavar="NAMES",
+                   help="FMU variables to record at every step into outputs.csv, e.g. "
+                   "temp,current,pos[2] (sets output.variables)")
     p.add_argument("--model-plant", action="store_true",
                    help="use the in-process model instead of an FMU")
     p.add_argument("--isolate", action="store_true",
@@ -63,6 +69,9 @@ def register(subparsers) -> None:
                 hint = f"; a negative value needs the = form, {st.cli}=-1" if kind is float else ""
                 p.add_argument(st.cli, dest=st.key, type=kind, metavar=st.name.upper(),
                                help=f"{st.doc} (sets {st.key}{hint})")
+    p.add_argument("--realtime", dest="master.realtime", type=float, nargs="?", const=1.0,
+                   metavar="FACTOR", help="pace the steps against the wall clock, simulated time "
+                   "running FACTOR times as fast (default 1: real time; sets master.realtime)")
     p.add_argument("--no-adaptive", action="store_true", help="switch the adaptive deformation off")
     p.add_argument("--eigenvalues", action="store_true", help="record eigenvalues of J^T J (Fig. 6)")
     p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
@@ -73,6 +82,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_run)
 
 
+def split_names(text: str) -> list[str]:
+    """``"a,b,pos[1,2]"`` as ``["a", "b", "pos[1,2]"]``: commas inside brackets
+    belong to an element's index."""
+    return [n.strip() for n in re.split(r",(?![^\[]*\])", text) if n.strip()]
+
+
 def _overrides(args) -> list:
     ov: list = list(args.sets)
     if args.plant:
@@ -81,6 +96,8 @@ def _overrides(args) -> list:
         from ..scenario import parse_map
 
         ov.append(("plant.map", parse_map(args.map)))
+    if args.output_variables is not None:
+        ov.append(("output.variables", split_names(args.output_variables)))
     for item in args.param:
         from ..scenario import parse_override
 

@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 from cosim.errors import UserError
-from cosim.results import RESULT_FILES
 from cosim.sweep import load_sweep, run_sweep
 from cosim.sweep.spec import parse_sweep_table
 from cosim.sweep.store import read_summary
@@ -70,7 +69,8 @@ def test_keep_writes_only_the_named_files(tmp_path, workers):
     kept_runs = sorted((kept / "runs").iterdir())
     assert [p.name for p in full_runs] == [p.name for p in kept_runs] and len(kept_runs) == 2
     for f, k in zip(full_runs, kept_runs):
-        assert {p.name for p in f.iterdir()} == set(RESULT_FILES) | {"run.json"}
+        assert {p.name for p in f.iterdir()} == {"run.json", "steps.csv", "horizons.csv",
+                                                 "horizons_detail.npz", "scenario.toml"}
         assert {p.name for p in k.iterdir()} == {"run.json", "horizons.csv"}
         assert _untimed(k / "horizons.csv") == _untimed(f / "horizons.csv")
     _same(_metrics(full), _metrics(kept))
