@@ -29,6 +29,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,40 @@ def _receive(fd: int) -> tuple:
     return pickle.loads(_read_exactly(fd, n))
 
 
+class _Replies:
+    """The parent's end of the child's pipe: messages read through a buffer that
+    keeps what has arrived, so a Ctrl-C in the middle of a reply (which ends the
+    blocking read, having consumed nothing) loses no byte, and the next read
+    finishes the same message instead of reading its middle as a length."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.buffer = bytearray()
+
+    def _complete(self) -> int | None:
+        """The end of the first message in the buffer, if it is all there."""
+        if len(self.buffer) < _LENGTH.size:
+            return None
+        end = _LENGTH.size + _LENGTH.unpack_from(self.buffer)[0]
+        return end if len(self.buffer) >= end else None
+
+    def receive(self, timeout: float | None = None) -> tuple:
+        """The next message; ``subprocess.TimeoutExpired`` when it is not all there
+        within ``timeout`` seconds (None: wait as long as it takes)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while (end := self._complete()) is None:
+            if deadline is not None and not select.select(
+                    [self.fd], [], [], max(0.0, deadline - time.monotonic()))[0]:
+                raise subprocess.TimeoutExpired("a reply of the FMU process", timeout)
+            size = len(self.buffer)
+            self.buffer += os.read(self.fd, 65536)
+            if len(self.buffer) == size:
+                raise EOFError("the other process closed the pipe")
+        message = bytes(self.buffer[_LENGTH.size:end])
+        del self.buffer[:end]
+        return pickle.loads(message)
+
+
 class IsolatedPlant(ClosingPlant):
     """An :class:`~cosim.plant.FMUPlant` (same arguments) run in a child process.
 
@@ -86,6 +121,7 @@ class IsolatedPlant(ClosingPlant):
         self._proc = None
         to_child, self._to = os.pipe()
         self._from, from_child = os.pipe()
+        self._replies = _Replies(self._from)
         self._stderr = tempfile.TemporaryFile()
         root = str(Path(__file__).resolve().parents[1])  # where this cosim is imported from
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
@@ -115,9 +151,9 @@ class IsolatedPlant(ClosingPlant):
         if self._proc is None or self.fmi_state == "died":
             raise FMUError(f"FMU {self.path.name!r}: its process is gone", "fmu_crashed")
         try:
-            self._pending = True
             _send(self._to, (op, *args))
-            reply = _receive(self._from)
+            self._pending = True   # until its reply is read (a Ctrl-C may come first)
+            reply = self._replies.receive()
             self._pending = False
         except (EOFError, OSError):
             raise self._died(doing) from None
@@ -223,10 +259,7 @@ class IsolatedPlant(ClosingPlant):
             self._pass_on_stderr()
 
     def _await_reply(self) -> None:
-        ready, _, _ = select.select([self._from], [], [], CLOSE_TIMEOUT)
-        if not ready:
-            raise subprocess.TimeoutExpired("close", CLOSE_TIMEOUT)
-        _receive(self._from)
+        self._replies.receive(CLOSE_TIMEOUT)
         self._pending = False
 
     def _close_fds(self) -> None:

@@ -163,3 +163,39 @@ plots = false
     assert rows[1e300]["status"] == "ok" and rows[1e300]["n_steps"] == 50
     assert rows[0.02]["status"] == "fmu_crashed" and "SIGSEGV" in rows[0.02]["message"]
     assert rows[0.02]["n_steps"] == 20
+
+
+def test_a_reply_interrupted_halfway_is_finished_by_the_next_read():
+    """Ctrl-C while a reply is half read: the bytes already read are kept, and the
+    next read returns that same reply (not its middle taken as a length)."""
+    import pickle
+    import struct
+
+    from cosim.isolated import _Replies
+
+    r, w = os.pipe()
+    data = pickle.dumps(("ok", (1.0, 2.0, 3.0)))
+    framed = struct.pack("<I", len(data)) + data
+    replies = _Replies(r)
+
+    def interrupt(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        os.write(w, framed[:7])
+        signal.setitimer(signal.ITIMER_REAL, 0.2)
+        with pytest.raises(KeyboardInterrupt):
+            replies.receive()          # blocks for the rest until the alarm
+        os.write(w, framed[7:] + framed)
+        assert replies.receive() == ("ok", (1.0, 2.0, 3.0))
+        assert replies.receive(timeout=1.0) == ("ok", (1.0, 2.0, 3.0))
+        with pytest.raises(subprocess.TimeoutExpired):
+            replies.receive(timeout=0.05)
+        os.close(w)
+        with pytest.raises(EOFError):
+            replies.receive()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        os.close(r)
