@@ -113,6 +113,7 @@ def bench_solver(label, G, solver, options, n, n_ref, target, nominal):
         extra = (f"||grad Psi|| last/first median {np.median(ratio):.3f}; "
                  f"statuses {sorted(set(r.status for r in res))}")
     row(label, fast, ref, target, extra)
+    return float(np.median(fast)), float(np.median(ref))
 
 
 def bench_tracker(n_steps):
@@ -316,6 +317,7 @@ def bench_before_after(nominal, n):
           f"medians over chained horizons (best of 5 each, interleaved)")
     print(f"{'case':<34} {'before [us]':>11} {'after [us]':>11} {'ratio':>7} {'target':>7}  met  "
           f"iterations median")
+    out = []
     for label, G, solver, options, count, target in (
             ("fpt G=10 x 100", 10, "fpt", fpt, n, 20e-6),
             ("newton G=10", 10, "newton", newton, n, 30e-6),
@@ -330,6 +332,7 @@ def bench_before_after(nominal, n):
         print(f"{label:<34} {old * 1e6:>11.1f} {new * 1e6:>11.1f} {old / new:>6.2f}x "
               f"{target * 1e6:>7.0f}  {'yes' if new <= target else 'NO ':<4} "
               f"{np.median(iters[1]):.0f} (before {np.median(iters[0]):.0f})")
+        out.append((label, float(old), float(new), target))
     # the floor of fpt G = 10 x 100: its powers alone, and its gradient pass alone
     problem = HorizonProblem(preset("approx"), G=10)
     (x1, x2, x_nom, X0), _ = chained_horizons(problem, nominal, "fpt", fpt, 1)[0]
@@ -346,6 +349,7 @@ def bench_before_after(nominal, n):
           f"{powers / (problem.m * 100) * 1e9:.1f} ns each)")
     print(f"{'floor: fpt G=10 x 100 grad passes':<34} {'':>11} {passes * 1e6:>11.1f}   "
           f"(the gradient and Hessian coefficients pass alone, 100 times)")
+    return out, powers, passes
 
 
 GSCAN = (10, 25, 50, 100, 200, 400)
@@ -373,18 +377,52 @@ def bench_gscan(nominal, n):
               f"{np.median([r.iterations for r in res]):.0f}")
 
 
+#: The solves timed through ``HorizonSolver.solve``: label, G, solver, options, target (s).
+SOLVES = (("fpt  G=10, 100 iterations", 10, "fpt", FPTOptions(a_opt=-1e-2), 20e-6),
+          ("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), 30e-6),
+          ("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), 300e-6))
+
+
+def _nominal(n10):
+    return NominalTrajectory.from_model(preset("generator"), 300.0, 1e-3, n10 * REPLAN * 1e-3 + 1.0)
+
+
+def _solves(nominal, n10, n200):
+    print(f"{'':<28} {'fast [us]':>10} {'numpy [us]':>12} {'ratio':>9} {'target':>9}  met")
+    return [bench_solver(label, G, solver, options, n10 if G == 10 else n200,
+                         60 if G == 10 else 30, target, nominal)
+            for label, G, solver, options, target in SOLVES]
+
+
+def rows(quick: bool = False) -> list:
+    """The figures of ``python -m benchmarks``: each solve through ``solve`` against the
+    numpy reference, each kernel alone against the kernels before, the fpt floors."""
+    from _table import Row
+
+    n10, n200 = (60, 30) if quick else (600, 300)
+    nominal = _nominal(n10)
+    out = [Row(f"{label.split()[0]} G={G} per horizon, solve", fast * 1e6, "us",
+               target=target * 1e6, baseline=ref * 1e6, baseline_name="numpy reference",
+               on="value")
+           for (label, G, *_, target), (fast, ref) in zip(SOLVES, _solves(nominal, n10, n200))]
+    kernels, powers, passes = bench_before_after(nominal, n10)
+    out += [Row(f"{label} kernel alone", new * 1e6, "us", target=target * 1e6,
+                baseline=old * 1e6, baseline_name="kernels before", on="value")
+            for label, old, new, target in kernels]
+    out += [Row("fpt G=10 x 100 floor: its powers alone", powers * 1e6, "us"),
+            Row("fpt G=10 x 100 floor: its gradient passes alone", passes * 1e6, "us")]
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer horizons")
     args = parser.parse_args(argv)
     n10, n200 = (60, 30) if args.quick else (600, 300)
-    nominal = NominalTrajectory.from_model(preset("generator"), 300.0, 1e-3, n10 * REPLAN * 1e-3 + 1.0)
+    nominal = _nominal(n10)
     print(f"fpt_controller benchmark, paper scenario; medians over chained horizons "
           f"({n10} for G=10, {n200} for G=200); numpy reference on a subset")
-    print(f"{'':<28} {'fast [us]':>10} {'numpy [us]':>12} {'ratio':>9} {'target':>9}  met")
-    bench_solver("fpt  G=10, 100 iterations", 10, "fpt", FPTOptions(a_opt=-1e-2), n10, 60, 20e-6, nominal)
-    bench_solver("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), n10, 60, 30e-6, nominal)
-    bench_solver("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), n200, 30, 300e-6, nominal)
+    _solves(nominal, n10, n200)
     bench_tracker(5000)
     bench_before_after(nominal, n10)
     bench_gscan(nominal, 20 if args.quick else 100)

@@ -223,8 +223,32 @@ def main() -> int:
         import plant_fmu
 
         fmu = Path(plant_fmu.build(args.fmi))
-    print(f"FMU {fmu} ; {args.t_end:g} s simulated at dt = 1 ms")
-    base = ["plant.fmu=" + str(fmu), f"timing.t_end={args.t_end}", "output.progress=off"]
+    bench(fmu, args.t_end, args.repeats)
+    return 0
+
+
+def rows(quick: bool = False) -> list:
+    """The figures of ``python -m benchmarks``: each configuration's real-time factor in
+    the compiled loop against the Python loop (same process, alternating), and the floor."""
+    import plant_fmu
+    from _table import Row
+
+    out = []
+    for r in bench(Path(plant_fmu.build(2)), 2.0 if quick else 10.0, 2 if quick else 3):
+        out.append(Row(f"{r['label']}: compiled loop", r["compiled"], "x real time",
+                       target=r["target"], goal=">=", baseline=r["python"],
+                       baseline_name="Python loop", on="value"))
+        out.append(Row(f"{r['label']}: floor (FMU alone + solver kernel / R)", r["floor"],
+                       "x real time", note=f"compiled loop at {r['of_floor']:.2f} x the floor's "
+                       "time per step"))
+    return out
+
+
+def bench(fmu: Path, t_end: float, repeats: int) -> list[dict]:
+    """Print the whole benchmark; return per configuration the real-time factors of both
+    loops, the compiled loop's target and the floor."""
+    print(f"FMU {fmu} ; {t_end:g} s simulated at dt = 1 ms")
+    base = ["plant.fmu=" + str(fmu), f"timing.t_end={t_end}", "output.progress=off"]
 
     # warm-up (JIT compilation of the controller's kernels and of the compiled loop)
     for loop in ("python", "compiled"):
@@ -235,7 +259,7 @@ def main() -> int:
     rows = []
     for label, overrides, R, target_py, target_c in CONFIGS:
         runs = {"python": [], "compiled": []}
-        for _ in range(args.repeats):
+        for _ in range(repeats):
             for loop in runs:                      # alternately: the same load for both
                 runs[loop].append(run(load_scenario(None, base + overrides
                                                     + [f"master.loop={loop}"])))
@@ -262,13 +286,13 @@ def main() -> int:
         ratio = best["compiled"].summary["real_time_factor"] / \
             best["python"].summary["real_time_factor"]
         print(f"  compiled / python real-time factor: {ratio:.1f}x")
-        rows.append((label, python_overhead, R, overrides, best["compiled"]))
+        rows.append((label, python_overhead, R, overrides, best, target_c))
 
-    n = int(round(args.t_end / 1e-3))
-    bare = min(bare_fmpy_loop(fmu, n) for _ in range(args.repeats))
-    plant = min(plant_loop(fmu, n) for _ in range(args.repeats))
-    raw = min(raw_ctypes_loop(fmu, n) for _ in range(args.repeats))
-    fmu_alone = min(compiled_fmu_loop(fmu, n) for _ in range(args.repeats))
+    n = int(round(t_end / 1e-3))
+    bare = min(bare_fmpy_loop(fmu, n) for _ in range(repeats))
+    plant = min(plant_loop(fmu, n) for _ in range(repeats))
+    raw = min(raw_ctypes_loop(fmu, n) for _ in range(repeats))
+    fmu_alone = min(compiled_fmu_loop(fmu, n) for _ in range(repeats))
 
     print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
     print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
@@ -279,14 +303,19 @@ def main() -> int:
         print(f"Python-loop overhead / bare FMPy loop, {label}: {ratio:.2f} "
               f"(target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
     print("\nfloor of a compiled loop (FMU alone + solver kernel alone / R) and the compiled loop:")
-    for label, _, R, overrides, r in rows:
-        solve = solver_alone(base, overrides, args.repeats)
+    results = []
+    for label, _, R, overrides, best, target in rows:
+        r = best["compiled"]
+        solve = solver_alone(base, overrides, repeats)
         floor = fmu_alone + solve / R
         per = r.summary["wall_time"] / r.summary["n_steps"]
         print(f"  {label}: solver alone {1e6 * solve:.1f} us/horizon, floor {1e6 * floor:.2f} "
               f"us/step = {1e-3 / floor:.0f}x real time; compiled loop {1e6 * per:.2f} us/step = "
               f"{r.summary['real_time_factor']:.0f}x, {per / floor:.2f} x the floor")
-    return 0
+        results.append({"label": label, "python": best["python"].summary["real_time_factor"],
+                        "compiled": r.summary["real_time_factor"], "target": target,
+                        "floor": 1e-3 / floor, "of_floor": per / floor})
+    return results
 
 
 if __name__ == "__main__":

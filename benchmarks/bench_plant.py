@@ -273,6 +273,21 @@ def measure_plant(version: int, steps: int, repeats: int) -> dict[str, float]:
     return {k: statistics.median(v) for k, v in samples.items()}
 
 
+def rows(quick: bool = False) -> list:
+    """The figures of ``python -m benchmarks``: FMUPlant's Model Exchange step (the
+    event-locating integrator) against its Co-Simulation step, same process."""
+    from _table import Row
+
+    steps, repeats = (2000, 5) if quick else (5000, 15)
+    out = []
+    for version in (2, 3):
+        medians = measure_plant(version, steps, repeats)
+        out.append(Row(f"FMI {version} Model Exchange step (dopri5)", medians["me-dopri5"],
+                       "us", target=2.0, baseline=medians["cs"],
+                       baseline_name="Co-Simulation step"))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per repeat (default 5000 = 5 s)")
