@@ -88,7 +88,6 @@ def _end(rc: int) -> None:
                                             if t is not threading.main_thread()):
         return
     import atexit
-    import os
 
     try:
         atexit._run_exitfuncs()
