@@ -11,6 +11,7 @@ values of the wrong type raise :class:`~cosim.errors.UserError` naming the key.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import math
 import tomllib
@@ -395,7 +396,13 @@ def solver_settings(name: str) -> tuple[SolverSetting, ...]:
     means "not set" (the key is then absent from a written scenario file)."""
     from fpt_controller import OPTIONS
 
-    cls = OPTIONS[name]
+    return _settings_of(name, OPTIONS[name])
+
+
+@functools.lru_cache(maxsize=None)
+def _settings_of(name: str, cls: type) -> tuple[SolverSetting, ...]:
+    """:func:`solver_settings` of the options class ``cls`` (read once per class:
+    every run reads them for its run.json, and the type hints are slow to resolve)."""
     hints = typing.get_type_hints(cls)
     out = []
     for f in dataclasses.fields(cls):
