@@ -3,11 +3,9 @@ errors without tracebacks, non-zero exit codes, Ctrl-C."""
 
 import json
 import os
-import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -15,6 +13,8 @@ import pytest
 
 from cosim.cli import main
 from cosim.plots import FIGURES
+
+from _progress import wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -126,14 +126,7 @@ def test_ctrl_c_writes_partial_results(vdp_fmu, tmp_path):
                           "--progress"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path, env=_env())
     try:
-        # wait for the progress bar: the loop is running
-        deadline, seen = time.time() + 90, b""
-        while b"%" not in seen and time.time() < deadline and p.poll() is None:
-            r, _, _ = select.select([p.stderr], [], [], 1.0)
-            if r:
-                seen += os.read(p.stderr.fileno(), 4096)
-        assert b"%" in seen, seen
-        time.sleep(0.3)
+        wait_for_loop(p)
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:

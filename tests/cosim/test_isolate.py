@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import signal
 import subprocess
 import sys
@@ -23,6 +22,8 @@ from cosim.isolated import IsolatedPlant
 from cosim.master import run
 from cosim.plant import FMUError, FMUPlant
 from cosim.scenario import load_scenario
+
+from _progress import wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -113,12 +114,7 @@ def test_ctrl_c_under_isolate_stops_run_and_child(vdp_fmu, tmp_path):
                          start_new_session=True, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE)
     try:
-        deadline, seen = time.time() + 120, b""
-        while b"%" not in seen and time.time() < deadline and p.poll() is None:
-            if select.select([p.stderr], [], [], 1.0)[0]:  # the progress bar: in the loop
-                seen += os.read(p.stderr.fileno(), 4096)
-        assert b"%" in seen, seen
-        time.sleep(0.3)
+        wait_for_loop(p)
         os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
         _, err = p.communicate(timeout=60)
         deadline = time.time() + 10

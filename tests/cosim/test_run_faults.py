@@ -5,12 +5,10 @@ CSV cut off mid-row."""
 
 import json
 import os
-import select
 import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -18,6 +16,8 @@ import pytest
 
 from cosim.errors import UserError
 from cosim.results import load_run
+
+from _progress import wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -43,18 +43,6 @@ def _start(args, tmp_path, prelude=""):
         cmd = [sys.executable, "-m", "cosim", *args]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
                             env=_env())
-
-
-def _wait_for_loop(p) -> bytes:
-    """Block until the run's progress bar shows: the loop is running."""
-    deadline, seen = time.time() + 120, b""
-    while b"%" not in seen and time.time() < deadline and p.poll() is None:
-        r, _, _ = select.select([p.stderr], [], [], 1.0)
-        if r:
-            seen += os.read(p.stderr.fileno(), 4096)
-    assert b"%" in seen, seen
-    time.sleep(0.3)
-    return seen
 
 
 def _finish(p, timeout=60):
@@ -83,7 +71,7 @@ def _one_error_line(err: str) -> str:
 def test_sigterm_ends_the_run_like_ctrl_c(tmp_path):
     out = tmp_path / "o"
     p = _start([*LONG_RUN, "--out", str(out)], tmp_path)
-    _wait_for_loop(p)
+    wait_for_loop(p)
     p.send_signal(signal.SIGTERM)
     stdout, err = _finish(p)
     assert p.returncode == 143
@@ -100,7 +88,7 @@ def test_sigterm_ends_the_run_like_ctrl_c(tmp_path):
 def test_kill_9_leaves_a_folder_marked_running(tmp_path):
     out = tmp_path / "o"
     p = _start([*LONG_RUN, "--out", str(out)], tmp_path)
-    _wait_for_loop(p)
+    wait_for_loop(p)
     p.send_signal(signal.SIGKILL)
     _finish(p)
     assert p.returncode == -signal.SIGKILL
@@ -122,7 +110,7 @@ def test_a_new_run_removes_the_files_of_the_last_one_first(tmp_path):
                           timeout=120).returncode == 0
     assert (out / "steps.csv").is_file() and (out / "fig2_trajectories.png").is_file()
     p = _start([*LONG_RUN, "--out", str(out)], tmp_path)
-    _wait_for_loop(p)
+    wait_for_loop(p)
     p.send_signal(signal.SIGKILL)
     _finish(p)
     assert _meta(out)["status"] == "running"
@@ -147,7 +135,7 @@ SECOND_SIGINT = """
 def test_second_ctrl_c_while_writing_leaves_a_folder_marked_incomplete(tmp_path):
     out = tmp_path / "o"
     p = _start([*LONG_RUN, "--out", str(out)], tmp_path, prelude=SECOND_SIGINT)
-    _wait_for_loop(p)
+    wait_for_loop(p)
     p.send_signal(signal.SIGINT)
     stdout, err = _finish(p)
     assert p.returncode == 130
