@@ -174,6 +174,9 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     Dask re-runs the task of a worker that disappears, and a task that keeps
     killing workers comes back as ``crashed``; a task that fails is retried by
     Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as ``error``.
+    A result that cannot be fetched although its task did not fail (the client
+    lost its connection to a worker killed just then) is computed again, as
+    often.
     """
     from distributed import Client, as_completed
 
@@ -182,20 +185,33 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     try:
         blobs = {d: client.scatter(data, broadcast=True, hash=True) for d, data in fmus.items()}
         session = uuid.uuid4().hex[:8]
-        futures = {}
-        for task in tasks:
+        futures, fetches = {}, {}
+
+        def submit(task: RunTask, fetch: int):
             fut = client.submit(runner, task, blobs.get(task.fmu_digest),
                                 blobs.get(task.nominal_digest),
-                                key=f"fpt-cosim-run-{task.run_id}-{session}", pure=False,
+                                key=f"fpt-cosim-run-{task.run_id}-{session}-{fetch}", pure=False,
                                 retries=DASK_ATTEMPTS - 1)
             futures[fut.key] = (fut, task)
-        for fut in as_completed([f for f, _ in futures.values()]):
+            fetches[task.run_id] = fetch
+            return fut
+
+        pending = as_completed([submit(task, 0) for task in tasks])
+        for fut in pending:
             _, task = futures.pop(fut.key)
             # result() (not status): a result lost with its worker after the
             # task finished is computed again and waited for here.
             try:
                 record, files = fut.result()
             except Exception as exc:
+                fetch = fetches[task.run_id]
+                if (fut.status != "error" and type(exc).__name__ != "KilledWorker"
+                        and fetch < DASK_ATTEMPTS - 1):
+                    # The task did not fail: its result could not be fetched (the
+                    # client's connection to a worker killed just then): run it again.
+                    fut.release()
+                    pending.add(submit(task, fetch + 1))
+                    continue
                 # The runner never raises: this is the cluster (a worker that
                 # kept dying, a task that failed on every attempt).
                 status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"

@@ -140,3 +140,30 @@ def test_a_run_that_raises_after_it_started_gets_a_final_run_json(monkeypatch):
     meta = json.loads(files["run.json"])
     assert record["status"] == meta["status"] == "error"
     assert "metrics broke" in meta["message"] and "error.txt" in files
+
+
+def test_a_dask_result_that_cannot_be_fetched_is_computed_again(tmp_path, monkeypatch):
+    """A finished task whose result the client cannot fetch (as when the worker
+    holding it was just killed) is submitted again, and its record arrives once."""
+    pytest.importorskip("distributed")
+    from distributed import Client, Future, LocalCluster
+
+    from cosim.sweep.executors import execute_dask
+
+    fetch = Future.result
+    failed = []
+
+    def result_once_lost(self, *args, **kwargs):
+        if not failed:
+            failed.append(self.key)
+            raise RuntimeError("<asyncio.locks.Event object> is bound to a different event loop")
+        return fetch(self, *args, **kwargs)
+
+    monkeypatch.setattr(Future, "result", result_once_lost)
+    got = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        execute_dask(tasks(["ok", "ok"]), {}, lambda r, f: got.append(r), scheduler=client,
+                     runner=stand_in)
+    assert len(failed) == 1
+    assert sorted(r["index"] for r in got) == [0, 1] and all(r["status"] == "ok" for r in got)
