@@ -15,7 +15,7 @@ def register(subparsers) -> None:
         "(or load it from there), build the built-in plant FMUs (FMI 2.0 and 3.0, cached) and "
         "write the bytecode of the package's modules, so that no later run, sweep or "
         "reproduction compiles or builds anything. After an "
-        "install this takes about 20 s; afterwards about a second.")
+        "install this takes about 30 s on 2 cores; afterwards about a second.")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="processes compiling at once (default: up to 2)")
     p.add_argument("--no-fmu", action="store_true",
