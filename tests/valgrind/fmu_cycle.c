@@ -11,66 +11,10 @@
  * usage: fmu_cycle LIBRARY   (exit 0 when every call returned as expected)
  * build: cc -I<FMU>/sources -I<FMI headers> fmu_cycle.c -o fmu_cycle -ldl
  */
-#include <dlfcn.h>
 #include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
-#include "model_variables.h" /* FMI_VERSION, MODEL_TOKEN, vr_* of the FMU */
-
-#if FMI_VERSION == 2
-#include "fmi2FunctionTypes.h"
-#else
-#include "fmi3FunctionTypes.h"
-#endif
-
-static int failures = 0;
-static void *lib;
-
-#define EXPECT(call, want)                                                         \
-    do {                                                                           \
-        int got_ = (int)(call);                                                    \
-        if (got_ != (want)) {                                                      \
-            fprintf(stderr, "line %d: %s returned %d, expected %d\n", __LINE__,    \
-                    #call, got_, (want));                                          \
-            failures++;                                                            \
-        }                                                                          \
-    } while (0)
-
-static void *sym(const char *name)
-{
-    void *p = dlsym(lib, name);
-    if (!p) {
-        fprintf(stderr, "missing symbol %s\n", name);
-        exit(2);
-    }
-    return p;
-}
-#define F(name) ((name##TYPE *)sym(#name))
-
-
-#if FMI_VERSION == 2
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
-{
-    char buf[1024];
-    va_list ap;
-    (void)env;
-    va_start(ap, message);
-    vsnprintf(buf, sizeof buf, message, ap);
-    va_end(ap);
-    fprintf(stderr, "[%s %d %s] %s\n", name, (int)status, category, buf);
-}
-#else
-static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
-                   fmi3String message)
-{
-    (void)env;
-    fprintf(stderr, "[%d %s] %s\n", (int)status, category, message);
-}
-#endif
+#include "driver.h"
 
 int main(int argc, char **argv)
 {

@@ -15,61 +15,15 @@
  * usage: fmu_faults LIBRARY   (exit 0 when every call returned as expected)
  * build: cc -I<FMU>/sources -I<FMI headers> fmu_faults.c -o fmu_faults -ldl
  */
-#include <dlfcn.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
+#include "driver.h"
 
-#include "model_variables.h" /* FMI_VERSION, MODEL_TOKEN, vr_* of the FMU */
-
-#if FMI_VERSION == 2
-#include "fmi2FunctionTypes.h"
-#else
-#include "fmi3FunctionTypes.h"
-#endif
-
-static int failures = 0;
-static void *lib;
 /* instances after Fatal: never called again, never freed (kept reachable) */
 static void *abandoned[4];
 static int n_abandoned = 0;
 
-#define EXPECT(call, want)                                                         \
-    do {                                                                           \
-        int got_ = (int)(call);                                                    \
-        if (got_ != (want)) {                                                      \
-            fprintf(stderr, "line %d: %s returned %d, expected %d\n", __LINE__,    \
-                    #call, got_, (want));                                          \
-            failures++;                                                            \
-        }                                                                          \
-    } while (0)
-
-static void *sym(const char *name)
-{
-    void *p = dlsym(lib, name);
-    if (!p) {
-        fprintf(stderr, "missing symbol %s\n", name);
-        exit(2);
-    }
-    return p;
-}
-#define F(name) ((name##TYPE *)sym(#name))
-
 static const double H = 1e-3;
 
 #if FMI_VERSION == 2
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
-{
-    char buf[1024];
-    va_list ap;
-    (void)env;
-    va_start(ap, message);
-    vsnprintf(buf, sizeof buf, message, ap);
-    va_end(ap);
-    fprintf(stderr, "[%s %d %s] %s\n", name, (int)status, category, buf);
-}
-
 static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
 
 /* Instantiate, set one fault parameter (a Real, or a Boolean when is_bool),
@@ -177,13 +131,6 @@ static void run_faults(void)
 }
 
 #else /* FMI 3 */
-
-static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
-                   fmi3String message)
-{
-    (void)env;
-    fprintf(stderr, "[%d %s] %s\n", (int)status, category, message);
-}
 
 static fmi3Status start(fmi3Instance *out, int me, unsigned vr, double value, int is_bool)
 {
