@@ -44,9 +44,12 @@ The solvers' kernels are called in one place, :func:`_solve` with
 :func:`_status_names`: the one adapter to change when the kernels' entry points
 change.
 
+Eq. (9) itself is :mod:`fpt_controller._generator_kernel`'s (``vdp_f``,
+``vdp_inverse``), compiled once for the generator and this loop.
+
 The compiled function is cached on disk by numba; its cache is also renewed
-when ``fpt_controller/solvers/_kernels.py`` changes (numba itself only watches
-this file).
+when ``fpt_controller/solvers/_kernels.py`` or ``_generator_kernel.py`` changes
+(numba itself only watches this file).
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ from ctypes import CFUNCTYPE, c_bool, c_double, c_int, c_ssize_t
 
 import numba
 import numpy as np
+from fpt_controller import _generator_kernel
+from fpt_controller._generator_kernel import vdp_f, vdp_inverse
 from fpt_controller.solvers import _kernels
 
 from .plant import FMUPlant
@@ -208,16 +213,14 @@ def _solve(kind, X, x1, x2, xn, cfg, opt, regs, vec, co, band, kflags, hist, xhi
 def _model_f(kind, mp, x, xd, u):
     """``f(x, xd, u)`` of VanDerPol (kind 0) or AffineModel (kind 1), as in Python."""
     if kind == 0:
-        m, k, b, d, c, e = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5]
-        return (-k * x - b * (x * x - d) * xd - c * x * x * x + e * u) / m
+        return vdp_f(x, xd, u, mp[0], mp[1], mp[2], mp[3], mp[4], mp[5])
     return _value(mp, 1, mp[0], x, xd) + _value(mp, 14, mp[0], x, xd) * u
 
 
 @_inline
 def _model_inverse(kind, mp, x, xd, xdd):
     if kind == 0:
-        m, k, b, d, c, e = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5]
-        return (m * xdd + k * x + b * (x * x - d) * xd + c * x * x * x) / e
+        return vdp_inverse(x, xd, xdd, mp[0], mp[1], mp[2], mp[3], mp[4], mp[5])
     return (xdd - _value(mp, 1, mp[0], x, xd)) / _value(mp, 14, mp[0], x, xd)
 
 
@@ -538,21 +541,21 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
     return _GO
 
 
-def _renew_cache_with_kernels(dispatcher, kernels) -> None:
-    """Make numba's cache of ``dispatcher`` stale when the kernels' source changes
-    too (numba compares only the stamp of the file that defines the function; the
-    kernels are compiled into it)."""
+def _renew_cache_with(dispatcher, *modules) -> None:
+    """Make numba's cache of ``dispatcher`` stale when the source of ``modules``
+    changes too (numba compares only the stamp of the file that defines the
+    function; the modules' functions are compiled into it)."""
     try:
         cache_file = dispatcher._cache._cache_file
         own = cache_file._source_stamp
-        st = os.stat(kernels.__file__)
-        cache_file._source_stamp = (own, st.st_mtime, st.st_size)
+        stamps = tuple((st.st_mtime, st.st_size) for st in (os.stat(m.__file__) for m in modules))
+        cache_file._source_stamp = (own, *stamps)
     except (AttributeError, OSError):  # pragma: no cover - another numba: its own stamp only
         pass
 
 
-_renew_cache_with_kernels(_solve, _kernels)
-_renew_cache_with_kernels(_chunk, _kernels)
+_renew_cache_with(_solve, _kernels)
+_renew_cache_with(_chunk, _kernels, _generator_kernel)
 
 
 # ------------------------------------------------------------------ the Python side

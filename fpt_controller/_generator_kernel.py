@@ -1,4 +1,7 @@
-"""The paper's nominal trajectory compiled (numba): eq. (9) under a constant force, RK4.
+"""Eq. (9) compiled (numba): its acceleration :func:`vdp_f` and force
+:func:`vdp_inverse` (the expressions of :meth:`VanDerPol.f` and
+:meth:`VanDerPol.inverse`, also used by the master's compiled loop), and the
+paper's nominal trajectory, eq. (9) under a constant force integrated by RK4.
 
 :func:`fpt_controller.trajectory.generator_trajectory` calls :func:`vdp_positions`
 for a :class:`~fpt_controller.models.VanDerPol` generator (the paper's
@@ -16,8 +19,15 @@ import numpy as np
 
 
 @nb.njit(cache=True, nogil=True, fastmath=False, inline="always")
-def _f(x, xd, u, m, k, b, d, c, e):
+def vdp_f(x, xd, u, m, k, b, d, c, e):
+    """:meth:`VanDerPol.f` with the parameters ``(m, k, b, d, c, e)``."""
     return (-k * x - b * (x * x - d) * xd - c * x * x * x + e * u) / m
+
+
+@nb.njit(cache=True, nogil=True, fastmath=False, inline="always")
+def vdp_inverse(x, xd, xdd, m, k, b, d, c, e):
+    """:meth:`VanDerPol.inverse` with the parameters ``(m, k, b, d, c, e)``."""
+    return (m * xdd + k * x + b * (x * x - d) * xd + c * x * x * x) / e
 
 
 @nb.njit(cache=True, nogil=True, fastmath=False)
@@ -27,13 +37,13 @@ def vdp_positions(out, x, v, u, h, substeps, m, k, b, d, c, e):
     out[0] = x
     for i in range(1, out.size):
         for _ in range(substeps):
-            a1 = _f(x, v, u, m, k, b, d, c, e)
+            a1 = vdp_f(x, v, u, m, k, b, d, c, e)
             x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = _f(x2, v2, u, m, k, b, d, c, e)
+            a2 = vdp_f(x2, v2, u, m, k, b, d, c, e)
             x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = _f(x3, v3, u, m, k, b, d, c, e)
+            a3 = vdp_f(x3, v3, u, m, k, b, d, c, e)
             x4, v4 = x + h * v3, v + h * a3
-            a4 = _f(x4, v4, u, m, k, b, d, c, e)
+            a4 = vdp_f(x4, v4, u, m, k, b, d, c, e)
             x += h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
             v += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         out[i] = x

@@ -205,16 +205,22 @@ def test_the_loop_flag_of_the_command_line(vdp_fmu, tmp_path):
 
 
 def test_the_compiled_loop_is_compiled_again_when_the_kernels_change():
-    """numba's cache of the compiled loop is keyed by the kernels' source too (the
-    kernels are compiled into it; numba alone watches only cosim/fastloop.py)."""
+    """numba's cache of the compiled loop is keyed by the source of the kernels and
+    of eq. (9)'s compiled functions too (they are compiled into it; numba alone
+    watches only cosim/fastloop.py)."""
     import os
 
     from cosim import fastloop
+    from fpt_controller import _generator_kernel
     from fpt_controller.solvers import _kernels
 
-    st = os.stat(_kernels.__file__)
-    for dispatcher in (fastloop._chunk, fastloop._solve):
-        assert dispatcher._cache._cache_file._source_stamp[1:] == (st.st_mtime, st.st_size)
+    def stamp(module):
+        st = os.stat(module.__file__)
+        return (st.st_mtime, st.st_size)
+
+    assert fastloop._solve._cache._cache_file._source_stamp[1:] == (stamp(_kernels),)
+    assert fastloop._chunk._cache._cache_file._source_stamp[1:] == (
+        stamp(_kernels), stamp(_generator_kernel))
 
 
 def test_an_integer_force_runs_in_the_python_loop(build_fmu, fmi_version, tmp_path):
