@@ -14,7 +14,7 @@ import pytest
 from cosim.cli import main
 from cosim.plots import FIGURES
 
-from _progress import wait_for_loop
+from _processes import wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 

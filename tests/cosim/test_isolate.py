@@ -11,7 +11,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from cosim.master import run
 from cosim.plant import FMUError, FMUPlant
 from cosim.scenario import load_scenario
 
-from _progress import wait_for_loop
+from _processes import wait_for_group_gone, wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -117,15 +116,7 @@ def test_ctrl_c_under_isolate_stops_run_and_child(vdp_fmu, tmp_path):
         wait_for_loop(p)
         os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
         _, err = p.communicate(timeout=60)
-        deadline = time.time() + 10
-        while time.time() < deadline:  # the child went with it
-            try:
-                os.killpg(p.pid, 0)
-            except ProcessLookupError:
-                break
-            time.sleep(0.1)
-        else:
-            pytest.fail("a process of the run is still alive")
+        wait_for_group_gone(p.pid, "a process of the run is")  # the child went with it
     finally:
         try:
             os.killpg(p.pid, signal.SIGKILL)

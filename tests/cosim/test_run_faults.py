@@ -17,7 +17,7 @@ import pytest
 from cosim.errors import UserError
 from cosim.results import load_run
 
-from _progress import wait_for_loop
+from _processes import wait_for_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -20,6 +20,8 @@ from cosim.results import load_run
 from cosim.sweep import load_sweep, run_sweep
 from cosim.sweep.store import read_summary
 
+from _processes import wait_for_group_gone
+
 ROOT = Path(__file__).resolve().parents[3]
 
 #: Columns that measure time on this machine, not the co-simulation.
@@ -320,15 +322,7 @@ def test_sigterm_stops_workers_and_keeps_what_finished(tmp_path, fmu_path):
         proc.send_signal(signal.SIGTERM)  # the driver only
         rc = proc.wait(timeout=30)
         # the pool's workers and fork server go with it
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            try:
-                os.killpg(proc.pid, 0)
-            except ProcessLookupError:
-                break
-            time.sleep(0.1)
-        else:
-            pytest.fail("processes of the stopped sweep are still running")
+        wait_for_group_gone(proc.pid, "processes of the stopped sweep are")
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)

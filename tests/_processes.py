@@ -1,10 +1,12 @@
-"""Waiting for a `fpt-cosim run` subprocess to be inside its loop."""
+"""Waiting on subprocesses of the tests: a run inside its loop, a process group gone."""
 
 from __future__ import annotations
 
 import os
 import select
 import time
+
+import pytest
 
 
 def wait_for_loop(p, timeout: float = 120.0) -> bytes:
@@ -18,3 +20,16 @@ def wait_for_loop(p, timeout: float = 120.0) -> bytes:
     assert b"%" in seen, seen
     time.sleep(0.3)
     return seen
+
+
+def wait_for_group_gone(pgid: int, what: str, timeout: float = 10.0) -> None:
+    """Wait until no process of group ``pgid`` is left; fail naming ``what`` if
+    one still is after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    pytest.fail(f"{what} still alive")
