@@ -26,7 +26,8 @@ A run folder holds:
     after the step to that time for the others). Units: run.json's
     ``outputs.units``.
 ``run.mat``
-    with ``output.format`` "mat" or "both": the columns of steps.csv and
+    with ``output.format`` "mat" (in place of steps.csv, horizons.csv and
+    outputs.csv) or "both" (besides them): the columns of steps.csv and
     horizons.csv as MATLAB variables of the same names (``status`` a cell array
     of strings), ``units`` a struct of their units, and with recorded variables
     ``outputs``, a struct with one field per variable (its name with every
@@ -86,6 +87,8 @@ RESULT_FILES = ("steps.csv", "horizons.csv", "horizons_detail.npz", "scenario.to
 
 #: The choices of ``output.format`` that add run.mat.
 MAT_FORMATS = ("mat", "both")
+#: The files that ``output.format = "mat"`` writes as run.mat instead.
+CSV_FILES = ("steps.csv", "horizons.csv", "outputs.csv")
 
 #: run.json's status while the run that writes the folder has not finished.
 RUNNING = "running"
@@ -241,7 +244,8 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
 
     ``meta`` becomes run.json; it should hold the keys ``scenario``, ``status``,
     ``message``, ``fmu``, ``versions`` and ``summary``. ``fmt`` is
-    ``output.format``: "mat" or "both" add run.mat. ``keep`` (names of
+    ``output.format``: "mat" writes run.mat in place of the CSV files, "both"
+    writes it besides them. ``keep`` (names of
     :data:`RESULT_FILES`; None for all) writes only those data files (a sweep
     that needs no more than each run's summary saves the time of the others);
     run.json, which marks the folder complete, is always written.
@@ -251,6 +255,10 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
     for name in FIGURE_FILES:
         _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     keep = RESULT_FILES if keep is None else tuple(keep)
+    if fmt == "mat":
+        keep = tuple(name for name in keep if name not in CSV_FILES)
+        for name in CSV_FILES:
+            _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     steps = recorder.step_columns()
     hz = recorder.horizon_columns()
     if "steps.csv" in keep:
@@ -472,19 +480,25 @@ def load_run(path: str | Path) -> RunData:
     if meta.get("incomplete"):
         raise UserError(f"{str(p)!r} holds an incomplete run folder (status "
                         f"{meta.get('status')}: {meta.get('message')})")
-    if not (p / "steps.csv").is_file():
-        raise UserError(f"{str(p)!r} is not a run folder (no steps.csv)")
+    from_mat = not (p / "steps.csv").is_file() and (p / "run.mat").is_file()
+    if not from_mat and not (p / "steps.csv").is_file():
+        raise UserError(f"{str(p)!r} is not a run folder (no steps.csv or run.mat)")
     try:
-        steps = _read_numeric_csv(p / "steps.csv")
-        horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
-        if (p / "horizons.csv").is_file():
-            horizons = _read_horizons(p / "horizons.csv")
-        outputs = _read_numeric_csv(p / "outputs.csv") if (p / "outputs.csv").is_file() else {}
+        if from_mat:
+            steps, horizons, outputs = _read_mat(p / "run.mat")
+        else:
+            steps = _read_numeric_csv(p / "steps.csv")
+            horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
+            if (p / "horizons.csv").is_file():
+                horizons = _read_horizons(p / "horizons.csv")
+            outputs = _read_numeric_csv(p / "outputs.csv") if (p / "outputs.csv").is_file() \
+                else {}
         detail = {}
         if (p / "horizons_detail.npz").is_file():
             with np.load(p / "horizons_detail.npz") as z:
                 detail = {k: z[k] for k in z.files}
-    except (OSError, ValueError, IndexError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, IndexError, KeyError, TypeError, EOFError,
+            zipfile.BadZipFile) as exc:
         raise UserError(f"cannot read the run folder {str(p)!r}: a file is damaged ({exc})") \
             from None
     summary = meta.get("summary")
@@ -515,6 +529,26 @@ def _read_numeric_csv(path: Path) -> dict[str, np.ndarray]:
     else:
         data = np.empty((0, len(names)))
     return {n: data[:, i].copy() for i, n in enumerate(names)}
+
+
+def _read_mat(path: Path) -> tuple[dict, dict, dict]:
+    """The steps, horizon and output columns of run.mat (as :func:`_write_mat` writes
+    them), the same arrays as the CSV files give."""
+    from scipy.io import loadmat
+
+    mat = loadmat(path, simplify_cells=True)
+    def column(v, dtype=float) -> np.ndarray:
+        return np.asarray([v] if isinstance(v, str) else v, dtype=dtype).reshape(-1)
+
+    steps = {c: column(mat[c]) for c in STEP_COLUMNS}
+    horizons = {c: column(mat[c], str if c == "status" else float) for c in HORIZON_COLUMNS}
+    outputs = {}
+    if "output_names" in mat:
+        names = list(column(mat["output_names"], str))
+        fields = _unique([mat_name(n) for n in names])
+        outputs = {"time": steps["time"]}   # outputs.csv's first column
+        outputs.update((n, column(mat["outputs"][f])) for n, f in zip(names, fields))
+    return steps, horizons, outputs
 
 
 def _read_horizons(path: Path) -> dict[str, np.ndarray]:

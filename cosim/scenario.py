@@ -306,9 +306,9 @@ class OutputSettings:
         "integer variable; an array element as `NAME[i]`), into `outputs.csv` with their units "
         "in run.json; checked against the model description before the run. FMU plants only; "
         "the run takes the Python loop.", factory=list)
-    format: str = setting("csv", 'Result files: "csv" (the CSV files), "mat" or "both" (the '
-                          "CSV files and `run.mat`, the same columns for MATLAB; the CSV files "
-                          "are always written, as every reader of a run folder needs them).",
+    format: str = setting("csv", 'Result files: "csv" (`steps.csv`, `horizons.csv`, '
+                          '`outputs.csv`), "mat" (`run.mat` in their place: the same columns '
+                          'for MATLAB) or "both".',
                           choices=("csv", "mat", "both"))
 
 

@@ -23,8 +23,8 @@ _KEY_FLAGS = (
     ("--start", "horizon.start", {"help": "start of each horizon"}),
     ("--loop", "master.loop", {"help": "the master loop: compiled (numba, Co-Simulation FMUs), "
                                "python (any plant), auto (compiled where it can)"}),
-    ("--format", "output.format", {"help": "result files: csv, or mat / both (the CSV files "
-                                   "and run.mat)"}),
+    ("--format", "output.format", {"help": "result files: csv (the CSV files), mat "
+                                   "(run.mat in their place) or both"}),
 )
 
 

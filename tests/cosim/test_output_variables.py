@@ -179,6 +179,38 @@ def test_format_csv_writes_no_mat_and_removes_an_old_one(tmp_path):
     assert not (tmp_path / "run.mat").exists() and (tmp_path / "steps.csv").is_file()
 
 
+def test_format_mat_writes_run_mat_in_place_of_the_csv_files_and_reads_back(build_fmu,
+                                                                            tmp_path):
+    """"both" writes the CSV files and run.mat; load_run of the same folder with the
+    CSV files gone reads run.mat and gives the same columns. "mat" writes no CSV
+    file (and removes those of an earlier run), and plot draws from run.mat."""
+    both = tmp_path / "both"
+    args = ["run", "--plant", str(build_fmu("feedthrough", 2)), "--no-plots", "--quiet",
+            "--output-variables", "y,der(z_dot)"]
+    scenario = [a for a in FEEDTHROUGH if not a.startswith("output.")]
+    sets = [x for s in scenario for x in ("--set", s)]
+    assert main(args + sets + ["--format", "both", "--out", str(both)]) == 0
+    from_csv = load_run(both)
+    for name in ("steps.csv", "horizons.csv", "outputs.csv"):
+        (both / name).unlink()
+    from_mat = load_run(both)
+    for c in STEP_COLUMNS:
+        np.testing.assert_array_equal(from_mat.steps[c], from_csv.steps[c], err_msg=c)
+    for c in HORIZON_COLUMNS:
+        np.testing.assert_array_equal(from_mat.horizons[c], from_csv.horizons[c], err_msg=c)
+    assert list(from_mat.outputs) == list(from_csv.outputs) == ["time", "y", "der(z_dot)"]
+    for c in from_csv.outputs:
+        np.testing.assert_array_equal(from_mat.outputs[c], from_csv.outputs[c], err_msg=c)
+
+    mat = tmp_path / "mat"
+    assert main(args + sets + ["--format", "csv", "--out", str(mat)]) == 0
+    assert main(args + sets + ["--format", "mat", "--out", str(mat)]) == 0
+    assert sorted(p.name for p in mat.iterdir() if p.suffix in (".csv", ".mat")) == ["run.mat"]
+    assert len(load_run(mat).steps["time"]) == len(from_csv.steps["time"])
+    assert main(["plot", str(mat)]) == 0
+    assert (mat / "fig2_trajectories.png").is_file()
+
+
 @pytest.mark.parametrize("name, field", [("pos[2]", "pos_2_"), ("der(z)", "der_z_"),
                                          ("a.b", "a_b"), ("2x", "v2x"), ("_x", "v_x")])
 def test_mat_names(name, field):
