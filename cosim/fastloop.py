@@ -70,7 +70,7 @@ from fpt_controller.solvers import _kernels
 from .plant import FMUPlant
 from .signals import STEP_COLUMNS
 
-__all__ = ["compiled_loop", "CompiledLoop", "kernel_arguments"]
+__all__ = ["compiled_loop", "CompiledLoop", "kernel_arguments", "controller_arrays"]
 
 #: Steps per chunk (between two chunks the interpreter runs: progress, Ctrl-C).
 CHUNK = 256
@@ -560,6 +560,38 @@ _renew_cache_with(_chunk, _kernels, _generator_kernel)
 
 # ------------------------------------------------------------------ the Python side
 
+def controller_arrays(s, problem, tracker, kind: int) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray]:
+    """``(ip, fp, mp)`` of the controller: the integer and float settings of a
+    tick (the plant's entries of ``ip`` left 0) and the model's parameters
+    (``mp``: VanDerPol's ``m, k, b, d, c, e``, or an AffineModel's ``eps`` and the
+    coefficients of f and g). ``kind`` is the solver's (0 fpt, 1 newton)."""
+    from fpt_controller.models import VanDerPol
+
+    h, tm = s.horizon, s.timing
+    dt = tm.dt
+    model = problem.model
+    if type(model) is VanDerPol:
+        mkind, mp = 0, np.array(model.params, dtype=float)
+    else:
+        mkind = 1
+        mp = np.array((model.eps,) + tuple(model._fc) + tuple(model._gc), dtype=float)
+    ip = np.zeros(16, dtype=np.int64)
+    ip[[I_N, I_G, I_R, I_CHAINED, I_SHIFT, I_ADAPTIVE, I_TANH, I_LIMITED, I_SOLVER, I_MODEL,
+        I_BOUNDED]] = (
+        s.n_steps, h.G, h.replan_every, h.start == "chained", h.warm_shift, tracker.enabled,
+        tracker.deformation == "tanh", tracker._limited, kind, mkind, problem.bounded)
+    fp = np.zeros(19)
+    fp[[F_DT, F_T0, F_INV_DT, F_INV_DT2, F_LAMBDA, F_A_DC, F_T_ON, F_SLOPE, F_OFFSET, F_XI,
+        F_TANH_K, F_TANH_B, F_TANH_A, F_U_MIN, F_U_MAX, F_DU_MAX, F_P_DT, F_P_U_MIN,
+        F_P_U_MAX]] = (
+        dt, tm.t0, 1.0 / dt, 1.0 / (dt * dt), tracker.lambda_, tracker.a_dc, tracker.t_on,
+        tracker.phi.slope, tracker.phi.offset, tracker.xi_star, tracker.tanh_k,
+        tracker.tanh_b, tracker.tanh_a, tracker.u_min, tracker.u_max, tracker.du_max,
+        problem.dt, problem.u_min, problem.u_max)
+    return ip, fp, mp
+
+
 class CompiledLoop:
     """The compiled loop of one run: built by :func:`cosim.master.run` after its
     setup, run by :meth:`run` in place of the Python loop (the same recorder,
@@ -567,42 +599,21 @@ class CompiledLoop:
 
     def __init__(self, s, plant: FMUPlant, solver, problem, tracker, positions: np.ndarray,
                  rec) -> None:
-        from fpt_controller.models import VanDerPol
-
         self.s, self.plant, self.solver, self.problem, self.rec = s, plant, solver, problem, rec
         self.positions = np.ascontiguousarray(positions, dtype=float)
         calls = plant.step_calls()
         self.calls = calls
-        h, tm = s.horizon, s.timing
-        G, R, dt = h.G, h.replan_every, tm.dt
+        G, R = s.horizon.G, s.horizon.replan_every
         m = G - 2
         n = 3 * m
         self._fns = _function_pointers(calls)
         self._clock, cid = _clock()
         (kind, self._opt, self._regs, self._cfg, self._vec, self._co, self._band,
          self._kflags) = kernel_arguments(solver, problem, n)
-        model = problem.model
-        if type(model) is VanDerPol:
-            mkind, mp = 0, np.array(model.params, dtype=float)
-        else:
-            mkind = 1
-            mp = np.array((model.eps,) + tuple(model._fc) + tuple(model._gc), dtype=float)
-        self._mp = mp
-        ip = np.zeros(16, dtype=np.int64)
-        ip[[I_N, I_G, I_R, I_CHAINED, I_SHIFT, I_ADAPTIVE, I_TANH, I_LIMITED, I_FMI3, I_HAS_V,
-            I_HAS_A, I_N_OUT, I_SOLVER, I_MODEL, I_BOUNDED, I_CLOCK_ID]] = (
-            s.n_steps, G, R, h.start == "chained", h.warm_shift, tracker.enabled,
-            tracker.deformation == "tanh", tracker._limited, calls.fmi3, calls.has_v,
-            calls.has_a, len(calls.out_vrs), kind, mkind, problem.bounded, cid)
+        ip, fp, self._mp = controller_arrays(s, problem, tracker, kind)
+        ip[[I_FMI3, I_HAS_V, I_HAS_A, I_N_OUT, I_CLOCK_ID]] = (
+            calls.fmi3, calls.has_v, calls.has_a, len(calls.out_vrs), cid)
         self._ip = ip
-        fp = np.zeros(19)
-        fp[[F_DT, F_T0, F_INV_DT, F_INV_DT2, F_LAMBDA, F_A_DC, F_T_ON, F_SLOPE, F_OFFSET, F_XI,
-            F_TANH_K, F_TANH_B, F_TANH_A, F_U_MIN, F_U_MAX, F_DU_MAX, F_P_DT, F_P_U_MIN,
-            F_P_U_MAX]] = (
-            dt, tm.t0, 1.0 / dt, 1.0 / (dt * dt), tracker.lambda_, tracker.a_dc, tracker.t_on,
-            tracker.phi.slope, tracker.phi.offset, tracker.xi_star, tracker.tanh_k,
-            tracker.tanh_b, tracker.tanh_a, tracker.u_min, tracker.u_max, tracker.du_max,
-            problem.dt, problem.u_min, problem.u_max)
         self._fp = fp
         vrs = [calls.u_vr, calls.a_vr or 0] + list(calls.out_vrs) + [0] * (2 - len(calls.out_vrs))
         self._vrs = np.array(vrs, dtype=np.uint32)

@@ -59,7 +59,7 @@ from .scenario import (
 )
 from .signals import plant_units
 
-__all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_nominal",
+__all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_controller", "make_nominal",
            "EXIT_CODES", "ProgressBar", "Pacer"]
 
 #: Process exit code of ``fpt-cosim run`` per run status.
@@ -156,6 +156,28 @@ def make_plant(s: Scenario):
 
         return IsolatedPlant(path, mapping, params, **options)
     return FMUPlant(path, mapping, params, **options)
+
+
+def make_controller(s: Scenario):
+    """``(model, problem, tracker)``: the controller's model (``models.approx``), the
+    horizon problem and the adaptive tracker of the scenario."""
+    from fpt_controller import AdaptiveTracker, HorizonProblem
+
+    h = s.horizon
+    approx = resolve_model(s.models.approx, "approx")
+    try:
+        problem = HorizonProblem(approx, G=h.G, dt=s.timing.dt, a_x=h.a_x, alpha_x=h.alpha_x,
+                                 a_u=h.a_u, alpha_u=h.alpha_u, b_u=h.b_u,
+                                 terminal_weight=h.terminal_weight,
+                                 u_min=s.limits.u_min, u_max=s.limits.u_max)
+        tracker = AdaptiveTracker(approx, lambda_=s.tracker.lambda_, a_dc=s.tracker.a_dc,
+                                  enabled=s.tracker.adaptive, t_on=s.tracker.t_on,
+                                  deformation=s.tracker.deformation,
+                                  u_min=s.limits.u_min, u_max=s.limits.u_max,
+                                  du_max=s.limits.du_max)
+    except ValueError as exc:
+        raise UserError(f"controller settings: {exc}") from None
+    return approx, problem, tracker
 
 
 def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
@@ -429,13 +451,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
 
 
 def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResult:
-    from fpt_controller import (
-        SOLVERS,
-        AdaptiveTracker,
-        HorizonProblem,
-        initial_guess,
-        warm_start,
-    )
+    from fpt_controller import SOLVERS, initial_guess, warm_start
 
     s = absolute_paths(scenario)
     h, tm = s.horizon, s.timing
@@ -470,19 +486,7 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
     try:
         # --- setup -----------------------------------------------------------------
         try:
-            approx = resolve_model(s.models.approx, "approx")
-            try:
-                problem = HorizonProblem(approx, G=G, dt=dt, a_x=h.a_x, alpha_x=h.alpha_x,
-                                         a_u=h.a_u, alpha_u=h.alpha_u, b_u=h.b_u,
-                                         terminal_weight=h.terminal_weight,
-                                         u_min=s.limits.u_min, u_max=s.limits.u_max)
-                tracker = AdaptiveTracker(approx, lambda_=s.tracker.lambda_, a_dc=s.tracker.a_dc,
-                                          enabled=s.tracker.adaptive, t_on=s.tracker.t_on,
-                                          deformation=s.tracker.deformation,
-                                          u_min=s.limits.u_min, u_max=s.limits.u_max,
-                                          du_max=s.limits.du_max)
-            except ValueError as exc:
-                raise UserError(f"controller settings: {exc}") from None
+            approx, problem, tracker = make_controller(s)
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))

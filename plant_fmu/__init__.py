@@ -2,12 +2,14 @@
 
 ``build()`` compiles the plant into a Co-Simulation + Model Exchange ``.fmu``;
 ``build_model()`` does the same for any model folder in the same layout
-(``variables.toml`` + C sources, see docs/plant.md).
+(``variables.toml`` + C sources, see docs/plant.md); ``build_library()``
+compiles C sources into a plain shared library with the same compiler and flags.
 """
 
 from __future__ import annotations
 
-from .build import FMI_VERSIONS, VANDERPOL_DIR, BuildError, build, build_model, default_cache_dir
+from .build import (FMI_VERSIONS, VANDERPOL_DIR, BuildError, build, build_library, build_model,
+                    default_cache_dir)
 from .modeltable import load_table
 
 __all__ = [
@@ -16,6 +18,7 @@ __all__ = [
     "PARAMETER_SETS",
     "VANDERPOL_DIR",
     "build",
+    "build_library",
     "build_model",
     "default_cache_dir",
 ]

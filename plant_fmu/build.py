@@ -28,7 +28,8 @@ from pathlib import Path
 from . import modeltable
 from .modeltable import ModelTable, TableError, load_table
 
-__all__ = ["BuildError", "build", "build_model", "default_cache_dir", "VANDERPOL_DIR", "FMI_VERSIONS"]
+__all__ = ["BuildError", "build", "build_model", "build_library", "default_cache_dir", "VANDERPOL_DIR",
+           "FMI_VERSIONS"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 GLUE_DIR = PACKAGE_DIR / "sources"
@@ -37,7 +38,8 @@ VANDERPOL_DIR = PACKAGE_DIR / "models" / "vanderpol"
 #: The FMI versions the build step writes.
 FMI_VERSIONS = (2, 3)
 
-CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wextra")
+CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
+          "-Wextra")
 
 _INSTALL_HINT = (
     "Install one and retry: on Debian/Ubuntu `apt-get install gcc`, on Fedora "
@@ -105,6 +107,45 @@ def build_model(
             os.replace(partial, target)  # atomic: concurrent builds never see half a file
     except OSError as exc:
         raise BuildError(f"cannot write the FMU to {out_dir}: {exc}") from None
+    return target
+
+
+def build_library(name: str, sources, out_dir: str | Path | None = None, *,
+                  force: bool = False) -> Path:
+    """Compile C ``sources`` (their folders on the include path) into a plain shared
+    library ``<out_dir>/<name>-<hash><suffix>`` with the compiler and flags of the
+    FMUs, cached by content like :func:`build_model`; no FMI is involved (a
+    library for ctypes, so its functions stay visible: no ``-fvisibility=hidden``)."""
+    sources = [Path(src).resolve() for src in sources]
+    flags = [f for f in CFLAGS if f != "-fvisibility=hidden"]
+    compiler = find_compiler()
+    h = hashlib.sha256()
+    for part in (" ".join(compiler), _compiler_identity(compiler), " ".join(flags)):
+        h.update(part.encode() + b"\0")
+    headers = sorted({hdr for src in sources for hdr in src.parent.glob("*.h")})
+    for path in [*sources, *headers]:
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    out_dir = Path(out_dir) if out_dir is not None else default_cache_dir()
+    target = out_dir / f"{name}-{h.hexdigest()[:16]}{_shared_lib_suffix()}"
+    if target.is_file() and not force:
+        return target
+    includes = [arg for folder in sorted({src.parent for src in sources}) for arg in ("-I", str(folder))]
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix=f".{name}-build-", dir=out_dir) as tmp:
+            lib = Path(tmp) / target.name
+            cmd = [*compiler, *flags, *includes, *map(str, sources), "-o", str(lib), "-lm"]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+            except OSError as exc:
+                raise BuildError(f"the C compiler {compiler[0]!r} cannot be run ({exc}). "
+                                 f"{_INSTALL_HINT}") from None
+            if proc.returncode != 0 or not lib.is_file():
+                raise BuildError(f"compiling {name} failed:\n{shlex.join(cmd)}\n"
+                                 f"{(proc.stderr or proc.stdout).strip()}")
+            os.replace(lib, target)
+    except OSError as exc:
+        raise BuildError(f"cannot write the library to {out_dir}: {exc}") from None
     return target
 
 

@@ -1,0 +1,1 @@
+"""Exports of the controller and of co-simulation setups to other tools."""
