@@ -12,6 +12,13 @@ the equations. From the table this module generates, at build time:
 So names, value references, causalities, units and start values are written
 once and cannot drift between the XML and the C code.
 
+A table of ``[model] kind = "discrete"`` describes a discrete-time unit
+instead: no continuous states, Co-Simulation only, each ``doStep`` one call of
+the model's ``model_do_step``; its memory between steps is the C struct
+``ModelMemory`` of the model folder's ``model_memory.h``, held in the
+instance (so FMU state snapshots include it), and its outputs are declared as
+depending on its inputs (direct feedthrough; see ``sources/model.h``).
+
 A table may name a file of parameter sets (``[parameter_sets] file``, one
 TOML table of ``parameter = value`` per set, e.g. Table 1 of the paper) and
 the set that gives those parameters their start values
@@ -19,7 +26,8 @@ the set that gives those parameters their start values
 
 Two variables are reserved for the glue and added to every table:
 ``time`` (value reference 0, the independent variable) and ``max_substep``
-(value reference 1, the largest RK4 sub-step of a Co-Simulation step, s).
+(value reference 1, the largest RK4 sub-step of a Co-Simulation step, s;
+not in a discrete table, which has no RK4 steps).
 """
 
 from __future__ import annotations
@@ -50,6 +58,10 @@ __all__ = [
 DEFAULT_MAX_SUBSTEP = 1e-4
 
 TABLE_FILE = "variables.toml"
+#: The header of a discrete model's memory (``[model] kind = "discrete"``).
+MEMORY_FILE = "model_memory.h"
+#: Values of ``[model] kind``.
+KINDS = ("continuous", "discrete")
 
 _TYPES = ("Real", "Integer", "Boolean")
 _CAUSALITIES = ("parameter", "input", "output", "local", "independent")
@@ -88,6 +100,10 @@ class Variable:
     """For a state derivative: the name of the state it belongs to."""
     event_indicator: bool = False
     """True for an event indicator (Model Exchange locates its zero crossings)."""
+    dependencies: tuple[str, ...] | None = None
+    """For an output: the names of the inputs it depends on (ModelStructure's
+    ``dependencies``); None: every input in a discrete model, FMI's default
+    (every known) otherwise."""
 
     @property
     def c_name(self) -> str:
@@ -123,6 +139,13 @@ class ModelTable:
     ``model_event_update`` and ``model_step_event`` (see ``sources/model.h``),
     and the FMU offers Model Exchange only, since a Co-Simulation step of fixed
     RK4 sub-steps would not locate them."""
+    kind: str = "continuous"
+    """``"continuous"`` (states integrated by the glue) or ``"discrete"`` (a
+    discrete-time unit: ``model_do_step`` per step, Co-Simulation only)."""
+
+    @property
+    def discrete(self) -> bool:
+        return self.kind == "discrete"
 
     @property
     def event_indicators(self) -> list[Variable]:
@@ -178,7 +201,11 @@ def effective_initial(var: Variable) -> str | None:
     return "calculated" if var.start is None else "exact"
 
 
-def _glue_variables() -> list[Variable]:
+def _glue_variables(discrete: bool = False) -> list[Variable]:
+    time = Variable(name="time", vr=0, causality="independent", variability="continuous",
+                    unit="s", description="simulation time")
+    if discrete:
+        return [time]
     return [
         Variable(
             name="time",
@@ -222,12 +249,21 @@ def load_table(model_dir: str | Path) -> ModelTable:
     name = model.get("name")
     if not isinstance(name, str) or not _IDENT.match(name):
         raise fail("[model] name must be a C identifier")
-    unknown = set(model) - {"name", "title", "description", "sources", "events"}
+    unknown = set(model) - {"name", "title", "description", "sources", "events", "kind"}
     if unknown:
         raise fail(f"unknown [model] keys {sorted(unknown)}")
     events = model.get("events", False)
     if not isinstance(events, bool):
         raise fail("[model] events must be true or false")
+    kind = model.get("kind", "continuous")
+    if kind not in KINDS:
+        raise fail(f"[model] kind must be one of {', '.join(KINDS)}, not {kind!r}")
+    if kind == "discrete" and events:
+        raise fail("a discrete model has no events ([model] events = true is for continuous "
+                   "models)")
+    if kind == "discrete" and not (model_dir / MEMORY_FILE).is_file():
+        raise fail(f"a discrete model declares its memory (struct ModelMemory) in "
+                   f"{MEMORY_FILE}, not found in {model_dir}")
     sources = tuple(model.get("sources", ["model.c"]))
     for src in sources:
         if not (model_dir / src).is_file():
@@ -257,7 +293,7 @@ def load_table(model_dir: str | Path) -> ModelTable:
                 raise fail(f"parameter set {set_name!r} ({sets_file.name}): {pname!r} is not "
                            "a Real parameter of this table")
 
-    variables = _glue_variables()
+    variables = _glue_variables(kind == "discrete")
     allowed = set(Variable.__dataclass_fields__)
     for i, row in enumerate(rows):
         where = f"variable #{i + 1} ({row.get('name', '?')})"
@@ -269,6 +305,8 @@ def load_table(model_dir: str | Path) -> ModelTable:
                 raise fail(f"{where}: its start value comes from the parameter set "
                            f"{data['parameter_sets']['start']!r}; remove start here")
             row = {**row, "start": start_set[row["name"]]}
+        if isinstance(row.get("dependencies"), list):
+            row = {**row, "dependencies": tuple(row["dependencies"])}
         try:
             var = Variable(**row)
         except TypeError as exc:
@@ -287,8 +325,15 @@ def load_table(model_dir: str | Path) -> ModelTable:
     if dup:
         raise fail(f"variables map to the same C identifier {sorted(dup)}")
 
+    inputs = {v.name for v in variables if v.causality == "input"}
+    for var in variables:
+        unknown_inputs = sorted(set(var.dependencies or ()) - inputs)
+        if unknown_inputs:
+            raise fail(f"{var.name!r}: dependencies {unknown_inputs} are not inputs of this table")
     states = [v for v in variables if v.state]
     derivs = {v.derivative: v for v in variables if v.derivative}
+    if kind == "discrete" and (states or derivs):
+        raise fail("a discrete model has no continuous states or derivatives")
     for s in states:
         if s.name not in derivs:
             raise fail(f"state {s.name!r} has no derivative (add a variable with derivative = {s.name!r})")
@@ -312,6 +357,7 @@ def load_table(model_dir: str | Path) -> ModelTable:
         parameter_sets=sets,
         parameter_sets_file=sets_file,
         events=events,
+        kind=kind,
     )
 
 
@@ -384,6 +430,9 @@ def _check_variable(var: Variable, where: str, fail, units) -> None:
             raise fail(f"{where}: min/max must be finite")
     if var.state and (var.type != "Real" or var.variability != "continuous"):
         raise fail(f"{where}: a state is a continuous Real")
+    if var.dependencies is not None and (
+            var.causality != "output" or not all(isinstance(d, str) for d in var.dependencies)):
+        raise fail(f"{where}: dependencies (a list of input names) belongs to an output")
     if var.event_indicator and (var.type != "Real" or var.variability != "continuous"
                                 or var.causality not in ("local", "output") or var.state):
         raise fail(f"{where}: an event indicator is a continuous Real local or output, "
@@ -468,11 +517,13 @@ def _fmi2_xml(table: ModelTable, token: str) -> str:
                  numberOfEventIndicators=str(len(table.event_indicators)))
         + ">"
     )
-    out.append(f"  <ModelExchange{_attrs(**caps)}>")
-    out.append(f"    <SourceFiles>{files}</SourceFiles>")
-    out.append("  </ModelExchange>")
+    if not table.discrete:
+        out.append(f"  <ModelExchange{_attrs(**caps)}>")
+        out.append(f"    <SourceFiles>{files}</SourceFiles>")
+        out.append("  </ModelExchange>")
     if not table.events:
-        out.append(f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}>")
+        variable_step = "false" if table.discrete else "true"
+        out.append(f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize=variable_step)}>")
         out.append(f"    <SourceFiles>{files}</SourceFiles>")
         out.append("  </CoSimulation>")
     out += _units_xml(table, "  ")
@@ -516,7 +567,8 @@ def _fmi2_xml(table: ModelTable, token: str) -> str:
         if group:
             out.append(f"    <{tag}>")
             for var in sorted(group, key=lambda v: index[v.name]):
-                out.append(f'      <Unknown index="{index[var.name]}"/>')
+                deps = _dependencies(table, var, lambda v: index[v.name]) if tag == "Outputs" else ""
+                out.append(f'      <Unknown index="{index[var.name]}"{deps}/>')
             out.append(f"    </{tag}>")
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")
@@ -538,10 +590,12 @@ def _fmi3_xml(table: ModelTable, token: str) -> str:
         + _attrs(fmiVersion="3.0", instantiationToken=token, **_common_header(table))
         + ">"
     )
-    out.append(f"  <ModelExchange{_attrs(**caps)}/>")
+    if not table.discrete:
+        out.append(f"  <ModelExchange{_attrs(**caps)}/>")
     if not table.events:
+        variable_step = "false" if table.discrete else "true"
         out.append(
-            f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize='true')}/>"
+            f"  <CoSimulation{_attrs(**caps, canHandleVariableCommunicationStepSize=variable_step)}/>"
         )
     out += _units_xml(table, "  ")
     out.append("  <LogCategories>")
@@ -575,10 +629,23 @@ def _fmi3_xml(table: ModelTable, token: str) -> str:
         ("EventIndicator", table.event_indicators),
     ):
         for var in group:
-            out.append(f'    <{tag} valueReference="{var.vr}"/>')
+            deps = _dependencies(table, var, lambda v: v.vr) if tag == "Output" else ""
+            out.append(f'    <{tag} valueReference="{var.vr}"{deps}/>')
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")
     return "\n".join(out) + "\n"
+
+
+def _dependencies(table: ModelTable, var: Variable, ref) -> str:
+    """The ``dependencies`` attribute of an output in ModelStructure's outputs: the
+    inputs it names, or every input of a discrete model (``ref`` gives their index
+    or value reference); "" otherwise (FMI's default: every known)."""
+    if var.causality != "output" or (var.dependencies is None and not table.discrete):
+        return ""
+    names = var.dependencies
+    inputs = [v for v in table.variables if v.causality == "input"
+              and (names is None or v.name in names)]
+    return f' dependencies="{" ".join(str(ref(v)) for v in inputs)}"'
 
 
 def _c_sources(table: ModelTable) -> list[str]:
@@ -641,6 +708,7 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
     a(f"#define MODEL_N_STATES {len(states)}")
     a(f"#define MODEL_N_EVENT_INDICATORS {len(table.event_indicators)}")
     a(f"#define MODEL_HAS_EVENTS {int(table.events)}")
+    a(f"#define MODEL_DISCRETE {int(table.discrete)}")
     a(f"#define MODEL_N_VARIABLES {len(table.variables)}")
     a(f"#define MODEL_MAX_VR {max_vr}")
     a("")
@@ -650,10 +718,15 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
         a(f"    vr_{v.c_name} = {v.vr},")
     a("} ModelValueReference;")
     a("")
+    if table.discrete:
+        a(f'#include "{MEMORY_FILE}"')
+        a("")
     a("/* Every variable except time; Booleans are stored as int (0/1). */")
     a("typedef struct {")
     for v in model_vars:
         a(f"    {_C_TYPES[v.type]} {v.c_name};  /* {v.name}: {v.description} */")
+    if table.discrete:
+        a("    ModelMemory memory;  /* the discrete model's memory between steps */")
     a("} ModelVariables;")
     a("")
     a("static inline void model_set_start_values(ModelVariables *mv)")

@@ -275,8 +275,9 @@ static Instance *core_instantiate(const char *name, const char *token, int inter
         free(inst);
         return NULL;
     }
-    if (MODEL_HAS_EVENTS && interface == IF_CS) {
-        LOG_ERR(inst, "instantiate: %s has events and offers Model Exchange only",
+    if ((MODEL_HAS_EVENTS && interface == IF_CS) || (MODEL_DISCRETE && interface == IF_ME)) {
+        LOG_ERR(inst, MODEL_DISCRETE ? "instantiate: %s is a discrete-time unit and offers "
+                "Co-Simulation only" : "instantiate: %s has events and offers Model Exchange only",
                 MODEL_IDENTIFIER_STRING);
         free(inst->name);
         inst->magic = 0;
@@ -432,6 +433,18 @@ static Status core_get(Instance *inst, const unsigned vr[], size_t nvr, void *va
     st = check_access(inst, vr, nvr, values, nvalues, kind, fname);
     if (st != ST_OK || nvr == 0) return st;
     refresh(inst);
+#if MODEL_DISCRETE
+    if (inst->mode != M_ERROR && inst->mode != M_TERMINATED) {
+        const char *message = "the model failed";
+        ModelStatus ms = model_output_status(&inst->mv, &message);
+        if (ms != MODEL_OK) {
+            log_message(inst, ms == MODEL_FATAL ? ST_FATAL : ST_ERROR, LOG_ERROR, "%s at t = %g: %s",
+                        fname, inst->time, message);
+            inst->mode = M_ERROR;
+            return ms == MODEL_FATAL ? ST_FATAL : ST_ERROR;
+        }
+    }
+#endif
     for (i = 0; i < nvr; i++) {
         const ModelVariableInfo *info = lookup(vr[i]);
         if (kind == VAR_REAL) {
@@ -535,6 +548,7 @@ static Status core_unsupported(Instance *inst, const char *fname)
     return ST_ERROR;
 }
 
+#if !MODEL_DISCRETE
 static void rk4_derivatives(ModelVariables *mv, const double s[], double d[])
 {
     model_set_states(mv, s);
@@ -571,13 +585,18 @@ static bool rk4_integrate(ModelVariables *mv, double h, long n)
     return true;
 }
 
+#endif
+
 /* One Co-Simulation step. On Discard the time is not advanced. */
 static Status core_do_step(Instance *inst, double t, double h)
 {
     const char *message = "the model refused the step";
     ModelStatus ms;
-    double tol, n_real;
+    double tol;
+#if !MODEL_DISCRETE
+    double n_real;
     long n;
+#endif
     ModelVariables saved;
     CHECK_INSTANCE(inst);
     CHECK_MODE(inst, M_STEP, "doStep");
@@ -594,6 +613,7 @@ static Status core_do_step(Instance *inst, double t, double h)
         LOG_ERR(inst, "doStep: communication point %.17g does not match the FMU time %.17g", t, inst->time);
         return ST_ERROR;
     }
+#if !MODEL_DISCRETE
     n_real = ceil(h / inst->mv.max_substep - 1e-9);
     if (n_real < 1.0) n_real = 1.0;
     if (!(n_real <= (double)MAX_SUBSTEPS_PER_STEP)) {
@@ -602,6 +622,7 @@ static Status core_do_step(Instance *inst, double t, double h)
         return ST_ERROR;
     }
     n = (long)n_real;
+#endif
     ms = model_check_step(&inst->mv, inst->time, &message);
     if (ms == MODEL_DISCARD) {
         log_message(inst, ST_DISCARD, LOG_DISCARD, "doStep at t = %g: %s", inst->time, message);
@@ -617,6 +638,23 @@ static Status core_do_step(Instance *inst, double t, double h)
         return ms == MODEL_FATAL ? ST_FATAL : ST_ERROR;
     }
     memcpy(&saved, &inst->mv, sizeof saved);
+#if MODEL_DISCRETE
+    /* a discrete unit: the model's own step, from the current inputs */
+    model_evaluate(&inst->mv);
+    ms = model_do_step(&inst->mv, inst->time, h, &message);
+    if (ms != MODEL_OK) {
+        Status st = ms == MODEL_FATAL ? ST_FATAL : ms == MODEL_DISCARD ? ST_DISCARD : ST_ERROR;
+        log_message(inst, st, st == ST_DISCARD ? LOG_DISCARD : LOG_ERROR, "doStep at t = %g: %s",
+                    inst->time, message);
+        memcpy(&inst->mv, &saved, sizeof saved);
+#if FMI_VERSION == 2
+        inst->mode = st == ST_DISCARD ? M_STEP_FAILED : M_ERROR;
+#else
+        if (st != ST_DISCARD) inst->mode = M_ERROR;
+#endif
+        return st;
+    }
+#else
     if (!rk4_integrate(&inst->mv, h, n)) {
         LOG_ERR(inst, "doStep at t = %g: the state is no longer finite (diverged); "
                 "the state before the step is kept", inst->time);
@@ -624,6 +662,7 @@ static Status core_do_step(Instance *inst, double t, double h)
         inst->mode = M_ERROR;
         return ST_ERROR;
     }
+#endif
     inst->time = t + h;
     return ST_OK;
 }

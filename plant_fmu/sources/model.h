@@ -67,4 +67,25 @@ ModelStatus model_event_update(ModelVariables *mv, double time, ModelEventInfo *
 int model_step_event(ModelVariables *mv, double time);
 #endif
 
+#if MODEL_DISCRETE
+/* Discrete-time units ([model] kind = "discrete" in variables.toml) have no
+ * continuous states and offer Co-Simulation only. What they remember between
+ * steps is ModelMemory (declared by the model in model_memory.h, plain data:
+ * no pointers), the member `memory` of ModelVariables, so FMU states and their
+ * serialisation hold it. model_evaluate computes the outputs from the current
+ * inputs and the memory (direct feedthrough) and must leave the memory as it
+ * is; model_initialize may set it up. */
+
+/* Called by doStep after model_check_step, with the FMU's time and the step
+ * size: commit the step (update the memory). Return MODEL_DISCARD, MODEL_ERROR
+ * or MODEL_FATAL (with *message) to refuse it; the variables are then restored. */
+ModelStatus model_do_step(ModelVariables *mv, double time, double h, const char **message);
+
+/* Called after model_evaluate whenever values are read: MODEL_OK, or
+ * MODEL_ERROR / MODEL_FATAL (with *message) when the outputs could not be
+ * computed; the read then fails with that message and the instance enters
+ * the error state. */
+ModelStatus model_output_status(const ModelVariables *mv, const char **message);
+#endif
+
 #endif /* FPT_MODEL_H */
