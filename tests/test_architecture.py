@@ -18,7 +18,7 @@ COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
     {"cosim.scenario", "cosim.plant", "cosim.me_integrator", "cosim.isolated", "cosim.results"},
     {"cosim.master", "cosim.fastloop", "cosim.plots", "cosim.probe"},
-    {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify"},
+    {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify", "cosim.export"},
     {"cosim.cli", "cosim.__main__"},
 )
 

@@ -23,6 +23,7 @@ COMMAND_MODULES: list[str] = [
     "cosim.cli.sweep",
     "cosim.cli.identify",
     "cosim.cli.warmup",
+    "cosim.cli.export",
 ]
 
 

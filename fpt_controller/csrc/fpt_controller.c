@@ -483,6 +483,7 @@ int fptc_tick(const int64_t ip[], const double fp[], const double mp[], const do
         out->iterations = iters;
         out->status = code;
         out->psi = tracking + control + lc;
+        out->grad_norm0 = g0;
         out->grad_norm = gn;
         ok = code != FPTC_DIVERGED && isfinite(out->psi);
         for (i = 0; i < n; i++)

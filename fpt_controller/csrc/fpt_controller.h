@@ -111,6 +111,7 @@ typedef struct {
     int iterations;     /* of the last solve */
     int status;         /* solver status of the last solve (FPTC_CONVERGED ...) */
     double psi;         /* Psi of the last solve */
+    double grad_norm0;  /* ||grad Psi|| at its start */
     double grad_norm;   /* ||grad Psi|| at its end */
 } FptcTick;
 
