@@ -101,3 +101,83 @@ def test_fpt_solve_equals_the_kernel(lib, name):
         np.testing.assert_allclose(rc, rp, rtol=0, atol=1e-12)
         worst = max(worst, float(np.max(np.abs(Xc - Xp))))
     print(f"{name}: max |X_c - X_numba| = {worst:.3g}")
+
+
+AFFINE = ('models.approx={f = {x = -266.6666666666667, v = 0.08, "x^2*v" = -1.3333333333333333, '
+          '"x^3" = -0.6666666666666666, "tanh(v/eps)" = -0.5}, g = {"1" = 1.3333333333333333, '
+          'x = 0.01}, x_range = [-3.0, 3.0]}')
+LIMITS = ("limits.u_min=-150", "limits.u_max=250", "limits.du_max=30000")
+TICKS = {
+    "paper": (),
+    "not-adaptive": ("tracker.adaptive=false",),
+    "tanh-limits": LIMITS + ("tracker.deformation=tanh",),
+    "affine-limits-adaptive": (AFFINE,) + LIMITS,
+    "affine-measured-shift": (AFFINE, "horizon.start=measured", "horizon.replan_every=3",
+                              "horizon.warm_shift=2", "tracker.t_on=0.02"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(TICKS))
+def test_the_tick_equals_the_python_loop(lib, case):
+    """fptc_tick step by step against the master's Python loop (initial_guess /
+    warm_start, the solver, the plan's differences, AdaptiveTracker.step) on the same
+    measured states: the same force, plan and deformed signal at every step."""
+    import ctypes
+
+    from conftest import RK4Plant
+    from cosim.fastloop import controller_arrays, kernel_arguments
+    from cosim.master import make_controller, make_nominal
+    from cosim.scenario import load_scenario
+    from fpt_controller import SOLVERS, initial_guess, warm_start
+
+    s = load_scenario(None, ["timing.t_end=0.25", *TICKS[case]])
+    approx, problem, tracker = make_controller(s)
+    solver = SOLVERS["fpt"](s.solver_options())
+    h, dt, G, R = s.horizon, s.timing.dt, s.horizon.G, s.horizon.replan_every
+    xnom = make_nominal(s, s.n_steps + G).positions
+    kind, opt, _r, cfg, *_w = kernel_arguments(solver, problem, 3 * (G - 2))
+    ip, fp, mp = controller_arrays(s, problem, tracker, kind)
+    mp = np.concatenate([mp, np.zeros(27 - mp.size)])
+    state = np.zeros(lib.fptc_state_size(G))
+    work = np.zeros(lib.fptc_work_size(G))
+    lib.fptc_reset(_p(state), G)
+    tick = Tick()
+    plant = RK4Plant(preset("exact"))
+    plan, xdd_prev, worst, saturated = None, None, 0.0, 0
+    for k in range(s.n_steps):
+        t = s.timing.t0 + k * dt
+        x, xd = plant.x, plant.v
+        j = k % R
+        if j == 0:
+            if plan is None:
+                x1, x2 = x, x + dt * xd
+                X0 = initial_guess(problem, x1, x2)
+            else:
+                x1, x2 = ((float(plan.x[R]), float(plan.x[R + 1])) if h.start == "chained"
+                          else (x, x + dt * xd))
+                X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
+            plan = solver.solve(problem, x1, x2, xnom[k:k + G], X0)
+            assert plan.success
+            px = plan.x.tolist()
+        x_opt = px[j]
+        xd_opt = (px[j + 1] - px[j]) * (1.0 / dt)
+        xdd_opt = (px[j + 2] - 2.0 * px[j + 1] + px[j]) * (1.0 / (dt * dt))
+        u = tracker.step(t, x, xd, x_opt, xd_opt, xdd_opt, xdd_prev)
+        window = np.ascontiguousarray(xnom[k:k + G])
+        code = lib.fptc_tick(_p(ip, "int64"), _p(fp), _p(mp), _p(cfg), _p(opt), _p(window), k,
+                             x, xd, _p(state), _p(work), ctypes.byref(tick))
+        assert code == 0
+        assert (tick.replanned, tick.saturated) == (j == 0, tracker.saturated), k
+        if j == 0:
+            assert tick.iterations == plan.iterations
+        for got, want in ((tick.u, u), (tick.x_opt, x_opt), (tick.xd_opt, xd_opt),
+                          (tick.xdd_opt, xdd_opt), (tick.xdd_des, tracker.xdd_des),
+                          (tick.r, tracker.r)):
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), k
+            worst = max(worst, abs(got - want))
+        saturated += tick.saturated
+        xdd_prev = plant.acceleration(u)
+        lib.fptc_commit(_p(state), xdd_prev)
+        plant.step(u, dt)
+    assert (saturated > 0) == ("limits" in case)          # the limits' path ran
+    print(f"{case}: max |difference| = {worst:.3g}, {saturated} steps saturated")
