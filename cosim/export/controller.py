@@ -283,9 +283,11 @@ def controller_folder(s, folder: str | Path) -> Path:
     return folder
 
 
-def export_controller(s, out: str | Path, fmi_version: int = 2) -> Path:
+def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) -> Path:
     """Build the controller FMU of the resolved scenario ``s`` (FMI ``fmi_version``) and
-    write it to ``out``; returns ``out``. UserError for what cannot be exported."""
+    write it to ``out``; returns ``out``. The build is cached in ``build_dir``
+    (default: ``controllers/`` in :func:`plant_fmu.default_cache_dir`). UserError for
+    what cannot be exported."""
     import tempfile
 
     import plant_fmu
@@ -297,8 +299,9 @@ def export_controller(s, out: str | Path, fmi_version: int = 2) -> Path:
     with tempfile.TemporaryDirectory(prefix="fpt-controller-") as tmp:
         folder = controller_folder(s, Path(tmp) / "fpt_controller")
         try:
-            built = plant_fmu.build_model(folder, fmi_version,
-                                          plant_fmu.default_cache_dir() / "controllers")
+            built = plant_fmu.build_model(
+                folder, fmi_version,
+                build_dir if build_dir is not None else plant_fmu.default_cache_dir() / "controllers")
         except plant_fmu.BuildError as exc:
             raise UserError(f"cannot build the controller FMU: {exc}") from None
     try:

@@ -1,0 +1,209 @@
+"""fpt-cosim export-controller: the controller FMU (FMI 2.0 and 3.0), built by the
+project's build step and loaded through FMPy, against fpt-cosim run."""
+
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from _fmu_driver import Driver, Unzipped
+from cosim.cli import main
+from cosim.export.controller import export_controller
+from cosim.master import run
+from cosim.scenario import load_scenario
+from fpt_controller import VanDerPol, preset
+
+SHORT = ["timing.t_end=0.5", "output.progress=off", "output.plots=false", "master.loop=compiled"]
+AFFINE = ('models.approx={f = {x = -266.6666666666667, v = 0.08, "x^2*v" = -1.3333333333333333, '
+          '"x^3" = -0.6666666666666666, "tanh(v/eps)" = -0.5}, g = {"1" = 1.3333333333333333, '
+          'x = 0.01}, x_range = [-3.0, 3.0]}')
+LIMITS = ["limits.u_min=-150", "limits.u_max=250", "limits.du_max=30000"]
+
+
+class OwnModel(VanDerPol):
+    """A model of one's own ("module:Class"), outside the family the FMU runs."""
+
+    def __init__(self):
+        import dataclasses
+
+        super().__init__(**dataclasses.asdict(preset("approx")))
+
+
+def _export(tmp_path, version, *overrides):
+    s = load_scenario(None, [*SHORT, *overrides])
+    return export_controller(s, tmp_path / f"controller{version}.fmu", version,
+                             build_dir=tmp_path / "build")
+
+
+def closed_loop(controller, plant, n, dt=1e-3, use_a=True, parameters=None):
+    """The controller FMU and a plant FMU in a plain FMPy loop: at t_k set x, v
+    into the controller, get u, set it into the plant, read the plant's a and set
+    it into the controller, step both. Returns the positions x_0 .. x_n and the
+    forces."""
+    slaves = []
+    for path in (controller, plant):
+        md = read_model_description(str(path))
+        cls = FMU2Slave if md.fmiVersion == "2.0" else FMU3Slave
+        fmu = cls(guid=md.guid, unzipDirectory=extract(str(path)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=md.modelName)
+        fmu.instantiate()
+        if md.fmiVersion == "2.0":
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+        else:
+            fmu.enterInitializationMode(startTime=0.0)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        get, set_ = (fmu.getReal, fmu.setReal) if md.fmiVersion == "2.0" else \
+            (fmu.getFloat64, fmu.setFloat64)
+        slaves.append((fmu, vr, get, set_))
+    (c, cvr, cget, cset), (p, pvr, pget, pset) = slaves
+    c.setBoolean([cvr["use_a"]], [use_a])
+    for name, value in (parameters or {}).items():
+        cset([cvr[name]], [value])
+    c.exitInitializationMode()
+    p.exitInitializationMode()
+    xs, us = [], []
+    for k in range(n):
+        t = k * dt
+        x, v = pget([pvr["x"], pvr["v"]])
+        cset([cvr["x"], cvr["v"]], [x, v])
+        u, = cget([cvr["u"]])
+        pset([pvr["u"]], [u])
+        cset([cvr["a"]], pget([pvr["a"]]))
+        c.doStep(t, dt)
+        p.doStep(t, dt)
+        xs.append(x)
+        us.append(u)
+    xs.append(pget([pvr["x"]])[0])
+    for fmu, *_ in slaves:
+        fmu.terminate()
+        fmu.freeInstance()
+    return np.array(xs), np.array(us)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_fmu_is_valid_and_loads(tmp_path, version):
+    path = _export(tmp_path, version)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.modelExchange is None and md.coSimulation is not None
+    assert float(md.defaultExperiment.stepSize) == 1e-3
+    names = {v.name: v for v in md.modelVariables}
+    assert {n: names[n].causality for n in ("x", "v", "a", "x_ref", "u", "x_opt")} == {
+        "x": "input", "v": "input", "a": "input", "x_ref": "input", "u": "output",
+        "x_opt": "output"}
+    # u depends on x, v, x_ref, not on a (no algebraic loop with the plant's a)
+    u = next(o for o in md.outputs if o.variable.name == "u")
+    assert sorted(d.name for d in u.dependencies) == ["v", "x", "x_ref"]
+    drv = Driver(Unzipped(path)).initialize(x=0.0, v=0.0)
+    assert math.isfinite(drv.get("u")[0])
+    drv.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_closed_loop_equals_fpt_cosim_run(tmp_path, version, build_fmu):
+    """The paper's scenario (0.5 s): the plant FMU and the controller FMU in a plain
+    FMPy loop move as in fpt-cosim run (the compiled loop), step by step."""
+    plant = build_fmu("vanderpol", version)
+    ref = run(load_scenario(None, [*SHORT, f"plant.fmu={plant}"]))
+    assert ref.ok and ref.loop == "compiled"
+    x, u = closed_loop(_export(tmp_path, version, f"plant.fmu={plant}"), plant, 500)
+    dx = np.max(np.abs(x[:500] - ref.steps["x"]))
+    print(f"FMI {version}: max |x_fmu - x_run| = {dx:.3g} m, "
+          f"max |u_fmu - u_run| = {np.max(np.abs(u - ref.steps['u'])):.3g} N")
+    assert dx <= 1e-9
+    np.testing.assert_allclose(u, ref.steps["u"], rtol=1e-9, atol=1e-9)
+
+
+def test_closed_loop_of_a_family_model_with_limits(tmp_path, build_fmu):
+    """A model of the family (state-dependent g, a tanh term), force and rate limits
+    that act, adaptivity on: the same closed loop as fpt-cosim run."""
+    plant = build_fmu("vanderpol", 2)
+    overrides = [f"plant.fmu={plant}", AFFINE, *LIMITS]
+    ref = run(load_scenario(None, [*SHORT, *overrides]))
+    assert ref.ok and ref.loop == "compiled" and np.sum(ref.steps["saturated"]) > 0
+    x, u = closed_loop(_export(tmp_path, 2, *overrides), plant, 500)
+    dx = np.max(np.abs(x[:500] - ref.steps["x"]))
+    print(f"family model, limits: max |x_fmu - x_run| = {dx:.3g} m")
+    assert dx <= 1e-9
+    assert np.min(u) >= -150.0 and np.max(u) <= 250.0
+
+
+def test_use_a_false_equals_a_run_without_a(tmp_path, build_fmu):
+    """use_a = false: the controller estimates the realised acceleration from v, as the
+    master does for a plant mapped without a."""
+    plant = build_fmu("vanderpol", 3)
+    overrides = [f"plant.fmu={plant}", 'plant.map={u="u",x="x",v="v",a=""}']
+    ref = run(load_scenario(None, [*SHORT, *overrides]))
+    assert ref.ok and ref.loop == "compiled"
+    x, _ = closed_loop(_export(tmp_path, 3, *overrides), plant, 500, use_a=False)
+    dx = np.max(np.abs(x[:500] - ref.steps["x"]))
+    print(f"use_a = false: max |x_fmu - x_run| = {dx:.3g} m")
+    assert dx <= 1e-9
+    with_a, _ = closed_loop(_export(tmp_path, 3, *overrides), plant, 500, use_a=True)
+    assert np.max(np.abs(with_a - x)) > 1e-9      # the flag changes the adaptation
+
+
+def test_past_the_nominal_the_last_point_is_held(tmp_path, build_fmu):
+    plant = build_fmu("vanderpol", 2)
+    path = _export(tmp_path, 2, "timing.t_end=0.05")
+    x, u = closed_loop(path, plant, 50 + 10 + 40)           # n_steps + G points, and beyond
+    assert np.all(np.isfinite(u))
+
+
+def _diverging(tmp_path, version):
+    return _export(tmp_path, version, "fpt.a_opt=-50", "timing.t_end=0.05")
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_diverged_horizon_is_an_error_with_the_masters_words(tmp_path, version):
+    ref = run(load_scenario(None, [*SHORT, "fpt.a_opt=-50", "timing.t_end=0.05"]))
+    assert ref.status == "controller_diverged"
+    drv = Driver(Unzipped(_diverging(tmp_path, version))).initialize()
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        for k in range(50):
+            drv.set(x=0.0, v=0.0)
+            drv.get("u")
+            drv.step(1e-3)
+    print(ref.message)
+    assert any(ref.message in m for m in drv.log.messages), drv.log.messages
+    drv.free()
+
+
+def test_a_step_of_another_size_is_refused(tmp_path):
+    drv = Driver(Unzipped(_export(tmp_path, 2))).initialize(x=0.0, v=0.0)
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        drv.step(2e-3)
+    assert any("is not the controller's sample time dt = 0.001" in m
+               for m in drv.log.messages), drv.log.messages
+    drv.free()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--config", "no/such/scenario.toml"], "no/such/scenario.toml"),
+    (["--set", "fpt.no_such_key=1"], "no_such_key"),
+    (["--set", "horizon.solver=newton"], "fpt solver only"),
+    (["--set", f"models.approx={__name__}:OwnModel"], "VanDerPol and the model family"),
+])
+def test_bad_input_is_one_message_and_exit_2(tmp_path, capsys, args, words):
+    out = tmp_path / "c.fmu"
+    assert main(["export-controller", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_the_command_writes_the_fmu(tmp_path, capsys):
+    out = tmp_path / "sub" / "controller.fmu"
+    assert main(["export-controller", "--out", str(out), "--fmi", "3", "--set",
+                 "timing.t_end=0.1"]) == 0
+    assert read_model_description(str(out)).fmiVersion == "3.0"
+    assert str(out) in capsys.readouterr().out
