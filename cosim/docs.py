@@ -16,8 +16,8 @@ import typing
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["TABLES", "scenario_table", "solvers_table", "metrics_table", "claims_table", "render",
-           "update"]
+__all__ = ["TABLES", "scenario_table", "solvers_table", "metrics_table", "claims_table",
+           "controller_fmu_table", "render", "update"]
 
 
 def _cell(text: str) -> str:
@@ -90,6 +90,23 @@ def claims_table() -> str:
     return "\n".join(rows)
 
 
+def controller_fmu_table() -> str:
+    """The variables of the controller FMU (``fpt-cosim export-controller``), with
+    their start values for the paper's scenario."""
+    from .export.controller import controller_variables
+    from .scenario import PAPER_SCENARIO
+
+    rows = ["| name | causality | type | unit | start (paper's scenario) | meaning |",
+            "|---|---|---|---|---|---|"]
+    for v in controller_variables(PAPER_SCENARIO):
+        start = v.get("start")
+        start = "-" if start is None else (str(start).lower() if isinstance(start, bool)
+                                           else repr(start))
+        rows.append(f"| `{v['name']}` | {v['causality']} | {v.get('type', 'Real')} | "
+                    f"{v.get('unit', '-')} | {start} | {_cell(v['description'])} |")
+    return "\n".join(rows)
+
+
 def _signals(which: str) -> Callable[[], str]:
     def table() -> str:
         from . import signals
@@ -104,6 +121,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "solvers": solvers_table,
     "metrics": metrics_table,
     "claims": claims_table,
+    "controller-fmu": controller_fmu_table,
     "step-columns": _signals("STEP_SIGNALS"),
     "horizon-columns": _signals("HORIZON_SIGNALS"),
 }

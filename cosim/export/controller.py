@@ -34,7 +34,8 @@ import numpy as np
 
 from ..errors import UserError
 
-__all__ = ["export_controller", "controller_folder", "c_library", "CSRC_DIR", "EXPORT_SOURCES"]
+__all__ = ["export_controller", "controller_folder", "controller_variables", "c_library",
+           "CSRC_DIR", "EXPORT_SOURCES", "UNBOUNDED"]
 
 CSRC_DIR = Path(__file__).resolve().parents[2] / "fpt_controller" / "csrc"
 #: The adapter and memory header of the controller FMU (package data of cosim.export).
@@ -118,7 +119,8 @@ def _variables(s, problem, tracker, solver) -> list[dict]:
 
     def real(name, vr, start, unit, description, **kw):
         return dict(name=name, vr=vr, causality="parameter", variability="fixed",
-                    start=float(start), unit=unit, description=description, **kw)
+                    start=float(start), description=description,
+                    **({"unit": unit} if unit else {}), **kw)
 
     def flag(name, vr, start, description):
         return dict(name=name, vr=vr, type="Boolean", causality="parameter",
@@ -187,9 +189,9 @@ def _variables(s, problem, tracker, solver) -> list[dict]:
              f"(-{UNBOUNDED!r}: always)"),
         flag("tanh_deformation", 134, tracker.deformation == "tanh", "the tanh deformation "
              "instead of eq. (8a)"),
-        real("tanh_k", 135, tracker.tanh_k, "1", "K of the tanh deformation"),
+        real("tanh_k", 135, tracker.tanh_k, "m/s2", "K of the tanh deformation"),
         real("tanh_b", 136, tracker.tanh_b, "1", "B of the tanh deformation", min=-1.0, max=1.0),
-        real("tanh_a", 137, tracker.tanh_a, "1", "A of the tanh deformation"),
+        real("tanh_a", 137, tracker.tanh_a, None, "A of the tanh deformation (s2/m)"),
         real("u_min", 140, _finite(lim.u_min), "N", f"smallest force (-{UNBOUNDED!r}: none)"),
         real("u_max", 141, _finite(lim.u_max), "N", f"largest force ({UNBOUNDED!r}: none)"),
         real("du_max", 142, _finite(lim.du_max), "N/s", "largest change of the force per "
@@ -199,6 +201,17 @@ def _variables(s, problem, tracker, solver) -> list[dict]:
         flag("external_nominal", 151, False, "follow the input x_ref (held over the horizon) "
              "instead of the nominal compiled in"),
     ]
+
+
+def controller_variables(s) -> list[dict]:
+    """The controller FMU's variables for the resolved scenario ``s`` (rows of its
+    ``variables.toml``; docs/export.md shows them for the paper's scenario)."""
+    from fpt_controller.solvers import SOLVERS
+
+    from ..master import make_controller
+
+    _approx, problem, tracker = make_controller(s)
+    return _variables(s, problem, tracker, SOLVERS["fpt"](s.solver_options("fpt")))
 
 
 def _toml(rows: list[dict], s) -> str:
