@@ -1,0 +1,24 @@
+/* Benchmark only: fptc_solve on the same horizon `repeats` times, X reset from
+ * X0 before each, timed inside C (no ctypes call per solve); seconds per solve. */
+#define _POSIX_C_SOURCE 199309L
+#include <string.h>
+#include <time.h>
+
+#include "fpt_controller.h"
+
+double fptc_bench_solve(const double X0[], double X[], int n, double x1, double x2,
+                        const double xn[], const double cfg[], const double opt[], double vec[],
+                        double co[], double res[], int repeats)
+{
+    struct timespec a, b;
+    int r, status;
+    double g0, gn, tr, ct, lc;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    for (r = 0; r < repeats; r++) {
+        memcpy(X, X0, sizeof(double) * (size_t)n);
+        fptc_solve(X, n, x1, x2, xn, cfg, opt, vec, co, NULL, res, &status, &g0, &gn, &tr, &ct,
+                   &lc);
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    return ((double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec)) / repeats;
+}
