@@ -39,7 +39,7 @@ def _export(tmp_path, version, *overrides):
                              build_dir=tmp_path / "build")
 
 
-def closed_loop(controller, plant, n, dt=1e-3, use_a=True, parameters=None):
+def closed_loop(controller, plant, n, dt=1e-3, use_a=True, parameters=None, x_ref=None):
     """The controller FMU and a plant FMU in a plain FMPy loop: at t_k set x, v
     into the controller, get u, set it into the plant, read the plant's a and set
     it into the controller, step both. Returns the positions x_0 .. x_n and the
@@ -61,7 +61,9 @@ def closed_loop(controller, plant, n, dt=1e-3, use_a=True, parameters=None):
             (fmu.getFloat64, fmu.setFloat64)
         slaves.append((fmu, vr, get, set_))
     (c, cvr, cget, cset), (p, pvr, pget, pset) = slaves
-    c.setBoolean([cvr["use_a"]], [use_a])
+    c.setBoolean([cvr["use_a"], cvr["external_nominal"]], [use_a, x_ref is not None])
+    if x_ref is not None:
+        cset([cvr["x_ref"]], [x_ref])
     for name, value in (parameters or {}).items():
         cset([cvr[name]], [value])
     c.exitInitializationMode()
@@ -148,6 +150,20 @@ def test_use_a_false_equals_a_run_without_a(tmp_path, build_fmu):
     assert np.max(np.abs(with_a - x)) > 1e-9      # the flag changes the adaptation
 
 
+def test_an_external_nominal_is_held_over_the_horizon(tmp_path, build_fmu):
+    """external_nominal: x_ref held over every horizon is the nominal; with a nominal
+    that is constant anyway the closed loop is the one of the nominal compiled in."""
+    plant = build_fmu("vanderpol", 2)
+    path = _export(tmp_path, 2, 'nominal.shape="step"', "nominal.offset=0.2",
+                   "nominal.start=10.0", "timing.t_end=0.3")
+    inside, _ = closed_loop(path, plant, 300)
+    outside, _ = closed_loop(path, plant, 300, x_ref=0.2)
+    np.testing.assert_array_equal(outside, inside)
+    assert inside[-1] > 0.05                         # it does move towards 0.2
+    elsewhere, _ = closed_loop(path, plant, 300, x_ref=-0.2)
+    assert elsewhere[-1] < -0.05
+
+
 def test_past_the_nominal_the_last_point_is_held(tmp_path, build_fmu):
     plant = build_fmu("vanderpol", 2)
     path = _export(tmp_path, 2, "timing.t_end=0.05")
@@ -207,3 +223,29 @@ def test_the_command_writes_the_fmu(tmp_path, capsys):
                  "timing.t_end=0.1"]) == 0
     assert read_model_description(str(out)).fmiVersion == "3.0"
     assert str(out) in capsys.readouterr().out
+
+
+def test_fmpy_compile_rebuilds_the_controller(tmp_path, build_fmu):
+    """The sources in the FMU are complete: `fmpy compile` (CMake) rebuilds a binary
+    that drives the plant as the built one does."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake is not installed, and `fmpy compile` needs it (pip install cmake)")
+    plant = build_fmu("vanderpol", 2)
+    built = _export(tmp_path, 2, "timing.t_end=0.1")
+    bare = tmp_path / "bare.fmu"
+    with zipfile.ZipFile(built) as zin, zipfile.ZipFile(bare, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item))
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(bare)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert validate_fmu(str(bare)) == []
+    a, _ = closed_loop(built, plant, 100)
+    b, _ = closed_loop(bare, plant, 100)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
