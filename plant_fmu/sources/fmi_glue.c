@@ -1,7 +1,8 @@
 /*
  * FMI glue shared by every model in plant_fmu: one source for FMI 2.0 and
  * FMI 3.0 (FMI_VERSION, set in the generated model_variables.h), Model
- * Exchange and Co-Simulation.
+ * Exchange and Co-Simulation; for discrete-time models (MODEL_DISCRETE)
+ * Co-Simulation only, each doStep one model_do_step instead of RK4 steps.
  *
  * Layout:
  *   1. the instance, its modes, logging and argument checks;
