@@ -242,6 +242,7 @@ def controller_folder(s, folder: str | Path) -> Path:
 
     from ..fastloop import controller_arrays, kernel_arguments
     from ..master import make_controller, make_nominal, make_plant
+    from ..plant import FMUError
 
     h = s.horizon
     if h.solver != "fpt":
@@ -264,6 +265,9 @@ def controller_folder(s, folder: str | Path) -> Path:
     try:
         plant.reset(s.timing.t0)
         x_start, xd_start, _ = plant.outputs()
+    except FMUError as exc:
+        raise UserError(f"export-controller: the plant's initial state (the start of the "
+                        f"nominal) cannot be read: {exc}") from None
     finally:
         plant.close()
     positions = np.ascontiguousarray(make_nominal(s, s.n_steps + G, x_start, xd_start).positions,

@@ -249,3 +249,13 @@ def test_fmpy_compile_rebuilds_the_controller(tmp_path, build_fmu):
     a, _ = closed_loop(built, plant, 100)
     b, _ = closed_loop(bare, plant, 100)
     np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+
+
+def test_a_plant_that_fails_to_start_is_one_message(tmp_path, capsys, build_fmu):
+    faulty = build_fmu("faulty", 2)
+    out = tmp_path / "c.fmu"
+    assert main(["export-controller", "--out", str(out), "--set", f"plant.fmu={faulty}",
+                 "--set", "plant.parameters={fail_init=true}"]) == 2
+    err = capsys.readouterr().err
+    assert "initial state" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -12,7 +12,7 @@ import pytest
 from conftest import family_members
 from cosim import fastloop
 from cosim.export.controller import CSRC_DIR, Tick, c_library
-from fpt_controller import AdaptiveTracker, FPTOptions, HorizonProblem, preset
+from fpt_controller import FPTOptions, HorizonProblem, preset
 from fpt_controller.solvers import FPTSolver, _kernels
 from fpt_controller.solvers.base import _kernel_config
 
