@@ -70,6 +70,10 @@ def c_library(out_dir=None) -> ctypes.CDLL:
     lib.fptc_solve.restype = ctypes.c_int
     lib.fptc_solve.argtypes = [_D, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _D, _D,
                                _D, _D, _D, _D, _INT, _D, _D, _D, _D, _D]
+    lib.fptc_newton.restype = ctypes.c_int
+    lib.fptc_newton.argtypes = [_D, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _D, _D,
+                                _D, ctypes.c_int, _D, _D, _D, ctypes.c_int, ctypes.c_char_p, _D,
+                                _D, _INT, _D, _D, _D, _D, _D]
     lib.fptc_tick.restype = ctypes.c_int
     lib.fptc_tick.argtypes = [_I64, _D, _D, _D, _D, _D, ctypes.c_int64, ctypes.c_double,
                               ctypes.c_double, _D, _D, ctypes.POINTER(Tick)]

@@ -153,10 +153,10 @@ static Model model(double a, double v, double u, const double cfg[])
 
 #define CO(r, j) co[(r) * m + (j)]
 
-/* _kernels._gradient_coefficients (whole = true) */
+/* _kernels._gradient_coefficients */
 static double gradient_coefficients(const double X[], int n, double x1, double x2,
                                     const double xn[], const double cfg[], double g[],
-                                    double co[])
+                                    double co[], int whole_powers)
 {
     const int m = n / 3;
     const double dt = cfg[0], ax = cfg[1], alx = cfg[2], au = cfg[3], alu = cfg[4], bu = cfg[5],
@@ -164,7 +164,8 @@ static double gradient_coefficients(const double X[], int n, double x1, double x
     const double dt2 = dt * dt;
     const double cx = (alx * (alx - 1.0)) / (ax * ax);
     const double cu = ((bu * alu) * (alu - 1.0)) / (au * au);
-    const int kx = whole(alx - 2.0), ku = whole(alu - 2.0);
+    const int kx = whole_powers ? whole(alx - 2.0) : -1;
+    const int ku = whole_powers ? whole(alu - 2.0) : -1;
     double acc = 0.0, a = x1, b = x2;
     int j, i;
     for (j = 0; j < m; j++) {
@@ -286,7 +287,7 @@ int fptc_solve(double X[], int n, double x1, double x2, const double xn[], const
     const int iters = (int)opt[FPTC_ITERATIONS];
     const int jacobian = opt[FPTC_PRECONDITIONER] == 0.0;
     double *g = vec, *h = jacobian ? vec + n : vec;
-    double gn = gradient_coefficients(X, n, x1, x2, xn, cfg, g, co);
+    double gn = gradient_coefficients(X, n, x1, x2, xn, cfg, g, co, 1);
     int k = 0, code = FPTC_MAX_ITER, it, i;
     *g0 = gn;
     if (hist) hist[0] = gn;
@@ -302,7 +303,7 @@ int fptc_solve(double X[], int n, double x1, double x2, const double xn[], const
                 const double s = ((slope * (a_opt * hn + xi) + offset) - xi) / hn;
                 for (i = 0; i < n; i++) X[i] += s * h[i];
             }
-            gn = gradient_coefficients(X, n, x1, x2, xn, cfg, g, co);
+            gn = gradient_coefficients(X, n, x1, x2, xn, cfg, g, co, 1);
             k = it + 1;
             if (hist) hist[k] = gn;
             if (!isfinite(gn) || gn > limit) {
@@ -319,6 +320,395 @@ int fptc_solve(double X[], int n, double x1, double x2, const double xn[], const
     *status = code;
     *gn_out = gn;
     return k;
+}
+
+/* ------------------------------------------------------------------ the Newton kernel */
+
+/* _kernels._spow */
+static double spow(double x, double p)
+{
+    if (x == 0.0) return 0.0;
+    if (x > 0.0) return pow(x, p);
+    return -pow(-x, p);
+}
+
+/* _kernels._gradient */
+static double gradient(const double X[], int n, double x1, double x2, const double xn[],
+                       const double cfg[], double g[])
+{
+    const int m = n / 3;
+    const double dt = cfg[0], ax = cfg[1], alx = cfg[2], au = cfg[3], alu = cfg[4], bu = cfg[5],
+                 wt = cfg[6];
+    const double dt2 = dt * dt;
+    double a = x1, b = x2, acc = 0.0;
+    int i, j;
+    for (i = 0; i < m; i++) g[i] = 0.0;
+    for (j = 0; j < m; j++) {
+        const double c = X[j], u = X[m + j], lam = X[2 * m + j];
+        const double v = (b - a) / dt;
+        const Model md = model(a, v, u, cfg);
+        const double s = u / au;
+        if (j >= 2) g[j - 2] += lam * ((-dt2) * md.fx + dt * md.fxd);
+        if (j >= 1) g[j - 1] += lam * ((-dt) * md.fxd);
+        g[m + j] = ((bu * alu) / au) * spow(s, alu - 1.0) - (lam * dt2) * md.fu;
+        g[2 * m + j] = ((c - b) - (b - a)) - dt2 * md.f;
+        a = b;
+        b = c;
+    }
+    for (i = 0; i < m; i++) {
+        const double e = (xn[i + 2] - X[i]) / ax;
+        const double w = i == m - 1 ? 1.0 + wt : 1.0;
+        const double l2 = i + 2 < m ? X[2 * m + i + 2] : 0.0;
+        const double l1 = i + 1 < m ? X[2 * m + i + 1] : 0.0;
+        const double l0 = X[2 * m + i];
+        g[i] += (((-w) * alx) / ax) * spow(e, alx - 1.0);
+        g[i] += (l2 - l1) - (l1 - l0);
+    }
+    for (i = 0; i < n; i++) acc += g[i] * g[i];
+    return sqrt(acc);
+}
+
+/* _kernels._floor_into */
+static double floor_into(const double X[], int n, double x1, double x2, const double xn[],
+                         const double cfg[], double rx[])
+{
+    const int m = n / 3;
+    const double dt = cfg[0], ax = cfg[1], alx = cfg[2], au = cfg[3], alu = cfg[4], bu = cfg[5],
+                 wt = cfg[6];
+    const double dt2 = dt * dt;
+    double acc = 0.0;
+    int j;
+    for (j = 0; j < m; j++) rx[j] = 0.0;
+    for (j = 0; j < m; j++) {
+        const double a = j == 0 ? x1 : (j == 1 ? x2 : X[j - 2]);
+        const double b = j == 0 ? x2 : X[j - 1];
+        const double c = X[j], u = X[m + j], lam = X[2 * m + j];
+        const double v = (b - a) / dt;
+        const Model md = model(a, v, u, cfg);
+        const double w = j == m - 1 ? 1.0 + wt : 1.0;
+        double ru, rc;
+        if (j >= 2) rx[j - 2] += fabs(lam * ((1.0 - dt2 * md.fx) + dt * md.fxd));
+        if (j >= 1) rx[j - 1] += fabs(lam * (2.0 + dt * md.fxd));
+        rx[j] += fabs(lam) + ((w * alx) / ax) * pow(fabs((xn[j + 2] - c) / ax), alx - 1.0);
+        ru = ((bu * alu) / au) * pow(fabs(u / au), alu - 1.0) + fabs((lam * dt2) * md.fu);
+        rc = ((fabs(c) + 2.0 * fabs(b)) + fabs(a)) + dt2 * fabs(md.f);
+        acc += ru * ru + rc * rc;
+    }
+    for (j = 0; j < m; j++) acc += rx[j] * rx[j];
+    return 2.220446049250313e-16 * sqrt(acc);
+}
+
+/* _kernels._bounded */
+static int bounded_cfg(const double cfg[])
+{
+    return cfg[FPTC_BOUNDS] > -INFINITY || cfg[FPTC_BOUNDS + 1] < INFINITY;
+}
+
+/* _kernels._box */
+static double box(const double X[], int n, double g[], const double cfg[], char active[])
+{
+    const int m = n / 3;
+    const double lo = cfg[FPTC_BOUNDS], hi = cfg[FPTC_BOUNDS + 1];
+    double acc = 0.0;
+    int i, j;
+    for (j = 0; j < m; j++) {
+        const double u = X[m + j];
+        const double v = u - g[m + j];
+        active[j] = 1;
+        if (v < lo) g[m + j] = u - lo;
+        else if (v > hi) g[m + j] = u - hi;
+        else active[j] = 0;
+    }
+    for (i = 0; i < n; i++) acc += g[i] * g[i];
+    return sqrt(acc);
+}
+
+/* _kernels._residual */
+static double residual(const double X[], int n, double x1, double x2, const double xn[],
+                       const double cfg[], double g[], char active[])
+{
+    double gn = gradient(X, n, x1, x2, xn, cfg, g);
+    if (bounded_cfg(cfg)) gn = box(X, n, g, cfg, active);
+    return gn;
+}
+
+/* the band storage: row r, column c of the matrix at B(r, c - r + kl) */
+#define BW (3 * kl + 1)
+#define B(r, c) Bm[(r) * BW + (c)]
+
+static void band_add(double Bm[], int kl, int r, int c, double v) { B(r, c - r + kl) += v; }
+
+/* _kernels._assemble */
+static void assemble(const double co[], int m, double Bm[], int kl)
+{
+    const int n = 3 * m;
+    int i, j;
+    for (i = 0; i < n * BW; i++) Bm[i] = 0.0;
+    for (j = 0; j < m; j++) {
+        const int pu = 3 * j, pl = 3 * j + 1, pc = 3 * j + 2;
+        band_add(Bm, kl, pc, pc, CO(0, j));
+        band_add(Bm, kl, pu, pu, CO(1, j));
+        band_add(Bm, kl, pl, pc, 1.0);
+        band_add(Bm, kl, pc, pl, 1.0);
+        band_add(Bm, kl, pl, pu, CO(6, j));
+        band_add(Bm, kl, pu, pl, CO(6, j));
+        if (j >= 1) {
+            const int pb = 3 * (j - 1) + 2;
+            band_add(Bm, kl, pl, pb, CO(3, j));
+            band_add(Bm, kl, pb, pl, CO(3, j));
+            band_add(Bm, kl, pb, pb, CO(7, j));
+            band_add(Bm, kl, pb, pu, CO(9, j));
+            band_add(Bm, kl, pu, pb, CO(9, j));
+        }
+        if (j >= 2) {
+            const int pa = 3 * (j - 2) + 2, pb = 3 * (j - 1) + 2;
+            band_add(Bm, kl, pa, pa, CO(4, j));
+            band_add(Bm, kl, pa, pb, CO(5, j));
+            band_add(Bm, kl, pb, pa, CO(5, j));
+            band_add(Bm, kl, pl, pa, CO(2, j));
+            band_add(Bm, kl, pa, pl, CO(2, j));
+            band_add(Bm, kl, pa, pu, CO(8, j));
+            band_add(Bm, kl, pu, pa, CO(8, j));
+        }
+    }
+}
+
+/* _kernels._band_solve */
+static int band_solve(double Bm[], int kl, int n, double rhs[], double x[])
+{
+    const int ku = kl;
+    int ju = 0, k, i, j;
+    for (k = 0; k < n; k++) {
+        const int last = n - 1 < k + kl ? n - 1 : k + kl;
+        int p = k;
+        double best = fabs(B(k, kl)), piv;
+        for (i = k + 1; i <= last; i++) {
+            const double val = fabs(B(i, k - i + kl));
+            if (val > best) {
+                best = val;
+                p = i;
+            }
+        }
+        if (!(best > 0.0) || !isfinite(best)) return 0;
+        {
+            const int reach = n - 1 < p + ku ? n - 1 : p + ku;
+            ju = ju > reach ? ju : reach;
+        }
+        if (p != k) {
+            double t;
+            for (j = k; j <= ju; j++) {
+                t = B(k, j - k + kl);
+                B(k, j - k + kl) = B(p, j - p + kl);
+                B(p, j - p + kl) = t;
+            }
+            t = rhs[k];
+            rhs[k] = rhs[p];
+            rhs[p] = t;
+        }
+        piv = B(k, kl);
+        for (i = k + 1; i <= last; i++) {
+            const double l = B(i, k - i + kl) / piv;
+            if (l != 0.0) {
+                B(i, k - i + kl) = 0.0;
+                for (j = k + 1; j <= ju; j++) B(i, j - i + kl) -= l * B(k, j - k + kl);
+                rhs[i] -= l * rhs[k];
+            }
+        }
+    }
+    for (k = n - 1; k >= 0; k--) {
+        double acc = rhs[k];
+        const int jmax = n - 1 < k + kl + ku ? n - 1 : k + kl + ku;
+        for (j = k + 1; j <= jmax; j++) acc -= B(k, j - k + kl) * x[j];
+        x[k] = acc / B(k, kl);
+    }
+    return 1;
+}
+
+/* _kernels._polish */
+static double polish(double X[], int n, double g[], double gn, double x1, double x2,
+                     const double xn[], const double cfg[], const double co[], double Xp[],
+                     double gp[], double diag[], double off[], double rhs[], double cap,
+                     char active[])
+{
+    const int m = n / 3;
+    double gpn, cmax_old = 0.0, cmax_new = 0.0;
+    int i, j;
+    for (i = 0; i < m; i++) {
+        diag[i] = (CO(0, i) + (i + 2 < m ? CO(4, i + 2) : 0.0)) + (i + 1 < m ? CO(7, i + 1) : 0.0);
+        off[i] = i + 2 < m ? CO(5, i + 2) : 0.0;
+        rhs[i] = -g[i];
+    }
+    for (i = 1; i < m; i++) {
+        double w;
+        if (diag[i - 1] == 0.0) return gn;
+        w = off[i - 1] / diag[i - 1];
+        diag[i] -= w * off[i - 1];
+        rhs[i] -= w * rhs[i - 1];
+    }
+    if (diag[m - 1] == 0.0) return gn;
+    rhs[m - 1] /= diag[m - 1];
+    for (i = m - 2; i >= 0; i--) rhs[i] = (rhs[i] - off[i] * rhs[i + 1]) / diag[i];
+    for (i = 0; i < n; i++) Xp[i] = X[i];
+    for (i = 0; i < m; i++) {
+        if (!isfinite(rhs[i])) return gn;
+        Xp[i] += rhs[i];
+    }
+    gpn = residual(Xp, n, x1, x2, xn, cfg, gp, active);
+    for (j = 0; j < m; j++) {
+        const double o = fabs(g[2 * m + j]), w = fabs(gp[2 * m + j]);
+        cmax_old = o > cmax_old ? o : cmax_old;
+        cmax_new = w > cmax_new ? w : cmax_new;
+    }
+    if (isfinite(gpn) && gpn < gn && cmax_new <= (cap > cmax_old ? cap : cmax_old)) {
+        for (i = 0; i < n; i++) {
+            X[i] = Xp[i];
+            g[i] = gp[i];
+        }
+        return gpn;
+    }
+    return gn;
+}
+
+/* _kernels.newton_solve_kernel (record = false) */
+int fptc_newton(double X[], int n, double x1, double x2, const double xn[], const double cfg[],
+                const double opt[], const double regs[], int nregs, double vec[], double co[],
+                double band[], int kl, char flags[], double hist[], double res[], int *status,
+                double *g0, double *gn_out, double *tracking, double *control, double *lc)
+{
+    const int m = n / 3;
+    const double tol = opt[FPTC_NT_TOL], armijo = opt[FPTC_NT_ARMIJO];
+    const double min_step = opt[FPTC_NT_MIN_STEP], div_factor = opt[FPTC_NT_DIVERGENCE];
+    const int use_polish = opt[FPTC_NT_POLISH] != 0.0, use_floor = opt[FPTC_NT_FLOOR] != 0.0;
+    const double polish_cap = opt[FPTC_NT_POLISH_CAP];
+    int max_iter = (int)opt[FPTC_NT_MAX_ITER];
+    double *g = vec, *gt = vec + n, *Xt = vec + 2 * n, *rhs = vec + 3 * n, *dp = vec + 4 * n,
+           *sign = vec + 5 * n, *diag = vec + 6 * n, *off = vec + 7 * n;
+    double *Bw = band;
+    char *active = flags, *act_t = flags + m;
+    const int bounded = bounded_cfg(cfg);
+    const double lo = cfg[FPTC_BOUNDS], hi = cfg[FPTC_BOUNDS + 1];
+    double gn, limit;
+    int it = 0, code = -1, i, j, r, q;
+    for (j = 0; j < m; j++) {
+        sign[3 * j] = 1.0;
+        sign[3 * j + 1] = -1.0;
+        sign[3 * j + 2] = 1.0;
+    }
+    gn = residual(X, n, x1, x2, xn, cfg, g, active);
+    *g0 = gn;
+    if (hist) hist[0] = gn;
+    if (!isfinite(gn)) {
+        code = FPTC_DIVERGED;
+        max_iter = 0;
+    }
+    limit = div_factor * (gn >= 1e-300 ? gn : 1e-300);
+    while (it < max_iter) {
+        int accepted = 0;
+        double gtn = 0.0;
+        if (gn <= tol) {
+            code = FPTC_CONVERGED;
+            break;
+        }
+        gradient_coefficients(X, n, x1, x2, xn, cfg, g, co, 0);
+        if (bounded) box(X, n, g, cfg, active);
+        for (r = 0; r < nregs + 1; r++) {
+            const double delta = r == 0 ? 0.0 : regs[r - 1];
+            int finite = 1;
+            double t;
+            assemble(co, m, Bw, kl);
+            if (bounded) {
+                for (j = 0; j < m; j++) {
+                    if (active[j]) {
+                        const int p = 3 * j;
+                        const int q0 = p - kl > 0 ? p - kl : 0, q1 = n < p + kl + 1 ? n : p + kl + 1;
+                        for (q = q0; q < q1; q++) Bw[p * BW + q - p + kl] = 0.0;
+                        Bw[p * BW + kl] = 1.0;
+                    }
+                }
+            }
+            if (delta != 0.0) {
+                for (i = 0; i < n; i++) Bw[i * BW + kl] += delta * sign[i];
+                if (bounded)
+                    for (j = 0; j < m; j++)
+                        if (active[j]) Bw[3 * j * BW + kl] = 1.0;
+            }
+            for (i = 0; i < m; i++) {
+                rhs[3 * i + 2] = -g[i];
+                rhs[3 * i] = -g[m + i];
+                rhs[3 * i + 1] = -g[2 * m + i];
+            }
+            if (!band_solve(Bw, kl, n, rhs, dp)) continue;
+            for (i = 0; i < n; i++) {
+                if (!isfinite(dp[i])) {
+                    finite = 0;
+                    break;
+                }
+            }
+            if (!finite) continue;
+            t = 1.0;
+            while (t >= min_step) {
+                for (i = 0; i < m; i++) {
+                    Xt[i] = X[i] + t * dp[3 * i + 2];
+                    Xt[m + i] = X[m + i] + t * dp[3 * i];
+                    Xt[2 * m + i] = X[2 * m + i] + t * dp[3 * i + 1];
+                }
+                if (bounded) {
+                    for (i = 0; i < m; i++) {
+                        const double uc = Xt[m + i] >= lo ? Xt[m + i] : lo;
+                        Xt[m + i] = uc <= hi ? uc : hi;
+                    }
+                }
+                gtn = residual(Xt, n, x1, x2, xn, cfg, gt, act_t);
+                if (isfinite(gtn) && gtn * gtn <= ((1.0 - (2.0 * armijo) * t) * gn) * gn) {
+                    accepted = 1;
+                    break;
+                }
+                t *= 0.5;
+            }
+            if (accepted) break;
+        }
+        if (accepted) {
+            const int slow = gtn > 0.5 * gn;
+            for (i = 0; i < n; i++) {
+                X[i] = Xt[i];
+                g[i] = gt[i];
+            }
+            gn = gtn;
+            it += 1;
+            if (hist) hist[it] = gn;
+            if (gn > limit) {
+                code = FPTC_DIVERGED;
+                break;
+            }
+            if (!slow || gn <= tol || it >= max_iter) continue;
+        }
+        if (use_polish && gn <= floor_into(X, n, x1, x2, xn, cfg, diag)) {
+            double gpn;
+            gradient_coefficients(X, n, x1, x2, xn, cfg, g, co, 0);
+            if (bounded) box(X, n, g, cfg, active);
+            gpn = polish(X, n, g, gn, x1, x2, xn, cfg, co, Xt, gt, diag, off, rhs, polish_cap,
+                         act_t);
+            if (gpn < 0.5 * gn) {
+                gn = gpn;
+                it += 1;
+                if (hist) hist[it] = gn;
+                continue;
+            }
+        }
+        if (use_floor && gn <= floor_into(X, n, x1, x2, xn, cfg, diag)) {
+            code = FPTC_FLOOR;
+            break;
+        }
+        if (!accepted) {
+            code = FPTC_SINGULAR;
+            break;
+        }
+    }
+    if (code < 0) code = gn <= tol ? FPTC_CONVERGED : FPTC_MAX_ITER;
+    finish(X, n, x1, x2, xn, cfg, res, tracking, control, lc);
+    *status = code;
+    *gn_out = gn;
+    return it;
 }
 
 /* ------------------------------------------------------------------ one tick */

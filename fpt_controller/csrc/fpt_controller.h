@@ -19,6 +19,8 @@
 #define FPTC_CONVERGED 0
 #define FPTC_MAX_ITER 1
 #define FPTC_DIVERGED 2
+#define FPTC_SINGULAR 3
+#define FPTC_FLOOR 4     /* converged at the round-off floor */
 
 /* cfg: dt, A_x, alpha_x, A_u, alpha_u, B_u, w_T, then the model block
  * (_kernels.model_block), then the control bounds. */
@@ -44,6 +46,18 @@
 #define FPTC_PRECONDITIONER 6
 #define FPTC_DIVERGENCE 7
 #define FPTC_OPT_SIZE 8
+
+/* opt of the newton kernel (_kernels.newton_options). */
+#define FPTC_NT_TOL 0
+#define FPTC_NT_MAX_ITER 1
+#define FPTC_NT_ARMIJO 2
+#define FPTC_NT_MIN_STEP 3
+#define FPTC_NT_DIVERGENCE 4
+#define FPTC_NT_POLISH 5
+#define FPTC_NT_POLISH_CAP 6
+#define FPTC_NT_FLOOR 7
+/* Half band width of the newton kernel's KKT matrix (fpt_controller.problem.BANDWIDTH). */
+#define FPTC_BANDWIDTH 5
 
 /* ip, the integer settings of the compiled loop (cosim.fastloop I_*). */
 #define FPTC_I_N 0
@@ -124,6 +138,16 @@ int fptc_solve(double X[], int n, double x1, double x2, const double xn[], const
                const double opt[], double vec[], double co[], double hist[], double res[],
                int *status, double *g0, double *gn, double *tracking, double *control,
                double *lc);
+
+/* The damped (with control bounds in cfg, semismooth) Newton solver on one
+ * horizon, as _kernels.newton_solve_kernel: opt from newton_options, regs the
+ * nregs regularisation shifts; vec has 8 n doubles, co 10 (G - 2), band
+ * n (3 kl + 1) (kl the half band width, FPTC_BANDWIDTH), flags 2 (G - 2)
+ * chars. The rest as fptc_solve. */
+int fptc_newton(double X[], int n, double x1, double x2, const double xn[], const double cfg[],
+                const double opt[], const double regs[], int nregs, double vec[], double co[],
+                double band[], int kl, char flags[], double hist[], double res[], int *status,
+                double *g0, double *gn, double *tracking, double *control, double *lc);
 
 /* Clear the state of a controller of horizon G before its first tick. */
 void fptc_reset(double state[], int G);

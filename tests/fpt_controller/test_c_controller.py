@@ -103,6 +103,69 @@ def test_fpt_solve_equals_the_kernel(lib, name):
     print(f"{name}: max |X_c - X_numba| = {worst:.3g}")
 
 
+def _newton_both(lib, problem, options, x1, x2, xn, X0):
+    import ctypes
+
+    from fpt_controller.problem import BANDWIDTH
+    from fpt_controller.solvers import NewtonSolver
+
+    solver = NewtonSolver(options)
+    cfg = _kernel_config(problem)
+    opt, regs = solver.kernel_options(_kernels)
+    n = X0.size
+    Xp = X0.copy()
+    vec, co, band, flags = _kernels.newton_workspace(n, BANDWIDTH)
+    hist = np.zeros(options.max_iter + 1)
+    res = np.zeros(n // 3)
+    py = _kernels.newton_solve_kernel(Xp, x1, x2, xn, cfg, opt, regs, vec, co, band, flags, hist,
+                                      np.empty((1, 1)), False, res)
+    Xc = X0.copy()
+    vc, cc, bc = np.zeros(8 * n), np.zeros(10 * n // 3), np.zeros(n * (3 * BANDWIDTH + 1))
+    fc = ctypes.create_string_buffer(2 * n // 3)
+    hc, rc = np.zeros(options.max_iter + 1), np.zeros(n // 3)
+    status = ctypes.c_int()
+    out = [ctypes.c_double() for _ in range(5)]
+    regs = np.ascontiguousarray(regs, dtype=float)
+    k = lib.fptc_newton(_p(Xc), n, x1, x2, _p(xn), _p(cfg), _p(opt), _p(regs), regs.size,
+                        _p(vc), _p(cc), _p(bc), BANDWIDTH, fc, _p(hc), _p(rc),
+                        ctypes.byref(status), *(ctypes.byref(o) for o in out))
+    return py, (Xp, hist, res), (k, status.value, *(o.value for o in out)), (Xc, hc, rc)
+
+
+@pytest.mark.parametrize("name", sorted(MEMBERS))
+def test_newton_solve_equals_the_kernel(lib, name):
+    from fpt_controller import NewtonOptions
+
+    model = MEMBERS[name]
+    rng = np.random.default_rng(zlib.crc32(b"newton-" + name.encode()))
+    worst, codes = 0.0, set()
+    for trial in range(16):
+        G = int(rng.choice([4, 7, 10, 16]))
+        bounded = trial % 3 == 1
+        problem = HorizonProblem(model, G=G, dt=1e-3, a_x=float(rng.choice([1e-3, 1e-2])),
+                                 alpha_x=float(rng.choice([2.0, 4.0, 3.5])), a_u=300.0,
+                                 alpha_u=float(rng.choice([8.0, 2.0, 5.5])), b_u=1.0,
+                                 terminal_weight=float(rng.choice([0.0, 10.0])),
+                                 u_min=-20.0 if bounded else -math.inf,
+                                 u_max=30.0 if bounded else math.inf)
+        options = NewtonOptions(max_iter=int(rng.choice([1, 5, 50])), tol=[1e-10, 1e-30][trial % 2],
+                                polish=trial % 4 < 2, roundoff_floor=trial % 5 != 4)
+        x1 = float(rng.uniform(-0.5, 0.5))
+        x2 = x1 + float(rng.uniform(-1e-3, 1e-3))
+        xn = x1 + np.cumsum(rng.uniform(-2e-3, 2e-3, G))
+        X0 = np.concatenate([xn[2:] + rng.normal(0, 1e-4, G - 2),
+                             rng.uniform(-40.0, 40.0, G - 2), rng.normal(0, 1.0, G - 2)])
+        py, (Xp, hp, rp), c, (Xc, hc, rc) = _newton_both(lib, problem, options, x1, x2, xn, X0)
+        assert c[:2] == py[:2]                                # iterations, status
+        np.testing.assert_allclose(Xc, Xp, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(hc[:py[0] + 1], hp[:py[0] + 1], rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(c[2:], py[2:], rtol=1e-12, atol=1e-300)
+        np.testing.assert_allclose(rc, rp, rtol=0, atol=1e-12)
+        worst = max(worst, float(np.max(np.abs(Xc - Xp))))
+        codes.add(py[1])
+    print(f"{name}: max |X_c - X_numba| = {worst:.3g}, statuses {sorted(codes)}")
+
+
 AFFINE = ('models.approx={f = {x = -266.6666666666667, v = 0.08, "x^2*v" = -1.3333333333333333, '
           '"x^3" = -0.6666666666666666, "tanh(v/eps)" = -0.5}, g = {"1" = 1.3333333333333333, '
           'x = 0.01}, x_range = [-3.0, 3.0]}')
