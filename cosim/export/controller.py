@@ -1,7 +1,7 @@
 """``fpt-cosim export-controller``: the controller as an FMI 2.0 / 3.0 Co-Simulation FMU.
 
 The FMU runs the controller's C implementation
-(``fpt_controller/csrc/fpt_controller.c``: the FPT horizon solver and one tick
+(``fpt_controller/csrc/fpt_controller.c``: the fpt or newton horizon solver and one tick
 of the compiled master loop, :mod:`cosim.fastloop`, without the plant) with the
 scenario's model, settings and nominal trajectory compiled in, so it runs in
 any master with no Python installed. Its model folder is generated here into
@@ -52,7 +52,8 @@ class Tick(ctypes.Structure):
     _fields_ = [("u", ctypes.c_double), ("x_opt", ctypes.c_double), ("xd_opt", ctypes.c_double),
                 ("xdd_opt", ctypes.c_double), ("xdd_des", ctypes.c_double),
                 ("r", ctypes.c_double), ("saturated", ctypes.c_int),
-                ("replanned", ctypes.c_int), ("iterations", ctypes.c_int),
+                ("replanned", ctypes.c_int), ("solved", ctypes.c_int),
+                ("iterations", ctypes.c_int),
                 ("status", ctypes.c_int), ("psi", ctypes.c_double),
                 ("grad_norm0", ctypes.c_double), ("grad_norm", ctypes.c_double)]
 
@@ -75,8 +76,8 @@ def c_library(out_dir=None) -> ctypes.CDLL:
                                 _D, ctypes.c_int, _D, _D, _D, ctypes.c_int, ctypes.c_char_p, _D,
                                 _D, _INT, _D, _D, _D, _D, _D]
     lib.fptc_tick.restype = ctypes.c_int
-    lib.fptc_tick.argtypes = [_I64, _D, _D, _D, _D, _D, ctypes.c_int64, ctypes.c_double,
-                              ctypes.c_double, _D, _D, ctypes.POINTER(Tick)]
+    lib.fptc_tick.argtypes = [_I64, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int64,
+                              ctypes.c_double, ctypes.c_double, _D, _D, ctypes.POINTER(Tick)]
     lib.fptc_reset.restype = None
     lib.fptc_reset.argtypes = [_D, ctypes.c_int]
     lib.fptc_commit.restype = None
@@ -134,6 +135,19 @@ def _variables(s, problem, tracker, solver) -> list[dict]:
         return dict(name=name, vr=vr, type="Integer", causality="parameter",
                     variability="fixed", start=int(start), description=description, **kw)
 
+    if h.solver == "fpt":
+        solver_rows = [
+            real("a_opt", 110, opt.a_opt, "1", "A_opt of eq. (8a), the optimiser's step"),
+            integer("iterations", 111, opt.iterations, "fixed point iterations per horizon",
+                    min=0),
+            real("tol", 112, -1.0 if opt.tol is None else opt.tol, "1", "stop a solve once "
+                 "||grad Psi|| <= tol; < 0: run every iteration")]
+    else:
+        solver_rows = [
+            integer("max_iter", 111, opt.max_iter, "most Newton iterations per horizon", min=0),
+            real("tol", 112, opt.tol, "1", "a solve has converged once its KKT residual is "
+                 "<= tol", min=0.0)]
+
     def inp(name, vr, unit, description):
         return dict(name=name, vr=vr, causality="input", variability="continuous", start=0.0,
                     unit=unit, description=description)
@@ -161,16 +175,14 @@ def _variables(s, problem, tracker, solver) -> list[dict]:
         out("horizon", 26, None, "number of the current horizon (from 0)", "Integer"),
         out("iterations_done", 27, None, "iterations of the last horizon solve", "Integer"),
         out("status", 28, None, "status of the last horizon solve: 0 converged, 1 max_iter "
-            "(ran every iteration), 2 diverged", "Integer"),
+            "(ran every iteration), 2 diverged, 3 singular (newton: no step reduced the "
+            "residual), 4 converged at the round-off floor (newton)", "Integer"),
         integer("G", 100, G, "grid points per horizon (fixed at export)", min=G, max=G),
         real("dt", 101, tm.dt, "s", "sample time: every communication step is dt (fixed at "
              "export)", min=tm.dt, max=tm.dt),
         real("t0", 102, tm.t0, "s", "time of step 0: the FMU starts at t0 (fixed at export)",
              min=tm.t0, max=tm.t0),
-        real("a_opt", 110, opt.a_opt, "1", "A_opt of eq. (8a), the optimiser's step"),
-        integer("iterations", 111, opt.iterations, "fixed point iterations per horizon", min=0),
-        real("tol", 112, -1.0 if opt.tol is None else opt.tol, "1", "stop a solve once "
-             "||grad Psi|| <= tol; < 0: run every iteration"),
+        *solver_rows,
         real("a_x", 113, problem.a_x, "m", "A_x, tracking error scale", min=1e-300),
         real("alpha_x", 114, problem.alpha_x, "1", "alpha_x, tracking error exponent",
              min=1.0 + 2.0 ** -52),
@@ -215,7 +227,7 @@ def controller_variables(s) -> list[dict]:
     from ..master import make_controller
 
     _approx, problem, tracker = make_controller(s)
-    return _variables(s, problem, tracker, SOLVERS["fpt"](s.solver_options("fpt")))
+    return _variables(s, problem, tracker, SOLVERS[s.horizon.solver](s.solver_options()))
 
 
 def _toml(rows: list[dict], s) -> str:
@@ -242,19 +254,20 @@ def controller_folder(s, folder: str | Path) -> Path:
     ``folder`` (created); UserError for a scenario the FMU cannot run."""
     from fpt_controller import LinearPhi
     from fpt_controller.models import AffineModel, VanDerPol
-    from fpt_controller.solvers import SOLVERS, FPTSolver
+    from fpt_controller.solvers import SOLVERS, FPTSolver, NewtonSolver
 
     from ..fastloop import controller_arrays, kernel_arguments
     from ..master import make_controller, make_nominal, make_plant
     from ..plant import FMUError
 
     h = s.horizon
-    if h.solver != "fpt":
-        raise UserError(f"export-controller exports the fpt solver only; the scenario's "
-                        f"horizon.solver is {h.solver!r} (set horizon.solver=fpt)")
+    if h.solver not in ("fpt", "newton"):
+        raise UserError(f"export-controller exports the fpt and newton solvers only; the "
+                        f"scenario's horizon.solver is {h.solver!r}")
     solver = SOLVERS[h.solver](s.solver_options())
-    if type(solver) is not FPTSolver or not (isinstance(solver.options.phi, LinearPhi)
-                                             and isinstance(solver.options.preconditioner, str)):
+    if type(solver) not in (FPTSolver, NewtonSolver) or (
+            type(solver) is FPTSolver and not (isinstance(solver.options.phi, LinearPhi)
+                                               and isinstance(solver.options.preconditioner, str))):
         raise UserError("export-controller: the fpt solver has a phi or preconditioner of its "
                         "own, which the C controller does not have")
     approx, problem, tracker = make_controller(s)
@@ -276,7 +289,7 @@ def controller_folder(s, folder: str | Path) -> Path:
         plant.close()
     positions = np.ascontiguousarray(make_nominal(s, s.n_steps + G, x_start, xd_start).positions,
                                      dtype=float)
-    kind, opt, _regs, cfg, *_work = kernel_arguments(solver, problem, 3 * (G - 2))
+    kind, opt, regs, cfg, *_work = kernel_arguments(solver, problem, 3 * (G - 2))
     ip, fp, mp = controller_arrays(s, problem, tracker, kind)
     mp = np.concatenate([mp, np.zeros(27 - mp.size)])
     folder = Path(folder)
@@ -287,6 +300,7 @@ def controller_folder(s, folder: str | Path) -> Path:
         "/* Generated by fpt-cosim export-controller: do not edit. */\n"
         "#ifndef CONTROLLER_SIZE_H\n#define CONTROLLER_SIZE_H\n"
         f"#define CTRL_G {G}\n#define CTRL_N_NOMINAL {positions.size}\n"
+        f"#define CTRL_SOLVER {kind}  /* 0 fpt, 1 newton */\n#define CTRL_N_REGS {len(regs)}\n"
         "#endif\n", encoding="utf-8")
     (folder / "controller_data.h").write_text(
         "/* Generated by fpt-cosim export-controller: the scenario's nominal positions and\n"
@@ -296,7 +310,9 @@ def controller_folder(s, folder: str | Path) -> Path:
         "#include <math.h>\n#include <stdint.h>\n\n#include \"controller_size.h\"\n\n"
         + _array("int64_t", "CTRL_IP", ip) + _array("double", "CTRL_FP", fp)
         + _array("double", "CTRL_MP", mp) + _array("double", "CTRL_CFG", cfg)
-        + _array("double", "CTRL_OPT", opt) + _array("double", "CTRL_NOMINAL", positions)
+        + _array("double", "CTRL_OPT", opt)
+        + _array("double", "CTRL_REGS", list(regs) if len(regs) else [0.0])
+        + _array("double", "CTRL_NOMINAL", positions)
         + "\n#endif\n", encoding="utf-8")
     for path in (CSRC_DIR / "fpt_controller.c", CSRC_DIR / "fpt_controller.h",
                  EXPORT_SOURCES / "controller_fmu.c", EXPORT_SOURCES / "model_memory.h"):

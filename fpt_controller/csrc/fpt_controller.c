@@ -823,8 +823,8 @@ void fptc_commit(double state[], double xdd)
 
 /* One step of fastloop._chunk up to the plant's calls. */
 int fptc_tick(const int64_t ip[], const double fp[], const double mp[], const double cfg[],
-              const double opt[], const double xn[], int64_t k, double x, double xd,
-              double state[], double work[], FptcTick *out)
+              const double opt[], const double regs[], int nregs, const double xn[], int64_t k,
+              double x, double xd, double state[], double work[], FptcTick *out)
 {
     const int G = (int)ip[FPTC_I_G], R = (int)ip[FPTC_I_R];
     const int m = G - 2, n = 3 * m;
@@ -834,11 +834,14 @@ int fptc_tick(const int64_t ip[], const double fp[], const double mp[], const do
     const double t = fp[FPTC_F_T0] + (double)k * dt;
     double *st = state;
     double *planX = state + FPTC_S_SCALARS, *px = planX + n, *pxd = px + G, *pxdd = pxd + G;
-    double *X0 = work, *Xw = X0 + n, *vec = Xw + n, *co = vec + 2 * n, *res = co + 10 * m;
+    double *X0 = work, *Xw = X0 + n, *vec = Xw + n, *co = vec + 8 * n, *res = co + 10 * m;
+    double *band = res + m;
+    char *flags = (char *)(band + n * (3 * FPTC_BANDWIDTH + 1));
     const int j = (int)(k % R);
     double x_opt, xd_opt, xdd_opt, xdd_des, r, u;
     int i;
     out->replanned = 0;
+    out->solved = 0;
     out->saturated = 0;
     if (j == 0) {
         const int first = st[FPTC_S_HAS_PLAN] == 0.0;
@@ -865,11 +868,18 @@ int fptc_tick(const int64_t ip[], const double fp[], const double mp[], const do
         if (!ok) {
             out->status = FPTC_DIVERGED;
             out->iterations = 0;
+            out->grad_norm0 = out->grad_norm = out->psi = NAN;
             return 1;
         }
         for (i = 0; i < n; i++) Xw[i] = X0[i];
-        iters = fptc_solve(Xw, n, x1, x2, xn, cfg, opt, vec, co, NULL, res, &code, &g0, &gn,
-                           &tracking, &control, &lc);
+        if (ip[FPTC_I_SOLVER] == 0)
+            iters = fptc_solve(Xw, n, x1, x2, xn, cfg, opt, vec, co, NULL, res, &code, &g0, &gn,
+                               &tracking, &control, &lc);
+        else
+            iters = fptc_newton(Xw, n, x1, x2, xn, cfg, opt, regs, nregs, vec, co, band,
+                                FPTC_BANDWIDTH, flags, NULL, res, &code, &g0, &gn, &tracking,
+                                &control, &lc);
+        out->solved = 1;
         out->iterations = iters;
         out->status = code;
         out->psi = tracking + control + lc;

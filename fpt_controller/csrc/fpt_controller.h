@@ -1,9 +1,10 @@
 /*
- * The controller's math in C99: the FPT horizon solver and one tick of the
- * receding-horizon controller with the adaptive tracker.
+ * The controller's math in C99: the FPT and Newton horizon solvers and one
+ * tick of the receding-horizon controller with the adaptive tracker.
  *
  * The same operations in the same order as the numba code they transliterate
- * (fpt_controller/solvers/_kernels.py: fpt_solve_kernel and what it calls;
+ * (fpt_controller/solvers/_kernels.py: fpt_solve_kernel, newton_solve_kernel
+ * and what they call;
  * cosim/fastloop.py: one step of _chunk without the plant), so that compiled
  * with -O2 -ffp-contract=off (never -ffast-math) the results round the same
  * way. Nothing here knows of FMI or of files: the settings arrive as the
@@ -68,6 +69,7 @@
 #define FPTC_I_ADAPTIVE 5
 #define FPTC_I_TANH 6
 #define FPTC_I_LIMITED 7
+#define FPTC_I_SOLVER 12
 #define FPTC_I_MODEL 13
 #define FPTC_I_BOUNDED 14
 #define FPTC_IP_SIZE 16
@@ -112,8 +114,11 @@
 #define FPTC_S_HORIZON 8
 #define FPTC_S_SCALARS 9
 #define FPTC_STATE_SIZE(G) (FPTC_S_SCALARS + 3 * ((G) - 2) + 3 * (G))
-/* Work space of a tick: the start, the iterate, vec (2 n), co (10 m), res (m). */
-#define FPTC_WORK_SIZE(G) (2 * 3 * ((G) - 2) + 2 * 3 * ((G) - 2) + 10 * ((G) - 2) + ((G) - 2))
+/* Work space of a tick: the start, the iterate (n each), vec (8 n), co (10 m),
+ * res (m), the newton kernel's band (n (3 kl + 1)) and flags (2 m chars, in m
+ * doubles). */
+#define FPTC_WORK_SIZE(G) (10 * 3 * ((G) - 2) + 10 * ((G) - 2) + ((G) - 2) \
+                           + 3 * ((G) - 2) * (3 * FPTC_BANDWIDTH + 1) + ((G) - 2))
 
 /* What one tick gives. */
 typedef struct {
@@ -121,7 +126,8 @@ typedef struct {
     double x_opt, xd_opt, xdd_opt; /* the plan at this step */
     double xdd_des, r;  /* desired and deformed acceleration */
     int saturated;      /* the force was clipped to the limits */
-    int replanned;      /* this tick solved a horizon */
+    int replanned;      /* this tick planned a horizon */
+    int solved;         /* ... and ran the solver (its start and nominal were finite) */
     int iterations;     /* of the last solve */
     int status;         /* solver status of the last solve (FPTC_CONVERGED ...) */
     double psi;         /* Psi of the last solve */
@@ -153,14 +159,15 @@ int fptc_newton(double X[], int n, double x1, double x2, const double xn[], cons
 void fptc_reset(double state[], int G);
 
 /* One tick at step k (time t = t0 + k dt) from the measured x, xd and the
- * nominal window xn (G positions from step k): re-plan when k % R == 0, then
- * the tracker. Updates state (the plan, the tracker's memory); the plant's
+ * nominal window xn (G positions from step k): re-plan when k % R == 0 (with
+ * the fpt solver, ip[I_SOLVER] 0, or the newton solver, 1, its nregs
+ * regularisation shifts regs), then the tracker. Updates state (the plan, the tracker's memory); the plant's
  * realised acceleration comes in later through fptc_commit. Returns 0, or 1
  * when the horizon could not be planned (a start or nominal not finite, or a
  * diverged solve: out->status says which). */
 int fptc_tick(const int64_t ip[], const double fp[], const double mp[], const double cfg[],
-              const double opt[], const double xn[], int64_t k, double x, double xd,
-              double state[], double work[], FptcTick *out);
+              const double opt[], const double regs[], int nregs, const double xn[], int64_t k,
+              double x, double xd, double state[], double work[], FptcTick *out);
 
 /* The plant's acceleration in response to this tick's force (the next tick's
  * xdd_{n-1}). */

@@ -135,6 +135,31 @@ def test_closed_loop_of_a_family_model_with_limits(tmp_path, build_fmu):
     assert np.min(u) >= -150.0 and np.max(u) <= 250.0
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_closed_loop_with_the_newton_solver(tmp_path, version, build_fmu):
+    """horizon.solver = newton, with force limits (its plans inside them), re-planned
+    from the measured state: the same closed loop as fpt-cosim run."""
+    plant = build_fmu("vanderpol", version)
+    overrides = [f"plant.fmu={plant}", "horizon.solver=newton", "horizon.start=measured",
+                 "limits.u_min=-15", "limits.u_max=15", "limits.du_max=200"]
+    ref = run(load_scenario(None, [*SHORT, *overrides]))
+    assert ref.ok and ref.loop == "compiled" and np.sum(ref.steps["saturated"]) > 0
+    x, u = closed_loop(_export(tmp_path, version, *overrides), plant, 500)
+    dx = np.max(np.abs(x[:500] - ref.steps["x"]))
+    print(f"newton, FMI {version}: max |x_fmu - x_run| = {dx:.3g} m, "
+          f"max |u_fmu - u_run| = {np.max(np.abs(u - ref.steps['u'])):.3g} N")
+    assert dx <= 1e-9
+    np.testing.assert_allclose(u, ref.steps["u"], rtol=1e-9, atol=1e-9)
+
+
+def test_a_solver_without_c_is_refused(tmp_path, capsys, toy):
+    out = tmp_path / "c.fmu"
+    assert main(["export-controller", "--out", str(out), "--set", "horizon.solver=toy"]) == 2
+    err = capsys.readouterr().err
+    assert "fpt and newton solvers only" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
 def test_use_a_false_equals_a_run_without_a(tmp_path, build_fmu):
     """use_a = false: the controller estimates the realised acceleration from v, as the
     master does for a plant mapped without a."""
@@ -206,7 +231,6 @@ def test_a_step_of_another_size_is_refused(tmp_path):
 @pytest.mark.parametrize("args, words", [
     (["--config", "no/such/scenario.toml"], "no/such/scenario.toml"),
     (["--set", "fpt.no_such_key=1"], "no_such_key"),
-    (["--set", "horizon.solver=newton"], "fpt solver only"),
     (["--set", f"models.approx={__name__}:OwnModel"], "VanDerPol and the model family"),
 ])
 def test_bad_input_is_one_message_and_exit_2(tmp_path, capsys, args, words):

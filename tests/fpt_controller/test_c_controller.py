@@ -177,6 +177,10 @@ TICKS = {
     "affine-limits-adaptive": (AFFINE,) + LIMITS,
     "affine-measured-shift": (AFFINE, "horizon.start=measured", "horizon.replan_every=3",
                               "horizon.warm_shift=2", "tracker.t_on=0.02"),
+    "newton-limits": ("horizon.solver=newton", "limits.u_min=-15", "limits.u_max=15",
+                      "limits.du_max=200"),
+    "newton-affine-not-adaptive-measured": ("horizon.solver=newton", AFFINE,
+                                            "tracker.adaptive=false", "horizon.start=measured"),
 }
 
 
@@ -195,10 +199,11 @@ def test_the_tick_equals_the_python_loop(lib, case):
 
     s = load_scenario(None, ["timing.t_end=0.25", *TICKS[case]])
     approx, problem, tracker = make_controller(s)
-    solver = SOLVERS["fpt"](s.solver_options())
+    solver = SOLVERS[s.horizon.solver](s.solver_options())
     h, dt, G, R = s.horizon, s.timing.dt, s.horizon.G, s.horizon.replan_every
     xnom = make_nominal(s, s.n_steps + G).positions
-    kind, opt, _r, cfg, *_w = kernel_arguments(solver, problem, 3 * (G - 2))
+    kind, opt, regs, cfg, *_w = kernel_arguments(solver, problem, 3 * (G - 2))
+    regs = np.ascontiguousarray(regs, dtype=float)
     ip, fp, mp = controller_arrays(s, problem, tracker, kind)
     mp = np.concatenate([mp, np.zeros(27 - mp.size)])
     state = np.zeros(lib.fptc_state_size(G))
@@ -227,8 +232,9 @@ def test_the_tick_equals_the_python_loop(lib, case):
         xdd_opt = (px[j + 2] - 2.0 * px[j + 1] + px[j]) * (1.0 / (dt * dt))
         u = tracker.step(t, x, xd, x_opt, xd_opt, xdd_opt, xdd_prev)
         window = np.ascontiguousarray(xnom[k:k + G])
-        code = lib.fptc_tick(_p(ip, "int64"), _p(fp), _p(mp), _p(cfg), _p(opt), _p(window), k,
-                             x, xd, _p(state), _p(work), ctypes.byref(tick))
+        code = lib.fptc_tick(_p(ip, "int64"), _p(fp), _p(mp), _p(cfg), _p(opt), _p(regs),
+                             regs.size, _p(window), k, x, xd, _p(state), _p(work),
+                             ctypes.byref(tick))
         assert code == 0
         assert (tick.replanned, tick.saturated) == (j == 0, tracker.saturated), k
         if j == 0:

@@ -44,9 +44,14 @@ void model_initialize(ModelVariables *mv)
     mem->cfg[6] = mv->terminal_weight;
     mem->cfg[FPTC_BOUNDS] = u_min;
     mem->cfg[FPTC_BOUNDS + 1] = u_max;
+#if CTRL_SOLVER == 0
     mem->opt[FPTC_A] = mv->a_opt;
     mem->opt[FPTC_ITERATIONS] = (double)mv->iterations;
     mem->opt[FPTC_TOL] = mv->tol < 0.0 ? -1.0 : mv->tol;
+#else
+    mem->opt[FPTC_NT_MAX_ITER] = (double)mv->max_iter;
+    mem->opt[FPTC_NT_TOL] = mv->tol;
+#endif
     mem->ip[FPTC_I_R] = mv->replan_every;
     mem->ip[FPTC_I_CHAINED] = mv->chained != 0;
     mem->ip[FPTC_I_SHIFT] = mv->warm_shift;
@@ -75,9 +80,25 @@ void model_initialize(ModelVariables *mv)
     mem->initialized = 1;
 }
 
-static const char *status_name(int code)
+/* The solver's words for a diverged solve (as its HorizonResult.message). */
+static void diverged(ModelMemory *mem, double t)
 {
-    return code == FPTC_CONVERGED ? "converged" : code == FPTC_MAX_ITER ? "max_iter" : "diverged";
+    const FptcTick *tk = &mem->tick;
+    const int hz = (int)mem->pending[FPTC_S_HORIZON];
+    const char *head = "the horizon solve diverged at t = %.6g s (horizon %d, diverged: ";
+    char what[128];
+    if (!tk->solved)
+        snprintf(what, sizeof what, "its start or nominal is not finite");
+    else if (!isfinite(tk->grad_norm0))
+        snprintf(what, sizeof what, "non-finite gradient at the start");
+    else if (CTRL_SOLVER == 0)
+        snprintf(what, sizeof what, "||grad Psi|| grew from %.3g to %.3g at iteration %d",
+                 tk->grad_norm0, tk->grad_norm, tk->iterations);
+    else
+        snprintf(what, sizeof what, "||grad Psi|| grew to %.3g", tk->grad_norm);
+    snprintf(mem->message, sizeof mem->message, head, t, hz);
+    strncat(mem->message, what, sizeof mem->message - strlen(mem->message) - 2);
+    strcat(mem->message, ")");
 }
 
 void model_evaluate(ModelVariables *mv)
@@ -100,22 +121,12 @@ void model_evaluate(ModelVariables *mv)
     }
     memcpy(mem->pending, mem->state, sizeof mem->pending);
     if (!mv->use_a && mem->has_v_prev) fptc_commit(mem->pending, (mv->v - mem->v_prev) / dt);
-    code = fptc_tick(mem->ip, mem->fp, CTRL_MP, mem->cfg, mem->opt, mem->window, mem->k, mv->x,
-                     mv->v, mem->pending, mem->work, &mem->tick);
+    code = fptc_tick(mem->ip, mem->fp, CTRL_MP, mem->cfg, mem->opt, CTRL_REGS, CTRL_N_REGS,
+                     mem->window, mem->k, mv->x, mv->v, mem->pending, mem->work, &mem->tick);
     t = CTRL_FP[FPTC_F_T0] + (double)mem->k * dt;
     mem->tick_code = code;
     if (code != 0) {
-        const int hz = (int)mem->pending[FPTC_S_HORIZON];
-        if (mem->tick.iterations == 0 && mem->tick.status == FPTC_DIVERGED
-            && !(isfinite(mem->tick.grad_norm0)))
-            snprintf(mem->message, sizeof mem->message, "the horizon solve diverged at t = %.6g s "
-                     "(horizon %d, diverged: its start, measured state or nominal is not finite)",
-                     t, hz);
-        else
-            snprintf(mem->message, sizeof mem->message, "the horizon solve diverged at t = %.6g s "
-                     "(horizon %d, %s: ||grad Psi|| grew from %.3g to %.3g at iteration %d)",
-                     t, hz, status_name(mem->tick.status), mem->tick.grad_norm0,
-                     mem->tick.grad_norm, mem->tick.iterations);
+        diverged(mem, t);
         mem->tick.u = NAN;
     } else if (!isfinite(mem->tick.u)) {
         mem->tick_code = 2;
