@@ -214,6 +214,33 @@ def test_a_diverged_horizon_is_an_error_with_the_masters_words(tmp_path, version
             drv.step(1e-3)
     print(ref.message)
     assert any(ref.message in m for m in drv.log.messages), drv.log.messages
+    drv.raw.reset()                                  # reset recovers the instance
+    drv.initialize(a_opt=-1e-2)
+    drv.set(x=0.0, v=0.0)
+    assert math.isfinite(drv.get("u")[0])
+    drv.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_states_hold_the_controllers_memory(tmp_path, version, build_fmu):
+    """A serialised FMU state taken mid-run, restored later, repeats the same forces."""
+    plant_path = build_fmu("vanderpol", version)
+    x, _ = closed_loop(_export(tmp_path, version), plant_path, 40)   # a plausible path
+    drv = Driver(Unzipped(_export(tmp_path, version))).initialize()
+
+    def forces(k0, k1):
+        out = []
+        for k in range(k0, k1):
+            drv.set(x=x[k], v=(x[k + 1] - x[k]) / 1e-3, a=1.0)
+            out.append(drv.get("u", "x_opt")[0])
+            drv.step(1e-3, k * 1e-3)
+        return out
+
+    forces(0, 13)                                    # mid-plan: a re-plan every 8 steps
+    saved = drv.state_bytes()
+    first = forces(13, 30)
+    drv.restore(saved)
+    assert forces(13, 30) == first
     drv.free()
 
 
