@@ -3,8 +3,10 @@ controller FMU's step against the compiled master loop's controller time.
 
 ``python benchmarks/bench_export.py [--repeats N]``
 
-* **solver**: one horizon of the paper's scenario (G = 10, 100 iterations,
-  the first plan of a run), solved ``--solves`` times in a loop inside C
+* **solvers**: one horizon of the paper's scenario (G = 10, 100 iterations,
+  the first plan of a run; the newton solver with A_x = 1 mm, alpha_x = 2 on
+  the horizon at 1 s, started 1 mm off the nominal),
+  solved ``--solves`` times in a loop inside C
   (``fpt_controller.c`` through a benchmark-only C loop, no ctypes call per
   solve) and inside numba (an njit loop calling ``fpt_solve_kernel``); the two
   alternate, medians of ``--repeats``.
@@ -31,34 +33,90 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 
-def _horizon():
+def _horizon(solver_name="fpt", at=0, overrides=()):
+    """``(X0, x1, x2, xn, cfg, opt)`` of the horizon at step ``at`` of the paper's
+    nominal: started 1 mm off the nominal (at 0 the run's first plan, from rest)."""
     from cosim.master import make_controller, make_nominal
     from cosim.scenario import load_scenario
     from fpt_controller import SOLVERS, initial_guess
     from fpt_controller.solvers import _kernels
     from fpt_controller.solvers.base import _kernel_config
 
-    s = load_scenario(None)
+    s = load_scenario(None, [f"horizon.solver={solver_name}", *overrides])
     _m, problem, _t = make_controller(s)
-    solver = SOLVERS["fpt"](s.solver_options())
-    xn = np.ascontiguousarray(make_nominal(s, s.horizon.G).positions)
-    X0 = initial_guess(problem, 0.0, 0.0)
-    return X0, xn, _kernel_config(problem), solver.kernel_options(_kernels)
+    solver = SOLVERS[solver_name](s.solver_options())
+    nominal = make_nominal(s, at + s.horizon.G).positions
+    xn = np.ascontiguousarray(nominal[at:])
+    x1, x2 = (0.0, 0.0) if at == 0 else (float(xn[0]) + 1e-3, float(xn[1]) + 1e-3)
+    X0 = initial_guess(problem, x1, x2)
+    return X0, x1, x2, xn, _kernel_config(problem), solver.kernel_options(_kernels)
+
+
+def measure_newton(solves: int = 2000, repeats: int = 9) -> dict[str, float]:
+    """As :func:`measure_solver` for the newton solver (its default options)."""
+    import numba
+
+    from fpt_controller.problem import BANDWIDTH
+    from fpt_controller.solvers import _kernels
+
+    # the paper's weights leave the newton solve nothing to do (converged at its start):
+    # a tracking term that matters, A_x = 1 mm, alpha_x = 2
+    X0, x1, x2, xn, cfg, (opt, regs) = _horizon("newton", 1000,
+                                                ("horizon.a_x=1e-3", "horizon.alpha_x=2.0"))
+    regs = np.ascontiguousarray(regs, dtype=float)
+    n = X0.size
+    lib = _bench_library()
+    D = ctypes.POINTER(ctypes.c_double)
+    lib.fptc_bench_newton.restype = ctypes.c_double
+    lib.fptc_bench_newton.argtypes = [D, D, ctypes.c_int, ctypes.c_double, ctypes.c_double, D, D,
+                                      D, D, ctypes.c_int, D, D, D, ctypes.c_char_p, D,
+                                      ctypes.c_int]
+    X, vec, co = np.zeros(n), np.zeros(8 * n), np.zeros(10 * n // 3)
+    band, flags, res = np.zeros(n * (3 * BANDWIDTH + 1)), ctypes.create_string_buffer(n), \
+        np.zeros(n // 3)
+    p = lambda a: a.ctypes.data_as(D)  # noqa: E731
+
+    @numba.njit(cache=False)
+    def numba_loop(X0, X, x1, x2, xn, cfg, opt, regs, vec, co, band, kflags, hist, xhist, res,
+                   repeats):
+        for _ in range(repeats):
+            X[:] = X0
+            _kernels.newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band, kflags,
+                                         hist, xhist, False, res)
+
+    vec2, co2, band2, kflags = _kernels.newton_workspace(n, BANDWIDTH)
+    hist, xhist = np.zeros(int(opt[_kernels.NT_MAX_ITER]) + 1), np.empty((1, 1))
+    numba_loop(X0, X, x1, x2, xn, cfg, opt, regs, vec2, co2, band2, kflags, hist, xhist, res, 1)
+    samples = {"c": [], "numba": []}
+    for _ in range(repeats):
+        samples["c"].append(lib.fptc_bench_newton(p(X0), p(X), n, x1, x2, p(xn), p(cfg),
+                                                  p(opt), p(regs), regs.size, p(vec), p(co),
+                                                  p(band), flags, p(res), solves))
+        t = time.perf_counter()
+        numba_loop(X0, X, x1, x2, xn, cfg, opt, regs, vec2, co2, band2, kflags, hist, xhist, res,
+                   solves)
+        samples["numba"].append((time.perf_counter() - t) / solves)
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
+def _bench_library():
+    import plant_fmu
+    from cosim.export.controller import CSRC_DIR
+
+    return ctypes.CDLL(str(plant_fmu.build_library(
+        "fptc_bench", [CSRC_DIR / "fpt_controller.c", HERE / "_fptc_repeat.c"],
+        Path(tempfile.gettempdir()) / "fpt-cosim-bench")))
 
 
 def measure_solver(solves: int = 2000, repeats: int = 9) -> dict[str, float]:
     """Seconds per horizon solve: ``{"c": ..., "numba": ...}`` (medians)."""
     import numba
 
-    import plant_fmu
-    from cosim.export.controller import CSRC_DIR
     from fpt_controller.solvers import _kernels
 
-    X0, xn, cfg, opt = _horizon()
+    X0, x1, x2, xn, cfg, opt = _horizon()
     n = X0.size
-    lib = ctypes.CDLL(str(plant_fmu.build_library(
-        "fptc_bench", [CSRC_DIR / "fpt_controller.c", HERE / "_fptc_repeat.c"],
-        Path(tempfile.gettempdir()) / "fpt-cosim-bench")))
+    lib = _bench_library()
     D = ctypes.POINTER(ctypes.c_double)
     lib.fptc_bench_solve.restype = ctypes.c_double
     lib.fptc_bench_solve.argtypes = [D, D, ctypes.c_int, ctypes.c_double, ctypes.c_double, D, D,
@@ -171,10 +229,13 @@ def rows(quick: bool = False) -> list:
     from _table import Row
 
     solver = measure_solver(500 if quick else 2000, 5 if quick else 9)
+    newton = measure_newton(200 if quick else 1000, 5 if quick else 9)
     step = measure_fmu_step(1000 if quick else 5000)
     return [
         Row("C FPT solve, G = 10, 100 iterations", solver["c"] * 1e6, "us", target=1.5,
             baseline=solver["numba"] * 1e6, baseline_name="numba fpt_solve_kernel"),
+        Row("C newton solve, G = 10", newton["c"] * 1e6, "us", target=1.5,
+            baseline=newton["numba"] * 1e6, baseline_name="numba newton_solve_kernel"),
         Row("controller FMU re-planning step, bare FMI calls", step["raw_replan"] * 1e6, "us",
             baseline=step["compiled_replan"] * 1e6,
             baseline_name="compiled loop's controller_time",
@@ -195,6 +256,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  C      {solver['c'] * 1e6:8.2f} us")
     print(f"  numba  {solver['numba'] * 1e6:8.2f} us   C / numba = "
           f"{solver['c'] / solver['numba']:.3f}")
+    newton = measure_newton(args.solves // 2, args.repeats)
+    print(f"newton solve, G = 10, A_x = 1 mm, alpha_x = 2, the horizon at 1 s, 1 mm off "
+          f"(median of {args.repeats} x "
+          f"{args.solves // 2}):")
+    print(f"  C      {newton['c'] * 1e6:8.2f} us")
+    print(f"  numba  {newton['numba'] * 1e6:8.2f} us   C / numba = "
+          f"{newton['c'] / newton['numba']:.3f}")
     step = measure_fmu_step(args.steps)
     print(f"per step over a {args.steps * 1e-3:g} s paper run (medians: re-planning steps, "
           "other steps):")
