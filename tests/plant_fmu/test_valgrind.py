@@ -5,7 +5,10 @@ generated header, dlopens the shared library from the built .fmu and runs instan
 serialise the FMU state / rejected calls / reset / terminate / free, for
 Co-Simulation and Model Exchange. A second driver (tests/valgrind/fmu_faults.c)
 runs the fault paths of the ``faulty`` test model with the call sequences
-FMUPlant makes after Error, Discard and Fatal. memcheck must report no errors
+FMUPlant makes after Error, Discard and Fatal; a third
+(tests/valgrind/controller_cycle.c) the exported controller FMU (a discrete
+model) in a closed loop, its FMU state, its refused calls and a diverging
+horizon. memcheck must report no errors
 and no definite, indirect or possible leaks (instances abandoned after Fatal
 are never freed, by design, and stay reachable).
 """
@@ -23,6 +26,7 @@ from plant_fmu.build import find_compiler, fmi_header_dir
 
 DRIVER = Path(__file__).resolve().parents[1] / "valgrind" / "fmu_cycle.c"
 FAULTS_DRIVER = DRIVER.with_name("fmu_faults.c")
+CONTROLLER_DRIVER = DRIVER.with_name("controller_cycle.c")
 
 
 def _valgrind() -> str:
@@ -78,3 +82,17 @@ def test_fault_paths_are_clean_under_memcheck(fmu_paths, tmp_path, version):
         assert word in report, word
     assert "2 instances abandoned after Fatal" in report
     assert "possibly lost: 0 bytes" in report or "All heap blocks were freed" in report
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_controller_fmu_is_clean_under_memcheck(tmp_path, version):
+    from cosim.export.controller import export_controller
+    from cosim.scenario import load_scenario
+
+    fmu = export_controller(load_scenario(None, ["timing.t_end=0.2"]), tmp_path / "c.fmu",
+                            version, build_dir=tmp_path / "build")
+    report = _memcheck(fmu, "fpt_controller", CONTROLLER_DRIVER, tmp_path)
+    assert "0 failures" in report
+    assert "is not the controller's sample time" in report      # the refused step
+    assert "the horizon solve diverged at t = 0 s" in report     # the refused read
+    assert "offers Co-Simulation only" in report
