@@ -132,16 +132,36 @@ def builtin_fmu(fmi_version: int) -> Path:
 def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[str, Any]]:
     """``(mapping, parameters, options)`` of the FMU plant the scenario describes:
     the built-in FMU gets the parameters of ``models.plant`` and the initial
-    state, a user FMU only ``plant.parameters``."""
+    state, a user FMU only ``plant.parameters``, the plant of an SSP
+    (``plant.ssp``) its mapping and parameter values, updated by ``plant.map``
+    and ``plant.parameters``."""
     p = s.plant
-    if p.fmu:
+    mapping = dict(p.map)
+    if p.ssp:
+        from .ssp import read_ssp
+
+        system = read_ssp(p.ssp)
+        mapping = {**system.mapping, **p.map}
+        params = {**system.parameters, **p.parameters}
+    elif p.fmu:
         params = dict(p.parameters)
     else:
         params = {**dataclasses.asdict(resolve_model(s.models.plant, "plant")),
                   "x0": p.x0, "v0": p.v0, **p.parameters}
-    return dict(p.map), params, {"interface": p.interface, "me_solver": p.me_solver,
-                                 "me_rtol": p.me_rtol, "me_atol": p.me_atol,
-                                 "me_substeps": p.me_substeps, "v0": p.v0}
+    return mapping, params, {"interface": p.interface, "me_solver": p.me_solver,
+                             "me_rtol": p.me_rtol, "me_atol": p.me_atol,
+                             "me_substeps": p.me_substeps, "v0": p.v0}
+
+
+def plant_path(s: Scenario) -> Path:
+    """The plant FMU of the scenario: ``plant.fmu``, the plant of the SSP
+    ``plant.ssp`` (extracted from it), or the built-in FMU."""
+    p = s.plant
+    if p.ssp:
+        from .ssp import read_ssp
+
+        return read_ssp(p.ssp).fmu
+    return Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
 
 
 def make_plant(s: Scenario):
@@ -149,7 +169,7 @@ def make_plant(s: Scenario):
     p = s.plant
     if p.kind == "model":
         return ModelPlant(resolve_model(s.models.plant, "plant"), x0=p.x0, v0=p.v0)
-    path = Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
+    path = plant_path(s)
     mapping, params, options = plant_arguments(s)
     if p.isolate:
         from .isolated import IsolatedPlant
@@ -486,6 +506,8 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
             if plant is None:
                 plant = make_plant(s)
             fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
+            if own_plant and s.plant.ssp and s.plant.kind == "fmu":
+                fmu_info["ssp"] = s.plant.ssp  # the FMU's path is where it was extracted to
             if s.output.variables:
                 rec.record_outputs(_recorded_units(plant, s.output.variables))
             # the run starts from where the plant is: its state after initialisation
@@ -496,10 +518,11 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
                     and _probe(s, approx, plant, x_start, xd_start, fmu_info):
                 plant.reset(t0)
             notes += _step_notes(fmu_info, dt)
-            if s.plant.fmu and s.models.approx == PAPER_SCENARIO.models.approx:
+            user_fmu = s.plant.fmu or s.plant.ssp
+            if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx:
                 notes.append(f"the controller's model is the paper's van der Pol set "
                              f"'{s.models.approx}' (eq. 9), not a model of "
-                             f"{Path(s.plant.fmu).name}: 'fpt-cosim identify' fits one and "
+                             f"{Path(user_fmu).name}: 'fpt-cosim identify' fits one and "
                              "writes a scenario to run with --config")
             nominal = make_nominal(s, n_steps + G, x_start, xd_start)
             notes += check_feasibility(s, approx, nominal.positions[:n_steps + 2])

@@ -61,6 +61,7 @@ __all__ = [
     "RoleBinding",
     "describe_fmu",
     "role_candidates",
+    "resolve_roles",
     "ROLES",
 ]
 
@@ -550,6 +551,16 @@ def _resolve_mapping(md, mapping: Mapping[str, str], path: Path) -> dict[str, Ro
                      "element as NAME[i], from 1)")
         raise _fail("\n".join(lines))
     return chosen
+
+
+def resolve_roles(fmu_path: str | Path, mapping: Mapping[str, str] | None = None
+                  ) -> dict[str, str]:
+    """Role -> variable name (``pos[2]`` for an array element) as :class:`FMUPlant`
+    binds ``mapping`` onto the FMU ``fmu_path``: the roles it leaves out
+    that the FMU has by their own names included, those mapped to "" left out."""
+    path = Path(fmu_path)
+    md, _ = _read_description(path)
+    return {role: b.label for role, b in _resolve_mapping(md, dict(mapping or {}), path).items()}
 
 
 @dataclass(frozen=True)

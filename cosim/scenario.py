@@ -111,6 +111,11 @@ class PlantSettings:
     """The controlled system."""
 
     fmu: str = setting("", 'Path of the plant FMU; "" builds and uses fpt-cosim\'s van der Pol FMU.')
+    ssp: str = setting("", 'Path of an SSP archive (`fpt-cosim export-ssp` writes one) to take '
+                       "the plant from instead of `fmu`: its plant FMU, the role mapping (the "
+                       "connections to the controller component's x, v, a and u) and the plant's "
+                       "parameter values; `map` and `parameters` given as well override those of "
+                       "the SSP.")
     fmi_version: int = setting(2, "FMI version of the built-in FMU; ignored when `fmu` is given.",
                                choices=FMI_VERSIONS)
     kind: str = setting("fmu", '"fmu" (the FMU above) or "model" (the same equations in Python, '
@@ -454,7 +459,7 @@ PAPER_SCENARIO = Scenario()
 
 #: Settings holding file paths; relative ones in a TOML file are relative to it
 #: (and so are model files, the ``models.*`` strings ending in ``.toml``).
-_PATH_KEYS = (("plant", "fmu"), ("nominal", "file"))
+_PATH_KEYS = (("plant", "fmu"), ("plant", "ssp"), ("nominal", "file"))
 
 
 def _path_keys(data: Mapping[str, Any]) -> list[tuple[str, str]]:
@@ -603,6 +608,9 @@ def _validate(s: Scenario) -> Scenario:
             if "choices" in f.metadata:
                 _check_choice(f"{section.name}.{f.name}", getattr(values, f.name),
                               f.metadata["choices"])
+    if s.plant.fmu and s.plant.ssp:
+        raise UserError(f"settings 'plant.fmu' and 'plant.ssp' both name a plant "
+                        f"({s.plant.fmu!r}, {s.plant.ssp!r}): give one of them")
     for role in s.plant.map:
         if role not in ROLES:
             raise UserError(f"unknown role 'plant.map.{role}' (roles: {', '.join(ROLES)})")
@@ -653,7 +661,7 @@ def _validate(s: Scenario) -> Scenario:
             raise UserError(f"setting 'plant.{key}' must be > 0, got {getattr(s.plant, key)}")
     for f in dataclasses.fields(s.models):
         model = resolve_model(getattr(s.models, f.name), f.name)
-        if f.name == "plant" and s.plant.kind == "fmu" and not s.plant.fmu \
+        if f.name == "plant" and s.plant.kind == "fmu" and not s.plant.fmu and not s.plant.ssp \
                 and not isinstance(model, VanDerPol):
             raise UserError("setting 'models.plant' gives the built-in FMU its parameters: it "
                             "must be a van der Pol preset or table (a plant of another model "
@@ -841,7 +849,7 @@ def load_scenario(path: str | Path | None = None,
     """The scenario in the TOML file ``path`` (entries it lacks take the paper's
     values; ``None`` = the paper's scenario), with ``overrides`` applied.
 
-    Relative paths in the file (``plant.fmu``, ``nominal.file``, model files) are
+    Relative paths in the file (``plant.fmu``, ``plant.ssp``, ``nominal.file``, model files) are
     taken relative to the file's folder; those in overrides relative to the
     current one.
     """

@@ -16,9 +16,10 @@ ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
 #: cosim's layers, bottom up: a module imports only from its own layer or below.
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
-    {"cosim.scenario", "cosim.plant", "cosim.me_integrator", "cosim.isolated", "cosim.results"},
+    {"cosim.scenario", "cosim.plant", "cosim.me_integrator", "cosim.isolated", "cosim.results",
+     "cosim.ssp"},
     {"cosim.master", "cosim.fastloop", "cosim.plots", "cosim.probe"},
-    {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify"},
+    {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify", "cosim.export"},
     {"cosim.cli", "cosim.__main__"},
 )
 

@@ -18,6 +18,7 @@ COMMAND_MODULES: list[str] = [
     "cosim.cli.run",
     "cosim.cli.plot",
     "cosim.cli.inspect",
+    "cosim.cli.export_ssp",
     "cosim.cli.reproduce",
     "plant_fmu.cli",
     "cosim.cli.sweep",

@@ -42,6 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="sets",
                    help="override a scenario setting, e.g. --set fpt.a_opt=-1e-5 (repeatable)")
     p.add_argument("--plant", metavar="FMU", help="plant FMU to control instead of the built-in one")
+    p.add_argument("--ssp", metavar="FILE",
+                   help="take the plant FMU, role mapping and plant parameters from this SSP "
+                   "archive (written by export-ssp; sets plant.ssp)")
     p.add_argument("--map", metavar="ROLES",
                    help="roles to FMU variables: u=INPUT,x=POS[,v=VEL][,a=ACC]")
     p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[],
@@ -92,6 +95,8 @@ def _overrides(args) -> list:
     ov: list = list(args.sets)
     if args.plant:
         ov.append(("plant.fmu", str(args.plant)))
+    if args.ssp:
+        ov.append(("plant.ssp", str(args.ssp)))
     if args.map is not None:
         from ..scenario import parse_map
 

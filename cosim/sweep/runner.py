@@ -136,6 +136,8 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool
             scenario = apply_overrides(sweep.base, run.overrides)
         except UserError as exc:
             raise UserError(f"sweep run {run.index} ({run.overrides}): {exc}") from None
+        if scenario.plant.kind == "fmu" and scenario.plant.ssp:
+            scenario = _without_ssp(scenario)
         digest, source = None, ""
         if scenario.plant.kind == "fmu":
             key = (str(scenario.plant.fmu or ""), int(scenario.plant.fmi_version))
@@ -161,6 +163,18 @@ def _resolve_tasks(sweep: Sweep, *, keep_files: bool
                              digest, source, keep_files=keep_files, nominal_digest=nominal,
                              keep=sweep.spec.keep))
     return tasks, fmus
+
+
+def _without_ssp(scenario):
+    """The scenario with the plant of its SSP (``plant.ssp``) as ``plant.fmu``,
+    ``plant.map`` and ``plant.parameters``: the FMU travels to the workers as any
+    plant FMU does, and no worker needs the SSP file."""
+    from ..master import plant_arguments, plant_path
+
+    mapping, parameters, _ = plant_arguments(scenario)
+    plant = dataclasses.replace(scenario.plant, ssp="", fmu=str(plant_path(scenario)),
+                                map=mapping, parameters=parameters)
+    return dataclasses.replace(scenario, plant=plant)
 
 
 def _fmu_path(fmu: str, fmi_version: int) -> Path:
