@@ -23,7 +23,7 @@ from fpt_controller import (
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 #: The test models under tests/models/ (see tests/models/README.md).
 TEST_MODELS = ("duffing", "msd_noacc", "faulty", "msd", "pendulum", "firstorder", "feedthrough",
-               "msd_int", "bouncing_ball")
+               "msd_int", "bouncing_ball", "pd_controller")
 FMI_VERSIONS = (2, 3)
 
 
