@@ -1,1 +1,1 @@
-"""Exports of a scenario for other tools: the controller as an FMU, the closed loop as an SSP."""
+"""Exports of the controller and of co-simulation setups to other tools."""

@@ -24,6 +24,7 @@ NOMINAL_CSV = "time,x,pos\n0,0,0\n1,1,2\n"
 #: run.json's entry that must carry the value set)
 CASES = {
     "plant.fmu": ("<fmu>", (), ("fmu", "path", str)),
+    "plant.ssp": ("<ssp>", (), "steps"),    # the SSP's plant has k = 150 N/m
     "plant.fmi_version": ("3", (), ("fmu", "fmi_version", float)),
     "plant.kind": ("model", (), "steps"),
     "plant.interface": ("me", (), "steps"),
@@ -123,8 +124,11 @@ def _fingerprint(out: Path, name: str) -> list[list[str]]:
 def runner(tmp_path_factory, build_fmu):
     root = tmp_path_factory.mktemp("keys")
     (root / "nominal.csv").write_text(NOMINAL_CSV)
+    ssp = root / "plant.ssp"
+    assert main(["export-ssp", "--out", str(ssp), "--param", "k=150",
+                 "--controller", str(build_fmu("pd_controller", 2))]) == 0
     subst = {"fmu": str(build_fmu("vanderpol", 2)), "csv": str(root / "nominal.csv"),
-             "firstorder": str(build_fmu("firstorder", 2))}
+             "firstorder": str(build_fmu("firstorder", 2)), "ssp": str(ssp)}
     count = [0]
 
     def run(sets, refused=False):
