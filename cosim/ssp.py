@@ -6,7 +6,9 @@ as components with their connectors (type and unit from each FMU's model
 description), connects plant.x -> controller.x, plant.v -> controller.v,
 plant.a -> controller.a (for the roles the plant has) and controller.u ->
 plant.<force>, binds the plant's parameter values inline (ssd:ParameterValues,
-which FMPy's ``read_ssd`` and libcosim both read) and gives a DefaultExperiment
+which FMPy's ``read_ssd`` and libcosim both read), declares the controller's
+other outputs (``x_opt``, ...) as connectors too, for a master to record, and
+gives a DefaultExperiment
 with start and stop time; the communication step, which SSP 1.0 has no
 attribute for, is the ``baseStepSize`` of the Open Simulation Platform's
 FixedStepAlgorithm annotation, which libcosim reads.
@@ -204,6 +206,10 @@ def ssd_text(plant_fmu: Path, controller_fmu: Path, mapping: Mapping[str, str],
                             f"its {role!r} has causality {cv.causality!r}, not {ckind!r}")
         plant_conn[var] = ("input" if ckind == "output" else "output", pv)
         controller_conn[role] = (ckind, cv)
+    for v in cmd.modelVariables:  # the controller's other outputs, for masters to record
+        if v.causality == "output" and v.name not in controller_conn \
+                and str(v.type) in _SSP_TYPES and not getattr(v, "dimensions", None):
+            controller_conn[v.name] = ("output", v)
     plant = component(PLANT, f"resources/{PLANT}.fmu", plant_conn)
     component(CONTROLLER, f"resources/{CONTROLLER}.fmu", controller_conn)
     if parameters:

@@ -55,7 +55,7 @@ def test_the_ssd_validates_and_reads_back_as_written(paper_ssp, controller_fmu):
     assert {c.name: c.kind for c in comps["plant"].connectors} == {
         "u": "input", "x": "output", "v": "output", "a": "output"}
     assert {c.name: c.kind for c in comps["controller"].connectors} == {
-        "u": "output", "x": "input", "v": "input", "a": "input"}
+        "u": "output", "x": "input", "v": "input", "a": "input"}  # pd_controller: no more
     (binding,) = comps["plant"].parameterBindings
     (pset,) = binding.parameterValues
     _, expected, _ = plant_arguments(PAPER_SCENARIO)
@@ -290,3 +290,108 @@ def test_libcosim_runs_the_archive_with_its_parameters(pd_ssp):
     fmpy_x = _fmpy_ssp(pd_ssp)["plant.x"]
     assert np.allclose(result["x"][:-1], fmpy_x[1:], rtol=0, atol=1e-12)
     assert result["u"][0] == 1000.0
+
+
+# --- the paper's closed loop: the controller FMU of cosim.export.controller ------------
+
+@pytest.fixture(scope="module")
+def paper_pair(tmp_path_factory):
+    """The paper's scenario (5 s) exported with its controller FMU, and its run."""
+    root = tmp_path_factory.mktemp("pair")
+    ssp = root / "paper.ssp"
+    assert main(["export-ssp", "--out", str(ssp)]) == 0
+    assert main(["run", "--no-plots", "--quiet", "--out", str(root / "run")]) == 0
+    return ssp, _steps(root / "run")
+
+
+def _gauss_seidel(path: Path, n_steps: int) -> dict[str, np.ndarray]:
+    """The archive's two FMUs stepped by FMPy in the order the controller FMU is
+    made for: at each communication point the controller reads x, v and gives u,
+    the plant is given u, the controller reads the plant's a (under that u), then
+    both step. Returns the force of each step and the position after it."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    system = read_ssp(path)
+    folder = Path(extract(str(path)))
+    fmus = {}
+    try:
+        for name, fmu in (("plant", system.fmu), ("controller", folder / "resources" /
+                                                  "controller.fmu")):
+            md = read_model_description(str(fmu))
+            slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=name)
+            slave.instantiate()
+            slave.setupExperiment(startTime=system.start)
+            fmus[name] = slave, {v.name: v.valueReference for v in md.modelVariables}
+        (plant, pv), (ctrl, cv) = fmus["plant"], fmus["controller"]
+        plant.setReal([pv[k] for k in system.parameters], list(system.parameters.values()))
+        for slave, _ in fmus.values():
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+        m = system.mapping
+        x, v = plant.getReal([pv[m["x"]], pv[m["v"]]])
+        us, xs = np.empty(n_steps), np.empty(n_steps)
+        for k in range(n_steps):
+            t = system.start + k * system.step
+            ctrl.setReal([cv["x"], cv["v"]], [x, v])
+            (u,) = ctrl.getReal([cv["u"]])
+            plant.setReal([pv[m["u"]]], [u])
+            ctrl.setReal([cv["a"]], plant.getReal([pv[m["a"]]]))
+            ctrl.doStep(t, system.step)
+            plant.doStep(t, system.step)
+            x, v = plant.getReal([pv[m["x"]], pv[m["v"]]])
+            us[k], xs[k] = u, x
+    finally:
+        for slave, _ in fmus.values():
+            slave.terminate()
+            slave.freeInstance()
+    return {"u": us, "x": xs}
+
+
+def test_the_pair_stepped_in_the_controllers_order_is_the_run_bit_for_bit(paper_pair):
+    ssp, run = paper_pair
+    pair = _gauss_seidel(ssp, len(run["time"]))
+    assert np.array_equal(pair["u"], run["u"])
+    assert np.array_equal(pair["x"][:-1], run["x"][1:])
+
+
+def _errors(x_after: np.ndarray, run: dict[str, np.ndarray]) -> tuple[float, float]:
+    """rms of the positions after each step against the nominal, and their max
+    difference to the run's positions at the same times."""
+    x = x_after[:-1]
+    return (float(np.sqrt(np.mean((x - run["x_nom"][1:]) ** 2))),
+            float(np.max(np.abs(x - run["x"][1:]))))
+
+
+def test_fmpy_ssp_runs_the_paper_loop_close_to_the_run(paper_pair):
+    """fmpy.ssp steps every component, then passes the outputs on (Jacobi): the
+    controller computes each step's force from the position one step old and
+    adapts to the plant's acceleration under the previous force. The plant
+    still tracks the nominal as closely (measured: rms 0.1225 m against the
+    run's 0.1302 m) and its path stays within 1.5 % of the range of the run's
+    (max 0.053 m over 0..3.6 m); the tracking of the plan is 2.5 times looser
+    (rms |x - x_opt| 0.030 m against 0.012 m)."""
+    ssp, run = paper_pair
+    result = _fmpy_ssp(ssp)
+    rms_nominal, max_to_run = _errors(result["plant.x"], run)
+    run_nominal = np.sqrt(np.mean((run["x"] - run["x_nom"]) ** 2))
+    assert 0.8 * run_nominal < rms_nominal < 1.2 * run_nominal
+    assert max_to_run < 0.03 * np.max(np.abs(run["x"]))
+    track = np.sqrt(np.mean((result["plant.x"] - result["controller.x_opt"]) ** 2))
+    run_track = np.sqrt(np.mean((run["x"] - run["x_opt"]) ** 2))
+    assert run_track < track < 4 * run_track
+
+
+def test_libcosim_runs_the_paper_loop_as_fmpy_ssp_does(paper_pair):
+    """libcosim's fixed-step algorithm is Jacobi too: the same positions as
+    fmpy.ssp (measured: to 2.4e-13 m; its propagation of the initial values
+    changes only the first force, ~1e-14 N)."""
+    ssp, run = paper_pair
+    n = len(run["time"])
+    result = _libcosim(ssp, n)
+    assert len(result["x"]) == n
+    assert np.allclose(result["x"], _fmpy_ssp(ssp)["plant.x"], rtol=0, atol=1e-9)
+    _, max_to_run = _errors(result["x"], run)
+    assert max_to_run < 0.03 * np.max(np.abs(run["x"]))
