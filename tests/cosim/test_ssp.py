@@ -395,3 +395,46 @@ def test_libcosim_runs_the_paper_loop_as_fmpy_ssp_does(paper_pair):
     assert np.allclose(result["x"], _fmpy_ssp(ssp)["plant.x"], rtol=0, atol=1e-9)
     _, max_to_run = _errors(result["x"], run)
     assert max_to_run < 0.03 * np.max(np.abs(run["x"]))
+
+
+def test_a_sweep_over_the_plant_of_an_ssp(tmp_path, paper_ssp):
+    """A sweep sends the SSP's plant FMU to its workers with the SSP's mapping and
+    parameters, the swept values overriding them: k = 100 N/m (the archive's)
+    gives `run --ssp`'s steps, k = 150 N/m others."""
+    from cosim.results import load_run
+    from cosim.sweep import load_sweep, run_sweep
+    from cosim.sweep.store import read_summary
+
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'[plant]\nssp = "{paper_ssp}"\n\n[timing]\nt_end = 0.1\n\n'
+                    '[sweep.grid]\n"plant.parameters.k" = [100.0, 150.0]\n')
+    sweep = load_sweep(spec)
+    outcome = run_sweep(sweep, tmp_path / "sweep", workers=0, progress=False)
+    assert outcome.ran == 2
+    assert [r["status"] for r in read_summary(tmp_path / "sweep")] == ["ok", "ok"]
+    assert main(["run", "--ssp", str(paper_ssp), "--t-end", "0.1", "--no-plots", "--quiet",
+                 "--out", str(tmp_path / "single")]) == 0
+    single = _steps(tmp_path / "single")
+    runs = {}
+    for run in sweep.runs:
+        data = load_run(tmp_path / "sweep" / "runs" / run.run_id)
+        runs[data.meta["scenario"]["plant"]["parameters"]["k"]] = data.steps
+    for name in ("x", "u", "x_opt"):
+        assert np.array_equal(runs[100.0][name], single[name]), name
+    assert not np.array_equal(runs[150.0]["x"], single["x"])
+
+
+def test_an_fmi3_archive_reads_back_and_runs_as_run_fmi3(tmp_path, build_fmu):
+    from fmpy import read_model_description
+    from fmpy.ssp.ssd import read_ssd
+
+    ssp = _export(tmp_path, build_fmu("pd_controller", 3), "--fmi", "3")
+    assert len(read_ssd(str(ssp)).system.connections) == 4  # validated on reading
+    system = read_ssp(ssp)
+    assert read_model_description(str(system.fmu)).fmiVersion == "3.0"
+    common = ["--t-end", T_END, "--no-plots", "--quiet"]
+    assert main(["run", "--fmi", "3", "--out", str(tmp_path / "run"), *common]) == 0
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp"), *common]) == 0
+    a, b = _steps(tmp_path / "run"), _steps(tmp_path / "ssp")
+    for name in a:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
