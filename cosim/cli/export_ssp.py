@@ -32,17 +32,10 @@ def register(subparsers) -> None:
 
 def cmd_export_ssp(args) -> int:
     from ..export.ssp import export_ssp
-    from ..scenario import load_scenario, parse_map, parse_override
+    from ..scenario import load_scenario
+    from .run import plant_overrides
 
-    overrides: list = list(args.sets)
-    if args.plant:
-        overrides.append(("plant.fmu", str(args.plant)))
-    if args.map is not None:
-        overrides.append(("plant.map", parse_map(args.map)))
-    for item in args.param:
-        name, value = parse_override(item)
-        overrides.append((f"plant.parameters.{name}", value))
-    scenario = load_scenario(args.config, overrides)
+    scenario = load_scenario(args.config, list(args.sets) + plant_overrides(args))
     out = export_ssp(scenario, args.out, fmi_version=args.fmi, controller_fmu=args.controller)
     print(f"wrote {out}")
     return 0

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 
-__all__ = ["register"]
+__all__ = ["register", "plant_overrides"]
 
 
 #: Flags that set one scenario key each: (flag, key, argparse keywords); the
@@ -91,23 +91,27 @@ def split_names(text: str) -> list[str]:
     return [n.strip() for n in re.split(r",(?![^\[]*\])", text) if n.strip()]
 
 
-def _overrides(args) -> list:
-    ov: list = list(args.sets)
+def plant_overrides(args) -> list:
+    """The scenario keys of the plant flags ``--plant``, ``--map`` and ``--param``."""
+    from ..scenario import parse_map, parse_override
+
+    ov: list = []
     if args.plant:
         ov.append(("plant.fmu", str(args.plant)))
-    if args.ssp:
-        ov.append(("plant.ssp", str(args.ssp)))
     if args.map is not None:
-        from ..scenario import parse_map
-
         ov.append(("plant.map", parse_map(args.map)))
-    if args.output_variables is not None:
-        ov.append(("output.variables", split_names(args.output_variables)))
     for item in args.param:
-        from ..scenario import parse_override
-
         name, value = parse_override(item)
         ov.append((f"plant.parameters.{name}", value))
+    return ov
+
+
+def _overrides(args) -> list:
+    ov: list = list(args.sets) + plant_overrides(args)
+    if args.ssp:
+        ov.append(("plant.ssp", str(args.ssp)))
+    if args.output_variables is not None:
+        ov.append(("output.variables", split_names(args.output_variables)))
     # flags whose destination is a scenario key ("section.name")
     ov += [(key, value) for key, value in vars(args).items() if "." in key and value is not None]
     if args.model_plant:
