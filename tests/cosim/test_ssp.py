@@ -438,3 +438,20 @@ def test_an_fmi3_archive_reads_back_and_runs_as_run_fmi3(tmp_path, build_fmu):
     a, b = _steps(tmp_path / "run"), _steps(tmp_path / "ssp")
     for name in a:
         assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
+def test_run_ssp_of_a_user_plant_is_run_with_its_plant_and_mapping(tmp_path, build_fmu,
+                                                                    controller_fmu):
+    """msd_noacc has no acceleration: the archive connects u, x, v only, and both
+    runs estimate a the same way."""
+    plant = build_fmu("msd_noacc", 2)
+    flags = ["--map", "u=force_in,x=y,v=ydot", "--param", "k=150"]
+    ssp = _export(tmp_path, controller_fmu, "--plant", str(plant), *flags)
+    common = ["--t-end", T_END, "--no-plots", "--quiet", "--set", "nominal.shape=step",
+              "--set", "nominal.amplitude=0.01"]
+    rc = main(["run", "--plant", str(plant), *flags, "--out", str(tmp_path / "run"), *common])
+    assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp"), *common]) == rc
+    a, b = _steps(tmp_path / "run"), _steps(tmp_path / "ssp")
+    assert len(a["time"]) > 0
+    for name in a:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
