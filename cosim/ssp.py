@@ -102,6 +102,9 @@ def _description(fmu: Path):
 
 
 def _variable(md, name: str, fmu: Path, what: str):
+    if "[" in name:
+        raise UserError(f"{what} is {name!r}, an element of an array of {fmu.name}: SSP 1.0 "
+                        "connects and parameterises scalar variables only")
     for v in md.modelVariables:
         if v.name == name:
             if getattr(v, "dimensions", None):

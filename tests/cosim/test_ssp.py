@@ -194,6 +194,15 @@ def test_a_bad_ssp_is_one_message_exit_2_before_any_step(tmp_path, paper_ssp, ca
     assert not (out / "steps.csv").exists() or len(_steps(out)["time"]) == 0
 
 
+def test_export_refuses_an_array_element_as_a_role(tmp_path, typed3_fmu, controller_fmu,
+                                                  capsys):
+    rc = main(["export-ssp", "--out", str(tmp_path / "x.ssp"), "--controller",
+               str(controller_fmu), "--plant", str(typed3_fmu), "--map", "u=F,x=pos[1],v=vel32"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "'pos[1]', an element of an array" in err and "scalar variables only" in err
+    assert not (tmp_path / "x.ssp").exists()
+
+
 def test_export_refuses_a_controller_without_the_roles(tmp_path, build_fmu, capsys):
     not_a_controller = build_fmu("vanderpol", 2)
     rc = main(["export-ssp", "--out", str(tmp_path / "x.ssp"),
