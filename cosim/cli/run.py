@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 
-__all__ = ["register"]
+__all__ = ["register", "plant_overrides"]
 
 
 #: Flags that set one scenario key each: (flag, key, argparse keywords); the
@@ -42,6 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="sets",
                    help="override a scenario setting, e.g. --set fpt.a_opt=-1e-5 (repeatable)")
     p.add_argument("--plant", metavar="FMU", help="plant FMU to control instead of the built-in one")
+    p.add_argument("--ssp", metavar="FILE",
+                   help="take the plant FMU, role mapping and plant parameters from this SSP "
+                   "archive (written by export-ssp; sets plant.ssp)")
     p.add_argument("--map", metavar="ROLES",
                    help="roles to FMU variables: u=INPUT,x=POS[,v=VEL][,a=ACC]")
     p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[],
@@ -88,21 +91,27 @@ def split_names(text: str) -> list[str]:
     return [n.strip() for n in re.split(r",(?![^\[]*\])", text) if n.strip()]
 
 
-def _overrides(args) -> list:
-    ov: list = list(args.sets)
+def plant_overrides(args) -> list:
+    """The scenario keys of the plant flags ``--plant``, ``--map`` and ``--param``."""
+    from ..scenario import parse_map, parse_override
+
+    ov: list = []
     if args.plant:
         ov.append(("plant.fmu", str(args.plant)))
     if args.map is not None:
-        from ..scenario import parse_map
-
         ov.append(("plant.map", parse_map(args.map)))
-    if args.output_variables is not None:
-        ov.append(("output.variables", split_names(args.output_variables)))
     for item in args.param:
-        from ..scenario import parse_override
-
         name, value = parse_override(item)
         ov.append((f"plant.parameters.{name}", value))
+    return ov
+
+
+def _overrides(args) -> list:
+    ov: list = list(args.sets) + plant_overrides(args)
+    if args.ssp:
+        ov.append(("plant.ssp", str(args.ssp)))
+    if args.output_variables is not None:
+        ov.append(("output.variables", split_names(args.output_variables)))
     # flags whose destination is a scenario key ("section.name")
     ov += [(key, value) for key, value in vars(args).items() if "." in key and value is not None]
     if args.model_plant:
