@@ -419,6 +419,15 @@ class Pacer:
 
 # --- the loop ---------------------------------------------------------------------------
 
+def _builtin_plant(fmu_info: dict) -> bool:
+    """Whether the FMU is a build of the built-in van der Pol plant (any path: an
+    SSP's copy, a build with other parameters), whose model the paper's is."""
+    from plant_fmu.modeltable import GENERATION_TOOL
+
+    return fmu_info.get("model_name") == "vanderpol" \
+        and fmu_info.get("generation_tool") == GENERATION_TOOL
+
+
 def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
     """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.fastloop`,
     compiled or loaded here, before the clock starts) when ``master.loop`` is
@@ -523,7 +532,8 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
                 plant.reset(t0)
             notes += _step_notes(fmu_info, dt)
             user_fmu = s.plant.fmu or s.plant.ssp
-            if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx:
+            if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx \
+                    and not _builtin_plant(fmu_info):
                 notes.append(f"the controller's model is the paper's van der Pol set "
                              f"'{s.models.approx}' (eq. 9), not a model of "
                              f"{Path(user_fmu).name}: 'fpt-cosim identify' fits one and "

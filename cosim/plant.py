@@ -818,7 +818,7 @@ class FMUPlant(ClosingPlant):
         step = md.defaultExperiment.stepSize if md.defaultExperiment else None
         self.fmu_info = {"path": str(self.path.resolve()), "guid": self.guid,
                          "fmi_version": md.fmiVersion, "interface": interface,
-                         "model_name": md.modelName,
+                         "model_name": md.modelName, "generation_tool": md.generationTool,
                          "mapping": {r: b.label for r, b in self.bindings.items()},
                          "units": {r: _unit(v) for r, v in self.roles.items()},
                          "default_step": float(step) if step else None,

@@ -52,6 +52,9 @@ __all__ = [
     "variables_header",
 ]
 
+#: The ``generationTool`` of every model description this package writes.
+GENERATION_TOOL = "fpt-cosim plant_fmu"
+
 #: Default largest RK4 sub-step (s): a 1 ms communication step is split into
 #: 10 sub-steps, which keeps the van der Pol plant within 1e-9 m of a tight
 #: reference over 5 s (see docs/plant.md for the measured error).
@@ -497,7 +500,7 @@ def _common_header(table: ModelTable) -> dict[str, str]:
     return dict(
         modelName=table.name,
         description=table.title,
-        generationTool="fpt-cosim plant_fmu",
+        generationTool=GENERATION_TOOL,
         variableNamingConvention="structured",
     )
 

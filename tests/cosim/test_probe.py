@@ -65,6 +65,19 @@ def test_drivable_fmus_pass_and_the_paper_model_is_named(build_fmu, tmp_path, ca
     assert code == 0
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_built_in_plant_given_as_a_file_is_not_called_a_plant_of_another_model(
+        version, tmp_path, capsys):
+    """The paper's model is the built-in plant's own, wherever its FMU comes from (a
+    --plant path, an SSP's copy): no advice to identify a model of it."""
+    import plant_fmu
+
+    code, out = _run(plant_fmu.build(version), "u=u,x=x,v=v,a=a", tmp_path)
+    assert code == 0 and "van der Pol set" not in capsys.readouterr().err
+    fmu = json.loads((out / "run.json").read_text())["fmu"]
+    assert fmu["generation_tool"] == "fpt-cosim plant_fmu" and fmu["model_name"] == "vanderpol"
+
+
 def test_a_plant_that_moves_against_the_model_is_refused(build_fmu, tmp_path, capsys):
     code, _ = _run(build_fmu("msd", 2), "u=F_act,x=s,v=s_dot,a=s_ddot", tmp_path,
                    "--set", "models.approx.e=-1.5")
