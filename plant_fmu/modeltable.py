@@ -65,6 +65,10 @@ TABLE_FILE = "variables.toml"
 MEMORY_FILE = "model_memory.h"
 #: Values of ``[model] kind``.
 KINDS = ("continuous", "discrete")
+#: The checks a model may implement (``[model] checks``): ``model_check_initialization``
+#: and ``model_check_step`` of ``sources/model.h``; the glue accepts what a model does
+#: not check.
+CHECKS = ("initialization", "step")
 
 _TYPES = ("Real", "Integer", "Boolean")
 _CAUSALITIES = ("parameter", "input", "output", "local", "independent")
@@ -145,6 +149,8 @@ class ModelTable:
     kind: str = "continuous"
     """``"continuous"`` (states integrated by the glue) or ``"discrete"`` (a
     discrete-time unit: ``model_do_step`` per step, Co-Simulation only)."""
+    checks: tuple[str, ...] = ()
+    """The checks of :data:`CHECKS` the model's code implements (``[model] checks``)."""
 
     @property
     def discrete(self) -> bool:
@@ -252,7 +258,7 @@ def load_table(model_dir: str | Path) -> ModelTable:
     name = model.get("name")
     if not isinstance(name, str) or not _IDENT.match(name):
         raise fail("[model] name must be a C identifier")
-    unknown = set(model) - {"name", "title", "description", "sources", "events", "kind"}
+    unknown = set(model) - {"name", "title", "description", "sources", "events", "kind", "checks"}
     if unknown:
         raise fail(f"unknown [model] keys {sorted(unknown)}")
     events = model.get("events", False)
@@ -261,6 +267,11 @@ def load_table(model_dir: str | Path) -> ModelTable:
     kind = model.get("kind", "continuous")
     if kind not in KINDS:
         raise fail(f"[model] kind must be one of {', '.join(KINDS)}, not {kind!r}")
+    checks = model.get("checks", [])
+    if not (isinstance(checks, list) and set(checks) <= set(CHECKS)
+            and len(set(checks)) == len(checks)):
+        raise fail(f"[model] checks must be a list of {', '.join(map(repr, CHECKS))} "
+                   f"(each at most once), not {checks!r}")
     if kind == "discrete" and events:
         raise fail("a discrete model has no events ([model] events = true is for continuous "
                    "models)")
@@ -361,6 +372,7 @@ def load_table(model_dir: str | Path) -> ModelTable:
         parameter_sets_file=sets_file,
         events=events,
         kind=kind,
+        checks=tuple(c for c in CHECKS if c in checks),
     )
 
 
@@ -712,6 +724,8 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
     a(f"#define MODEL_N_EVENT_INDICATORS {len(table.event_indicators)}")
     a(f"#define MODEL_HAS_EVENTS {int(table.events)}")
     a(f"#define MODEL_DISCRETE {int(table.discrete)}")
+    a(f"#define MODEL_CHECKS_INITIALIZATION {int('initialization' in table.checks)}")
+    a(f"#define MODEL_CHECKS_STEP {int('step' in table.checks)}")
     a(f"#define MODEL_N_VARIABLES {len(table.variables)}")
     a(f"#define MODEL_MAX_VR {max_vr}")
     a("")

@@ -240,7 +240,8 @@ def _toml(rows: list[dict], s) -> str:
                   "description": "Plans a horizon of G points by fixed point iteration every "
                   "replan_every steps and tracks it with the adaptive tracker; the force u "
                   "from the measured x, v at each communication point",
-                  "sources": ["controller_fmu.c", "fpt_controller.c"]},
+                  "sources": ["controller_fmu.c", "fpt_controller.c"],
+                  "checks": ["initialization"]},
         "experiment": {"start": tm.t0, "stop": tm.t_end, "step": tm.dt},
         "units": {u: _UNITS[u] for u in sorted({r.get("unit", "s") for r in rows} - {"s"})},
         "variable": rows,

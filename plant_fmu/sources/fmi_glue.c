@@ -349,6 +349,18 @@ static Status core_enter_initialization(Instance *inst, double start_time, bool 
     return ST_OK;
 }
 
+/* The model's step check, or MODEL_OK for a model that has none. */
+static ModelStatus check_step(const Instance *inst, const char **message)
+{
+#if MODEL_CHECKS_STEP
+    return model_check_step(&inst->mv, inst->time, message);
+#else
+    (void)inst;
+    (void)message;
+    return MODEL_OK;
+#endif
+}
+
 static Status core_exit_initialization(Instance *inst)
 {
     const char *message = "the model refused its initial point";
@@ -367,7 +379,11 @@ static Status core_exit_initialization(Instance *inst)
             return ST_ERROR;
         }
     }
+#if MODEL_CHECKS_INITIALIZATION
     ms = model_check_initialization(&inst->mv, &message);
+#else
+    ms = MODEL_OK;
+#endif
     if (ms != MODEL_OK) {
         log_message(inst, ms == MODEL_FATAL ? ST_FATAL : ST_ERROR, LOG_ERROR,
                     "exitInitializationMode: %s", message);
@@ -624,7 +640,7 @@ static Status core_do_step(Instance *inst, double t, double h)
     }
     n = (long)n_real;
 #endif
-    ms = model_check_step(&inst->mv, inst->time, &message);
+    ms = check_step(inst, &message);
     if (ms == MODEL_DISCARD) {
         log_message(inst, ST_DISCARD, LOG_DISCARD, "doStep at t = %g: %s", inst->time, message);
 #if FMI_VERSION == 2
@@ -805,7 +821,7 @@ static Status core_completed_step(Instance *inst, bool *enter_event, bool *termi
     CHECK_MODE(inst, M_CONT, "completedIntegratorStep");
     *enter_event = false;
     *terminate = false;
-    ms = model_check_step(&inst->mv, inst->time, &message);
+    ms = check_step(inst, &message);
     if (ms == MODEL_ERROR || ms == MODEL_FATAL) {
         log_message(inst, ms == MODEL_FATAL ? ST_FATAL : ST_ERROR, LOG_ERROR,
                     "completedIntegratorStep at t = %g: %s", inst->time, message);

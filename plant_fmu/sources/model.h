@@ -29,15 +29,22 @@ void model_initialize(ModelVariables *mv);
  * integration stage, so it has to be cheap and free of side effects. */
 void model_evaluate(ModelVariables *mv);
 
+/* The checks, each written only by a model whose table lists it in
+ * [model] checks; the glue accepts whatever a model does not check. */
+#if MODEL_CHECKS_INITIALIZATION
 /* Called when the instance leaves initialization mode, after
  * model_initialize. Return MODEL_ERROR or MODEL_FATAL (and point *message at a
  * static string) to refuse the initial point. */
 ModelStatus model_check_initialization(const ModelVariables *mv, const char **message);
+#endif
 
-/* Called at the start of every co-simulation step, with the FMU's time.
- * Return MODEL_DISCARD, MODEL_ERROR or MODEL_FATAL (with *message) to refuse
- * the step. */
+#if MODEL_CHECKS_STEP
+/* Called at the start of every co-simulation step (and after every completed
+ * integrator step in Model Exchange), with the FMU's time. Return
+ * MODEL_DISCARD, MODEL_ERROR or MODEL_FATAL (with *message) to refuse the
+ * step. */
 ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message);
+#endif
 
 #if MODEL_HAS_EVENTS
 /* Models with events ([model] events = true in variables.toml) offer Model

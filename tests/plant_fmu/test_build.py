@@ -165,6 +165,33 @@ def test_bad_event_declarations_are_table_errors(tmp_path, edit, match):
         modeltable.load_table(model)
 
 
+@pytest.mark.parametrize("checks, match", [
+    ('"step"', "checks must be a list of 'initialization', 'step'"),
+    ('["step", "stop"]', r"not \['step', 'stop'\]"),
+    ('["step", "step"]', "each at most once"),
+])
+def test_bad_checks_are_table_errors(tmp_path, checks, match):
+    model = tmp_path / "msd"
+    shutil.copytree(MODELS / "msd", model)
+    table = model / "variables.toml"
+    table.write_text(table.read_text().replace('checks = ["step"]', f"checks = {checks}"))
+    with pytest.raises(modeltable.TableError, match=match):
+        modeltable.load_table(model)
+
+
+def test_the_glue_calls_the_checks_a_table_lists(fmu_paths):
+    """msd checks its steps (its refusal of a non-finite state is tested with the
+    models), faulty its initial point too; the van der Pol plant checks nothing."""
+    def flags(model):
+        header = _read(fmu_paths[model, 2], "sources/model_variables.h")
+        return tuple(int(header.split(f"#define MODEL_CHECKS_{c} ")[1][0])
+                     for c in ("INITIALIZATION", "STEP"))
+
+    assert flags("msd") == (0, 1) and flags("faulty") == (1, 1)
+    vdp = _read(fmu_paths["vanderpol", 2], "sources/model_variables.h")
+    assert "#define MODEL_CHECKS_INITIALIZATION 0" in vdp and "#define MODEL_CHECKS_STEP 0" in vdp
+
+
 @pytest.mark.parametrize("version", [2, 3])
 def test_a_model_with_events_declares_its_indicators_and_model_exchange_only(fmu_paths, version):
     from fmpy.validation import validate_fmu

@@ -166,14 +166,6 @@ ModelStatus model_check_initialization(const ModelVariables *mv, const char **me
     return MODEL_OK;
 }
 
-ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
-{
-    (void)mv;
-    (void)time;
-    (void)message;
-    return MODEL_OK;
-}
-
 ModelStatus model_output_status(const ModelVariables *mv, const char **message)
 {
     if (mv->memory.initialized && mv->memory.tick_code != 0) {

@@ -26,18 +26,3 @@ void model_evaluate(ModelVariables *mv)
     mv->der_x = mv->v;
     mv->der_v = mv->a;
 }
-
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
-ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
-{
-    (void)mv;
-    (void)time;
-    (void)message;
-    return MODEL_OK;
-}

@@ -18,21 +18,6 @@ void model_evaluate(ModelVariables *mv)
     mv->steps = mv->memory.steps;
 }
 
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
-ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
-{
-    (void)mv;
-    (void)time;
-    (void)message;
-    return MODEL_OK;
-}
-
 ModelStatus model_do_step(ModelVariables *mv, double time, double h, const char **message)
 {
     (void)time;

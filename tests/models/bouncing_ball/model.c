@@ -32,13 +32,6 @@ void model_evaluate(ModelVariables *mv)
     mv->z_floor = mv->resting ? lift : mv->h;
 }
 
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
 ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
 {
     (void)time;

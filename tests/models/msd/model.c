@@ -19,13 +19,6 @@ void model_evaluate(ModelVariables *mv)
     mv->der_s_dot = mv->s_ddot;
 }
 
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
 ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
 {
     (void)time;

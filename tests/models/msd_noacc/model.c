@@ -12,18 +12,3 @@ void model_evaluate(ModelVariables *mv)
     mv->der_y = mv->ydot;
     mv->der_ydot = (mv->force_in - mv->c * mv->ydot - mv->k * mv->y) / mv->m;
 }
-
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
-ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
-{
-    (void)mv;
-    (void)time;
-    (void)message;
-    return MODEL_OK;
-}

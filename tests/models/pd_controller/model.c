@@ -13,18 +13,3 @@ void model_evaluate(ModelVariables *mv)
 {
     mv->u = mv->kp * (mv->x_ref - mv->x) - mv->kd * mv->v;
 }
-
-ModelStatus model_check_initialization(const ModelVariables *mv, const char **message)
-{
-    (void)mv;
-    (void)message;
-    return MODEL_OK;
-}
-
-ModelStatus model_check_step(const ModelVariables *mv, double time, const char **message)
-{
-    (void)mv;
-    (void)time;
-    (void)message;
-    return MODEL_OK;
-}
