@@ -70,29 +70,39 @@ def _solve_both(lib, problem, options, x1, x2, xn, X0):
     return py, (Xp, hist, res), c, (Xc, hc, rc)
 
 
+def _random_problem(rng, model, bounds) -> HorizonProblem:
+    """A horizon problem of ``model`` with random G and weights, ``bounds`` (u_min,
+    u_max) or none."""
+    lo, hi = bounds if bounds else (-math.inf, math.inf)
+    return HorizonProblem(model, G=int(rng.choice([4, 7, 10, 16])), dt=1e-3,
+                          a_x=float(rng.choice([1e-3, 1e-2])),
+                          alpha_x=float(rng.choice([2.0, 4.0, 3.5])), a_u=300.0,
+                          alpha_u=float(rng.choice([8.0, 2.0, 5.5])), b_u=1.0,
+                          terminal_weight=float(rng.choice([0.0, 10.0])), u_min=lo, u_max=hi)
+
+
+def _random_horizon(rng, G: int) -> tuple:
+    """``(x1, x2, x_nom, X0)``: a random start, nominal window and first iterate."""
+    x1 = float(rng.uniform(-0.5, 0.5))
+    x2 = x1 + float(rng.uniform(-1e-3, 1e-3))
+    xn = x1 + np.cumsum(rng.uniform(-2e-3, 2e-3, G))
+    X0 = np.concatenate([xn[2:] + rng.normal(0, 1e-4, G - 2),
+                         rng.uniform(-40.0, 40.0, G - 2), rng.normal(0, 1.0, G - 2)])
+    return x1, x2, xn, X0
+
+
 @pytest.mark.parametrize("name", sorted(MEMBERS))
 def test_fpt_solve_equals_the_kernel(lib, name):
     model = MEMBERS[name]
     rng = np.random.default_rng(zlib.crc32(name.encode()))
     worst = 0.0
     for trial in range(12):
-        G = int(rng.choice([4, 7, 10, 16]))
-        bounded = trial % 3 == 1
-        problem = HorizonProblem(model, G=G, dt=1e-3, a_x=float(rng.choice([1e-3, 1e-2])),
-                                 alpha_x=float(rng.choice([2.0, 4.0, 3.5])), a_u=300.0,
-                                 alpha_u=float(rng.choice([8.0, 2.0, 5.5])), b_u=1.0,
-                                 terminal_weight=float(rng.choice([0.0, 10.0])),
-                                 u_min=-50.0 if bounded else -math.inf,
-                                 u_max=80.0 if bounded else math.inf)
+        problem = _random_problem(rng, model, (-50.0, 80.0) if trial % 3 == 1 else None)
         options = FPTOptions(a_opt=float(rng.choice([-1e-2, -1e-3, -1e-5])),
                              iterations=int(rng.choice([0, 1, 20, 100])),
                              tol=None if trial % 2 else 1e-9,
                              preconditioner="jacobian_t" if trial % 4 else "identity")
-        x1 = float(rng.uniform(-0.5, 0.5))
-        x2 = x1 + float(rng.uniform(-1e-3, 1e-3))
-        xn = x1 + np.cumsum(rng.uniform(-2e-3, 2e-3, G))
-        X0 = np.concatenate([xn[2:] + rng.normal(0, 1e-4, G - 2),
-                             rng.uniform(-40.0, 40.0, G - 2), rng.normal(0, 1.0, G - 2)])
+        x1, x2, xn, X0 = _random_horizon(rng, problem.G)
         py, (Xp, hp, rp), c, (Xc, hc, rc) = _solve_both(lib, problem, options, x1, x2, xn, X0)
         assert c[:2] == py[:2]                                # iterations, status
         np.testing.assert_allclose(Xc, Xp, rtol=0, atol=1e-12)
@@ -140,21 +150,10 @@ def test_newton_solve_equals_the_kernel(lib, name):
     rng = np.random.default_rng(zlib.crc32(b"newton-" + name.encode()))
     worst, codes = 0.0, set()
     for trial in range(16):
-        G = int(rng.choice([4, 7, 10, 16]))
-        bounded = trial % 3 == 1
-        problem = HorizonProblem(model, G=G, dt=1e-3, a_x=float(rng.choice([1e-3, 1e-2])),
-                                 alpha_x=float(rng.choice([2.0, 4.0, 3.5])), a_u=300.0,
-                                 alpha_u=float(rng.choice([8.0, 2.0, 5.5])), b_u=1.0,
-                                 terminal_weight=float(rng.choice([0.0, 10.0])),
-                                 u_min=-20.0 if bounded else -math.inf,
-                                 u_max=30.0 if bounded else math.inf)
+        problem = _random_problem(rng, model, (-20.0, 30.0) if trial % 3 == 1 else None)
         options = NewtonOptions(max_iter=int(rng.choice([1, 5, 50])), tol=[1e-10, 1e-30][trial % 2],
                                 polish=trial % 4 < 2, roundoff_floor=trial % 5 != 4)
-        x1 = float(rng.uniform(-0.5, 0.5))
-        x2 = x1 + float(rng.uniform(-1e-3, 1e-3))
-        xn = x1 + np.cumsum(rng.uniform(-2e-3, 2e-3, G))
-        X0 = np.concatenate([xn[2:] + rng.normal(0, 1e-4, G - 2),
-                             rng.uniform(-40.0, 40.0, G - 2), rng.normal(0, 1.0, G - 2)])
+        x1, x2, xn, X0 = _random_horizon(rng, problem.G)
         py, (Xp, hp, rp), c, (Xc, hc, rc) = _newton_both(lib, problem, options, x1, x2, xn, X0)
         assert c[:2] == py[:2]                                # iterations, status
         np.testing.assert_allclose(Xc, Xp, rtol=1e-12, atol=1e-12)

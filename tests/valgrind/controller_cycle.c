@@ -29,15 +29,7 @@ int main(int argc, char **argv)
     size_t size = 0;
     unsigned char *bytes;
 
-    if (argc != 2) {
-        fprintf(stderr, "usage: %s LIBRARY\n", argv[0]);
-        return 2;
-    }
-    lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, "dlopen: %s\n", dlerror());
-        return 2;
-    }
+    open_library(argc, argv);
 #if FMI_VERSION == 2
     {
         fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};

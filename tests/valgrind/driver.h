@@ -1,6 +1,7 @@
 /*
  * What both valgrind drivers share: the FMU's generated variable header and
- * the FMI function types of its version, the library handle, EXPECT (count a
+ * the FMI function types of its version, the library handle and open_library
+ * (dlopen'ed as an importer would, from the command line), EXPECT (count a
  * call that returned another status), F(name) (look a function up in the
  * library, exit 2 if it is missing) and a logger that prints to stderr.
  */
@@ -32,6 +33,21 @@ static void *lib;
             failures++;                                                            \
         }                                                                          \
     } while (0)
+
+/* The library named by the only argument into lib; exits 2 on a wrong command
+ * line or a library that does not load. */
+static void open_library(int argc, char **argv)
+{
+    if (argc != 2) {
+        fprintf(stderr, "usage: %s LIBRARY\n", argv[0]);
+        exit(2);
+    }
+    lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        fprintf(stderr, "dlopen: %s\n", dlerror());
+        exit(2);
+    }
+}
 
 static void *sym(const char *name)
 {

@@ -229,15 +229,7 @@ static void run_faults(void)
 
 int main(int argc, char **argv)
 {
-    if (argc != 2) {
-        fprintf(stderr, "usage: %s LIBRARY\n", argv[0]);
-        return 2;
-    }
-    lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, "dlopen: %s\n", dlerror());
-        return 2;
-    }
+    open_library(argc, argv);
     run_faults();
     /* after Fatal the library stays loaded, as FMUPlant leaves it */
     fprintf(stderr, "%d instances abandoned after Fatal\n", n_abandoned);
