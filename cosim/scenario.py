@@ -360,6 +360,13 @@ class Scenario:
         """Number of communication steps from t0 to t_end."""
         return int(round((self.timing.t_end - self.timing.t0) / self.timing.dt))
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields only: the conversion :func:`scenario_to_dict` keeps on the
+        object is not pickled (a sweep sends a scenario per run)."""
+        state = dict(self.__dict__)
+        state.pop(_DICT_CACHE, None)
+        return state
+
     def solver_options(self, name: str | None = None):
         """The options object of solver ``name`` (default: ``horizon.solver``)."""
         name = self.horizon.solver if name is None else name
@@ -540,9 +547,16 @@ def _coerce(key: str, value: Any, tp, unbounded: bool = False) -> Any:
     raise UserError(f"setting '{key}' must be {_type_name(tp)}, got {value!r}")
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls) -> dict[str, Any]:
+    """The resolved field types of a settings class (resolving them is slow, and
+    a sweep builds a scenario per run)."""
+    return typing.get_type_hints(cls)
+
+
 def _build(cls, data: Mapping[str, Any], prefix: str = ""):
     """A dataclass ``cls`` from a (possibly partial) nested mapping."""
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
@@ -712,7 +726,40 @@ _DEFAULT_PRESET = {"plant": "exact", "approx": "approx", "generator": "generator
 def scenario_to_dict(s: Scenario) -> dict[str, Any]:
     """The scenario as nested plain dicts (JSON and TOML serialisable): one
     section per settings class, then one per registered solver, named after it
-    (a setting that is not set is None)."""
+    (a setting that is not set is None).
+
+    A scenario is frozen, so the conversion is made once per scenario object
+    (and solver registry) and kept on it; each call returns a fresh copy, which
+    the caller may change. A run asks for it several times (run.json at its
+    start and end, scenario.toml), a sweep once per run for the same base."""
+    from fpt_controller import OPTIONS
+
+    registry = tuple(OPTIONS.items())
+    cached = s.__dict__.get(_DICT_CACHE)
+    if cached is None or cached[0] != registry:
+        cached = (registry, _as_dict(s))
+        object.__setattr__(s, _DICT_CACHE, cached)
+    return _copy_tree(cached[1])
+
+
+#: Where :func:`scenario_to_dict` keeps its conversion on a scenario object.
+_DICT_CACHE = "_as_dict"
+
+
+def _copy_tree(o: Any) -> Any:
+    """A copy of nested dicts, lists and tuples (their leaves are immutable)."""
+    t = type(o)
+    if t is dict:
+        return {k: _copy_tree(v) for k, v in o.items()}
+    if t is list:
+        return [_copy_tree(v) for v in o]
+    if t is tuple:
+        return tuple(_copy_tree(v) for v in o)
+    return o
+
+
+def _as_dict(s: Scenario) -> dict[str, Any]:
+    """:func:`scenario_to_dict` computed."""
     sections = dataclasses.asdict(s)
     given = sections.pop("solvers")
     data = {}

@@ -189,3 +189,46 @@ def test_any_value_a_scenario_holds_is_written_and_read_back(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(scenario_to_toml(s))
     assert load_scenario(f) == s
+
+
+def test_scenario_to_dict_is_made_once_per_scenario_and_each_call_gets_a_copy():
+    from cosim.scenario import _as_dict
+
+    s = apply_overrides(PAPER_SCENARIO, {"plant.map.u": "F", "models.plant.k": 120.0})
+    first = scenario_to_dict(s)
+    assert first == _as_dict(s)                   # the same dict a fresh conversion gives
+    first["plant"]["map"]["u"] = "changed"        # the caller's copy is its own
+    first["fpt"]["a_opt"] = 1.0
+    again = scenario_to_dict(s)
+    assert again == _as_dict(s) and again["plant"]["map"]["u"] == "F"
+    assert again is not first and again["plant"] is not first["plant"]
+    assert scenario_from_dict(scenario_to_dict(s)) == s
+
+
+def test_a_pickled_scenario_leaves_the_conversion_behind_and_equals_the_original():
+    import pickle
+
+    s = apply_overrides(PAPER_SCENARIO, {"fpt.a_opt": -1e-3})
+    bare = len(pickle.dumps(s))
+    scenario_to_dict(s)
+    assert "_as_dict" in s.__dict__
+    data = pickle.dumps(s)
+    assert len(data) == bare
+    back = pickle.loads(data)
+    assert back == s and "_as_dict" not in back.__dict__
+    assert scenario_to_dict(back) == scenario_to_dict(s)
+
+
+def test_a_solver_registered_after_the_conversion_gets_its_section():
+    """The conversion kept on a scenario follows the solver registry."""
+    from _toy_solver import ToySolver
+    from fpt_controller import SOLVERS, register_solver
+
+    s = dataclasses.replace(PAPER_SCENARIO)
+    assert "toy" not in scenario_to_dict(s)
+    register_solver(ToySolver)
+    try:
+        assert scenario_to_dict(s)["toy"] == {"step": 0.5, "iterations": 3}
+    finally:
+        del SOLVERS["toy"]
+    assert "toy" not in scenario_to_dict(s)
