@@ -351,12 +351,15 @@ def _unique(fields: list[str]) -> list[str]:
     return out
 
 
-def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
+def write_meta(out_dir: str | Path, meta: Mapping[str, Any], *, indent: int | None = 2) -> Path:
     """Write ``meta`` as the run.json of the existing folder ``out_dir`` (also
     for a run that failed before :func:`write_run` could be called) and return
-    its path. Strict JSON: a value that is not available (NaN, inf) is null."""
+    its path. Strict JSON: a value that is not available (NaN, inf) is null.
+    ``indent`` None writes it on one line (json's C encoder: several times
+    faster than an indented one, for the marker every run writes first)."""
     path = Path(out_dir) / "run.json"
-    text = json.dumps(_strict(dict(meta)), indent=2, default=_json_default, allow_nan=False)
+    text = json.dumps(_strict(dict(meta)), indent=indent, default=_json_default,
+                      allow_nan=False)
     _replace(path, lambda f: f.write(text + "\n"), text=True)
     return path
 
@@ -380,14 +383,15 @@ def start_run_folder(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
     files and figures of an earlier run there and write a run.json whose status
     is "running" (``meta`` with that status). :func:`write_run` replaces it when
     the run ends; a folder still marked so was left by a run that was killed,
-    and :func:`load_run` refuses it. Raises :class:`RunFolderError`."""
+    and :func:`load_run` refuses it. The marker is written on one line (it is
+    replaced at the end of every run). Raises :class:`RunFolderError`."""
     out = Path(out_dir)
     _make_folder(out)
     for name in (*RESULT_FILES, *FIGURE_FILES):
         _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     for part in out.glob(".*.part"):  # left by a run killed while writing
         _guarded(part, lambda p: p.unlink(missing_ok=True))
-    return write_meta(out, {**meta, "status": RUNNING})
+    return write_meta(out, {**meta, "status": RUNNING}, indent=None)
 
 
 def _make_folder(out: Path) -> None:

@@ -131,3 +131,30 @@ def test_write_meta_writes_strict_json_also_for_the_sweep_workers_failures(tmp_p
     assert meta["scenario"] == json.loads(json.dumps(_strict(scenario_to_dict(PAPER_SCENARIO))))
     assert meta["scenario"]["limits"]["u_max"] is None
     assert meta["fmu"] == {"path": "plant.fmu"} and meta["summary"] == {}
+
+
+def test_the_marker_a_run_writes_first_says_running_on_one_line_until_the_end(tmp_path):
+    """run.json says "running" (with the scenario, strict JSON, on one line) while
+    the run goes; the run's end replaces it with the indented final one."""
+    from cosim.results import RUNNING
+    from cosim.scenario import scenario_to_dict
+
+    s = load_scenario(None, ["plant.kind=model", "timing.t_end=0.05"])
+    seen = []
+
+    def during(k, n):  # the progress callback runs inside the loop
+        seen.append((tmp_path / "run.json").read_text())
+
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    result = run(s, out_dir=tmp_path, progress=during)
+    assert seen and len(seen[0].splitlines()) == 1
+    marker = json.loads(seen[0], parse_constant=refuse)
+    assert marker["status"] == RUNNING and marker["message"] == "started"
+    assert marker["scenario"] == json.loads(json.dumps(scenario_to_dict(s)).replace(
+        "-Infinity", "null").replace("Infinity", "null"))
+    final = (tmp_path / "run.json").read_text()
+    assert result.status == "ok" and json.loads(final)["status"] == "ok"
+    assert len(final.splitlines()) > 1 and final.startswith('{\n  "scenario"')
+    assert load_run(tmp_path).meta["status"] == "ok"
