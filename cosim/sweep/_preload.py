@@ -3,11 +3,18 @@
 Importing this module imports the master and the controller and runs two tiny
 in-process co-simulations (one per registered solver, no FMU), so the controller's
 compiled kernels are loaded before the fork server forks the pool's workers:
-each worker starts warm instead of spending its first run loading them. Any
-failure here is ignored; the workers then load what they need themselves.
+each worker starts warm instead of spending its first run loading them. When
+the sweep runs the built-in plant FMU (``FPT_COSIM_WARMUP_FMU`` names it), a
+third tiny run drives it through the compiled master loop, so FMPy, the
+compiled loop and the package versions a run.json records are loaded once here
+rather than in every worker (about 0.1 s of each worker's first run on the
+2-core development machine). Any failure here is ignored; the workers then
+load what they need themselves.
 """
 
 from __future__ import annotations
+
+import os
 
 
 def _warm_up() -> None:
@@ -21,6 +28,16 @@ def _warm_up() -> None:
         for solver in SOLVERS:
             scenario = apply_overrides(PAPER_SCENARIO, {
                 "plant.kind": "model", "timing.t_end": 0.02, "horizon.solver": solver})
+            master.run(scenario, progress=False)
+        fmu = os.environ.get("FPT_COSIM_WARMUP_FMU", "")
+        if fmu and os.path.isfile(fmu):
+            from ..results import package_versions
+
+            package_versions()
+            # 0.1 s: long enough for the nominal's compiled generator too
+            scenario = apply_overrides(PAPER_SCENARIO, {
+                "plant.fmu": fmu, "plant.probe": False, "timing.t_end": 0.1,
+                "master.loop": "compiled"})
             master.run(scenario, progress=False)
     except Exception:  # pragma: no cover - a warm-up only
         pass

@@ -54,18 +54,34 @@ def _pool_context():
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+#: The environment variable naming, for the fork server's warm-up
+#: (:mod:`cosim.sweep._preload`), the built-in plant FMU a sweep runs.
+WARMUP_FMU = "FPT_COSIM_WARMUP_FMU"
+
+
 @contextlib.contextmanager
-def _worker_environment():
+def _worker_environment(warmup_fmu: str = ""):
     """Start worker processes (and the fork server) with ``_ONE_THREAD``
-    unless the user set those variables; this process's environment is
-    restored afterwards."""
-    added = [k for k in _ONE_THREAD if k not in os.environ]
-    os.environ.update({k: _ONE_THREAD[k] for k in added})
+    unless the user set those variables, and with :data:`WARMUP_FMU` naming
+    ``warmup_fmu``; this process's environment is restored afterwards."""
+    values = dict(_ONE_THREAD, **({WARMUP_FMU: warmup_fmu} if warmup_fmu else {}))
+    added = [k for k in values if k not in os.environ]
+    os.environ.update({k: values[k] for k in added})
     try:
         yield
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+def _builtin_fmu(tasks: Sequence[RunTask]) -> str:
+    """The path of the built-in plant FMU when a task runs it ("" otherwise):
+    the fork server warms the compiled loop up on it, once for all workers
+    (a user's FMU is never run there)."""
+    for task in tasks:
+        if task.fmu_digest and not task.scenario.plant.fmu and task.fmu_source:
+            return task.fmu_source
+    return ""
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
@@ -95,8 +111,9 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
     suspects: deque[RunTask] = deque()
     ctx = _pool_context()
     fruitless = 0  # pools in a row that broke before finishing any run
+    warmup = _builtin_fmu(tasks)
     while pending or suspects:
-        with _worker_environment():
+        with _worker_environment(warmup):
             pool = ProcessPoolExecutor(max_workers=min(workers, len(pending) + len(suspects)),
                                        mp_context=ctx, initializer=install_fmus,
                                        initargs=(dict(fmus),))
