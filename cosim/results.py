@@ -234,10 +234,6 @@ def package_versions() -> dict[str, str]:
     return dict(_package_versions())
 
 
-def _fmt(v: float) -> str:
-    return repr(float(v))
-
-
 def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
               scenario_toml: str | None = None, fmt: str = "csv", *, keep=None) -> Path:
     """Write the run folder (see the module docstring) and return its path.
@@ -285,28 +281,47 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
 
 
 def _write_horizons(f, n: int, hz: Mapping[str, np.ndarray]) -> None:
-    """The first ``n`` rows of the horizon columns ``hz`` as horizons.csv."""
+    """The first ``n`` rows of the horizon columns ``hz`` as horizons.csv: the
+    status as it is, ``index`` and ``iterations`` as integers ("nan" when not
+    finite), the others as ``repr`` of the float (formatted column by column)."""
+    cells = []
+    for c in HORIZON_COLUMNS:
+        if c == "status":
+            cells.append([str(v) for v in hz[c][:n].tolist()])
+        elif c in ("index", "iterations"):
+            cells.append([str(int(v)) if math.isfinite(v) else "nan"
+                          for v in np.asarray(hz[c][:n], dtype=float).tolist()])
+        else:
+            cells.append([repr(v) for v in np.asarray(hz[c][:n], dtype=float).tolist()])
     f.write(",".join(HORIZON_COLUMNS) + "\n")
-    for i in range(n):
-        cells = []
-        for c in HORIZON_COLUMNS:
-            v = hz[c][i]
-            if c == "status":
-                cells.append(str(v))
-            elif c in ("index", "iterations"):
-                cells.append(str(int(v)) if np.isfinite(v) else "nan")
-            else:
-                cells.append(_fmt(v))
-        f.write(",".join(cells) + "\n")
+    f.write("".join(",".join(row) + "\n" for row in zip(*cells)))
+
+
+#: Rows of steps.csv formatted by one ``%`` operation (see :func:`_write_rows`).
+_CSV_BLOCK = 256
 
 
 def _write_columns(f, columns: Mapping[str, np.ndarray]) -> None:
     """``columns`` as CSV: a header line of their names, then rows of floats."""
     names = list(columns)
     n = len(next(iter(columns.values())))
-    table = np.column_stack([columns[c] for c in names]) if n else np.empty((0, len(names)))
     csv.writer(f, lineterminator="\n").writerow(names)  # "table[1,2]" quoted
-    np.savetxt(f, table, delimiter=",", fmt="%.17g")
+    if n:
+        _write_rows(f, np.column_stack([np.asarray(columns[c], dtype=float) for c in names]))
+
+
+def _write_rows(f, table: np.ndarray) -> None:
+    """The rows of the 2-D float array ``table`` as lines of ``%.17g`` numbers
+    separated by commas: the text ``np.savetxt(f, table, delimiter=",",
+    fmt="%.17g")`` writes, formatted a block of rows per ``%`` operation instead
+    of row by row (about a third faster; the float formatting itself is most
+    of what is left)."""
+    n, width = table.shape
+    flat = table.ravel().tolist()
+    row = ",".join(["%.17g"] * width) + "\n"
+    for start in range(0, n, _CSV_BLOCK):
+        stop = min(n, start + _CSV_BLOCK)
+        f.write((row * (stop - start)) % tuple(flat[start * width:stop * width]))
 
 
 def mat_name(name: str) -> str:

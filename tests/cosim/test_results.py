@@ -158,3 +158,47 @@ def test_the_marker_a_run_writes_first_says_running_on_one_line_until_the_end(tm
     assert result.status == "ok" and json.loads(final)["status"] == "ok"
     assert len(final.splitlines()) > 1 and final.startswith('{\n  "scenario"')
     assert load_run(tmp_path).meta["status"] == "ok"
+
+
+def test_steps_csv_has_the_text_np_savetxt_writes(tmp_path):
+    """The block-wise formatter writes what np.savetxt(fmt="%.17g") writes, to
+    the byte, for every kind of float (and more rows than one block)."""
+    import io
+
+    from cosim.results import _CSV_BLOCK, _write_columns
+
+    rng = np.random.default_rng(3)
+    n = 2 * _CSV_BLOCK + 7
+    special = [math.nan, math.inf, -math.inf, -0.0, 0.0, 5e-324, 1.7976931348623157e308,
+               1.0, 300.0, 0.1, 1 / 3]
+    cols = {"time": np.arange(n) * 1e-3, "x": rng.standard_normal(n) * 10.0 ** rng.integers(
+        -300, 300, n), "u": np.resize(np.array(special), n), "horizon": np.arange(n) // 8}
+    ours = io.StringIO()
+    _write_columns(ours, cols)
+    ref = io.StringIO()
+    ref.write("time,x,u,horizon\n")
+    np.savetxt(ref, np.column_stack([cols[c] for c in cols]), delimiter=",", fmt="%.17g")
+    assert ours.getvalue() == ref.getvalue()
+    empty = io.StringIO()
+    _write_columns(empty, {c: v[:0] for c, v in cols.items()})
+    assert empty.getvalue() == "time,x,u,horizon\n"
+
+
+def test_horizons_csv_cells_are_repr_of_floats_and_integers(model_run):
+    """horizons.csv as the cell-by-cell rule says: status as is, index and
+    iterations as integers, every other cell repr(float)."""
+    result, out = model_run
+    hz = result.horizons
+    lines = (out / "horizons.csv").read_text().splitlines()
+    assert lines[0] == ",".join(HORIZON_COLUMNS) and len(lines) == len(hz["status"]) + 1
+    for i, line in enumerate(lines[1:]):
+        expected = []
+        for c in HORIZON_COLUMNS:
+            v = hz[c][i]
+            if c == "status":
+                expected.append(str(v))
+            elif c in ("index", "iterations"):
+                expected.append(str(int(v)) if np.isfinite(v) else "nan")
+            else:
+                expected.append(repr(float(v)))
+        assert line == ",".join(expected)

@@ -121,14 +121,14 @@ def test_a_new_run_removes_the_files_of_the_last_one_first(tmp_path):
 #: Ctrl-C after the first one ended the loop.
 SECOND_SIGINT = """
     import os, signal, time
-    import numpy as np
-    savetxt = np.savetxt
-    def interrupted_savetxt(f, table, **kw):
-        savetxt(f, table[: len(table) // 2], **kw)
+    import cosim.results as results
+    write_rows = results._write_rows
+    def interrupted_rows(f, table):
+        write_rows(f, table[: len(table) // 2])
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(5)
-        savetxt(f, table[len(table) // 2:], **kw)
-    np.savetxt = interrupted_savetxt
+        write_rows(f, table[len(table) // 2:])
+    results._write_rows = interrupted_rows
 """
 
 
@@ -152,11 +152,11 @@ def test_second_ctrl_c_while_writing_leaves_a_folder_marked_incomplete(tmp_path)
 #: Every write of a CSV's rows fails as on a full disk.
 FULL_DISK = """
     import errno
-    import numpy as np
-    def full(f, table, **kw):
+    import cosim.results as results
+    def full(f, table):
         f.write("0.1,0.2,")  # part of a row reached the disk
         raise OSError(errno.ENOSPC, "No space left on device")
-    np.savetxt = full
+    results._write_rows = full
 """
 
 
