@@ -27,6 +27,7 @@ says "running" from the start of the run until every other file is in place.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import gc
 import math
 import sys
@@ -207,7 +208,8 @@ def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
     the generator. A generated one starts at ``(x0, v0)`` (default ``plant.x0``,
     ``plant.v0``), a shape with ``nominal.offset_from_plant`` at ``x0 +
     nominal.offset``: the run passes the plant's state after initialisation."""
-    from fpt_controller import NominalTrajectory, generator_trajectory, shape_trajectory
+    from fpt_controller import (NominalTrajectory, VanDerPol, generator_trajectory,
+                                shape_trajectory)
 
     n, dt, force = s.nominal, s.timing.dt, s.nominal.force
     x0 = s.plant.x0 if x0 is None else float(x0)
@@ -227,6 +229,8 @@ def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
         return NominalTrajectory(pos, dt, s.timing.t0)
     gen = resolve_model(s.models.generator, "generator")
     if s.nominal.generator == "model":
+        if type(gen) is VanDerPol:  # frozen: its values are the key
+            return _generated_nominal(gen, float(force), dt, n_points, x0, v0, s.timing.t0)
         pos = generator_trajectory(gen, force, dt, n_points - 1, x0, v0)
     else:
         params = {**dataclasses.asdict(gen), "x0": x0, "v0": v0}
@@ -243,6 +247,24 @@ def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
         finally:
             g.close()
     return NominalTrajectory(pos, dt, s.timing.t0)
+
+
+def _generated_nominal(gen, force: float, dt: float, n_points: int, x0: float, v0: float,
+                       t0: float):
+    """The generator's nominal for these inputs, made once per process: the runs
+    of a sweep that does not vary them share it (a NominalTrajectory is frozen,
+    its positions read-only). The floats are keyed by their exact bits (-0.0 is
+    not 0.0 here: it starts the positions), the generator by its repr too."""
+    return _nominal_of(gen, repr(gen), n_points,
+                       *(float(v).hex() for v in (force, dt, x0, v0, t0)))
+
+
+@functools.lru_cache(maxsize=8)
+def _nominal_of(gen, key: str, n_points: int, force: str, dt: str, x0: str, v0: str, t0: str):
+    from fpt_controller import NominalTrajectory, generator_trajectory
+
+    force, dt, x0, v0, t0 = (float.fromhex(v) for v in (force, dt, x0, v0, t0))
+    return NominalTrajectory(generator_trajectory(gen, force, dt, n_points - 1, x0, v0), dt, t0)
 
 
 #: Plants that passed the probe in this process (a sweep probes each plant once).

@@ -132,3 +132,24 @@ def test_a_mass_spring_damper_follows_a_step_in_metres(build_fmu, tmp_path):
     assert r.ok
     assert r.steps["x_nom"][-1] == pytest.approx(0.05, abs=5e-4)    # 1 - 9 exp(-8) of the step
     assert r.summary["max_nominal_err"] < 0.01
+
+
+def test_a_generated_nominal_is_made_once_per_process_for_the_same_inputs():
+    """A sweep's runs that do not vary the generator share its nominal: the
+    kept one equals a fresh integration bit for bit; other inputs, including a
+    start at -0.0 instead of 0.0, make their own."""
+    s = load_scenario(None, ["timing.t_end=0.3"])
+    first = make_nominal(s, 310, 0.0, 0.0)
+    fresh = generator_trajectory(preset("generator"), 300.0, 1e-3, 309, 0.0, 0.0)
+    assert np.array_equal(first.positions, fresh) and not first.positions.flags.writeable
+    again = make_nominal(load_scenario(None, ["timing.t_end=0.3"]), 310, 0.0, 0.0)
+    assert again is first
+    other = make_nominal(load_scenario(None, ["timing.t_end=0.3", "nominal.force=250"]), 310,
+                         0.0, 0.0)
+    assert other is not first and np.array_equal(
+        other.positions, generator_trajectory(preset("generator"), 250.0, 1e-3, 309, 0.0, 0.0))
+    negative_zero = make_nominal(s, 310, -0.0, 0.0)
+    assert negative_zero is not first and str(negative_zero.positions[0]) == "-0.0"
+    moved = make_nominal(s, 310, 0.01, 0.0)
+    assert np.array_equal(moved.positions,
+                          generator_trajectory(preset("generator"), 300.0, 1e-3, 309, 0.01, 0.0))
