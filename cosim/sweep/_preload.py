@@ -14,6 +14,7 @@ load what they need themselves.
 
 from __future__ import annotations
 
+import gc
 import os
 
 
@@ -44,3 +45,8 @@ def _warm_up() -> None:
 
 
 _warm_up()
+# What the warm-up loaded stays for the fork server's life: out of the
+# collector's sight, so a forked worker's first collections do not walk (and
+# copy, page by page) the whole inherited heap.
+gc.collect()
+gc.freeze()

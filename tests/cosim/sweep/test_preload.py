@@ -19,13 +19,13 @@ ROOT = Path(__file__).resolve().parents[3]
 
 #: Imports the warm-up as the fork server does, then reports what it loaded.
 PROBE = """
-import json, sys
+import gc, json, sys
 import cosim.sweep._preload
 from cosim import fastloop
 from fpt_controller import _generator_kernel
 print(json.dumps({"loop": len(fastloop._chunk.signatures),
                   "generator": len(_generator_kernel.vdp_positions.signatures),
-                  "fmpy": "fmpy" in sys.modules}))
+                  "fmpy": "fmpy" in sys.modules, "frozen": gc.get_freeze_count() > 0}))
 """
 
 
@@ -43,12 +43,12 @@ def _loaded(env_fmu: str | None) -> dict:
 
 def test_with_the_builtin_fmu_named_the_warm_up_loads_the_compiled_loop_and_fmpy(build_fmu):
     fmu = str(build_fmu("vanderpol", 2))
-    assert _loaded(fmu) == {"loop": 1, "generator": 1, "fmpy": True}
+    assert _loaded(fmu) == {"loop": 1, "generator": 1, "fmpy": True, "frozen": True}
 
 
 def test_without_an_fmu_named_the_warm_up_runs_no_fmu():
     got = _loaded(None)
-    assert got["loop"] == 0 and not got["fmpy"]
+    assert got["loop"] == 0 and not got["fmpy"] and got["frozen"]
 
 
 def test_only_the_builtin_fmu_is_named_for_the_warm_up(tmp_path):
