@@ -26,7 +26,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Mapping
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 from ..errors import UserError
@@ -166,16 +166,22 @@ class SweepStore:
         return True
 
     def _write_run_folder(self, rid: str, files: Mapping[str, bytes]) -> None:
-        self.runs_dir.mkdir(exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{rid}-", dir=self.runs_dir))
-        for name, data in files.items():
-            target = (tmp / name).resolve()
-            if tmp.resolve() not in target.parents:
-                shutil.rmtree(tmp, ignore_errors=True)
+        for name in files:  # checked before anything is written
+            if not _inside(name):
                 raise UserError(f"run {rid}: a worker returned a file named {name!r}, "
                                 "which leaves the run folder")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(data)
+        self.runs_dir.mkdir(exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{rid}-", dir=self.runs_dir))
+        try:
+            for name, data in files.items():
+                target = tmp / name
+                if target.parent != tmp:
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                with open(target, "wb") as fh:
+                    fh.write(data)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         self._move_into_place(rid, tmp)
 
     def _move_into_place(self, rid: str, folder: Path) -> None:
@@ -255,6 +261,15 @@ def _lock_folder(out_dir: Path):
         raise UserError(f"another sweep is writing to {out_dir}; wait for it or stop it "
                         "first") from None
     return fh
+
+
+def _inside(name: str) -> bool:
+    """Whether the file name a worker returned stays inside the run folder, read
+    as written: relative, with no ``..`` and no empty name (the folder is new and
+    holds only what is written from these names, so no link can lead out)."""
+    path = PurePath(name)
+    return bool(name) and not path.is_absolute() and not path.drive and bool(path.parts) \
+        and ".." not in path.parts
 
 
 def _cell(value: Any) -> str:

@@ -99,7 +99,7 @@ def test_a_run_id_that_is_not_the_sweeps_is_refused(rid, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["../evil.txt", "../../evil.txt", "/tmp/evil-file.txt",
-                                  "sub/../../evil.txt"])
+                                  "sub/../../evil.txt", "", "."])
 def test_a_file_name_that_leaves_the_run_folder_is_refused(name, tmp_path):
     out = tmp_path / "out"
     store, rid = _store(out)
@@ -134,3 +134,16 @@ def test_a_hostile_journal_on_resume_writes_nothing_outside(tmp_path):
     assert all(_inside(f, out) for f in new), sorted(map(str, new))
     assert (out / "runs" / rid / "run.json").is_file()
     assert not (tmp_path / "abs-evil").exists() and not (tmp_path / "evil").exists()
+
+
+def test_the_files_a_worker_returns_land_in_the_run_folder_also_in_subfolders(tmp_path):
+    out = tmp_path / "out"
+    store, rid = _store(out)
+    try:
+        assert store.add(_record(rid), {"run.json": b"{}", "sub/deeper/data.txt": b"x",
+                                        "./plain.txt": b"y"})
+    finally:
+        store.close()
+    folder = out / "runs" / rid
+    assert (folder / "sub" / "deeper" / "data.txt").read_bytes() == b"x"
+    assert (folder / "plain.txt").read_bytes() == b"y" and (folder / "run.json").is_file()
