@@ -181,19 +181,56 @@ def _connect(scheduler: str):
         raise UserError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
 
 
+#: Runs per Dask task at most. Each task costs the scheduler, the client and the
+#: worker a few ms of CPU whatever it holds (5-6 ms per run with one run per task
+#: against a LocalCluster on the 2-core development machine, the scheduler in the
+#: sweep's process), as much as a short run itself; a few runs per task share it.
+DASK_BATCH = 4
+#: Tasks per worker thread at least, before runs are grouped (for the balance
+#: at the end of a sweep: the last task is at most DASK_BATCH runs long).
+DASK_TASKS_PER_THREAD = 8
+
+
+def _batches(tasks: Sequence[RunTask], threads: int) -> list[list[RunTask]]:
+    """``tasks`` in groups of consecutive runs that need the same files (plant
+    FMU, nominal series), at most :data:`DASK_BATCH` long and small enough that
+    each of ``threads`` gets :data:`DASK_TASKS_PER_THREAD` groups (one run per
+    group for a short sweep)."""
+    size = max(1, min(DASK_BATCH, len(tasks) // (DASK_TASKS_PER_THREAD * max(1, threads))))
+    groups: list[list[RunTask]] = []
+    for task in tasks:
+        last = groups[-1] if groups else None
+        if last is not None and len(last) < size and \
+                (last[0].fmu_digest, last[0].nominal_digest) == (task.fmu_digest,
+                                                                  task.nominal_digest):
+            last.append(task)
+        else:
+            groups.append([task])
+    return groups
+
+
+def _run_batch(runner: Runner, tasks: Sequence[RunTask], fmu: bytes | None = None,
+               series: bytes | None = None) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
+    """One Dask task: the runs of a group, one after the other (the runner never
+    raises for a failing run)."""
+    return [runner(task, fmu, series) for task in tasks]
+
+
 def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
                  *, scheduler: Any, runner: Runner = execute) -> None:
     """Run ``tasks`` on a ``dask.distributed`` cluster.
 
     ``scheduler`` is an address (``tcp://host:port``), a scheduler file, or an
     existing ``distributed.Client``. Each FMU (and nominal time series file)
-    is scattered to the workers once;
-    Dask re-runs the task of a worker that disappears, and a task that keeps
-    killing workers comes back as ``crashed``; a task that fails is retried by
-    Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as ``error``.
-    A result that cannot be fetched although its task did not fail (the client
-    lost its connection to a worker killed just then) is computed again, as
-    often.
+    is scattered to the workers once. A long sweep sends its runs a few per
+    Dask task (:func:`_batches`); a task of several runs that fails or keeps
+    killing workers is split, and its runs go on one per task under the rules
+    that follow. Dask re-runs the task of a worker that disappears, and a task
+    that keeps killing workers comes back as ``crashed``; a task that fails is
+    retried by Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as
+    ``error``. A result that cannot be fetched although its task did not fail (the
+    client lost its connection to a worker killed just then) is computed again,
+    as often.
     """
     from distributed import Client, as_completed
 
@@ -202,41 +239,45 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     try:
         blobs = {d: client.scatter(data, broadcast=True, hash=True) for d, data in fmus.items()}
         session = uuid.uuid4().hex[:8]
-        futures, fetches = {}, {}
+        futures: dict[str, tuple[Any, list[RunTask], int]] = {}
+        threads = sum(client.nthreads().values()) or 1
 
-        def submit(task: RunTask, fetch: int):
-            fut = client.submit(runner, task, blobs.get(task.fmu_digest),
-                                blobs.get(task.nominal_digest),
-                                key=f"fpt-cosim-run-{task.run_id}-{session}-{fetch}", pure=False,
-                                retries=DASK_ATTEMPTS - 1)
-            futures[fut.key] = (fut, task)
-            fetches[task.run_id] = fetch
+        def submit(group: list[RunTask], fetch: int):
+            first = group[0]
+            fut = client.submit(_run_batch, runner, group, blobs.get(first.fmu_digest),
+                                blobs.get(first.nominal_digest),
+                                key=f"fpt-cosim-run-{first.run_id}-{len(group)}-{session}-{fetch}",
+                                pure=False, retries=DASK_ATTEMPTS - 1)
+            futures[fut.key] = (fut, group, fetch)
             return fut
 
-        pending = as_completed([submit(task, 0) for task in tasks])
+        pending = as_completed([submit(group, 0) for group in _batches(tasks, threads)])
         for fut in pending:
-            _, task = futures.pop(fut.key)
+            _, group, fetch = futures.pop(fut.key)
             # result() (not status): a result lost with its worker after the
             # task finished is computed again and waited for here.
             try:
-                record, files = fut.result()
+                results = fut.result()
             except Exception as exc:
-                fetch = fetches[task.run_id]
-                if (fut.status != "error" and type(exc).__name__ != "KilledWorker"
-                        and fetch < DASK_ATTEMPTS - 1):
+                fut.release()
+                killed = type(exc).__name__ == "KilledWorker"
+                if fut.status != "error" and not killed and fetch < DASK_ATTEMPTS - 1:
                     # The task did not fail: its result could not be fetched (the
                     # client's connection to a worker killed just then): run it again.
-                    fut.release()
-                    pending.add(submit(task, fetch + 1))
+                    pending.add(submit(group, fetch + 1))
+                    continue
+                if len(group) > 1:  # which of its runs failed: each on its own
+                    for task in group:
+                        pending.add(submit([task], 0))
                     continue
                 # The runner never raises: this is the cluster (a worker that
                 # kept dying, a task that failed on every attempt).
-                status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"
-                record, files = _failure(task, status, f"{type(exc).__name__}: {exc}"), {}
-            fut.release()
-            deliver(record, files)
+                status = "crashed" if killed else "error"
+                results = [(_failure(group[0], status, f"{type(exc).__name__}: {exc}"), {})]
+            else:
+                fut.release()
+            for record, files in results:
+                deliver(record, files)
     finally:
         if own:
             client.close()
-
-

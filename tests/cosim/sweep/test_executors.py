@@ -167,3 +167,42 @@ def test_a_dask_result_that_cannot_be_fetched_is_computed_again(tmp_path, monkey
                      runner=stand_in)
     assert len(failed) == 1
     assert sorted(r["index"] for r in got) == [0, 1] and all(r["status"] == "ok" for r in got)
+
+
+def test_a_long_sweep_goes_to_dask_a_few_runs_per_task_grouped_by_their_files():
+    from cosim.sweep.executors import DASK_BATCH, DASK_TASKS_PER_THREAD, _batches
+
+    short = tasks(["ok"] * 5)
+    assert [len(g) for g in _batches(short, 1)] == [1] * 5   # a short sweep: one run per task
+    n = DASK_BATCH * DASK_TASKS_PER_THREAD * 2
+    many = [RunTask(f"id{i}", i, {}, "ok", "fmu-a" if i < n // 2 else "fmu-b")
+            for i in range(n + 1)]
+    groups = _batches(many, 2)
+    assert [t for g in groups for t in g] == many            # every run once, in order
+    assert max(len(g) for g in groups) == DASK_BATCH
+    assert all(len({t.fmu_digest for t in g}) == 1 for g in groups)  # one FMU per task
+    assert len(groups) >= DASK_TASKS_PER_THREAD * 2
+    assert max(len(g) for g in _batches(many, 64)) == 1      # many threads: one run each
+
+
+def test_dask_runs_in_groups_are_each_delivered_once_and_a_failing_one_is_found(tmp_path):
+    """A group whose task fails is split: the run that raises is recorded as an
+    error, every other run of the sweep once as ok."""
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    from cosim.sweep.executors import DASK_BATCH, DASK_TASKS_PER_THREAD, execute_dask
+
+    n = DASK_BATCH * DASK_TASKS_PER_THREAD
+    kinds = ["ok"] * n
+    kinds[5] = "raise"
+    got = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        execute_dask(tasks(kinds), {}, lambda r, f: got.append((r, f)), scheduler=client,
+                     runner=stand_in)
+    assert sorted(r["index"] for r, _ in got) == list(range(n))
+    by_index = {r["index"]: (r, f) for r, f in got}
+    assert by_index[5][0]["status"] == "error" and "stand-in" in by_index[5][0]["message"]
+    assert all(by_index[i][0]["status"] == "ok" and by_index[i][1]["out.txt"] == str(i).encode()
+               for i in range(n) if i != 5)
