@@ -19,9 +19,29 @@ fastest in brackets.
   with 2 workers while the task time grows, the workers waited for a CPU
   (other load on the machine), not for each other.
 
+- floor: the same runs one after another in this process through the worker's
+  own function, no pool (median CPU per run, and the compiled loop's part):
+  the most one worker can give, whatever the pool and the driver do.
+
 Targets: 1 worker >= 100 runs/s of 1 s runs; 2 workers >= 1.85x the throughput
 of 1; overhead < 50 ms/run. ``--keep`` sets the runs' ``[sweep] keep``.
 Finally the whole command (``python -m cosim sweep``, fresh process) is timed.
+
+What bounds the figures (the 2-core development machine, measured in one
+process with the floor above): a 1 s run's compiled loop alone is 5.1-5.3 ms
+(about 190 runs/s); the whole run with ``keep = ["run.json"]`` 7.7-8 ms of CPU
+(about 125-130 runs/s: setup, metrics, run.json), with every file about 19 ms
+(about 50 runs/s: steps.csv's 15 000 numbers formatted as %.17g take about 5
+ms, the compressed npz about 5 ms). A 1-worker sweep adds the pool's start
+(the first result after about 60-70 ms: the worker forked from the warmed fork
+server, its plant FMU instantiated) and about 1 ms per run of the driver's
+CPU. So 100 runs/s per worker is reachable only with ``keep = ["run.json"]``
+or no folders, and on an otherwise idle machine; every file needs faster
+number formatting than Python's. Two workers on two cores share them with the
+driver (local pool: about 0.8 ms of CPU per run; a LocalCluster's client and
+scheduler about 2.5 ms per run with runs sent four per task), and any other
+load on the machine comes out of the workers' share: the speed-up is only
+meaningful when ``cpu ms`` stays close to ``task ms``.
 
     python benchmarks/bench_sweep.py [--runs 64] [--t-end 1.0] [--repeat 3]
                                      [--summary-only] [--keep FILES] [--no-dask]
@@ -106,6 +126,33 @@ TARGET_RUNS_PER_S = 100.0
 TARGET_SPEEDUP = 1.85
 
 
+def measure_floor(sweep, folder: Path, runs: int = 32) -> dict:
+    """What one run costs with no pool, no driver and no other process: the
+    sweep's first ``runs`` runs one after another in this process through the
+    worker's own function (warm: two runs first), each writing its folder as a
+    local worker does. ``run_ms`` is the median CPU time per run (the whole
+    task: plant reset, master, files), ``loop_ms`` the median of the compiled
+    loop's wall time alone; 1000 / each is the most runs/s one worker can give."""
+    import dataclasses
+
+    from cosim.sweep import worker
+    from cosim.sweep.runner import _resolve_tasks
+
+    tasks, fmus = _resolve_tasks(sweep, keep_files=True)
+    worker.install_fmus(fmus)
+    tasks = [dataclasses.replace(t, stage_dir=str(folder / f"run{i}"))
+             for i, t in enumerate(tasks[:runs])]
+    for task in tasks[:2]:
+        worker.execute(task)
+    cpu, loop = [], []
+    for task in tasks:
+        record, _ = worker.execute(task)
+        cpu.append(record["task_cpu"])
+        loop.append(record["summary"].get("wall_time", float("nan")))
+    shutil.rmtree(folder, ignore_errors=True)
+    return {"run_ms": 1e3 * statistics.median(cpu), "loop_ms": 1e3 * statistics.median(loop)}
+
+
 def measure_all(runs: int, t_end: float, repeat: int, *, summary_only: bool = False,
                 dask: bool = True, keep: str | None = None, log=print) -> dict:
     """The medians of every configuration: ``{(kind, workers): summary}``."""
@@ -153,7 +200,9 @@ def measure_all(runs: int, t_end: float, repeat: int, *, summary_only: bool = Fa
                 c.close()
             for c in clusters.values():
                 c.close()
-        return {key: summarise(v) for key, v in configs.items()}
+        table = {key: summarise(v) for key, v in configs.items()}
+        table["floor"] = measure_floor(sweep, tmp / "floor")
+        return table
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -184,6 +233,12 @@ def rows(quick: bool = False) -> list:
             out.append(Row(f"{kind}, 2 workers vs 1, {what}", two["runs_per_s"], "runs/s",
                            target=TARGET_SPEEDUP, goal=">=", baseline=one["runs_per_s"],
                            baseline_name="1 worker", note=f"median of {repeat}"))
+        floor = table["floor"]
+        out.append(Row(f"one run in-process, no pool (the floor), {what}",
+                       1e3 / floor["run_ms"], "runs/s",
+                       note=f"median CPU {floor['run_ms']:.1f} ms/run, of which the compiled "
+                            f"loop {floor['loop_ms']:.1f} ms (alone: "
+                            f"{1e3 / floor['loop_ms']:.0f} runs/s)"))
     return out
 
 
@@ -204,6 +259,7 @@ def main() -> int:
     print()
     print(f"{'':13s} {'workers':>7s} {'runs/s':>15s} {'overhead ms/run':>17s} "
           f"{'task ms':>8s} {'cpu ms':>7s} {'loop ms':>8s} {'driver cpu ms':>13s} failed")
+    floor = table.pop("floor")
     for (kind, workers), r in table.items():
         print(f"{kind:13s} {workers:7d} {r['runs_per_s']:7.2f} [{r['best_runs_per_s']:5.2f}] "
               f"{r['overhead_ms']:8.1f} [{r['best_overhead_ms']:5.1f}] {r['task_ms']:8.1f} "
@@ -220,6 +276,10 @@ def main() -> int:
                   f"(target >= {TARGET_SPEEDUP}x); 1 worker {one['runs_per_s']:.1f} runs/s "
                   f"(target >= {TARGET_RUNS_PER_S:g}); overhead per run <= {worst:.1f} ms "
                   "(target < 50 ms)")
+
+    print(f"floor: one run in this process, no pool: {floor['run_ms']:.1f} ms CPU "
+          f"({1e3 / floor['run_ms']:.0f} runs/s), of which the compiled loop "
+          f"{floor['loop_ms']:.1f} ms ({1e3 / floor['loop_ms']:.0f} runs/s)")
 
     # what a user sees: the whole command, in a fresh process
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-cli-"))
