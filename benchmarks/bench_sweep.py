@@ -30,7 +30,7 @@ Finally the whole command (``python -m cosim sweep``, fresh process) is timed.
 What bounds the figures (the 2-core development machine, measured in one
 process with the floor above): a 1 s run's compiled loop alone is 5.1-5.3 ms
 (about 190 runs/s); the whole run with ``keep = ["run.json"]`` 7.7-8 ms of CPU
-(about 125-130 runs/s: setup, metrics, run.json), with every file about 19 ms
+(about 125-130 runs/s: setup, metrics, run.json), with every file 19-21 ms
 (about 50 runs/s: steps.csv's 15 000 numbers formatted as %.17g take about 5
 ms, the compressed npz about 5 ms). A 1-worker sweep adds the pool's start
 (the first result after about 60-70 ms: the worker forked from the warmed fork
