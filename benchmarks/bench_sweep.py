@@ -232,7 +232,10 @@ def rows(quick: bool = False) -> list:
                            target=TARGET_RUNS_PER_S, goal=">=", on="value", note=note))
             out.append(Row(f"{kind}, 2 workers vs 1, {what}", two["runs_per_s"], "runs/s",
                            target=TARGET_SPEEDUP, goal=">=", baseline=one["runs_per_s"],
-                           baseline_name="1 worker", note=f"median of {repeat}"))
+                           baseline_name="1 worker",
+                           note=f"median of {repeat}; 2 workers: CPU {two['cpu_ms']:.1f} of "
+                                f"task {two['task_ms']:.1f} ms/run (less CPU than task time: "
+                                "the workers waited for a core)"))
         floor = table["floor"]
         out.append(Row(f"one run in-process, no pool (the floor), {what}",
                        1e3 / floor["run_ms"], "runs/s",
