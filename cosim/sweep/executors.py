@@ -94,11 +94,61 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
             pass
 
 
+#: Runs per task at most (local pool and Dask). Each task costs the sweep's
+#: process CPU whatever it holds: 5-6 ms per run with one run per task against a
+#: LocalCluster on the 2-core development machine (its scheduler runs in the
+#: sweep's process), 0.5-1.3 ms on the local pool (its threads, the wait for the
+#: result), and a worker waits for its next task; a few runs per task share that.
+RUNS_PER_TASK = 4
+#: Tasks per worker (thread) at least, before runs are grouped (for the balance
+#: at the end of a sweep: the last task is at most RUNS_PER_TASK runs long).
+TASKS_PER_WORKER = 8
+
+
+def _batches(tasks: Sequence[RunTask], threads: int) -> list[list[RunTask]]:
+    """``tasks`` in groups of consecutive runs that need the same files (plant
+    FMU, nominal series), at most :data:`RUNS_PER_TASK` long and small enough
+    that each of ``threads`` gets :data:`TASKS_PER_WORKER` groups (one run per
+    group for a short sweep)."""
+    size = max(1, min(RUNS_PER_TASK, len(tasks) // (TASKS_PER_WORKER * max(1, threads))))
+    groups: list[list[RunTask]] = []
+    for task in tasks:
+        last = groups[-1] if groups else None
+        if last is not None and len(last) < size and \
+                (last[0].fmu_digest, last[0].nominal_digest) == (task.fmu_digest,
+                                                                  task.nominal_digest):
+            last.append(task)
+        else:
+            groups.append([task])
+    return groups
+
+
+def _run_batch(runner: Runner, tasks: Sequence[RunTask], fmu: bytes | None = None,
+               series: bytes | None = None) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
+    """One Dask task: the runs of a group, one after the other (the runner never
+    raises for a failing run)."""
+    return [runner(task, fmu, series) for task in tasks]
+
+
+def _run_local(runner: Runner, tasks: Sequence[RunTask]
+               ) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
+    """One task of the local pool: its runs one after the other; an exception
+    escaping the runner is that run's error (the others are run)."""
+    out = []
+    for task in tasks:
+        try:
+            out.append(runner(task))
+        except Exception as exc:
+            out.append((_failure(task, "error", f"{type(exc).__name__}: {exc}"), {}))
+    return out
+
+
 def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
                   *, workers: int, runner: Runner = execute) -> None:
     """Run ``tasks`` on a pool of ``workers`` processes (0: in this process).
 
-    When a worker process dies, the pool is replaced and the runs that were in
+    A long sweep sends its runs a few per task (:func:`_batches`); a run whose
+    runner raises is that run's error. When a worker process dies, the pool is replaced and the runs that were in
     flight become suspects: each is run again alone, and one that kills its
     worker while alone is recorded as ``crashed``; the others are unaffected.
     """
@@ -107,41 +157,45 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
         for task in tasks:
             deliver(*runner(task))
         return
-    pending = deque(tasks)
+    pending = deque(_batches(tasks, workers))
     suspects: deque[RunTask] = deque()
     ctx = _pool_context()
     fruitless = 0  # pools in a row that broke before finishing any run
     warmup = _builtin_fmu(tasks)
     while pending or suspects:
         with _worker_environment(warmup):
-            pool = ProcessPoolExecutor(max_workers=min(workers, len(pending) + len(suspects)),
+            pool = ProcessPoolExecutor(max_workers=min(workers, sum(map(len, pending))
+                                                       + len(suspects)),
                                        mp_context=ctx, initializer=install_fmus,
                                        initargs=(dict(fmus),))
-            inflight: dict[Any, tuple[RunTask, bool]] = {}
+            inflight: dict[Any, tuple[list[RunTask], bool]] = {}
             broken = False
             finished = 0
             try:
                 while (pending or suspects or inflight) and not broken:
                     if suspects:  # one at a time, nothing else beside it
                         if not inflight:
-                            inflight[pool.submit(runner, suspects[0])] = (suspects[0], True)
-                            suspects.popleft()
+                            group = [suspects.popleft()]
+                            inflight[pool.submit(_run_local, runner, group)] = (group, True)
                     else:
                         while pending and len(inflight) < 2 * workers:
-                            inflight[pool.submit(runner, pending[0])] = (pending[0], False)
-                            pending.popleft()
+                            group = pending.popleft()
+                            inflight[pool.submit(_run_local, runner, group)] = (group, False)
                     done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         exc = fut.exception()
                         if isinstance(exc, BrokenProcessPool):
                             broken = True
                             continue
-                        task, _ = inflight.pop(fut)
+                        group, _ = inflight.pop(fut)
                         finished += 1
                         if exc is not None:
-                            deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
+                            for task in group:
+                                deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"),
+                                        {})
                         else:
-                            deliver(*fut.result())
+                            for record, files in fut.result():
+                                deliver(record, files)
             except BrokenProcessPool:
                 broken = True
             except BaseException:
@@ -160,12 +214,12 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                 raise UserError("the sweep's worker processes die before finishing any run "
                                 "(can they import cosim? a script run as `python -` cannot "
                                 "start them); try --workers 0 to see the error")
-            for task, alone in inflight.values():
+            for group, alone in inflight.values():
                 if alone:
-                    deliver(_failure(task, "crashed", "the worker process died during "
+                    deliver(_failure(group[0], "crashed", "the worker process died during "
                                      "this run (run alone to confirm)"), {})
                 else:
-                    suspects.append(task)
+                    suspects.extend(group)
 
 
 def _connect(scheduler: str):
@@ -179,41 +233,6 @@ def _connect(scheduler: str):
         return Client(scheduler, timeout="30s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise UserError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-
-
-#: Runs per Dask task at most. Each task costs the scheduler, the client and the
-#: worker a few ms of CPU whatever it holds (5-6 ms per run with one run per task
-#: against a LocalCluster on the 2-core development machine, the scheduler in the
-#: sweep's process), as much as a short run itself; a few runs per task share it.
-DASK_BATCH = 4
-#: Tasks per worker thread at least, before runs are grouped (for the balance
-#: at the end of a sweep: the last task is at most DASK_BATCH runs long).
-DASK_TASKS_PER_THREAD = 8
-
-
-def _batches(tasks: Sequence[RunTask], threads: int) -> list[list[RunTask]]:
-    """``tasks`` in groups of consecutive runs that need the same files (plant
-    FMU, nominal series), at most :data:`DASK_BATCH` long and small enough that
-    each of ``threads`` gets :data:`DASK_TASKS_PER_THREAD` groups (one run per
-    group for a short sweep)."""
-    size = max(1, min(DASK_BATCH, len(tasks) // (DASK_TASKS_PER_THREAD * max(1, threads))))
-    groups: list[list[RunTask]] = []
-    for task in tasks:
-        last = groups[-1] if groups else None
-        if last is not None and len(last) < size and \
-                (last[0].fmu_digest, last[0].nominal_digest) == (task.fmu_digest,
-                                                                  task.nominal_digest):
-            last.append(task)
-        else:
-            groups.append([task])
-    return groups
-
-
-def _run_batch(runner: Runner, tasks: Sequence[RunTask], fmu: bytes | None = None,
-               series: bytes | None = None) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
-    """One Dask task: the runs of a group, one after the other (the runner never
-    raises for a failing run)."""
-    return [runner(task, fmu, series) for task in tasks]
 
 
 def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,

@@ -68,6 +68,46 @@ def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish():
         "crashed" if k == "die" else "ok" for k in kinds]
 
 
+def test_a_long_sweep_goes_to_the_pool_in_groups_and_every_run_is_recorded_once():
+    """With enough runs the pool's tasks carry several runs each; a run that
+    raises is that run's error, one that kills its worker is found alone and
+    recorded as crashed, and every other run of the sweep is recorded once, ok."""
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER
+
+    n = 2 * RUNS_PER_TASK * TASKS_PER_WORKER
+    kinds = ["ok"] * n
+    kinds[5], kinds[21] = "raise", "die"
+    got = []
+    execute_local(tasks(kinds), {}, lambda r, f: got.append(r), workers=2,
+                  runner=stand_in)
+    assert sorted(r["index"] for r in got) == list(range(n))
+    status = {r["index"]: r["status"] for r in got}
+    assert status[5] == "error" and status[21] == "crashed"
+    assert all(status[i] == "ok" for i in range(n) if i not in (5, 21))
+
+
+def test_the_pool_gets_groups_of_runs_only_for_a_long_sweep(monkeypatch):
+    from cosim.sweep import executors
+
+    sizes = []
+    submitted = []
+    original_submit = executors.ProcessPoolExecutor.submit
+
+    def submit(self, fn, *args, **kwargs):
+        if fn is executors._run_local:
+            submitted.append(len(args[1]))
+        return original_submit(self, fn, *args, **kwargs)
+
+    monkeypatch.setattr(executors.ProcessPoolExecutor, "submit", submit)
+    execute_local(tasks(["ok"] * 7), {}, lambda r, f: None, workers=2, runner=stand_in)
+    sizes.append(max(submitted))
+    submitted.clear()
+    n = 2 * executors.RUNS_PER_TASK * executors.TASKS_PER_WORKER
+    execute_local(tasks(["ok"] * n), {}, lambda r, f: None, workers=2, runner=stand_in)
+    sizes.append(max(submitted))
+    assert sizes == [1, executors.RUNS_PER_TASK] and sum(submitted) == n
+
+
 
 def test_progress_line_counts_done_failed_and_estimates_time_left():
     import io
@@ -170,18 +210,18 @@ def test_a_dask_result_that_cannot_be_fetched_is_computed_again(tmp_path, monkey
 
 
 def test_a_long_sweep_goes_to_dask_a_few_runs_per_task_grouped_by_their_files():
-    from cosim.sweep.executors import DASK_BATCH, DASK_TASKS_PER_THREAD, _batches
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER, _batches
 
     short = tasks(["ok"] * 5)
     assert [len(g) for g in _batches(short, 1)] == [1] * 5   # a short sweep: one run per task
-    n = DASK_BATCH * DASK_TASKS_PER_THREAD * 2
+    n = RUNS_PER_TASK * TASKS_PER_WORKER * 2
     many = [RunTask(f"id{i}", i, {}, "ok", "fmu-a" if i < n // 2 else "fmu-b")
             for i in range(n + 1)]
     groups = _batches(many, 2)
     assert [t for g in groups for t in g] == many            # every run once, in order
-    assert max(len(g) for g in groups) == DASK_BATCH
+    assert max(len(g) for g in groups) == RUNS_PER_TASK
     assert all(len({t.fmu_digest for t in g}) == 1 for g in groups)  # one FMU per task
-    assert len(groups) >= DASK_TASKS_PER_THREAD * 2
+    assert len(groups) >= TASKS_PER_WORKER * 2
     assert max(len(g) for g in _batches(many, 64)) == 1      # many threads: one run each
 
 
@@ -191,9 +231,9 @@ def test_dask_runs_in_groups_are_each_delivered_once_and_a_failing_one_is_found(
     pytest.importorskip("distributed")
     from distributed import Client, LocalCluster
 
-    from cosim.sweep.executors import DASK_BATCH, DASK_TASKS_PER_THREAD, execute_dask
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER, execute_dask
 
-    n = DASK_BATCH * DASK_TASKS_PER_THREAD
+    n = RUNS_PER_TASK * TASKS_PER_WORKER
     kinds = ["ok"] * n
     kinds[5] = "raise"
     got = []
