@@ -33,12 +33,12 @@ process with the floor above): a 1 s run's compiled loop alone is 5.1-5.3 ms
 (about 125-130 runs/s: setup, metrics, run.json), with every file 19-21 ms
 (about 50 runs/s: steps.csv's 15 000 numbers formatted as %.17g take about 5
 ms, the compressed npz about 5 ms). A 1-worker sweep adds the pool's start
-(the first result after about 60-70 ms: the worker forked from the warmed fork
-server, its plant FMU instantiated) and about 1 ms per run of the driver's
-CPU. So 100 runs/s per worker is reachable only with ``keep = ["run.json"]``
+(the first result after about 60-90 ms: the worker forked from the warmed fork
+server, its plant FMU instantiated, its first group of runs) and 0.3-0.5 ms per
+run of the driver's CPU. So 100 runs/s per worker is reachable only with ``keep = ["run.json"]``
 or no folders, and on an otherwise idle machine; every file needs faster
 number formatting than Python's. Two workers on two cores share them with the
-driver (local pool: about 0.8 ms of CPU per run; a LocalCluster's client and
+driver (local pool: 0.3-0.5 ms of CPU per run; a LocalCluster's client and
 scheduler about 2.5 ms per run with runs sent four per task), and any other
 load on the machine comes out of the workers' share: the speed-up is only
 meaningful when ``cpu ms`` stays close to ``task ms``.
