@@ -234,10 +234,6 @@ def package_versions() -> dict[str, str]:
     return dict(_package_versions())
 
 
-def _fmt(v: float) -> str:
-    return repr(float(v))
-
-
 def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
               scenario_toml: str | None = None, fmt: str = "csv", *, keep=None) -> Path:
     """Write the run folder (see the module docstring) and return its path.
@@ -285,28 +281,47 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
 
 
 def _write_horizons(f, n: int, hz: Mapping[str, np.ndarray]) -> None:
-    """The first ``n`` rows of the horizon columns ``hz`` as horizons.csv."""
+    """The first ``n`` rows of the horizon columns ``hz`` as horizons.csv: the
+    status as it is, ``index`` and ``iterations`` as integers ("nan" when not
+    finite), the others as ``repr`` of the float (formatted column by column)."""
+    cells = []
+    for c in HORIZON_COLUMNS:
+        if c == "status":
+            cells.append([str(v) for v in hz[c][:n].tolist()])
+        elif c in ("index", "iterations"):
+            cells.append([str(int(v)) if math.isfinite(v) else "nan"
+                          for v in np.asarray(hz[c][:n], dtype=float).tolist()])
+        else:
+            cells.append([repr(v) for v in np.asarray(hz[c][:n], dtype=float).tolist()])
     f.write(",".join(HORIZON_COLUMNS) + "\n")
-    for i in range(n):
-        cells = []
-        for c in HORIZON_COLUMNS:
-            v = hz[c][i]
-            if c == "status":
-                cells.append(str(v))
-            elif c in ("index", "iterations"):
-                cells.append(str(int(v)) if np.isfinite(v) else "nan")
-            else:
-                cells.append(_fmt(v))
-        f.write(",".join(cells) + "\n")
+    f.write("".join(",".join(row) + "\n" for row in zip(*cells)))
+
+
+#: Rows of steps.csv formatted by one ``%`` operation (see :func:`_write_rows`).
+_CSV_BLOCK = 256
 
 
 def _write_columns(f, columns: Mapping[str, np.ndarray]) -> None:
     """``columns`` as CSV: a header line of their names, then rows of floats."""
     names = list(columns)
     n = len(next(iter(columns.values())))
-    table = np.column_stack([columns[c] for c in names]) if n else np.empty((0, len(names)))
     csv.writer(f, lineterminator="\n").writerow(names)  # "table[1,2]" quoted
-    np.savetxt(f, table, delimiter=",", fmt="%.17g")
+    if n:
+        _write_rows(f, np.column_stack([np.asarray(columns[c], dtype=float) for c in names]))
+
+
+def _write_rows(f, table: np.ndarray) -> None:
+    """The rows of the 2-D float array ``table`` as lines of ``%.17g`` numbers
+    separated by commas: the text ``np.savetxt(f, table, delimiter=",",
+    fmt="%.17g")`` writes, formatted a block of rows per ``%`` operation instead
+    of row by row (about a third faster; the float formatting itself is most
+    of what is left)."""
+    n, width = table.shape
+    flat = table.ravel().tolist()
+    row = ",".join(["%.17g"] * width) + "\n"
+    for start in range(0, n, _CSV_BLOCK):
+        stop = min(n, start + _CSV_BLOCK)
+        f.write((row * (stop - start)) % tuple(flat[start * width:stop * width]))
 
 
 def mat_name(name: str) -> str:
@@ -351,12 +366,15 @@ def _unique(fields: list[str]) -> list[str]:
     return out
 
 
-def write_meta(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
+def write_meta(out_dir: str | Path, meta: Mapping[str, Any], *, indent: int | None = 2) -> Path:
     """Write ``meta`` as the run.json of the existing folder ``out_dir`` (also
     for a run that failed before :func:`write_run` could be called) and return
-    its path. Strict JSON: a value that is not available (NaN, inf) is null."""
+    its path. Strict JSON: a value that is not available (NaN, inf) is null.
+    ``indent`` None writes it on one line (json's C encoder: several times
+    faster than an indented one, for the marker every run writes first)."""
     path = Path(out_dir) / "run.json"
-    text = json.dumps(_strict(dict(meta)), indent=2, default=_json_default, allow_nan=False)
+    text = json.dumps(_strict(dict(meta)), indent=indent, default=_json_default,
+                      allow_nan=False)
     _replace(path, lambda f: f.write(text + "\n"), text=True)
     return path
 
@@ -380,14 +398,15 @@ def start_run_folder(out_dir: str | Path, meta: Mapping[str, Any]) -> Path:
     files and figures of an earlier run there and write a run.json whose status
     is "running" (``meta`` with that status). :func:`write_run` replaces it when
     the run ends; a folder still marked so was left by a run that was killed,
-    and :func:`load_run` refuses it. Raises :class:`RunFolderError`."""
+    and :func:`load_run` refuses it. The marker is written on one line (it is
+    replaced at the end of every run). Raises :class:`RunFolderError`."""
     out = Path(out_dir)
     _make_folder(out)
     for name in (*RESULT_FILES, *FIGURE_FILES):
         _guarded(out / name, lambda p: p.unlink(missing_ok=True))
     for part in out.glob(".*.part"):  # left by a run killed while writing
         _guarded(part, lambda p: p.unlink(missing_ok=True))
-    return write_meta(out, {**meta, "status": RUNNING})
+    return write_meta(out, {**meta, "status": RUNNING}, indent=None)
 
 
 def _make_folder(out: Path) -> None:

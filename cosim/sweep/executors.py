@@ -54,18 +54,34 @@ def _pool_context():
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+#: The environment variable naming, for the fork server's warm-up
+#: (:mod:`cosim.sweep._preload`), the built-in plant FMU a sweep runs.
+WARMUP_FMU = "FPT_COSIM_WARMUP_FMU"
+
+
 @contextlib.contextmanager
-def _worker_environment():
+def _worker_environment(warmup_fmu: str = ""):
     """Start worker processes (and the fork server) with ``_ONE_THREAD``
-    unless the user set those variables; this process's environment is
-    restored afterwards."""
-    added = [k for k in _ONE_THREAD if k not in os.environ]
-    os.environ.update({k: _ONE_THREAD[k] for k in added})
+    unless the user set those variables, and with :data:`WARMUP_FMU` naming
+    ``warmup_fmu``; this process's environment is restored afterwards."""
+    values = dict(_ONE_THREAD, **({WARMUP_FMU: warmup_fmu} if warmup_fmu else {}))
+    added = [k for k in values if k not in os.environ]
+    os.environ.update({k: values[k] for k in added})
     try:
         yield
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+def _builtin_fmu(tasks: Sequence[RunTask]) -> str:
+    """The path of the built-in plant FMU when a task runs it ("" otherwise):
+    the fork server warms the compiled loop up on it, once for all workers
+    (a user's FMU is never run there)."""
+    for task in tasks:
+        if task.fmu_digest and not task.scenario.plant.fmu and task.fmu_source:
+            return task.fmu_source
+    return ""
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
@@ -78,11 +94,61 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
             pass
 
 
+#: Runs per task at most (local pool and Dask). Each task costs the sweep's
+#: process CPU whatever it holds: 5-6 ms per run with one run per task against a
+#: LocalCluster on the 2-core development machine (its scheduler runs in the
+#: sweep's process), 0.5-1.3 ms on the local pool (its threads, the wait for the
+#: result), and a worker waits for its next task; a few runs per task share that.
+RUNS_PER_TASK = 4
+#: Tasks per worker (thread) at least, before runs are grouped (for the balance
+#: at the end of a sweep: the last task is at most RUNS_PER_TASK runs long).
+TASKS_PER_WORKER = 8
+
+
+def _batches(tasks: Sequence[RunTask], threads: int) -> list[list[RunTask]]:
+    """``tasks`` in groups of consecutive runs that need the same files (plant
+    FMU, nominal series), at most :data:`RUNS_PER_TASK` long and small enough
+    that each of ``threads`` gets :data:`TASKS_PER_WORKER` groups (one run per
+    group for a short sweep)."""
+    size = max(1, min(RUNS_PER_TASK, len(tasks) // (TASKS_PER_WORKER * max(1, threads))))
+    groups: list[list[RunTask]] = []
+    for task in tasks:
+        last = groups[-1] if groups else None
+        if last is not None and len(last) < size and \
+                (last[0].fmu_digest, last[0].nominal_digest) == (task.fmu_digest,
+                                                                  task.nominal_digest):
+            last.append(task)
+        else:
+            groups.append([task])
+    return groups
+
+
+def _run_batch(runner: Runner, tasks: Sequence[RunTask], fmu: bytes | None = None,
+               series: bytes | None = None) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
+    """One Dask task: the runs of a group, one after the other (the runner never
+    raises for a failing run)."""
+    return [runner(task, fmu, series) for task in tasks]
+
+
+def _run_local(runner: Runner, tasks: Sequence[RunTask]
+               ) -> list[tuple[dict[str, Any], dict[str, bytes]]]:
+    """One task of the local pool: its runs one after the other; an exception
+    escaping the runner is that run's error (the others are run)."""
+    out = []
+    for task in tasks:
+        try:
+            out.append(runner(task))
+        except Exception as exc:
+            out.append((_failure(task, "error", f"{type(exc).__name__}: {exc}"), {}))
+    return out
+
+
 def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
                   *, workers: int, runner: Runner = execute) -> None:
     """Run ``tasks`` on a pool of ``workers`` processes (0: in this process).
 
-    When a worker process dies, the pool is replaced and the runs that were in
+    A long sweep sends its runs a few per task (:func:`_batches`); a run whose
+    runner raises is that run's error. When a worker process dies, the pool is replaced and the runs that were in
     flight become suspects: each is run again alone, and one that kills its
     worker while alone is recorded as ``crashed``; the others are unaffected.
     """
@@ -91,40 +157,45 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
         for task in tasks:
             deliver(*runner(task))
         return
-    pending = deque(tasks)
+    pending = deque(_batches(tasks, workers))
     suspects: deque[RunTask] = deque()
     ctx = _pool_context()
     fruitless = 0  # pools in a row that broke before finishing any run
+    warmup = _builtin_fmu(tasks)
     while pending or suspects:
-        with _worker_environment():
-            pool = ProcessPoolExecutor(max_workers=min(workers, len(pending) + len(suspects)),
+        with _worker_environment(warmup):
+            pool = ProcessPoolExecutor(max_workers=min(workers, sum(map(len, pending))
+                                                       + len(suspects)),
                                        mp_context=ctx, initializer=install_fmus,
                                        initargs=(dict(fmus),))
-            inflight: dict[Any, tuple[RunTask, bool]] = {}
+            inflight: dict[Any, tuple[list[RunTask], bool]] = {}
             broken = False
             finished = 0
             try:
                 while (pending or suspects or inflight) and not broken:
                     if suspects:  # one at a time, nothing else beside it
                         if not inflight:
-                            inflight[pool.submit(runner, suspects[0])] = (suspects[0], True)
-                            suspects.popleft()
+                            group = [suspects.popleft()]
+                            inflight[pool.submit(_run_local, runner, group)] = (group, True)
                     else:
                         while pending and len(inflight) < 2 * workers:
-                            inflight[pool.submit(runner, pending[0])] = (pending[0], False)
-                            pending.popleft()
+                            group = pending.popleft()
+                            inflight[pool.submit(_run_local, runner, group)] = (group, False)
                     done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         exc = fut.exception()
                         if isinstance(exc, BrokenProcessPool):
                             broken = True
                             continue
-                        task, _ = inflight.pop(fut)
+                        group, _ = inflight.pop(fut)
                         finished += 1
                         if exc is not None:
-                            deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"), {})
+                            for task in group:
+                                deliver(_failure(task, "error", f"{type(exc).__name__}: {exc}"),
+                                        {})
                         else:
-                            deliver(*fut.result())
+                            for record, files in fut.result():
+                                deliver(record, files)
             except BrokenProcessPool:
                 broken = True
             except BaseException:
@@ -143,12 +214,12 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                 raise UserError("the sweep's worker processes die before finishing any run "
                                 "(can they import cosim? a script run as `python -` cannot "
                                 "start them); try --workers 0 to see the error")
-            for task, alone in inflight.values():
+            for group, alone in inflight.values():
                 if alone:
-                    deliver(_failure(task, "crashed", "the worker process died during "
+                    deliver(_failure(group[0], "crashed", "the worker process died during "
                                      "this run (run alone to confirm)"), {})
                 else:
-                    suspects.append(task)
+                    suspects.extend(group)
 
 
 def _connect(scheduler: str):
@@ -170,13 +241,15 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
 
     ``scheduler`` is an address (``tcp://host:port``), a scheduler file, or an
     existing ``distributed.Client``. Each FMU (and nominal time series file)
-    is scattered to the workers once;
-    Dask re-runs the task of a worker that disappears, and a task that keeps
-    killing workers comes back as ``crashed``; a task that fails is retried by
-    Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as ``error``.
-    A result that cannot be fetched although its task did not fail (the client
-    lost its connection to a worker killed just then) is computed again, as
-    often.
+    is scattered to the workers once. A long sweep sends its runs a few per
+    Dask task (:func:`_batches`); a task of several runs that fails or keeps
+    killing workers is split, and its runs go on one per task under the rules
+    that follow. Dask re-runs the task of a worker that disappears, and a task
+    that keeps killing workers comes back as ``crashed``; a task that fails is
+    retried by Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as
+    ``error``. A result that cannot be fetched although its task did not fail (the
+    client lost its connection to a worker killed just then) is computed again,
+    as often.
     """
     from distributed import Client, as_completed
 
@@ -185,41 +258,45 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     try:
         blobs = {d: client.scatter(data, broadcast=True, hash=True) for d, data in fmus.items()}
         session = uuid.uuid4().hex[:8]
-        futures, fetches = {}, {}
+        futures: dict[str, tuple[Any, list[RunTask], int]] = {}
+        threads = sum(client.nthreads().values()) or 1
 
-        def submit(task: RunTask, fetch: int):
-            fut = client.submit(runner, task, blobs.get(task.fmu_digest),
-                                blobs.get(task.nominal_digest),
-                                key=f"fpt-cosim-run-{task.run_id}-{session}-{fetch}", pure=False,
-                                retries=DASK_ATTEMPTS - 1)
-            futures[fut.key] = (fut, task)
-            fetches[task.run_id] = fetch
+        def submit(group: list[RunTask], fetch: int):
+            first = group[0]
+            fut = client.submit(_run_batch, runner, group, blobs.get(first.fmu_digest),
+                                blobs.get(first.nominal_digest),
+                                key=f"fpt-cosim-run-{first.run_id}-{len(group)}-{session}-{fetch}",
+                                pure=False, retries=DASK_ATTEMPTS - 1)
+            futures[fut.key] = (fut, group, fetch)
             return fut
 
-        pending = as_completed([submit(task, 0) for task in tasks])
+        pending = as_completed([submit(group, 0) for group in _batches(tasks, threads)])
         for fut in pending:
-            _, task = futures.pop(fut.key)
+            _, group, fetch = futures.pop(fut.key)
             # result() (not status): a result lost with its worker after the
             # task finished is computed again and waited for here.
             try:
-                record, files = fut.result()
+                results = fut.result()
             except Exception as exc:
-                fetch = fetches[task.run_id]
-                if (fut.status != "error" and type(exc).__name__ != "KilledWorker"
-                        and fetch < DASK_ATTEMPTS - 1):
+                fut.release()
+                killed = type(exc).__name__ == "KilledWorker"
+                if fut.status != "error" and not killed and fetch < DASK_ATTEMPTS - 1:
                     # The task did not fail: its result could not be fetched (the
                     # client's connection to a worker killed just then): run it again.
-                    fut.release()
-                    pending.add(submit(task, fetch + 1))
+                    pending.add(submit(group, fetch + 1))
+                    continue
+                if len(group) > 1:  # which of its runs failed: each on its own
+                    for task in group:
+                        pending.add(submit([task], 0))
                     continue
                 # The runner never raises: this is the cluster (a worker that
                 # kept dying, a task that failed on every attempt).
-                status = "crashed" if type(exc).__name__ == "KilledWorker" else "error"
-                record, files = _failure(task, status, f"{type(exc).__name__}: {exc}"), {}
-            fut.release()
-            deliver(record, files)
+                status = "crashed" if killed else "error"
+                results = [(_failure(group[0], status, f"{type(exc).__name__}: {exc}"), {})]
+            else:
+                fut.release()
+            for record, files in results:
+                deliver(record, files)
     finally:
         if own:
             client.close()
-
-

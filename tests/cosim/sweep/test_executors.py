@@ -68,6 +68,46 @@ def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish():
         "crashed" if k == "die" else "ok" for k in kinds]
 
 
+def test_a_long_sweep_goes_to_the_pool_in_groups_and_every_run_is_recorded_once():
+    """With enough runs the pool's tasks carry several runs each; a run that
+    raises is that run's error, one that kills its worker is found alone and
+    recorded as crashed, and every other run of the sweep is recorded once, ok."""
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER
+
+    n = 2 * RUNS_PER_TASK * TASKS_PER_WORKER
+    kinds = ["ok"] * n
+    kinds[5], kinds[21] = "raise", "die"
+    got = []
+    execute_local(tasks(kinds), {}, lambda r, f: got.append(r), workers=2,
+                  runner=stand_in)
+    assert sorted(r["index"] for r in got) == list(range(n))
+    status = {r["index"]: r["status"] for r in got}
+    assert status[5] == "error" and status[21] == "crashed"
+    assert all(status[i] == "ok" for i in range(n) if i not in (5, 21))
+
+
+def test_the_pool_gets_groups_of_runs_only_for_a_long_sweep(monkeypatch):
+    from cosim.sweep import executors
+
+    sizes = []
+    submitted = []
+    original_submit = executors.ProcessPoolExecutor.submit
+
+    def submit(self, fn, *args, **kwargs):
+        if fn is executors._run_local:
+            submitted.append(len(args[1]))
+        return original_submit(self, fn, *args, **kwargs)
+
+    monkeypatch.setattr(executors.ProcessPoolExecutor, "submit", submit)
+    execute_local(tasks(["ok"] * 7), {}, lambda r, f: None, workers=2, runner=stand_in)
+    sizes.append(max(submitted))
+    submitted.clear()
+    n = 2 * executors.RUNS_PER_TASK * executors.TASKS_PER_WORKER
+    execute_local(tasks(["ok"] * n), {}, lambda r, f: None, workers=2, runner=stand_in)
+    sizes.append(max(submitted))
+    assert sizes == [1, executors.RUNS_PER_TASK] and sum(submitted) == n
+
+
 
 def test_progress_line_counts_done_failed_and_estimates_time_left():
     import io
@@ -167,3 +207,42 @@ def test_a_dask_result_that_cannot_be_fetched_is_computed_again(tmp_path, monkey
                      runner=stand_in)
     assert len(failed) == 1
     assert sorted(r["index"] for r in got) == [0, 1] and all(r["status"] == "ok" for r in got)
+
+
+def test_a_long_sweep_goes_to_dask_a_few_runs_per_task_grouped_by_their_files():
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER, _batches
+
+    short = tasks(["ok"] * 5)
+    assert [len(g) for g in _batches(short, 1)] == [1] * 5   # a short sweep: one run per task
+    n = RUNS_PER_TASK * TASKS_PER_WORKER * 2
+    many = [RunTask(f"id{i}", i, {}, "ok", "fmu-a" if i < n // 2 else "fmu-b")
+            for i in range(n + 1)]
+    groups = _batches(many, 2)
+    assert [t for g in groups for t in g] == many            # every run once, in order
+    assert max(len(g) for g in groups) == RUNS_PER_TASK
+    assert all(len({t.fmu_digest for t in g}) == 1 for g in groups)  # one FMU per task
+    assert len(groups) >= TASKS_PER_WORKER * 2
+    assert max(len(g) for g in _batches(many, 64)) == 1      # many threads: one run each
+
+
+def test_dask_runs_in_groups_are_each_delivered_once_and_a_failing_one_is_found(tmp_path):
+    """A group whose task fails is split: the run that raises is recorded as an
+    error, every other run of the sweep once as ok."""
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER, execute_dask
+
+    n = RUNS_PER_TASK * TASKS_PER_WORKER
+    kinds = ["ok"] * n
+    kinds[5] = "raise"
+    got = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        execute_dask(tasks(kinds), {}, lambda r, f: got.append((r, f)), scheduler=client,
+                     runner=stand_in)
+    assert sorted(r["index"] for r, _ in got) == list(range(n))
+    by_index = {r["index"]: (r, f) for r, f in got}
+    assert by_index[5][0]["status"] == "error" and "stand-in" in by_index[5][0]["message"]
+    assert all(by_index[i][0]["status"] == "ok" and by_index[i][1]["out.txt"] == str(i).encode()
+               for i in range(n) if i != 5)
