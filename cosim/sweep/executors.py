@@ -174,13 +174,15 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
             try:
                 while (pending or suspects or inflight) and not broken:
                     if suspects:  # one at a time, nothing else beside it
-                        if not inflight:
-                            group = [suspects.popleft()]
+                        if not inflight:  # taken off the queue once submitted (a broken
+                            group = [suspects[0]]  # pool's submit raises)
                             inflight[pool.submit(_run_local, runner, group)] = (group, True)
+                            suspects.popleft()
                     else:
                         while pending and len(inflight) < 2 * workers:
-                            group = pending.popleft()
+                            group = pending[0]
                             inflight[pool.submit(_run_local, runner, group)] = (group, False)
+                            pending.popleft()
                     done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         exc = fut.exception()

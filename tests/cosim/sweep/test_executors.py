@@ -246,3 +246,29 @@ def test_dask_runs_in_groups_are_each_delivered_once_and_a_failing_one_is_found(
     assert by_index[5][0]["status"] == "error" and "stand-in" in by_index[5][0]["message"]
     assert all(by_index[i][0]["status"] == "ok" and by_index[i][1]["out.txt"] == str(i).encode()
                for i in range(n) if i != 5)
+
+
+def test_a_pool_that_breaks_while_runs_are_submitted_loses_none(monkeypatch):
+    """A pool can break between two submissions (a worker died meanwhile): its
+    submit raises, and the run it was given still runs, in the next pool."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from cosim.sweep import executors
+
+    calls = {"n": 0}
+
+    class Breaking(ProcessPoolExecutor):
+        def submit(self, *args, **kwargs):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise BrokenProcessPool("a worker died (stand-in)")
+            return super().submit(*args, **kwargs)
+
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", Breaking)
+    got = {}
+    kinds = ["ok"] * 6
+    execute_local(tasks(kinds), {}, lambda r, f: got.update({r["index"]: r}), workers=2,
+                  runner=stand_in)
+    assert calls["n"] > 3 and sorted(got) == list(range(len(kinds)))
+    assert all(r["status"] == "ok" for r in got.values())
