@@ -14,7 +14,7 @@ import uuid
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -251,7 +251,9 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
     retried by Dask (``DASK_ATTEMPTS`` attempts in all) before it is recorded as
     ``error``. A result that cannot be fetched although its task did not fail (the
     client lost its connection to a worker killed just then) is computed again,
-    as often.
+    as often; so is a task cancelled because the only worker holding a file it
+    needs died (a worker that joins after the scatter gets no copy), after the
+    file is scattered again.
     """
     from distributed import Client, as_completed
 
@@ -280,11 +282,20 @@ def execute_dask(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: D
             try:
                 results = fut.result()
             except Exception as exc:
+                failed = fut.status == "error"   # read before release() cancels the future
                 fut.release()
                 killed = type(exc).__name__ == "KilledWorker"
-                if fut.status != "error" and not killed and fetch < DASK_ATTEMPTS - 1:
+                if not failed and not killed and fetch < DASK_ATTEMPTS - 1:
                     # The task did not fail: its result could not be fetched (the
-                    # client's connection to a worker killed just then): run it again.
+                    # client's connection to a worker killed just then), or it was
+                    # cancelled because a worker killed just then held the only copy
+                    # of a file it needs (a worker that joined after the scatter has
+                    # none): scatter the files again and run it again.
+                    if isinstance(exc, CancelledError):
+                        for digest in (group[0].fmu_digest, group[0].nominal_digest):
+                            if digest in fmus:
+                                blobs[digest] = client.scatter(fmus[digest], broadcast=True,
+                                                               hash=False)
                     pending.add(submit(group, fetch + 1))
                     continue
                 if len(group) > 1:  # which of its runs failed: each on its own

@@ -209,6 +209,41 @@ def test_a_dask_result_that_cannot_be_fetched_is_computed_again(tmp_path, monkey
     assert sorted(r["index"] for r in got) == [0, 1] and all(r["status"] == "ok" for r in got)
 
 
+def test_a_dask_run_cancelled_with_its_scattered_file_scatters_it_again(monkeypatch):
+    """When the only worker holding a scattered FMU dies, the scheduler cancels the
+    tasks that need it (FutureCancelledError): the FMU is scattered again and the
+    run computed again, its record arriving once."""
+    pytest.importorskip("distributed")
+    from distributed import Client, Future, LocalCluster
+    from distributed.client import FutureCancelledError
+
+    from cosim.sweep.executors import execute_dask
+
+    fetch, scatter = Future.result, Client.scatter
+    cancelled, scattered = [], []
+
+    def result_once_cancelled(self, *args, **kwargs):
+        if not cancelled:
+            cancelled.append(self.key)
+            raise FutureCancelledError(self.key, reason="lost dependency (stand-in)")
+        return fetch(self, *args, **kwargs)
+
+    def counting_scatter(self, data, *args, **kwargs):
+        scattered.append(data)
+        return scatter(self, data, *args, **kwargs)
+
+    monkeypatch.setattr(Future, "result", result_once_cancelled)
+    monkeypatch.setattr(Client, "scatter", counting_scatter)
+    got = []
+    runs = [RunTask(f"id{i}", i, {}, "ok", "fmu-a") for i in range(2)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        execute_dask(runs, {"fmu-a": b"the FMU"}, lambda r, f: got.append(r), scheduler=client,
+                     runner=stand_in)
+    assert len(cancelled) == 1 and scattered == [b"the FMU", b"the FMU"]
+    assert sorted(r["index"] for r in got) == [0, 1] and all(r["status"] == "ok" for r in got)
+
+
 def test_a_long_sweep_goes_to_dask_a_few_runs_per_task_grouped_by_their_files():
     from cosim.sweep.executors import RUNS_PER_TASK, TASKS_PER_WORKER, _batches
 
