@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -321,6 +322,23 @@ def controller_folder(s, folder: str | Path) -> Path:
     return folder
 
 
+#: Controller FMUs kept in the build cache, the most recently used.
+CACHED_CONTROLLERS = 16
+
+
+def _prune(cache: Path, keep: Path) -> None:
+    """Mark ``keep`` used and remove all but the :data:`CACHED_CONTROLLERS` most
+    recently used controller FMUs from ``cache`` (each scenario builds its own)."""
+    try:
+        os.utime(keep)
+        builds = sorted(cache.glob("fpt_controller-fmi*.fmu"), key=lambda p: p.stat().st_mtime,
+                        reverse=True)
+        for old in builds[CACHED_CONTROLLERS:]:
+            old.unlink(missing_ok=True)
+    except OSError:  # another process pruned or used it meanwhile: nothing lost
+        pass
+
+
 def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) -> Path:
     """Build the controller FMU of the resolved scenario ``s`` (FMI ``fmi_version``) and
     write it to ``out``; returns ``out``. The build is cached in ``build_dir``
@@ -334,14 +352,15 @@ def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) 
         raise UserError(f"--fmi must be one of {', '.join(map(str, plant_fmu.FMI_VERSIONS))}, "
                         f"not {fmi_version!r}")
     out = Path(out)
+    cache = Path(build_dir) if build_dir is not None else \
+        plant_fmu.default_cache_dir() / "controllers"
     with tempfile.TemporaryDirectory(prefix="fpt-controller-") as tmp:
         folder = controller_folder(s, Path(tmp) / "fpt_controller")
         try:
-            built = plant_fmu.build_model(
-                folder, fmi_version,
-                build_dir if build_dir is not None else plant_fmu.default_cache_dir() / "controllers")
+            built = plant_fmu.build_model(folder, fmi_version, cache)
         except plant_fmu.BuildError as exc:
             raise UserError(f"cannot build the controller FMU: {exc}") from None
+    _prune(cache, keep=built)
     try:
         if out.parent != Path(""):
             out.parent.mkdir(parents=True, exist_ok=True)

@@ -310,3 +310,23 @@ def test_a_plant_that_fails_to_start_is_one_message(tmp_path, capsys, build_fmu)
     err = capsys.readouterr().err
     assert "initial state" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_the_build_cache_keeps_the_most_recently_used_controllers(tmp_path, monkeypatch):
+    """Each scenario builds its own FMU; the cache keeps CACHED_CONTROLLERS of them,
+    the last used (a reused build counts as used), and every exported file stays whole."""
+    from cosim.export import controller
+
+    monkeypatch.setattr(controller, "CACHED_CONTROLLERS", 2)
+    cache = tmp_path / "build"
+    order = (-1e-2, -1e-3, -1e-2, -1e-4)          # the third export reuses the first build
+    outs = [export_controller(load_scenario(None, [f"fpt.a_opt={a}", "timing.t_end=0.05"]),
+                              tmp_path / f"c{i}.fmu", 2, build_dir=cache)
+            for i, a in enumerate(order)]
+
+    def a_opt(path):
+        return float(next(v.start for v in read_model_description(str(path)).modelVariables
+                          if v.name == "a_opt"))
+
+    assert [a_opt(p) for p in outs] == list(order)
+    assert sorted(a_opt(p) for p in cache.glob("*.fmu")) == [-1e-2, -1e-4]
