@@ -289,6 +289,16 @@ def _now(clock, cid, ts):
     return float(ts[0]) + float(ts[1]) * 1e-9
 
 
+@_inline
+def _stop(cnt, st, k, x, xd, code):
+    """End a chunk with ``code``: the next step to run (``k``) and the measured state
+    ``x, xd`` it starts from, for the Python side and the next chunk."""
+    cnt[C_K] = k
+    st[S_X] = x
+    st[S_XD] = xd
+    return code
+
+
 @_jit
 def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, flags,
            fp, ip, mp, cfg, opt, regs, vec, co, kflags, xnom, steps, cols, hsc, hng, hres, hu,
@@ -351,10 +361,7 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
             hz += 1
             cnt[C_HZ] = hz
             if not ok:
-                cnt[C_K] = k
-                st[S_X] = x
-                st[S_XD] = xd
-                return _PLAN_FAILED
+                return _stop(cnt, st, k, x, xd, _PLAN_FAILED)
             for i in range(n):
                 Xw[i] = X0[i]
             xn = xnom[k:k + G]
@@ -363,10 +370,7 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
                                                vec, co, band, kflags, hist, xhist, res)
             st[S_SOLVE_TIME] = _now(clock, cid, ts) - ts0
             if not success:
-                cnt[C_K] = k
-                st[S_X] = x
-                st[S_XD] = xd
-                return _PLAN_FAILED
+                return _stop(cnt, st, k, x, xd, _PLAN_FAILED)
             for i in range(n):
                 planX[i] = Xw[i]
             px[0] = x1
@@ -457,10 +461,7 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
         row[cols[13]] = st[S_SAT]
         if not math.isfinite(u):
             row[cols[7]] = math.nan
-            cnt[C_K] = k + 1
-            st[S_X] = x
-            st[S_XD] = xd
-            return _FORCE_NAN
+            return _stop(cnt, st, k + 1, x, xd, _FORCE_NAN)
         # --- the plant (FMUPlant.set_input, step, outputs)
         bufs[0] = u
         if fmi3:
@@ -493,10 +494,7 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
                 st[S_WARNINGS] += 1.0
             if (status == 0 or status == 1) and fmi3 and flags[1]:
                 st[S_FAIL_T] = t
-                cnt[C_K] = k
-                st[S_X] = x
-                st[S_XD] = xd
-                return _FMU_TERMINATED
+                return _stop(cnt, st, k, x, xd, _FMU_TERMINATED)
         if status == 0 or status == 1:
             st[S_PLANT_T] = t + dt
             call = _CALL_GET
@@ -511,10 +509,7 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
             st[S_FAIL_STATUS] = status
             st[S_FAIL_CALL] = call
             st[S_FAIL_T] = ptime
-            cnt[C_K] = k
-            st[S_X] = x
-            st[S_XD] = xd
-            return _FMU_STATUS
+            return _stop(cnt, st, k, x, xd, _FMU_STATUS)
         x_next = bufs[2]
         v_old = st[S_PLANT_V]
         xd_next = bufs[3] if has_v else (x_next - st[S_PLANT_X]) / dt
@@ -527,18 +522,13 @@ def _chunk(k_end, set2, get2, step2, set3, get3, step3, clock, comp, vrs, bufs, 
         if not (math.isfinite(x_next) and math.isfinite(xd_next)):
             st[S_X_NEXT] = x_next
             st[S_XD_NEXT] = xd_next
-            cnt[C_K] = k + 1
-            st[S_X] = x
-            st[S_XD] = xd
-            return _PLANT_NAN
+            return _stop(cnt, st, k + 1, x, xd, _PLANT_NAN)
         st[S_XDD_PREV] = xdd
         st[S_HAS_XDD_PREV] = 1.0
         x = x_next
         xd = xd_next
         cnt[C_K] = k + 1
-    st[S_X] = x
-    st[S_XD] = xd
-    return _GO
+    return _stop(cnt, st, cnt[C_K], x, xd, _GO)
 
 
 def _renew_cache_with(dispatcher, *modules) -> None:
