@@ -7,6 +7,12 @@
 
 #include "fpt_controller.h"
 
+/* Seconds from a to b, per solve of `repeats`. */
+static double per_solve(struct timespec a, struct timespec b, int repeats)
+{
+    return ((double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec)) / repeats;
+}
+
 double fptc_bench_solve(const double X0[], double X[], int n, double x1, double x2,
                         const double xn[], const double cfg[], const double opt[], double vec[],
                         double co[], double res[], int repeats)
@@ -21,7 +27,7 @@ double fptc_bench_solve(const double X0[], double X[], int n, double x1, double 
                    &lc);
     }
     clock_gettime(CLOCK_MONOTONIC, &b);
-    return ((double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec)) / repeats;
+    return per_solve(a, b, repeats);
 }
 
 double fptc_bench_newton(const double X0[], double X[], int n, double x1, double x2,
@@ -39,5 +45,5 @@ double fptc_bench_newton(const double X0[], double X[], int n, double x1, double
                     flags, NULL, res, &status, &g0, &gn, &tr, &ct, &lc);
     }
     clock_gettime(CLOCK_MONOTONIC, &b);
-    return ((double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec)) / repeats;
+    return per_solve(a, b, repeats);
 }
