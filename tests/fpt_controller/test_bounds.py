@@ -113,20 +113,25 @@ def _slsqp_bounded(problem, x1, x2, x_nom):
 def test_bounded_newton_agrees_with_scipy_slsqp(G, bound, offset, nominal):
     """Some controls held at the bound, the others free (all held for 5 N).
 
-    The control cost is flat near 10-25 N (its curvature B_u a (a-1) / A_u^2
-    (u/A_u)^6 is ~1e-6 at 10 N), so a residual of 1e-9 still leaves u uncertain
-    by ~1e-4: newton runs to 1e-12 here, and SLSQP's own u are good to a few
-    1e-6 (measured: 5e-7 .. 2e-6), while newton's cost is never the larger.
+    Compared by what both solvers promise, the cost and feasibility, not by the
+    controls' last digits: the control cost is flat near 10-25 N (its curvature
+    B_u a (a-1) / A_u^2 (u/A_u)^6 is ~1e-6 at 10 N), so controls that differ by
+    a few 1e-6 N cost the same to 1e-16, and how close SLSQP's controls come
+    depends on its version (4.8e-6 N with scipy 1.17, 2e-6 N with 1.11).
     """
     problem, x_nom = _case(nominal, G, bound, offset)
     res, X = _slsqp_bounded(problem, 0.0, 0.0, x_nom)
     assert res.success, res.message
     r = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", options=NewtonOptions(tol=1e-12))
     assert r.status == "converged"
-    np.testing.assert_allclose(r.u, problem.unpack(X)[1], rtol=0, atol=3e-6)
-    np.testing.assert_allclose(r.x, problem.positions(X, 0.0, 0.0), rtol=0, atol=1e-9)
+    for u, residuals in ((r.u, r.residuals), (problem.unpack(X)[1], problem.residuals(X, 0.0, 0.0))):
+        assert np.all((u >= problem.u_min) & (u <= problem.u_max))
+        assert np.max(np.abs(residuals)) < 1e-12
     cost = r.cost_tracking + r.cost_control
-    assert cost <= sum(problem.cost_terms(X, x_nom)) * (1.0 + 1e-12)
+    reference = sum(problem.cost_terms(X, x_nom))
+    assert cost <= reference * (1.0 + 1e-12)             # newton's plan is never the dearer
+    assert abs(cost - reference) <= 1e-12 * reference     # and both reach the same optimum
+    np.testing.assert_allclose(r.x, problem.positions(X, 0.0, 0.0), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("G, bound, offset", [(10, 5.0, 0.1), (20, 5.0, 0.3), (200, 20.0, 0.0),
