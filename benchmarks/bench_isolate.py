@@ -20,8 +20,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import plant_fmu  # noqa: E402
-from cosim.isolated import IsolatedPlant  # noqa: E402
-from cosim.plant import FMUPlant  # noqa: E402
+from cosim.plants.isolated import IsolatedPlant  # noqa: E402
+from cosim.plants import FMUPlant  # noqa: E402
 
 DT = 1e-3
 

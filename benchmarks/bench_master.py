@@ -37,7 +37,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.master import run  # noqa: E402
-from cosim.plant import FMUPlant  # noqa: E402
+from cosim.plants import FMUPlant  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402
 
 #: (label, scenario overrides, re-planning interval, target of the Python loop, of the compiled loop)
@@ -135,7 +135,7 @@ def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
     import numba
     import numpy as np
 
-    from cosim.fastloop import _function_pointers
+    from cosim.compiled_loop import _function_pointers
 
     @numba.njit
     def loop(set2, get2, step2, set3, get3, step3, fmi3, comp, vrs, bufs, flags, n, dt):
@@ -174,7 +174,7 @@ def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
     own chain of horizons, prepared before the clock)."""
     import numpy as np
 
-    from cosim.fastloop import _solve, kernel_arguments
+    from cosim.compiled_loop import _solve, kernel_arguments
     from cosim.master import make_nominal
     from cosim.scenario import resolve_model
     from fpt_controller import SOLVERS, HorizonProblem, initial_guess, warm_start

@@ -18,7 +18,7 @@ and FMI 3 along three paths:
                   argument a preallocated ctypes object (the time is updated
                   in place): the floor for a Python master.
 
-A second table measures ``cosim.plant.FMUPlant`` itself (``set_input`` +
+A second table measures ``cosim.plants.FMUPlant`` itself (``set_input`` +
 ``step``, the master's calls; FMI 2 and 3) on the same FMU along its three
 ways of advancing: Co-Simulation (``cs``), Model Exchange with the compiled
 DOPRI5 integrator (``me-dopri5``, default tolerances) and Model Exchange with
@@ -248,7 +248,7 @@ PLANT_PATHS = {"cs": {"interface": "cs"},
 
 def measure_plant(version: int, steps: int, repeats: int) -> dict[str, float]:
     """us per FMUPlant step (set_input + step) along PLANT_PATHS, interleaved."""
-    from cosim.plant import FMUPlant
+    from cosim.plants import FMUPlant
 
     path = plant_fmu.build(version)
     plants = {name: FMUPlant(path, **kw) for name, kw in PLANT_PATHS.items()}

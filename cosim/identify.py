@@ -81,7 +81,7 @@ def record(fmu: str | Path, mapping: Mapping[str, str], *, u_range: tuple[float,
     FMU; returns the experiments and the FMU's description (``fmu_info`` plus units)."""
     from fpt_controller.identify import differentiate, excitation
 
-    from .plant import FMUPlant
+    from .plants import FMUPlant
 
     path = Path(fmu)
     if not path.is_file():

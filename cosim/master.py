@@ -11,7 +11,7 @@ plant, steps the plant by dt and reads its response.
 
 The steps are made by the loop below (the reference) or, for a Co-Simulation
 FMU with a compiled solver and model, by the same loop compiled
-(:mod:`cosim.fastloop`; ``master.loop`` chooses), which gives the same results.
+(:mod:`cosim.compiled_loop`; ``master.loop`` chooses), which gives the same results.
 
 A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import Interrupted, UserError
 from .metrics import run_metrics
-from .plant import FMUError, FMUPlant, ModelPlant
+from .plants import FMUError, FMUPlant, ModelPlant
 from .results import (
     RunFolderError,
     Recorder,
@@ -139,7 +139,7 @@ def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[s
     p = s.plant
     mapping = dict(p.map)
     if p.ssp:
-        from .ssp import read_ssp
+        from .export.ssp import read_ssp
 
         system = read_ssp(p.ssp)
         mapping = {**system.mapping, **p.map}
@@ -159,7 +159,7 @@ def plant_path(s: Scenario) -> Path:
     ``plant.ssp`` (extracted from it), or the built-in FMU."""
     p = s.plant
     if p.ssp:
-        from .ssp import read_ssp
+        from .export.ssp import read_ssp
 
         return read_ssp(p.ssp).fmu
     return Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
@@ -173,7 +173,7 @@ def make_plant(s: Scenario):
     path = plant_path(s)
     mapping, params, options = plant_arguments(s)
     if p.isolate:
-        from .isolated import IsolatedPlant
+        from .plants.isolated import IsolatedPlant
 
         return IsolatedPlant(path, mapping, params, **options)
     return FMUPlant(path, mapping, params, **options)
@@ -272,10 +272,10 @@ _PROBED: set[tuple] = set()
 
 
 def _probe(s: Scenario, model, plant, x: float, xd: float, fmu_info: dict) -> bool:
-    """Refuse a plant this controller cannot drive (:mod:`cosim.probe`), found
+    """Refuse a plant this controller cannot drive (:mod:`cosim.plants.probe`), found
     by a short experiment on the plant itself (reset before each part); True
     when it ran, and the caller must reset the plant again before the run."""
-    from .probe import probe_plant
+    from .plants.probe import probe_plant
 
     lim = s.limits
     du = min(1.0, 0.25 * (lim.u_max - lim.u_min))
@@ -451,14 +451,14 @@ def _builtin_plant(fmu_info: dict) -> bool:
 
 
 def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
-    """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.fastloop`,
+    """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.compiled_loop`,
     compiled or loaded here, before the clock starts) when ``master.loop`` is
     "compiled", or "auto" and the run allows it; None runs the Python loop below,
     and the note says why where "auto" chose it. "compiled" for a run that does not
     allow it is a UserError saying why."""
     if s.master.loop == "python":
         return None, ""
-    from .fastloop import CompiledLoop, compiled_loop
+    from .compiled_loop import CompiledLoop, compiled_loop
 
     why = compiled_loop(s, plant, solver, problem, tracker)
     if why:
@@ -483,7 +483,7 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     Parameters
     ----------
     scenario : the resolved scenario.
-    plant : a :class:`~cosim.plant.Plant` to drive instead of the scenario's own
+    plant : a :class:`~cosim.plants.Plant` to drive instead of the scenario's own
         (the caller keeps ownership; it is reset, not closed).
     out_dir : write the run folder here (also after a failure).
     progress : True / False / "auto" (a bar on stderr after ~1 s, on a terminal
@@ -612,7 +612,7 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
         if pacer is not None:
             pacer.begin(wall_start)
         try:
-            if fast is not None:  # the compiled loop (cosim.fastloop): the same steps
+            if fast is not None:  # the compiled loop (cosim.compiled_loop): the same steps
                 status, message = fast.run(bar)
             for k in range(0 if fast is not None else n_steps):  # the Python loop
                 t = t0 + k * dt

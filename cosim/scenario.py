@@ -133,9 +133,9 @@ class PlantSettings:
                                "step.")
     probe: bool = setting(True, "Before the first step, check with a short experiment on the "
                           "FMU (reset before the run) that the force drives the position's "
-                          "acceleration with the sign the controller's model has (cosim.probe); "
+                          "acceleration with the sign the controller's model has (cosim.plants.probe); "
                           "a plant that fails is refused.")
-    isolate: bool = setting(False, "Run the FMU in a child process (cosim.isolated): an FMU "
+    isolate: bool = setting(False, "Run the FMU in a child process (cosim.plants.isolated): an FMU "
                             "that crashes ends the run with status fmu_crashed instead of "
                             "taking the master down; costs one inter-process round trip per "
                             "step. FMU plants only.")

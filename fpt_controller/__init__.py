@@ -24,7 +24,7 @@ Nothing here imports ``fmpy``, ``cosim`` or ``plant_fmu``; numba is imported
 only when a compiled kernel is first used.
 """
 
-from .adaptive import DEFORMATIONS, AdaptiveTracker
+from .tracker import DEFORMATIONS, AdaptiveTracker
 from .fixed_point import PAPER_PHI, XI_STAR, LinearPhi, fpt_step
 from .models import (
     PRESETS,

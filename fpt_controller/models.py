@@ -1,7 +1,7 @@
 """Second-order plant models ``xdd = f(x, xd, u)`` with the partials the optimiser needs.
 
 A model used by :mod:`fpt_controller.problem` (and so the solvers) or
-:mod:`fpt_controller.adaptive` provides (scalars or numpy arrays, broadcast elementwise):
+:mod:`fpt_controller.tracker` provides (scalars or numpy arrays, broadcast elementwise):
 
 * ``f(x, xd, u)``: the acceleration;
 * first partials ``f_x, f_xd, f_u``;

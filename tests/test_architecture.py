@@ -16,9 +16,8 @@ ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
 #: cosim's layers, bottom up: a module imports only from its own layer or below.
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
-    {"cosim.scenario", "cosim.plant", "cosim.me_integrator", "cosim.isolated", "cosim.results",
-     "cosim.ssp"},
-    {"cosim.master", "cosim.fastloop", "cosim.plots", "cosim.probe"},
+    {"cosim.scenario", "cosim.plants", "cosim.results", "cosim.export.ssp"},
+    {"cosim.master", "cosim.compiled_loop", "cosim.plots"},
     {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify", "cosim.export"},
     {"cosim.cli", "cosim.__main__"},
 )

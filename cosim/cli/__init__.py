@@ -24,7 +24,7 @@ COMMAND_MODULES: list[str] = [
     "cosim.cli.sweep",
     "cosim.cli.identify",
     "cosim.cli.warmup",
-    "cosim.cli.export",
+    "cosim.cli.export_controller",
 ]
 
 

@@ -31,7 +31,7 @@ def register(subparsers) -> None:
 
 
 def cmd_export_ssp(args) -> int:
-    from ..export.ssp import export_ssp
+    from ..export.archive import export_ssp
     from ..scenario import load_scenario
     from .run import plant_overrides
 

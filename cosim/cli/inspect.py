@@ -74,7 +74,7 @@ def _sections(md, variables) -> list[str]:
 def cmd_inspect(args) -> int:
     import fmpy
 
-    from ..plant import describe_fmu, role_candidates, suggest_map
+    from ..plants import describe_fmu, role_candidates, suggest_map
 
     md, variables = describe_fmu(args.fmu)
     kinds = [k for k, v in (("Co-Simulation", md.coSimulation), ("Model Exchange",

@@ -34,12 +34,12 @@ def warm_up_kernels(jobs: int = 1):
 
 def compile_counts() -> tuple[int, int]:
     """``(loaded, compiled)`` kernel signatures of this process, the controller's
-    and the master's compiled loop's (:mod:`cosim.fastloop`)."""
+    and the master's compiled loop's (:mod:`cosim.compiled_loop`)."""
     from fpt_controller.solvers.warmup import compile_counts as counts
 
-    from .. import fastloop
+    from .. import compiled_loop
 
-    return counts(fastloop)
+    return counts(compiled_loop)
 
 
 def warm_up_loop() -> tuple[int, int]:

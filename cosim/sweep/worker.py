@@ -122,7 +122,7 @@ def _fmu_file(digest: str, data: bytes | None, name: str = "plant.fmu") -> Path:
 def _plant(task: RunTask, data: bytes | None):
     """This thread's plant for the task's FMU and plant settings, made once and
     reset by the master at the start of each run."""
-    from ..plant import FMUPlant
+    from ..plants import FMUPlant
 
     key, (mapping, parameters, options) = _plant_key(task)
     cache = getattr(_local, "plants", None)
@@ -138,7 +138,7 @@ def _plant(task: RunTask, data: bytes | None):
             unzipdir = fmu_path.parent / f"unzipped-{_counter[0]}"
         cls = FMUPlant
         if task.scenario.plant.isolate:  # the FMU in a child process of this worker
-            from ..isolated import IsolatedPlant as cls
+            from ..plants.isolated import IsolatedPlant as cls
         try:
             plant = cls(fmu_path, mapping, parameters, unzipdir=unzipdir, **options)
         except BaseException:

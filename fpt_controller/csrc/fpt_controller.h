@@ -5,7 +5,7 @@
  * The same operations in the same order as the numba code they transliterate
  * (fpt_controller/solvers/_kernels.py: fpt_solve_kernel, newton_solve_kernel
  * and what they call;
- * cosim/fastloop.py: one step of _chunk without the plant), so that compiled
+ * cosim/compiled_loop.py: one step of _chunk without the plant), so that compiled
  * with -O2 -ffp-contract=off (never -ffast-math) the results round the same
  * way. Nothing here knows of FMI or of files: the settings arrive as the
  * arrays the Python side makes (cfg and opt of the kernels, ip, fp and mp of
@@ -60,7 +60,7 @@
 /* Half band width of the newton kernel's KKT matrix (fpt_controller.problem.BANDWIDTH). */
 #define FPTC_BANDWIDTH 5
 
-/* ip, the integer settings of the compiled loop (cosim.fastloop I_*). */
+/* ip, the integer settings of the compiled loop (cosim.compiled_loop I_*). */
 #define FPTC_I_N 0
 #define FPTC_I_G 1
 #define FPTC_I_R 2
@@ -74,7 +74,7 @@
 #define FPTC_I_BOUNDED 14
 #define FPTC_IP_SIZE 16
 
-/* fp, the float settings of the compiled loop (cosim.fastloop F_*). */
+/* fp, the float settings of the compiled loop (cosim.compiled_loop F_*). */
 #define FPTC_F_DT 0
 #define FPTC_F_T0 1
 #define FPTC_F_INV_DT 2

@@ -95,7 +95,7 @@ def fmu_bytes(build_fmu):
 def test_truncated_or_corrupted_fmu_archives(fmu_bytes, tmp_path_factory, cut, flips):
     """A cut-off or damaged FMU file gives a UserError from inspect's reader and
     from the plant (it may also still be a working FMU), never another error."""
-    from cosim.plant import FMUPlant, describe_fmu
+    from cosim.plants import FMUPlant, describe_fmu
 
     data = bytearray(fmu_bytes[: max(1, int(cut * len(fmu_bytes)))])
     for where, xor in flips:

@@ -15,7 +15,7 @@ import pytest
 
 from cosim.errors import UserError
 from cosim.master import run
-from cosim.plant import FMUPlant, ModelPlant
+from cosim.plants import FMUPlant, ModelPlant
 from cosim.scenario import load_scenario
 
 SHORT = ["timing.t_end=0.2", "output.progress=off"]
@@ -237,7 +237,7 @@ def test_nominal_from_a_time_series(tmp_path):
 def test_the_run_starts_from_where_the_plant_is(tmp_path):
     """A plant that starts away from plant.x0: the first plan and the generated
     nominal start at its state after initialisation, not at plant.x0."""
-    from cosim.plant import ModelPlant
+    from cosim.plants import ModelPlant
     from fpt_controller import preset
 
     s = scenario("plant.kind=model", "timing.t_end=0.05", "horizon.solver=newton")
@@ -270,7 +270,7 @@ def test_warnings_during_a_run_are_recorded_not_printed(tmp_path, capsys):
     import json
     import warnings
 
-    from cosim.plant import ModelPlant
+    from cosim.plants import ModelPlant
     from fpt_controller import preset
 
     class Noisy:

@@ -11,7 +11,7 @@ import pytest
 from cosim.cli import main
 from cosim.errors import UserError
 from cosim.master import make_nominal, run
-from cosim.plant import ModelPlant
+from cosim.plants import ModelPlant
 from cosim.scenario import load_scenario, scenario_to_toml
 from fpt_controller import generator_trajectory, preset, shape_trajectory
 

@@ -244,7 +244,7 @@ def test_mat_field_names_are_unique_and_at_most_63_characters():
 
 def test_a_mapped_role_the_fmu_lacks_names_the_near_names_too(build_fmu):
     """plant.map and output.variables share one lookup."""
-    from cosim.plant import FMUPlant
+    from cosim.plants import FMUPlant
 
     with pytest.raises(UserError, match=r"x=zz: the FMU has no variable 'zz' \(near names: z"):
         FMUPlant(build_fmu("feedthrough", 2), {"u": "F_in", "x": "zz"})

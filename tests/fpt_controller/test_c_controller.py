@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import family_members
-from cosim import fastloop
+from cosim import compiled_loop as fastloop
 from cosim.export.controller import CSRC_DIR, Tick, c_library
 from fpt_controller import FPTOptions, HorizonProblem, preset
 from fpt_controller.solvers import FPTSolver, _kernels
@@ -191,7 +191,7 @@ def test_the_tick_equals_the_python_loop(lib, case):
     import ctypes
 
     from conftest import RK4Plant
-    from cosim.fastloop import controller_arrays, kernel_arguments
+    from cosim.compiled_loop import controller_arrays, kernel_arguments
     from cosim.master import make_controller, make_nominal
     from cosim.scenario import load_scenario
     from fpt_controller import SOLVERS, initial_guess, warm_start

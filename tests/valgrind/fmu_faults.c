@@ -1,6 +1,6 @@
 /*
  * The fault paths of the `faulty` test FMU (tests/models/faulty), for valgrind
- * memcheck, with the call sequences cosim.plant.FMUPlant makes after each
+ * memcheck, with the call sequences cosim.plants.FMUPlant makes after each
  * failure (its FMI state machine):
  *
  *   initialisation returns Error     -> FreeInstance only

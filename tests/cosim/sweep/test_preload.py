@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[3]
 PROBE = """
 import gc, json, sys
 import cosim.sweep._preload
-from cosim import fastloop
+from cosim import compiled_loop as fastloop
 from fpt_controller import _generator_kernel
 print(json.dumps({"loop": len(fastloop._chunk.signatures),
                   "generator": len(_generator_kernel.vdp_positions.signatures),
@@ -75,7 +75,7 @@ def test_the_warm_up_fmu_is_named_only_while_the_workers_start(monkeypatch):
 #: process had loaded before the run (written next to the sweep, importable by
 #: the pool's workers through PYTHONPATH).
 FIRST_RUN = """
-from cosim import fastloop
+from cosim import compiled_loop as fastloop
 from cosim.sweep.worker import execute
 
 

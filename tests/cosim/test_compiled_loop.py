@@ -1,4 +1,4 @@
-"""The compiled master loop (cosim.fastloop) against the Python loop, on the real
+"""The compiled master loop (cosim.compiled_loop) against the Python loop, on the real
 compiled FMUs: the same run folder bit for bit (every column but the timing
 columns controller_time and solve_time), the same status, message and partial
 rows when the run fails, and the choice between the two loops."""
@@ -207,10 +207,10 @@ def test_the_loop_flag_of_the_command_line(vdp_fmu, tmp_path):
 def test_the_compiled_loop_is_compiled_again_when_the_kernels_change():
     """numba's cache of the compiled loop is keyed by the source of the kernels and
     of eq. (9)'s compiled functions too (they are compiled into it; numba alone
-    watches only cosim/fastloop.py)."""
+    watches only cosim/compiled_loop.py)."""
     import os
 
-    from cosim import fastloop
+    from cosim import compiled_loop as fastloop
     from fpt_controller import _generator_kernel
     from fpt_controller.solvers import _kernels
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cosim.errors import UserError
-from cosim.plant import FMUPlant
+from cosim.plants import FMUPlant
 
 BALL_MAP = {"u": "F", "x": "h", "v": "v", "a": "a"}
 G, E, H0 = 9.81, 0.8, 1.0
@@ -120,7 +120,7 @@ def test_reset_restarts_the_events(build_fmu, fmi_version):
 def test_a_chattering_model_stops_with_one_message_near_its_zeno_time(build_fmu, fmi_version):
     # without a slowest rebound the bounces accumulate at
     # t_inf = t1 + 2 e w1 / (g (1 - e)); the run stops there instead of hanging
-    from cosim.plant import FMUError
+    from cosim.plants import FMUError
 
     e = 0.5
     p = ball(build_fmu, fmi_version, e=e, v_min=0.0)

@@ -1,10 +1,10 @@
 """An FMU plant in a child process (``plant.isolate``, ``fpt-cosim run --isolate``).
 
-:class:`IsolatedPlant` is a :class:`~cosim.plant.Plant` whose
-:class:`~cosim.plant.FMUPlant` lives in a child process (``python -m
-cosim.isolated``), so an FMU that crashes -- a segmentation fault, an abort in
+:class:`IsolatedPlant` is a :class:`~cosim.plants.Plant` whose
+:class:`~cosim.plants.FMUPlant` lives in a child process (``python -m
+cosim.plants.isolated``), so an FMU that crashes -- a segmentation fault, an abort in
 its own clean-up -- takes only that process down. The master then gets an
-:class:`~cosim.plant.FMUError` with the status "fmu_crashed" and a message
+:class:`~cosim.plants.FMUError` with the status "fmu_crashed" and a message
 naming the signal ("the FMU process died by signal 11 (SIGSEGV) ..."), and
 ends the run as after any other FMU failure, with what was recorded.
 
@@ -33,8 +33,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .errors import UserError
-from .plant import ClosingPlant, FMUError
+from ..errors import UserError
+from .base import ClosingPlant, FMUError
 
 __all__ = ["IsolatedPlant"]
 
@@ -102,7 +102,7 @@ class _Replies:
 
 
 class IsolatedPlant(ClosingPlant):
-    """An :class:`~cosim.plant.FMUPlant` (same arguments) run in a child process.
+    """An :class:`~cosim.plants.FMUPlant` (same arguments) run in a child process.
 
     ``fmu_info`` (with ``"isolated": True`` added), ``fmi_state`` and
     ``warnings`` mirror the child's plant (``fmi_state`` is "died" once the
@@ -128,7 +128,7 @@ class IsolatedPlant(ClosingPlant):
             p for p in (root, os.environ.get("PYTHONPATH", "")) if p))
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "cosim.isolated", str(to_child), str(from_child)],
+                [sys.executable, "-m", "cosim.plants.isolated", str(to_child), str(from_child)],
                 pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL,
                 stderr=self._stderr, env=env, close_fds=True)
         except OSError as exc:
@@ -284,7 +284,7 @@ class IsolatedPlant(ClosingPlant):
 # --- the child ----------------------------------------------------------------------
 
 def _serve(rfd: int, wfd: int) -> None:
-    from .plant import FMUPlant
+    from .fmu import FMUPlant
 
     plant = None
     recording = False

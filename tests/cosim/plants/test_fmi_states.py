@@ -8,8 +8,8 @@ import os
 
 import pytest
 
-from cosim import plant as plant_mod
-from cosim.plant import FMUError, FMUPlant
+from cosim.plants import fmu as plant_mod
+from cosim.plants import FMUError, FMUPlant
 
 # the calls that move an instance between states (value access left out)
 LIFECYCLE = ("Instantiate", "SetupExperiment", "EnterInitializationMode",

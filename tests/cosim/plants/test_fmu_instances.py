@@ -7,7 +7,7 @@ import pytest
 
 from cosim import master
 from cosim.master import run
-from cosim.plant import FMUPlant
+from cosim.plants import FMUPlant
 from cosim.scenario import load_scenario
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from .errors import UserError
+from ..errors import UserError
 
 __all__ = ["Response", "measure_response", "check_drivable", "probe_plant", "DEGREE_2_RATIO"]
 

@@ -3,7 +3,7 @@
 :func:`cosim.master.run` has two loops that do the same steps: the Python loop
 in :mod:`cosim.master`, the reference, which drives any plant, model and
 solver; and this one, which runs the same steps without the interpreter for
-the common case: a Co-Simulation :class:`~cosim.plant.FMUPlant`, the ``fpt``
+the common case: a Co-Simulation :class:`~cosim.plants.FMUPlant`, the ``fpt``
 or ``newton`` solver on their compiled kernels, a controller model of the
 family the kernels run (:class:`~fpt_controller.models.VanDerPol`,
 :class:`~fpt_controller.models.AffineModel`), the built-in tracker, and no
@@ -27,7 +27,7 @@ interpreter runs, so the progress bar moves, Ctrl-C stops the run within a
 chunk's time, and the recorder's counters are brought up to date. A chunk
 stops early at anything that ends the run; the Python side then raises or
 reports it exactly as the Python loop does: an FMI call's status through the
-plant (:meth:`~cosim.plant.FMUPlant.raise_status`, the same FMUError), a
+plant (:meth:`~cosim.plants.FMUPlant.raise_status`, the same FMUError), a
 diverged or refused horizon by solving that horizon again through the solver
 (the same result and message, or the same exception).
 
@@ -67,7 +67,7 @@ from fpt_controller import _generator_kernel
 from fpt_controller._generator_kernel import vdp_f, vdp_inverse
 from fpt_controller.solvers import _kernels
 
-from .plant import FMUPlant
+from .plants import FMUPlant
 from .signals import STEP_COLUMNS
 
 __all__ = ["compiled_loop", "CompiledLoop", "kernel_arguments", "controller_arrays"]

@@ -22,7 +22,7 @@ import pytest
 
 pytest.importorskip("pythonfmu")
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 _HEAD = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real

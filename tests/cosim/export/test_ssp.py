@@ -19,7 +19,7 @@ from cosim.cli import main
 from cosim.errors import UserError
 from cosim.master import plant_arguments
 from cosim.scenario import PAPER_SCENARIO
-from cosim.ssp import SSD_NAME, read_ssp
+from cosim.export.ssp import SSD_NAME, read_ssp
 
 T_END = "0.3"
 

@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 
 from cosim.cli import main
 from cosim.errors import UserError
-from cosim.plant import FMUError, FMUPlant
+from cosim.plants import FMUError, FMUPlant
 
 DT = 1e-3
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cosim.errors import UserError
-from cosim.plant import FMUError, FMUPlant, ModelPlant, Plant, describe_fmu
+from cosim.plants import FMUError, FMUPlant, ModelPlant, Plant, describe_fmu
 
 from _fmu_files import malformed, not_a_zip, without_binaries, without_inputs, \
     zip_without_model_description

@@ -16,7 +16,7 @@ from cosim.plots import FIGURES
 
 from _processes import wait_for_loop
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_run_writes_csv_and_figures(vdp_fmu, fmi_version, tmp_path, capsys):

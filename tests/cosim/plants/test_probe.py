@@ -7,8 +7,8 @@ import math
 import pytest
 
 from cosim.cli import main
-from cosim.plant import ModelPlant
-from cosim.probe import DEGREE_2_RATIO, Response, check_drivable, measure_response
+from cosim.plants import ModelPlant
+from cosim.plants.probe import DEGREE_2_RATIO, Response, check_drivable, measure_response
 from cosim.errors import UserError
 from fpt_controller import preset
 

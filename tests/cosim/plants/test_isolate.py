@@ -17,14 +17,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.isolated import IsolatedPlant
+from cosim.plants.isolated import IsolatedPlant
 from cosim.master import run
-from cosim.plant import FMUError, FMUPlant
+from cosim.plants import FMUError, FMUPlant
 from cosim.scenario import load_scenario
 
 from _processes import wait_for_group_gone, wait_for_loop
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _env():
@@ -158,7 +158,7 @@ def test_a_reply_interrupted_halfway_is_finished_by_the_next_read():
     import pickle
     import struct
 
-    from cosim.isolated import _Replies
+    from cosim.plants.isolated import _Replies
 
     r, w = os.pipe()
     data = pickle.dumps(("ok", (1.0, 2.0, 3.0)))
