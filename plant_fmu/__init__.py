@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from .build import (FMI_VERSIONS, VANDERPOL_DIR, BuildError, build, build_library, build_model,
                     default_cache_dir)
-from .modeltable import load_table
 
 __all__ = [
     "BuildError",
@@ -23,7 +22,15 @@ __all__ = [
     "default_cache_dir",
 ]
 
-#: Table 1 of the paper (``models/vanderpol/table1.toml``): preset -> FMU
-#: parameter name -> value. "exact" gives the FMU's start values (the
-#: controlled system).
-PARAMETER_SETS: dict[str, dict[str, float]] = load_table(VANDERPOL_DIR).parameter_sets
+
+
+def __getattr__(name: str):
+    """``PARAMETER_SETS``: Table 1 of the paper (``models/vanderpol/table1.toml``): preset ->
+    FMU parameter name -> value. "exact" gives the FMU's start values (the controlled
+    system). Read on first use (a run does not need it)."""
+    if name == "PARAMETER_SETS":
+        from .modeltable import load_table
+
+        value = globals()["PARAMETER_SETS"] = load_table(VANDERPOL_DIR).parameter_sets
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

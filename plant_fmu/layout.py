@@ -32,7 +32,7 @@ The format::
               { name = "model", type = "FptcFamily", doc = "..." },
               { name = "tick", type = "pointer", c = "FptcTickFn", doc = "..." }]
 
-Field types: ``double``, ``int32``, ``int64``, ``pointer`` (``c`` gives its C
+Field types: ``double``, ``int32``, ``int64``, ``uint32``, ``pointer`` (``c`` gives its C
 type; Python sees an address, ``c_void_p``) or a struct declared before.
 ``count`` makes an array: a number, a constant's name or ``N_<list>``.
 """
@@ -49,7 +49,7 @@ from typing import Any
 __all__ = ["Layout", "LayoutError", "load_layout"]
 
 _SCALARS = {"double": ("double", ctypes.c_double), "int32": ("int32_t", ctypes.c_int32),
-            "int64": ("int64_t", ctypes.c_int64)}
+            "int64": ("int64_t", ctypes.c_int64), "uint32": ("uint32_t", ctypes.c_uint32)}
 
 
 class LayoutError(ValueError):
@@ -189,6 +189,36 @@ class Layout:
                                   f"{py_size} in Python")
 
     # ------------------------------------------------------------------ C's side
+
+    def initializer(self, value: ctypes.Structure) -> str:
+        """A C99 initializer of the struct ``value`` (an instance of :meth:`struct`), its
+        numbers exact (hexadecimal floats): the same struct compiled in."""
+        name = type(value).__name__
+        if name not in self._structs or type(value) is not self.struct(name):
+            raise LayoutError(f"{value!r} is not a struct of {self.path.name}")
+        parts = []
+        for f in self.fields(name):
+            if f.type == "pointer":
+                continue
+            v = getattr(value, f.name)
+            if f.count:
+                text = "{" + ", ".join(self._c_value(f.type, x) for x in v) + "}"
+            else:
+                text = self._c_value(f.type, v)
+            parts.append(f".{f.name} = {text}")
+        return "{" + ", ".join(parts) + "}"
+
+    def _c_value(self, kind: str, v) -> str:
+        if kind in self._structs:
+            return self.initializer(v)
+        if kind == "double":
+            v = float(v)
+            if v != v:
+                return "NAN"
+            if v in (float("inf"), float("-inf")):
+                return "INFINITY" if v > 0 else "-INFINITY"
+            return v.hex()
+        return str(int(v))
 
     def header(self) -> str:
         """The C header generated from the table."""

@@ -39,7 +39,6 @@ import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 __all__ = [
     "DEFAULT_MAX_SUBSTEP",
@@ -467,6 +466,8 @@ def _num(value: float | int | bool) -> str:
 
 
 def _attrs(**kw: object) -> str:
+    from xml.sax.saxutils import quoteattr  # here: it imports urllib, which a run does not need
+
     return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
 
 
