@@ -562,9 +562,8 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
                              "writes a scenario to run with --config")
             nominal = make_nominal(s, n_steps + G, x_start, xd_start)
             notes += check_feasibility(s, approx, nominal.positions[:n_steps + 2])
-            # one re-plan before the clock starts, on the run's own first nominal window
-            # (numba compiles per argument type, and the nominal is a read-only array):
-            # compiles or loads the kernels behind initial_guess, the solver, warm_start
+            # one re-plan before the clock starts, on the run's own first nominal window:
+            # the compiled core is built (on first use) or loaded here, not in the loop
             first = solver.solve(problem, 0.0, 0.0, nominal.positions[:G],
                                  initial_guess(problem, 0.0, 0.0), eigenvalues=h.eigenvalues)
             warm_start(problem, first, float(first.x[R]), float(first.x[R + 1]), h.warm_shift)

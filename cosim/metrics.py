@@ -30,6 +30,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from fpt_controller.layout import STATUSES as _STATUSES
 
 __all__ = ["Metric", "METRICS", "UNITS", "run_metrics", "column", "abs_error", "peak", "rms",
            "finite_stat", "roughness", "executed"]
@@ -101,10 +102,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("dt", "s", "communication step"),
     Metric("n_steps", "", "number of recorded steps"),
     Metric("n_horizons", "", "number of planned horizons"),
-    Metric("horizons_converged", "", "number of horizons with status converged"),
-    Metric("horizons_max_iter", "", "number of horizons with status max_iter"),
-    Metric("horizons_diverged", "", "number of horizons with status diverged"),
-    Metric("horizons_singular", "", "number of horizons with status singular"),
+    *(Metric(f"horizons_{s}", "", f"number of horizons with status {s}") for s in _STATUSES),
 )
 
 #: Unit of each metric by name.
@@ -251,6 +249,6 @@ def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime)
         "n_steps": n_steps,
         "n_horizons": len(status),
     }
-    for s in ("converged", "max_iter", "diverged", "singular"):
+    for s in _STATUSES:
         m[f"horizons_{s}"] = status.count(s)
     return m

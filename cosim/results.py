@@ -220,7 +220,7 @@ def _package_versions() -> tuple[tuple[str, str], ...]:
     from importlib import metadata
 
     out = [("python", platform.python_version())]
-    for name in ("fpt-cosim", "numpy", "scipy", "fmpy", "numba", "matplotlib"):
+    for name in ("fpt-cosim", "numpy", "scipy", "fmpy", "matplotlib"):
         try:
             out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from fpt_controller.layout import STATUSES as _STATUSES
 
 __all__ = [
     "Signal",
@@ -86,7 +87,7 @@ HORIZON_SIGNALS: tuple[Signal, ...] = (
     Signal("index", "1", "horizon", "horizon number from 0"),
     Signal("t_start", "s", "horizon start time", "time of the horizon's first grid point"),
     Signal("status", "", "status",
-           "solver status: `converged`, `max_iter`, `diverged`, `singular`"),
+           "solver status: " + ", ".join(f"`{s}`" for s in _STATUSES)),
     Signal("iterations", "1", "iterations", "iterations done"),
     Signal("grad_norm_first", "1", "first iteration", "`‖grad Psi‖` at the start"),
     Signal("grad_norm_last", "1", "last iteration", "`‖grad Psi‖` at the end"),

@@ -1,4 +1,5 @@
-"""Fixed-point-transformation horizon optimiser and adaptive tracker (pure numpy/scipy).
+"""Fixed-point-transformation horizon optimiser and adaptive tracker: the numpy
+reference and the compiled core (C).
 
 Modules
 -------
@@ -15,13 +16,17 @@ problem
 solvers
     The solver registry (``SOLVERS``, ``register_solver``, ``solve_horizon``);
     ``solvers.base`` (the ``HorizonSolver`` interface, ``HorizonResult``),
-    ``solvers.fpt`` and ``solvers.newton`` (the two solvers), ``solvers._kernels``
-    (their numba kernels).
-adaptive
+    ``solvers.fpt`` and ``solvers.newton`` (the two solvers, each with its numpy
+    reference and its call into the core).
+tracker
     The fixed-point adaptive tracker of section 4.
+core
+    The compiled core: the C library of ``csrc/`` (both solvers, one controller step,
+    the generator's integration), its layout table and the ctypes structs.
 
-Nothing here imports ``fmpy``, ``cosim`` or ``plant_fmu``; numba is imported
-only when a compiled kernel is first used.
+Nothing here imports ``fmpy`` or ``cosim``; of ``plant_fmu`` only its C build step and
+layout tables (``plant_fmu.build``, ``plant_fmu.layout``), which build the core on its
+first use.
 """
 
 from .tracker import DEFORMATIONS, AdaptiveTracker

@@ -41,6 +41,8 @@ from typing import Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
+from .layout import TERMS as _LAYOUT_TERMS
+
 __all__ = [
     "SecondOrderModel", "MODEL_METHODS", "VanDerPol", "VANDERPOL_PARAMETERS", "PRESETS", "preset",
     "AffineModel", "TERMS", "term_matrix", "load_model", "model_derivatives", "rk4",
@@ -210,9 +212,9 @@ VANDERPOL_PARAMETERS: tuple[str, ...] = tuple(fld.name for fld in fields(VanDerP
 #: The terms ``f`` and ``g`` of an :class:`AffineModel` are built from, in
 #: their one spelling and the order the sums are evaluated in: the monomials
 #: ``x^i v^j`` with ``i + j <= 3``, ``sin(x)``, ``cos(x)`` and the smooth
-#: Coulomb term ``tanh(v/eps)`` (``x`` in m, ``v = xd`` in m/s).
-TERMS: tuple[str, ...] = ("1", "x", "v", "x^2", "x*v", "v^2", "x^3", "x^2*v", "x*v^2", "v^3",
-                          "sin(x)", "cos(x)", "tanh(v/eps)")
+#: Coulomb term ``tanh(v/eps)`` (``x`` in m, ``v = xd`` in m/s). Read from the
+#: compiled core's layout table (``csrc/layout.toml``), which its C is generated from.
+TERMS: tuple[str, ...] = _LAYOUT_TERMS
 
 #: The keys of an :class:`AffineModel` table (TOML ``[model]``, :meth:`AffineModel.to_dict`).
 _MODEL_KEYS = ("name", "eps", "x_range", "v_range", "units", "f", "g")
@@ -267,9 +269,8 @@ def _combination(c: tuple, eps: float, x, v, order: int) -> tuple:
     ``d2/dx2, d2/dxdv, d2/dv2``.  Plain floats in, plain floats out (math);
     otherwise numpy arrays of the broadcast shape.  Powers are products
     (``x^3 = (x x) x``), every term is evaluated, and the sums are the short
-    trees of the compiled kernels (``solvers._kernels._polynomial`` and
-    ``_combination``), so both give the same values up to the libraries'
-    ``sin``, ``cos``, ``tanh``.
+    trees of the compiled core (``family_sum`` in ``csrc/family.h``), so both
+    give the same values up to the libraries' ``sin``, ``cos``, ``tanh``.
     """
     if isinstance(x, float) and isinstance(v, float):
         sin, cos, tanh = math.sin, math.cos, math.tanh

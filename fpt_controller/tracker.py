@@ -152,6 +152,11 @@ class AdaptiveTracker:
         self._forward = model.f
         self.reset()
 
+    @property
+    def limited(self) -> bool:
+        """Whether the applied force has limits (``u_min``, ``u_max`` or ``du_max``)."""
+        return self._limited
+
     def reset(self) -> None:
         """Forget the previous deformed signal (start of a run)."""
         self._r_prev = None

@@ -19,7 +19,7 @@ __all__ = ["generator_trajectory", "shape_trajectory", "SHAPES", "NominalTraject
            "required_force"]
 
 #: From this many steps on, a :class:`VanDerPol` generator is integrated by the compiled
-#: kernel (:mod:`._generator_kernel`; the same positions, bit for bit).
+#: core (:func:`fpt_controller.core.vdp_positions`; the same positions, bit for bit).
 _COMPILED_FROM = 100
 
 #: The kinds of :func:`shape_trajectory`.
@@ -77,14 +77,10 @@ def generator_trajectory(
     h = dt / substeps
     x, v, u = float(x0), float(v0), float(force)
     if type(model) is VanDerPol and n_steps >= _COMPILED_FROM:
-        try:
-            from . import _generator_kernel
-        except ImportError:  # pragma: no cover - numba is a core dependency
-            pass
-        else:
-            return _generator_kernel.positions(n_steps + 1, x, v, u, h, substeps,
-                                               (model.m, model.k, model.b, model.d, model.c,
-                                                model.e))
+        from . import core
+
+        if not core.available():
+            return core.vdp_positions(n_steps + 1, x, v, u, h, substeps, model.params)
     out = np.empty(n_steps + 1)
     out[0] = x
     for i in range(n_steps):

@@ -10,13 +10,13 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("plant_fmu", "fpt_controller", "cosim")
 
 #: The packages each package may import (one direction only).
-ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
+ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": {"plant_fmu"},
                     "cosim": {"plant_fmu", "fpt_controller"}}
 
 #: cosim's layers, bottom up: a module imports only from its own layer or below.
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
-    {"cosim.scenario", "cosim.plants", "cosim.results", "cosim.export.ssp"},
+    {"cosim.scenario", "cosim.core", "cosim.plants", "cosim.results", "cosim.export.ssp"},
     {"cosim.master", "cosim.compiled_loop", "cosim.plots"},
     {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify", "cosim.export"},
     {"cosim.cli", "cosim.__main__"},
@@ -77,6 +77,11 @@ def test_cosim_layers_import_downwards(name, is_package, path):
             assert _layer(m) <= own, f"{name} (layer {own}) imports {m} (layer {_layer(m)})"
 
 
-def test_the_kernels_import_nothing_of_the_package():
-    path = ROOT / "fpt_controller" / "solvers" / "_kernels.py"
-    assert _imports("fpt_controller.solvers._kernels", False, path) == set()
+@pytest.mark.parametrize("name, is_package, path",
+                         [m for m in MODULES if m[0].startswith("fpt_controller")],
+                         ids=[m[0] for m in MODULES if m[0].startswith("fpt_controller")])
+def test_the_controller_takes_only_the_c_build_step_of_plant_fmu(name, is_package, path):
+    """fpt_controller knows nothing of FMUs: of plant_fmu it uses the build step and the
+    layout tables, which build its compiled core."""
+    used = {m for m in _imports(name, is_package, path) if m.split(".")[0] == "plant_fmu"}
+    assert used <= {"plant_fmu.build", "plant_fmu.layout"}, used

@@ -81,8 +81,8 @@ def _main(argv: list[str] | None) -> int:
 def _end(rc: int) -> None:
     """End the process with ``rc`` once the command is done: output flushed and the
     exit handlers run (temporary folders removed), as at a normal exit, but
-    without tearing down every imported module one by one, which with numba and
-    matplotlib loaded took longer than a short run (0.3 to 1.5 s). Where another
+    without tearing down every imported module one by one, which with matplotlib
+    loaded took longer than a short run (0.3 to 1.5 s). Where another
     thread is still running, the interpreter exits normally instead."""
     import threading
 

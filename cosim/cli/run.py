@@ -21,7 +21,7 @@ _KEY_FLAGS = (
     ("--replan-every", "horizon.replan_every", {"type": int, "metavar": "R",
                                                 "help": "steps per plan (1..G-2)"}),
     ("--start", "horizon.start", {"help": "start of each horizon"}),
-    ("--loop", "master.loop", {"help": "the master loop: compiled (numba, Co-Simulation FMUs), "
+    ("--loop", "master.loop", {"help": "the master loop: compiled (C, Co-Simulation FMUs), "
                                "python (any plant), auto (compiled where it can)"}),
     ("--format", "output.format", {"help": "result files: csv (the CSV files), mat "
                                    "(run.mat in their place) or both"}),
@@ -131,18 +131,6 @@ def _overrides(args) -> list:
     return ov
 
 
-def _first_run(solver: str, quiet: bool) -> None:
-    """Say why the first run after an install is slow: numba's on-disk cache is empty,
-    and the run compiles the kernels it needs ('fpt-cosim warmup' compiles all of
-    them ahead, two at a time)."""
-    from fpt_controller.solvers.warmup import PARTS, cached
-
-    if quiet or solver not in PARTS or cached(solver):
-        return
-    print("fpt-cosim: compiling the controller's kernels first, once (about 20 s; cached for "
-          "later runs; 'fpt-cosim warmup' does this ahead)", file=sys.stderr)
-
-
 def cmd_run(args) -> int:
     from ..errors import sigterm_interrupts
     from ..master import format_summary, run
@@ -150,7 +138,6 @@ def cmd_run(args) -> int:
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
-    _first_run(scenario.horizon.solver, quiet=args.quiet)
     figures = None
     if scenario.output.plots:
         from ..plots import FigureProcess

@@ -2,62 +2,42 @@
 
 from __future__ import annotations
 
-import os
 import sys
+import time
 
-__all__ = ["register", "warm_up_kernels"]
+__all__ = ["register", "build_all"]
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "warmup", help="compile the controller's kernels and build the plant FMUs ahead of runs",
-        description="Compile every numba kernel of the controller into numba's on-disk cache "
-        "(or load it from there), build the built-in plant FMUs (FMI 2.0 and 3.0, cached) and "
-        "write the bytecode of the package's modules, so that no later run, sweep or "
-        "reproduction compiles or builds anything. After an "
-        "install this takes about 30 s on 2 cores; afterwards about a second.")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                   help="processes compiling at once (default: up to 2)")
-    p.add_argument("--no-fmu", action="store_true",
-                   help="do not build the plant FMUs (nor prepare the master's compiled loop, "
-                   "which runs them)")
+        "warmup", help="build the compiled core and the plant FMUs ahead of runs",
+        description="Build the compiled core (the controller's C library and the co-simulation "
+        "loop's) and the built-in plant FMUs (FMI 2.0 and 3.0), and write the bytecode of the "
+        "package's modules, so that no later run, sweep or reproduction builds anything. Each "
+        "is cached by a hash of its sources: a few seconds after an install, well under a "
+        "second afterwards. Any run builds what it needs itself otherwise.")
+    p.add_argument("--no-fmu", action="store_true", help="do not build the plant FMUs")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     p.set_defaults(func=cmd_warmup)
 
 
-def warm_up_kernels(jobs: int = 1):
-    """Load or compile every kernel (:func:`fpt_controller.solvers.warmup.warm_up_parallel`)."""
-    from fpt_controller.solvers.warmup import warm_up_parallel
-
-    return warm_up_parallel(jobs=max(1, jobs))
-
-
-def compile_counts() -> tuple[int, int]:
-    """``(loaded, compiled)`` kernel signatures of this process, the controller's
-    and the master's compiled loop's (:mod:`cosim.compiled_loop`)."""
-    from fpt_controller.solvers.warmup import compile_counts as counts
-
-    from .. import compiled_loop
-
-    return counts(compiled_loop)
-
-
-def warm_up_loop() -> tuple[int, int]:
-    """Load or compile the master's compiled loop: a 20 ms run of each solver on
-    each built-in plant FMU (they build on first use); ``(loaded, compiled)`` in it."""
+def build_all(fmus: bool = True):
+    """Build (or find in the cache) every library and FMU a run may need: yields
+    ``(what, path, seconds)``."""
     import plant_fmu
+    from fpt_controller import core
 
-    from ..master import run
-    from ..scenario import load_scenario
+    from .. import core as loop_core
 
-    before = compile_counts()
-    for version in plant_fmu.FMI_VERSIONS:
-        for solver in ("fpt", "newton"):
-            run(load_scenario(None, [f"plant.fmi_version={version}", f"horizon.solver={solver}",
-                                     "timing.t_end=0.02", "output.progress=off",
-                                     "output.plots=false", "master.loop=compiled"]))
-    after = compile_counts()
-    return after[0] - before[0], after[1] - before[1]
+    for what, build in (("controller core", core.library), ("loop core", loop_core.library)):
+        t = time.perf_counter()
+        lib = build()
+        yield what, lib._name, time.perf_counter() - t
+    if fmus:
+        for version in plant_fmu.FMI_VERSIONS:
+            t = time.perf_counter()
+            path = plant_fmu.build(version)
+            yield f"plant FMU (FMI {version}.0)", str(path), time.perf_counter() - t
 
 
 def _compile_bytecode() -> int:
@@ -84,30 +64,16 @@ def _compile_bytecode() -> int:
 
 
 def cmd_warmup(args) -> int:
+    import plant_fmu
+
     from ..errors import UserError
 
-    if args.jobs < 1:
-        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     say = (lambda m: None) if args.quiet else print
-    if not args.no_fmu:
-        import plant_fmu
-
-        for version in plant_fmu.FMI_VERSIONS:
-            try:
-                say(f"plant FMU (FMI {version}.0)  {plant_fmu.build(version)}")
-            except plant_fmu.BuildError as exc:
-                raise UserError(f"cannot build the plant FMU: {exc}") from None
-    compiled = _compile_bytecode()
-    say(f"bytecode            {compiled} of the package's modules compiled")
-    w = warm_up_kernels(args.jobs)
-    say(f"controller kernels  {w.loaded} loaded from the cache, {w.compiled} compiled into it, "
-        f"{w.seconds:.1f} s")
-    if not args.no_fmu:
-        import time
-
-        t = time.perf_counter()
-        loaded, compiled = warm_up_loop()
-        say(f"compiled loop       {loaded} loaded from the cache, {compiled} compiled into it, "
-            f"{time.perf_counter() - t:.1f} s")
+    try:
+        for what, path, seconds in build_all(not args.no_fmu):
+            say(f"{what:<20} {path} ({seconds:.1f} s)")
+    except plant_fmu.BuildError as exc:
+        raise UserError(f"cannot build the compiled core or the plant FMUs: {exc}") from None
+    say(f"{'bytecode':<20} {_compile_bytecode()} of the package's modules compiled")
     sys.stdout.flush()
     return 0

@@ -1,10 +1,11 @@
 """``fpt-cosim export-controller``: the controller as an FMI 2.0 / 3.0 Co-Simulation FMU.
 
-The FMU runs the controller's C implementation
-(``fpt_controller/csrc/fpt_controller.c``: the fpt or newton horizon solver and one tick
-of the compiled master loop, :mod:`cosim.compiled_loop`, without the plant) with the
-scenario's model, settings and nominal trajectory compiled in, so it runs in
-any master with no Python installed. Its model folder is generated here into
+The FMU runs the controller's compiled core (``fpt_controller/csrc``: the fpt
+or newton horizon solver and one controller step, ``fptc_tick``, the very
+functions a run's compiled loop calls) with the scenario's controller
+(:class:`fpt_controller.core.CompiledController`, the struct a run builds) and
+nominal trajectory compiled in, so it runs in any master with no Python
+installed. Its model folder is generated here into
 a build folder and built by plant_fmu's build step (:func:`plant_fmu.build.build_model`)
 as a discrete-time unit (``[model] kind = "discrete"``):
 
@@ -12,20 +13,17 @@ as a discrete-time unit (``[model] kind = "discrete"``):
   ``x_opt``, ``xd_opt``, ``xdd_opt``, ``horizon``, ``iterations``,
   ``status``; the settings as parameters with the scenario's values as start
   values (docs/export.md lists them);
-* ``controller_data.h``: the nominal positions and the kernels' arrays
-  (``cfg``, ``opt``, ``ip``, ``fp``, ``mp``) as C99 hexadecimal literals, so
-  they are exact;
+* ``controller_data.h``: the nominal positions and the controller's struct
+  (``FptcController``) as C99 initializers with hexadecimal literals, so they
+  are exact; ``controller_size.h``: its sizes;
 * ``model_memory.h`` and ``controller_fmu.c`` (package data next to this
   module): the memory and the adapter between the glue and the controller;
-* ``fpt_controller.c`` / ``.h``, copied from ``fpt_controller/csrc``.
-
-:func:`c_library` builds the same C source into a plain shared library for
-ctypes (the tests compare it with the numba kernels).
+* the core's sources, copied from ``fpt_controller/csrc``, and its layout
+  header ``fptc_layout.h``, generated from its table.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import shutil
@@ -35,55 +33,11 @@ import numpy as np
 
 from ..errors import UserError
 
-__all__ = ["export_controller", "controller_folder", "controller_variables", "c_library",
-           "CSRC_DIR", "EXPORT_SOURCES", "UNBOUNDED"]
+__all__ = ["export_controller", "controller_folder", "controller_variables", "EXPORT_SOURCES",
+           "UNBOUNDED"]
 
-CSRC_DIR = Path(__file__).resolve().parents[2] / "fpt_controller" / "csrc"
 #: The adapter and memory header of the controller FMU (package data of cosim.export).
 EXPORT_SOURCES = Path(__file__).resolve().parent / "csrc"
-
-_D = ctypes.POINTER(ctypes.c_double)
-_I64 = ctypes.POINTER(ctypes.c_int64)
-_INT = ctypes.POINTER(ctypes.c_int)
-
-
-class Tick(ctypes.Structure):
-    """``FptcTick`` of fpt_controller.h."""
-
-    _fields_ = [("u", ctypes.c_double), ("x_opt", ctypes.c_double), ("xd_opt", ctypes.c_double),
-                ("xdd_opt", ctypes.c_double), ("xdd_des", ctypes.c_double),
-                ("r", ctypes.c_double), ("saturated", ctypes.c_int),
-                ("replanned", ctypes.c_int), ("solved", ctypes.c_int),
-                ("iterations", ctypes.c_int),
-                ("status", ctypes.c_int), ("psi", ctypes.c_double),
-                ("grad_norm0", ctypes.c_double), ("grad_norm", ctypes.c_double)]
-
-
-def c_library(out_dir=None) -> ctypes.CDLL:
-    """``fpt_controller.c`` built as a plain shared library (cached) and loaded,
-    its functions' argument types set."""
-    import plant_fmu
-
-    try:
-        path = plant_fmu.build_library("fpt_controller", [CSRC_DIR / "fpt_controller.c"], out_dir)
-    except plant_fmu.BuildError as exc:
-        raise UserError(f"cannot build the controller's C library: {exc}") from None
-    lib = ctypes.CDLL(str(path))
-    lib.fptc_solve.restype = ctypes.c_int
-    lib.fptc_solve.argtypes = [_D, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _D, _D,
-                               _D, _D, _D, _D, _INT, _D, _D, _D, _D, _D]
-    lib.fptc_newton.restype = ctypes.c_int
-    lib.fptc_newton.argtypes = [_D, ctypes.c_int, ctypes.c_double, ctypes.c_double, _D, _D, _D,
-                                _D, ctypes.c_int, _D, _D, _D, ctypes.c_int, ctypes.c_char_p, _D,
-                                _D, _INT, _D, _D, _D, _D, _D]
-    lib.fptc_tick.restype = ctypes.c_int
-    lib.fptc_tick.argtypes = [_I64, _D, _D, _D, _D, _D, ctypes.c_int, _D, ctypes.c_int64,
-                              ctypes.c_double, ctypes.c_double, _D, _D, ctypes.POINTER(Tick)]
-    lib.fptc_reset.restype = None
-    lib.fptc_reset.argtypes = [_D, ctypes.c_int]
-    lib.fptc_commit.restype = None
-    lib.fptc_commit.argtypes = [_D, ctypes.c_double]
-    return lib
 
 
 # ------------------------------------------------------------------ the model folder
@@ -107,7 +61,7 @@ def _c(value: float) -> str:
 
 
 def _array(ctype: str, name: str, values) -> str:
-    items = [str(int(v)) for v in values] if ctype == "int64_t" else [_c(v) for v in values]
+    items = [_c(v) for v in values]
     rows = [", ".join(items[i:i + 4]) for i in range(0, len(items), 4)]
     body = ",\n    ".join(rows)
     return f"static const {ctype} {name}[{len(items)}] = {{\n    {body}\n}};\n"
@@ -231,6 +185,12 @@ def controller_variables(s) -> list[dict]:
     return _variables(s, problem, tracker, SOLVERS[s.horizon.solver](s.solver_options()))
 
 
+def _core_sources():
+    from fpt_controller.core import SOURCES
+
+    return SOURCES
+
+
 def _toml(rows: list[dict], s) -> str:
     import tomli_w
 
@@ -241,7 +201,7 @@ def _toml(rows: list[dict], s) -> str:
                   "description": "Plans a horizon of G points by fixed point iteration every "
                   "replan_every steps and tracks it with the adaptive tracker; the force u "
                   "from the measured x, v at each communication point",
-                  "sources": ["controller_fmu.c", "fpt_controller.c"],
+                  "sources": ["controller_fmu.c", *(p.name for p in _core_sources())],
                   "checks": ["initialization"]},
         "experiment": {"start": tm.t0, "stop": tm.t_end, "step": tm.dt},
         "units": {u: _UNITS[u] for u in sorted({r.get("unit", "s") for r in rows} - {"s"})},
@@ -254,31 +214,19 @@ def _toml(rows: list[dict], s) -> str:
 def controller_folder(s, folder: str | Path) -> Path:
     """Write the controller FMU's model folder for the resolved scenario ``s`` into
     ``folder`` (created); UserError for a scenario the FMU cannot run."""
-    from fpt_controller import LinearPhi
-    from fpt_controller.models import AffineModel, VanDerPol
-    from fpt_controller.solvers import SOLVERS, FPTSolver, NewtonSolver
+    from fpt_controller import core
+    from fpt_controller.solvers import SOLVERS
 
-    from ..compiled_loop import controller_arrays, kernel_arguments
     from ..master import make_controller, make_nominal, make_plant
     from ..plants import FMUError
 
     h = s.horizon
-    if h.solver not in ("fpt", "newton"):
-        raise UserError(f"export-controller exports the fpt and newton solvers only; the "
-                        f"scenario's horizon.solver is {h.solver!r}")
     solver = SOLVERS[h.solver](s.solver_options())
-    if type(solver) not in (FPTSolver, NewtonSolver) or (
-            type(solver) is FPTSolver and not (isinstance(solver.options.phi, LinearPhi)
-                                               and isinstance(solver.options.preconditioner, str))):
-        raise UserError("export-controller: the fpt solver has a phi or preconditioner of its "
-                        "own, which the C controller does not have")
     approx, problem, tracker = make_controller(s)
-    if type(approx) not in (VanDerPol, AffineModel):
-        raise UserError(f"export-controller: the controller's model models.approx = "
-                        f"{s.models.approx!r} is a {type(approx).__name__}; the FMU runs "
-                        "VanDerPol and the model family (AffineModel) only")
-    if not isinstance(tracker.phi, LinearPhi):
-        raise UserError("export-controller: the tracker has a phi of its own")
+    why = core.compiled_controller_refusal(problem, solver, tracker)
+    if why:
+        raise UserError(f"export-controller: the FMU runs the controller's compiled core, "
+                        f"which cannot run this scenario's controller: {why}")
     G = h.G
     plant = make_plant(s)             # the run starts from where the plant is
     try:
@@ -291,9 +239,9 @@ def controller_folder(s, folder: str | Path) -> Path:
         plant.close()
     positions = np.ascontiguousarray(make_nominal(s, s.n_steps + G, x_start, xd_start).positions,
                                      dtype=float)
-    kind, opt, regs, cfg, *_work = kernel_arguments(solver, problem, 3 * (G - 2))
-    ip, fp, mp = controller_arrays(s, problem, tracker, kind)
-    mp = np.concatenate([mp, np.zeros(27 - mp.size)])
+    ctl = core.CompiledController(problem, solver, tracker, R=h.replan_every,
+                                  chained=h.start == "chained", warm_shift=h.warm_shift,
+                                  dt=s.timing.dt, t0=s.timing.t0)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rows = _variables(s, problem, tracker, solver)
@@ -302,22 +250,23 @@ def controller_folder(s, folder: str | Path) -> Path:
         "/* Generated by fpt-cosim export-controller: do not edit. */\n"
         "#ifndef CONTROLLER_SIZE_H\n#define CONTROLLER_SIZE_H\n"
         f"#define CTRL_G {G}\n#define CTRL_N_NOMINAL {positions.size}\n"
-        f"#define CTRL_SOLVER {kind}  /* 0 fpt, 1 newton */\n#define CTRL_N_REGS {len(regs)}\n"
+        f"#define CTRL_PLAN_SIZE {ctl.layout.size}\n#define CTRL_WORK_SIZE {ctl.layout.work}\n"
+        f"#define CTRL_HISTORY {ctl.hist.size}\n"
+        f"#define CTRL_SOLVER_FPT {int(ctl.settings.solver.kind == core.code('solver', 'fpt'))}"
+        "  /* else newton */\n"
         "#endif\n", encoding="utf-8")
     (folder / "controller_data.h").write_text(
-        "/* Generated by fpt-cosim export-controller: the scenario's nominal positions and\n"
-        " * the controller's arrays (cosim.compiled_loop, fpt_controller.solvers._kernels) as\n"
-        " * exact hexadecimal literals. Do not edit. */\n"
+        "/* Generated by fpt-cosim export-controller: the scenario's controller (the struct a\n"
+        " * run's compiled loop is given, fpt_controller.core.CompiledController) and nominal\n"
+        " * positions as exact hexadecimal literals. Do not edit. */\n"
         "#ifndef CONTROLLER_DATA_H\n#define CONTROLLER_DATA_H\n\n"
-        "#include <math.h>\n#include <stdint.h>\n\n#include \"controller_size.h\"\n\n"
-        + _array("int64_t", "CTRL_IP", ip) + _array("double", "CTRL_FP", fp)
-        + _array("double", "CTRL_MP", mp) + _array("double", "CTRL_CFG", cfg)
-        + _array("double", "CTRL_OPT", opt)
-        + _array("double", "CTRL_REGS", list(regs) if len(regs) else [0.0])
+        "#include <math.h>\n\n#include \"controller_size.h\"\n#include \"fptc.h\"\n\n"
+        f"static const FptcController CTRL_SETTINGS = {core.LAYOUT.initializer(ctl.settings)};\n\n"
         + _array("double", "CTRL_NOMINAL", positions)
         + "\n#endif\n", encoding="utf-8")
-    for path in (CSRC_DIR / "fpt_controller.c", CSRC_DIR / "fpt_controller.h",
-                 EXPORT_SOURCES / "controller_fmu.c", EXPORT_SOURCES / "model_memory.h"):
+    (folder / core.LAYOUT.header_name).write_text(core.LAYOUT.header(), encoding="utf-8")
+    for path in (*core.SOURCES, *core.CSRC_DIR.glob("*.h"), EXPORT_SOURCES / "controller_fmu.c",
+                 EXPORT_SOURCES / "model_memory.h"):
         shutil.copyfile(path, folder / path.name)
     return folder
 

@@ -784,18 +784,15 @@ class FMUPlant(ClosingPlant):
         if self.me_solver == "dopri5":
             from . import me_integrator as mi
 
-            if ctypes.sizeof(ctypes.c_void_p) != 8:
-                raise _fail("plant.me_solver = \"dopri5\" calls the FMU from compiled code "
-                            "on 64-bit platforms only; use \"rk4\" here")
-
             der = "fmi3GetContinuousStateDerivatives" if self.fmi3 else "fmi2GetDerivatives"
             self._me_names = [der if f == "GetDerivatives" else p + f for f in mi.FUNCTIONS]
             dll = self._fmu.dll
             addresses = [ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
                          for name in self._me_names]
-            ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol)
+            ws = mi.Workspace(addresses, self._comp, n, self._nz, self.me_rtol, self.me_atol,
+                              fmi3=self.fmi3)
             ws.y[:] = self._xs[:n]
-            self._ws, self._ws_stats = ws, ws.stats
+            self._ws = ws
             self._me_read_indicators()
         elif self._nz:
             raise _fail(f"FMU {self.path.name!r} has {self._nz} event indicator(s), which "
@@ -847,10 +844,7 @@ class FMUPlant(ClosingPlant):
         if self._me_t_next > t_end + tol:
             status = self._ws.run(t, t_end)
             if status == 0:  # no event: the common case
-                stats, w = self._ws_stats, self._ws.WARNINGS
-                if stats[w]:
-                    self.warnings += int(stats[w])
-                    stats[w] = 0
+                self.warnings += self._ws.take_warnings()
                 return
         self._me_step_events(t, t_end, tol, status)
 
@@ -891,8 +885,7 @@ class FMUPlant(ClosingPlant):
             self._me_after_event()
             if t_now >= t_end - tol:
                 break
-        self.warnings += int(ws.stats[ws.WARNINGS])
-        ws.stats[ws.WARNINGS] = 0
+        self.warnings += ws.take_warnings()
 
     def _me_stopped(self, status: int, t: float) -> None:
         """Raise FMUError unless the integrator stopped at a state or step event."""

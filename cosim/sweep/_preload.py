@@ -2,8 +2,8 @@
 
 Importing this module imports the master and the controller and runs two tiny
 in-process co-simulations (one per registered solver, no FMU), so the controller's
-compiled kernels are loaded before the fork server forks the pool's workers:
-each worker starts warm instead of spending its first run loading them. When
+compiled core is loaded before the fork server forks the pool's workers:
+each worker starts warm instead of spending its first run loading it. When
 the sweep runs the built-in plant FMU (``FPT_COSIM_WARMUP_FMU`` names it), a
 third tiny run drives it through the compiled master loop, so FMPy, the
 compiled loop and the package versions a run.json records are loaded once here
@@ -35,7 +35,7 @@ def _warm_up() -> None:
             from ..results import package_versions
 
             package_versions()
-            # 0.1 s: long enough for the nominal's compiled generator too
+            # 0.1 s: long enough for the nominal's generator to run in the core too
             scenario = apply_overrides(PAPER_SCENARIO, {
                 "plant.fmu": fmu, "plant.probe": False, "timing.t_end": 0.1,
                 "master.loop": "compiled"})

@@ -14,11 +14,11 @@ A new solver is one new module with its subclass, imported and registered
 below with one ``register_solver(...)`` line (code outside the package may
 instead put ``@register_solver`` on its class).
 
-Both solvers here have a compiled (numba) kernel (:mod:`._kernels`) for the
-model family :class:`~fpt_controller.models.AffineModel` (which includes
-:class:`~fpt_controller.models.VanDerPol`, eq. 9), used with ``backend="auto"``
-when it applies; any other model runs the pure-numpy reference implementation,
-which ``backend="numpy"`` forces.
+Both solvers here run on the compiled core (:mod:`fpt_controller.core`, C) for
+the model family :class:`~fpt_controller.models.AffineModel` (which includes
+:class:`~fpt_controller.models.VanDerPol`, eq. 9), with ``backend="auto"``
+when it applies; any other model runs the numpy reference implementation,
+which ``backend="numpy"`` forces (``backend="c"`` insists on the core).
 """
 
 from __future__ import annotations

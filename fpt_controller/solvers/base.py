@@ -8,9 +8,9 @@ the public :meth:`HorizonSolver.solve` checks the inputs and calls the
 subclass's ``_solve_impl``.
 
 Also here: :func:`make_result`, which builds a result from a numpy iterate,
-and the plumbing shared by the solvers that have compiled (numba) kernels
-(:func:`_use_kernels`, :func:`_kernel_config`, :func:`_solve_with_kernel`).
-The kernels run every member of the model family
+and the plumbing shared by the solvers that run on the compiled core
+(:func:`_use_core`, :func:`_solve_in_core`; :mod:`fpt_controller.core`).
+The core runs every member of the model family
 (:class:`~fpt_controller.models.AffineModel`, and :class:`~fpt_controller.models.VanDerPol`
 through :meth:`~fpt_controller.models.VanDerPol.as_affine`); any other model
 runs on the numpy reference.
@@ -18,29 +18,32 @@ runs on the numpy reference.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import ClassVar, Mapping
 
 import numpy as np
 
+from ..layout import STATUSES as _CORE_STATUSES
 from ..models import AffineModel, VanDerPol
-from ..problem import BANDWIDTH, HorizonProblem, initial_guess
+from ..problem import HorizonProblem, initial_guess
 
 __all__ = ["HorizonSolver", "HorizonResult", "STATUSES", "BACKENDS", "make_result"]
 
-#: Possible values of :attr:`HorizonResult.status`.
-STATUSES = ("converged", "max_iter", "diverged", "singular")
-#: Values of the ``backend`` argument of :meth:`HorizonSolver.solve`.
-BACKENDS = ("auto", "numba", "numpy")
+#: Possible values of :attr:`HorizonResult.status` (from the core's layout table).
+STATUSES = _CORE_STATUSES
+#: Values of the ``backend`` argument of :meth:`HorizonSolver.solve`: the compiled
+#: core where it runs, the core, the numpy reference.
+BACKENDS = ("auto", "c", "numpy")
 
 
 def check_backend(backend) -> None:
     """Raise ``ValueError`` unless ``backend`` is one of :data:`BACKENDS`."""
     if backend not in BACKENDS:
-        raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, "
+                         f"got {backend!r}")
 
 
 class HorizonSolver:
@@ -78,9 +81,10 @@ class HorizonSolver:
         :class:`HorizonResult` whose ``status`` is one of :data:`STATUSES`;
         :func:`make_result` builds one from the final iterate, and
         :meth:`solve` sets its ``solve_time``.  A solver without compiled
-        kernels may ignore ``backend`` (its results say ``backend="numpy"``);
-        one with a kernel dispatches with :func:`_use_kernels` and runs it
-        through :func:`_solve_with_kernel` (defining ``_run_kernel``).
+        core may ignore ``backend`` (its results say ``backend="numpy"``);
+        one with a compiled path dispatches with :func:`_use_core` and runs it
+        through :func:`_solve_in_core`, defining :meth:`core_solver` (its options
+        as the core's struct), :meth:`core_refusal` and :meth:`core_message`.
 
     and is registered with :func:`~fpt_controller.solvers.register_solver`.
 
@@ -143,7 +147,7 @@ class HorizonSolver:
             Record min/max eigenvalues of ``J^T J`` at every iterate (costly: a
             dense symmetric eigenvalue problem per iterate).
         backend : str
-            "auto" (compiled kernel when available), "numba" or "numpy" (reference).
+            "auto" (the compiled core where it runs), "c" or "numpy" (the reference).
         """
         check_backend(backend)
         x1, x2, x_nom = problem._check_inputs(x1, x2, x_nom)
@@ -164,6 +168,29 @@ class HorizonSolver:
                     X0: np.ndarray, eigenvalues: bool, backend: str) -> HorizonResult:
         """The solve on checked inputs (see the class docstring)."""
         raise NotImplementedError
+
+    def core_solver(self):
+        """These options as the compiled core's ``FptcSolver`` struct
+        (:mod:`fpt_controller.core`), or None where the core cannot run them
+        (then :meth:`core_refusal` says why); made once per options object."""
+        return None
+
+    def core_refusal(self) -> str:
+        """Why :meth:`core_solver` is None ("" when it is not)."""
+        return f"the solver {self.name!r} has no compiled path"
+
+    def core_message(self, code: int, k: int, hist: np.ndarray, problem: HorizonProblem,
+                     X: np.ndarray, x1: float, x2: float, x_nom: np.ndarray) -> str:
+        """The result's message for a core solve that ended with status ``code`` after
+        ``k`` iterations (``hist``: its ``||grad Psi||`` history, ``X`` its final iterate)."""
+        raise NotImplementedError
+
+    def _cached_core(self, make):
+        """``make()`` once per options object (the core's struct of these options)."""
+        cached = self.__dict__.get("_core")
+        if cached is None or cached[0] is not self.options:
+            cached = self.__dict__["_core"] = (self.options, make())
+        return cached[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,7 +229,7 @@ class HorizonResult:
     solver : str
         Name of the solver.
     backend : str
-        "numba" or "numpy".
+        "c" (the compiled core) or "numpy".
     solve_time : float
         Wall time of the solve (s).
     """
@@ -266,128 +293,98 @@ def _jtj_extremes(H: np.ndarray) -> tuple[float, float]:
     return float(w.min()), float(w.max())
 
 
-# ------------------------------------------------------------------ compiled kernels
-def _use_kernels(problem: HorizonProblem, backend: str, options_ok: bool = True,
-                 needs: str = "") -> bool:
-    """Whether a solve runs on the compiled kernels of :mod:`._kernels`.
+# ------------------------------------------------------------------ the compiled core
+def _use_core(problem: HorizonProblem, backend: str, solver: "HorizonSolver") -> bool:
+    """Whether a solve runs on the compiled core (:mod:`fpt_controller.core`).
 
-    They cover the :class:`~fpt_controller.models.AffineModel` and
-    :class:`~fpt_controller.models.VanDerPol` models (those classes exactly,
-    not subclasses, which may redefine the model) and options for which
-    ``options_ok`` is true: used with ``backend="auto"`` when that holds,
-    refused (``ValueError``, naming what else it ``needs``) with
-    ``backend="numba"`` when it does not, never with ``backend="numpy"``.
+    The core covers the :class:`~fpt_controller.models.AffineModel` and
+    :class:`~fpt_controller.models.VanDerPol` models (those classes exactly, not
+    subclasses, which may redefine the model) and the options for which
+    ``solver.core_solver()`` is not None: used with ``backend="auto"`` when that
+    holds and the core can be built here, refused (``ValueError`` saying why)
+    with ``backend="c"`` when it does not, never with ``backend="numpy"``.
     """
     if backend == "numpy":
         return False
-    ok = type(problem.model) in _KERNEL_MODELS and options_ok
-    if backend == "numba" and not ok:
-        raise ValueError(f"backend='numba' needs an AffineModel or VanDerPol model{needs}, "
-                         f"got {type(problem.model).__name__}")
-    if ok and _KERNELS is None:
-        try:
-            _load_kernels()
-        except ImportError:  # pragma: no cover - numba is a core dependency
-            if backend == "numba":
-                raise
-            return False
-    return ok
+    if type(problem.model) not in _CORE_MODELS:
+        why = f"an AffineModel or VanDerPol model, got {type(problem.model).__name__}"
+    elif solver.core_solver() is None:
+        why = f"options the core runs ({solver.core_refusal()})"
+    else:
+        from .. import core
+
+        return backend == "c" or not core.available()
+    if backend == "c":
+        raise ValueError(f"backend='c' needs {why}")
+    return False
 
 
-#: :mod:`._kernels` once loaded (it imports numba; its functions compile lazily, cached).
-_KERNELS = None
+#: The model classes the compiled core runs.
+_CORE_MODELS = (AffineModel, VanDerPol)
 
 
-def _load_kernels():
-    """:mod:`._kernels`, imported the first time it is needed."""
-    global _KERNELS
-    if _KERNELS is None:
-        from . import _kernels
-        _KERNELS = _kernels
-    return _KERNELS
+def _solve_in_core(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x_nom, X0,
+                   eigenvalues: bool) -> HorizonResult:
+    """Solve on the compiled core and turn its output into a :class:`HorizonResult`.
 
+    ``X0`` (a fresh float copy) is iterated on in place; the arrays a result keeps
+    are new for every solve, the work space is the solver's (:func:`_workspace`).
+    With ``eigenvalues`` the core records every iterate and the eigenvalues of
+    ``J^T J`` are those of the numpy Hessian at each (a dense symmetric eigenvalue
+    problem per iterate, as on the numpy path)."""
+    from .. import core
 
-#: The model classes the compiled kernels run.
-_KERNEL_MODELS = (AffineModel, VanDerPol)
-
-
-@lru_cache(maxsize=256)
-def _model_config(model) -> tuple:
-    """The model's part of the kernels' ``cfg`` (:func:`._kernels.model_block`), once per model."""
-    from . import _kernels
-
-    affine = model.as_affine() if type(model) is VanDerPol else model
-    return _kernels.model_block(affine.eps, affine.f_terms, affine.g_terms)
-
-
-def _kernel_config(problem: HorizonProblem) -> np.ndarray:
-    """``cfg`` of the kernels: the problem's settings, its model (a kernel model), then
-    its control bounds (at ``_kernels.BOUNDS``)."""
-    return np.array((problem.dt, problem.a_x, problem.alpha_x, problem.a_u, problem.alpha_u,
-                     problem.b_u, problem.terminal_weight) + _model_config(problem.model)
-                    + (problem.u_min, problem.u_max))
-
-
-def _solve_with_kernel(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x_nom, X0,
-                       eigenvalues: bool) -> HorizonResult:
-    """Solve with ``solver._run_kernel`` and turn its output into a :class:`HorizonResult`.
-
-    ``solver._run_kernel(kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res)``
-    gets the :mod:`._kernels` module, ``X0`` to iterate on in place, ``cfg`` (the
-    problem's settings and the model, :func:`_kernel_config`), room ``hist`` for
-    :attr:`HorizonSolver.history_length` norms, ``xhist`` for as many iterates
-    (if ``eigenvalues``) and ``res`` for the dynamics residuals; it returns
-    ``(k, code, message, tracking, control, lambda . c)``: the iterations done, the
-    kernel's status code, the result's message and the cost terms at the final
-    iterate.  The arrays a result keeps are new for every solve; the kernels'
-    work arrays are the solver's (:func:`_workspace`).
-    """
-    _kernels = _KERNELS or _load_kernels()
-    cfg = _solver_config(solver, problem)
+    lib = core.library()
+    G, m = problem.G, problem.m
     X = X0
     hist = np.empty(solver.history_length)
-    xhist = np.empty((hist.size, X.size)) if eigenvalues else _NO_HISTORY
-    m = problem.m
+    xhist = np.empty((hist.size, X.size)) if eigenvalues else None
     res = np.empty(m)
-    k, code, message, tracking, control, lc = solver._run_kernel(
-        _kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res)
+    xn = np.ascontiguousarray(x_nom, dtype=float)
+    work = _workspace(solver, G, lambda: np.empty(lib.fptc_work_size(G)))
+    out = core.Solve()
+    lib.fptc_solve(ctypes.addressof(_problem_struct(solver, problem)),
+                   ctypes.addressof(solver.core_solver()), G, x1, x2, core.address(xn),
+                   core.address(X), core.address(work), core.address(hist),
+                   None if xhist is None else core.address(xhist), core.address(res),
+                   ctypes.addressof(out))
+    k = out.iterations
+    message = solver.core_message(out.status, k, hist, problem, X, x1, x2, xn)
     emin = emax = None
     if eigenvalues:
-        emin = np.empty(k + 1)
-        emax = np.empty(k + 1)
-        band = np.empty((X.size, 3 * BANDWIDTH + 1))
-        _kernels._jtj_extremes_history(xhist, k + 1, x1, x2, x_nom, cfg, band, emin, emax)
-    x = np.empty(problem.G)
+        ext = [_jtj_extremes(problem.hessian(Xi, x1, x2, x_nom)) for Xi in xhist[:k + 1]]
+        emin = np.array([e[0] for e in ext], dtype=float)
+        emax = np.array([e[1] for e in ext], dtype=float)
+    x = np.empty(G)
     x[0] = x1
     x[1] = x2
     x[2:] = X[:m]
     return HorizonResult(
-        x=x, u=X[m:2 * m].copy(), lambda_=X[2 * m:].copy(), X=X, psi=tracking + control + lc,
-        cost_tracking=tracking, cost_control=control, residuals=res, iterations=k,
-        grad_norm=hist[:k + 1], eig_min=emin, eig_max=emax, status=_kernels._STATUS[code],
-        message=message, solver=solver.name, backend="numba",
+        x=x, u=X[m:2 * m].copy(), lambda_=X[2 * m:].copy(), X=X,
+        psi=(out.tracking + out.control) + out.lambda_c, cost_tracking=out.tracking,
+        cost_control=out.control, residuals=res, iterations=k, grad_norm=hist[:k + 1],
+        eig_min=emin, eig_max=emax, status=core.reported_status(out.status), message=message,
+        solver=solver.name, backend="c",
     )
 
 
-#: ``xhist`` of a solve that records no iterates.
-_NO_HISTORY = np.empty((1, 1))
-
-
-def _solver_config(solver: HorizonSolver, problem: HorizonProblem) -> np.ndarray:
-    """:func:`_kernel_config` of ``problem``, kept by ``solver`` for the last problem it
-    solved (a master solves one problem over and over)."""
-    last = solver.__dict__.get("_last_config")
+def _problem_struct(solver: HorizonSolver, problem: HorizonProblem):
+    """:func:`fpt_controller.core.problem_struct` of ``problem``, kept by ``solver`` for
+    the last problem it solved (a master solves one problem over and over)."""
+    last = solver.__dict__.get("_last_problem")
     if last is not None and last[0] is problem:
         return last[1]
-    cfg = _kernel_config(problem)
-    solver.__dict__["_last_config"] = (problem, cfg)
-    return cfg
+    from .. import core
+
+    struct = core.problem_struct(problem)
+    solver.__dict__["_last_problem"] = (problem, struct)
+    return struct
 
 
 def _workspace(solver: HorizonSolver, key, make):
-    """The solver's kernel work arrays for ``key`` (a problem shape), made by ``make()`` the
-    first time.  They are reused by every later solve of that shape, so one solver object
-    serves one thread at a time."""
+    """The solver's work space for ``key`` (a horizon length), made by ``make()`` the
+    first time.  It is reused by every later solve of that length, so one solver
+    object serves one thread at a time."""
     spaces = solver.__dict__.setdefault("_workspaces", {})
     space = spaces.get(key)
     if space is None:

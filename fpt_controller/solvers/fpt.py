@@ -18,8 +18,7 @@ import numpy as np
 
 from ..fixed_point import XI_STAR, LinearPhi, check_fixed_point, fpt_step
 from ..problem import _finite
-from .base import (HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels,
-                   _workspace)
+from .base import HorizonResult, HorizonSolver, _solve_in_core, _use_core, make_result
 
 __all__ = ["FPTOptions", "FPTSolver"]
 
@@ -123,10 +122,8 @@ class FPTSolver(HorizonSolver):
 
     def _solve_impl(self, problem, x1, x2, x_nom, X0, eigenvalues, backend) -> HorizonResult:
         options = self.options
-        if _use_kernels(problem, backend,
-                        isinstance(options.phi, LinearPhi) and isinstance(options.preconditioner, str),
-                        ", a LinearPhi phi and a named preconditioner"):
-            return _solve_with_kernel(self, problem, x1, x2, x_nom, X0, eigenvalues)
+        if _use_core(problem, backend, self):
+            return _solve_in_core(self, problem, x1, x2, x_nom, X0, eigenvalues)
         X = np.array(X0, dtype=float)
         g = problem.gradient(X, x1, x2, x_nom)
         g0 = float(np.linalg.norm(g))
@@ -169,34 +166,42 @@ class FPTSolver(HorizonSolver):
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message,
                             self.name, "numpy")
 
-    def kernel_options(self, kernels) -> np.ndarray:
-        """The options array of :func:`._kernels.fpt_solve_kernel` for these options
-        (made once per options object)."""
+    def core_refusal(self) -> str:
         options = self.options
-        cached = self.__dict__.get("_kernel_options")
-        if cached is None or cached[0] is not options:
-            phi = options.phi
-            cached = self._kernel_options = options, kernels.fpt_options(
-                float(options.a_opt), phi.slope, phi.offset, float(options.xi_star),
-                options.iterations, -1.0 if options.tol is None else float(options.tol),
-                0 if options.preconditioner == "jacobian_t" else 1,
-                float(options.divergence_factor))
-        return cached[1]
+        if not isinstance(options.phi, LinearPhi):
+            return "the fpt solver's phi is not a LinearPhi"
+        if not isinstance(options.preconditioner, str):
+            return "the fpt solver's preconditioner is not a named one"
+        return ""
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
-        """The compiled iteration, :func:`._kernels.fpt_solve_kernel` (see
-        :func:`.base._solve_with_kernel`)."""
-        options = self.options
-        opt = self.kernel_options(kernels)
-        vec, co = _workspace(self, X.size, lambda: kernels.fpt_workspace(X.size))
-        k, code, _first, _last, tracking, control, lc = kernels.fpt_solve_kernel(
-            X, x1, x2, x_nom, cfg, opt, vec, co, hist, xhist, eigenvalues, res)
-        if code == kernels.MAX_ITER:
-            message = f"ran {options.iterations} iterations"
-        elif code == kernels.CONVERGED:
-            message = f"||grad Psi|| <= {options.tol:g} after {k} iterations"
-        elif k == 0:
-            message = "non-finite gradient at the start"
-        else:
-            message = f"||grad Psi|| grew from {hist[0]:.3g} to {hist[k]:.3g} at iteration {k}"
-        return k, code, message, tracking, control, lc
+    def core_solver(self):
+        if self.core_refusal():
+            return None
+        return self._cached_core(self._make_core)
+
+    def _make_core(self):
+        from .. import core
+
+        o = self.options
+        s = core.Solver()
+        s.kind = core.code("solver", "fpt")
+        f = s.fpt
+        f.a_opt, f.slope, f.offset, f.xi_star = (float(o.a_opt), o.phi.slope, o.phi.offset,
+                                                 float(o.xi_star))
+        f.tol = -1.0 if o.tol is None else float(o.tol)
+        f.divergence_factor = float(o.divergence_factor)
+        f.iterations = o.iterations
+        f.preconditioner = core.code("preconditioner", o.preconditioner)
+        return s
+
+    def core_message(self, code, k, hist, problem, X, x1, x2, x_nom) -> str:
+        from ..core import STATUS_NAMES
+
+        status = STATUS_NAMES[code]
+        if status == "max_iter":
+            return f"ran {self.options.iterations} iterations"
+        if status == "converged":
+            return f"||grad Psi|| <= {self.options.tol:g} after {k} iterations"
+        if k == 0:
+            return "non-finite gradient at the start"
+        return f"||grad Psi|| grew from {hist[0]:.3g} to {hist[k]:.3g} at iteration {k}"

@@ -30,14 +30,14 @@ code path and the results are those of the unbounded solver, bit for bit.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..problem import BANDWIDTH, _finite
-from .base import (HorizonResult, HorizonSolver, make_result, _solve_with_kernel, _use_kernels,
-                   _workspace)
+from .base import HorizonResult, HorizonSolver, _solve_in_core, _use_core, make_result
 
 __all__ = ["NewtonOptions", "NewtonSolver"]
 
@@ -153,8 +153,8 @@ class NewtonSolver(HorizonSolver):
         return self.options.max_iter + 1
 
     def _solve_impl(self, problem, x1, x2, x_nom, X0, eigenvalues, backend) -> HorizonResult:
-        if _use_kernels(problem, backend):
-            return _solve_with_kernel(self, problem, x1, x2, x_nom, X0, eigenvalues)
+        if _use_core(problem, backend, self):
+            return _solve_in_core(self, problem, x1, x2, x_nom, X0, eigenvalues)
         from scipy.linalg import solve_banded
 
         options = self.options
@@ -260,46 +260,58 @@ class NewtonSolver(HorizonSolver):
                 status, message = "converged", f"||grad Psi|| <= {options.tol:g} after {options.max_iter} iterations"
         return make_result(problem, X, x1, x2, x_nom, history, eig, status, message, self.name, "numpy")
 
-    def kernel_options(self, kernels) -> tuple[np.ndarray, np.ndarray]:
-        """The options and regularisation arrays of :func:`._kernels.newton_solve_kernel`
-        for these options (made once per options object)."""
-        options = self.options
-        cached = self.__dict__.get("_kernel_options")
-        if cached is None or cached[0] is not options:
-            cached = self._kernel_options = options, kernels.newton_options(
-                float(options.tol), options.max_iter, float(options.armijo),
-                float(options.min_step), float(options.divergence_factor), bool(options.polish),
-                float(options.polish_residual_cap), bool(options.roundoff_floor)), \
-                np.asarray(options.regularization, dtype=float)
-        return cached[1], cached[2]
+    def core_refusal(self) -> str:
+        from ..core import LAYOUT
 
-    def _run_kernel(self, kernels, X, x1, x2, x_nom, cfg, hist, xhist, eigenvalues, res):
-        """The compiled iteration, :func:`._kernels.newton_solve_kernel` (see
-        :func:`.base._solve_with_kernel`)."""
+        most = LAYOUT.constants["MAX_SHIFTS"]
+        if len(self.options.regularization) > most:
+            return f"more than {most} regularization shifts"
+        return ""
+
+    def core_solver(self):
+        if self.core_refusal():
+            return None
+        return self._cached_core(self._make_core)
+
+    def _make_core(self):
+        from .. import core
+
+        o = self.options
+        s = core.Solver()
+        s.kind = core.code("solver", "newton")
+        nt = s.newton
+        nt.tol, nt.armijo, nt.min_step = float(o.tol), float(o.armijo), float(o.min_step)
+        nt.divergence_factor = float(o.divergence_factor)
+        nt.polish_cap = float(o.polish_residual_cap)
+        nt.shifts[:len(o.regularization)] = o.regularization
+        nt.n_shifts = len(o.regularization)
+        nt.max_iter, nt.polish, nt.roundoff_floor = o.max_iter, bool(o.polish), \
+            bool(o.roundoff_floor)
+        return s
+
+    def core_message(self, code, k, hist, problem, X, x1, x2, x_nom) -> str:
+        from .. import core
+
         options = self.options
-        opt, regs = self.kernel_options(kernels)
-        # kl = ku = BANDWIDTH, kl more for pivoting
-        vec, co, band, flags = _workspace(self, X.size,
-                                          lambda: kernels.newton_workspace(X.size, BANDWIDTH))
-        k, code, _first, _last, tracking, control, lc = kernels.newton_solve_kernel(
-            X, x1, x2, x_nom, cfg, opt, regs, vec, co, band, flags, hist, xhist,
-            eigenvalues, res)
-        if code == kernels.FLOOR:
-            floor = kernels._floor(X, x1, x2, x_nom, cfg)
-            message = (f"stalled at the round-off floor: ||grad Psi|| = {hist[k]:.3g} <= {floor:.3g} "
-                       f"(tol {options.tol:g} not reachable)")
-        elif code == kernels.CONVERGED:
-            message = f"||grad Psi|| <= {options.tol:g} after {k} iterations"
-        elif code == kernels.MAX_ITER:
-            message = f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
-        elif code == kernels.SINGULAR:
-            message = (f"no Newton or regularised step reduces ||grad Psi|| (= {hist[k]:.3g}) "
-                       f"at iteration {k + 1}")
-        elif k == 0:
-            message = "non-finite gradient at the start"
-        else:
-            message = f"||grad Psi|| grew to {hist[k]:.3g}"
-        return k, code, message, tracking, control, lc
+        status = core.STATUS_NAMES[code]
+        if status == "floor":
+            work = np.empty(problem.m)
+            struct = core.problem_struct(problem)   # held: the call reads it
+            floor = core.library().fptc_floor(
+                ctypes.addressof(struct), problem.G, x1, x2, core.address(x_nom),
+                core.address(X), core.address(work))
+            return (f"stalled at the round-off floor: ||grad Psi|| = {hist[k]:.3g} <= "
+                    f"{floor:.3g} (tol {options.tol:g} not reachable)")
+        if status == "converged":
+            return f"||grad Psi|| <= {options.tol:g} after {k} iterations"
+        if status == "max_iter":
+            return f"||grad Psi|| > {options.tol:g} after {options.max_iter} iterations"
+        if status == "singular":
+            return (f"no Newton or regularised step reduces ||grad Psi|| (= {hist[k]:.3g}) "
+                    f"at iteration {k + 1}")
+        if k == 0:
+            return "non-finite gradient at the start"
+        return f"||grad Psi|| grew to {hist[k]:.3g}"
 
 
 def _polish_positions(problem, X, g, gn, x1, x2, x_nom, cap):

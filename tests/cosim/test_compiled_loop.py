@@ -165,7 +165,7 @@ def test_auto_falls_back_to_the_python_loop_and_compiled_refuses(overrides, why,
 def test_a_registered_solver_runs_in_the_python_loop(toy, vdp_fmu):
     r = run(load_scenario(None, SHORT + ["timing.t_end=0.02", f"plant.fmu={vdp_fmu}",
                                          "horizon.solver=toy"]))
-    assert r.loop == "python" and "'toy' has no compiled loop" in r.loop_note
+    assert r.loop == "python" and "'toy' has no compiled path" in r.loop_note
 
 
 def test_ctrl_c_stops_the_compiled_loop_within_a_chunk(vdp_fmu, tmp_path):
@@ -202,25 +202,6 @@ def test_the_loop_flag_of_the_command_line(vdp_fmu, tmp_path):
     code = main(["run", "--model-plant", "--t-end", "0.02", "--loop", "compiled", "--no-plots",
                  "--quiet", "--out", str(tmp_path / "refused")])
     assert code == 2
-
-
-def test_the_compiled_loop_is_compiled_again_when_the_kernels_change():
-    """numba's cache of the compiled loop is keyed by the source of the kernels and
-    of eq. (9)'s compiled functions too (they are compiled into it; numba alone
-    watches only cosim/compiled_loop.py)."""
-    import os
-
-    from cosim import compiled_loop as fastloop
-    from fpt_controller import _generator_kernel
-    from fpt_controller.solvers import _kernels
-
-    def stamp(module):
-        st = os.stat(module.__file__)
-        return (st.st_mtime, st.st_size)
-
-    assert fastloop._solve._cache._cache_file._source_stamp[1:] == (stamp(_kernels),)
-    assert fastloop._chunk._cache._cache_file._source_stamp[1:] == (
-        stamp(_kernels), stamp(_generator_kernel))
 
 
 def test_an_integer_force_runs_in_the_python_loop(build_fmu, fmi_version, tmp_path):

@@ -1,5 +1,6 @@
-"""What a command loads: the modules `run` imports, and numba's on-disk cache
-(after `fpt-cosim warmup` a run in a new process compiles no kernel)."""
+"""What a command loads: the modules `run` imports (no numba, no plotting), and the
+build cache (after `fpt-cosim warmup` a run in a new process compiles nothing: the
+compiled core and the FMUs are found by the hash of their sources)."""
 
 from __future__ import annotations
 
@@ -18,16 +19,15 @@ PROBE = """
 import json, sys
 from cosim.cli import main
 rc = main(sys.argv[1:])
-from cosim.cli.warmup import compile_counts
-loaded, compiled = compile_counts()
-print(json.dumps({"rc": rc, "modules": sorted(sys.modules), "loaded": loaded,
-                  "compiled": compiled}))
+from plant_fmu.build import COMPILED
+from fpt_controller import core
+print(json.dumps({"rc": rc, "modules": sorted(sys.modules), "compiled": COMPILED,
+                  "core": core.library.cache_info().currsize}))
 """
 
 
 def _probe(*argv) -> dict:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
-    env.pop("NUMBA_DISABLE_JIT", None)
     out = subprocess.run([sys.executable, "-c", PROBE, *map(str, argv)], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
@@ -40,21 +40,21 @@ def _roots(modules) -> set[str]:
 
 @pytest.fixture(scope="module")
 def warm():
-    """`fpt-cosim warmup` once, in its own process (compiles what is not cached yet)."""
+    """`fpt-cosim warmup` once, in its own process (builds what is not cached yet)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
     out = subprocess.run([sys.executable, "-m", "cosim", "warmup"], cwd=ROOT,
                          env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
-    assert "controller kernels" in out.stdout and "compiled loop" in out.stdout
+    assert "controller core" in out.stdout and "loop core" in out.stdout
 
 
 def test_run_without_figures_imports_no_plotting_or_table_library(tmp_path, warm):
     r = _probe("run", "--t-end", "0.05", "--no-plots", "--quiet", "--out", tmp_path / "r")
     assert r["rc"] == 0
     roots = _roots(r["modules"])
-    assert {"numpy", "fmpy", "numba", "fpt_controller", "cosim", "plant_fmu"} <= roots
-    assert not roots & {"matplotlib", "pandas", "dask", "distributed", "tqdm", "PIL",
-                        "hypothesis", "pytest"}
+    assert {"numpy", "fmpy", "fpt_controller", "cosim", "plant_fmu"} <= roots
+    assert not roots & {"numba", "llvmlite", "matplotlib", "pandas", "dask", "distributed",
+                        "tqdm", "PIL", "hypothesis", "pytest"}
     # only the modules of the command that runs
     assert not {"cosim.sweep", "cosim.reproduction", "cosim.identify", "cosim.plots"} \
         & set(r["modules"])
@@ -86,28 +86,23 @@ def test_run_draws_its_figures_in_another_process_and_without_pyplot(tmp_path, w
 def test_after_warmup_a_run_compiles_nothing(argv, tmp_path, warm):
     r = _probe(*argv, "--no-plots", "--quiet", "--out", tmp_path / "r")
     assert r["rc"] == 0
-    assert r["compiled"] == 0
-    assert r["loaded"] > 0          # the kernels came from the on-disk cache
+    assert r["compiled"] == []
+    assert r["core"] == 1           # the core was loaded, from the build cache
 
 
-def test_warmup_refuses_bad_jobs(capsys):
-    from cosim.cli import main
-
-    assert main(["warmup", "--jobs", "0", "--no-fmu"]) == 2
-    err = capsys.readouterr().err
-    assert "--jobs must be at least 1" in err and "Traceback" not in err
-
-
-def test_cached_tells_an_empty_cache_from_a_warm_one(tmp_path, warm):
-    code = ("from fpt_controller.solvers.warmup import cached; "
-            "print(cached('fpt'), cached('newton'))")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
-    warm_out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                              text=True, check=True).stdout.split()
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "empty")
-    cold_out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                              text=True, check=True).stdout.split()
-    assert warm_out == ["True", "True"] and cold_out == ["False", "False"]
+def test_warmup_builds_the_core_into_an_empty_cache_and_then_nothing(tmp_path):
+    """A new machine's first use: the two libraries of the compiled core are built from
+    their sources into an empty cache (no FMU here), and a second warmup builds nothing."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path),
+               FPT_COSIM_CACHE=str(tmp_path / "cache"))
+    code = ("import sys; from cosim.cli import main; rc = main(['warmup', '--no-fmu']); "
+            "from plant_fmu.build import COMPILED; print(sorted(n.split('-')[0] for n in COMPILED))")
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                           text=True, timeout=300) for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), runs[0].stderr
+    assert runs[0].stdout.strip().splitlines()[-1] == "['cosim_core', 'fptc']"
+    assert runs[1].stdout.strip().splitlines()[-1] == "[]"
+    assert len(list((tmp_path / "cache").glob("*.so"))) == 2
 
 
 END = """

@@ -76,11 +76,12 @@ def test_van_der_pol_is_the_member_of_eq_9():
                                atol=1e-12 * np.max(np.abs(vdp.inverse(x, xd, xdd))))
 
 
-def test_terms_are_the_kernels_terms():
-    from fpt_controller.solvers import _kernels
+def test_terms_are_the_cores_terms():
+    """One list of terms: the core's layout table, whose header the C is built with."""
+    from fpt_controller import core
 
-    assert _kernels.TERMS == TERMS
-    assert len(set(TERMS)) == 13
+    assert core.TERMS == TERMS and len(set(TERMS)) == 13
+    assert f"FPTC_N_TERM = {len(TERMS)}" in core.LAYOUT.header()
 
 
 # ---------------------------------------------------------------------- validation
@@ -255,8 +256,8 @@ def test_load_model_instantiates_a_class_of_ones_own():
     for solver in ("fpt", "newton"):
         r = solve_horizon(problem, 0.0, 0.001, np.linspace(0.0, 0.01, 6), solver=solver)
         assert r.backend == "numpy" and r.success
-    with pytest.raises(ValueError, match="backend='numba' needs an AffineModel or VanDerPol model"):
-        solve_horizon(problem, 0.0, 0.0, np.zeros(6), backend="numba")
+    with pytest.raises(ValueError, match="backend='c' needs an AffineModel or VanDerPol model"):
+        solve_horizon(problem, 0.0, 0.0, np.zeros(6), backend="c")
 
 
 @pytest.mark.parametrize("spec, kwargs, match", [

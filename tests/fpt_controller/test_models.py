@@ -82,7 +82,9 @@ def test_parameter_names_follow_the_dataclass_and_params():
     assert model.params == tuple(getattr(model, name) for name in VANDERPOL_PARAMETERS)
 
 
-def test_presets_come_from_the_table_1_file_without_importing_plant_fmu(tmp_path):
+def test_presets_come_from_the_table_1_file_without_fmpy(tmp_path):
+    """fpt_controller reads Table 1 itself, and knows nothing of FMUs: importing it
+    loads no FMPy (of plant_fmu it uses the C build step and the layout reader)."""
     import plant_fmu
     from fpt_controller import models
 
@@ -90,7 +92,8 @@ def test_presets_come_from_the_table_1_file_without_importing_plant_fmu(tmp_path
     assert {name: dict(zip(VANDERPOL_PARAMETERS, model.params)) for name, model in PRESETS.items()} \
         == plant_fmu.PARAMETER_SETS
     code = ("import sys, fpt_controller as f; "
-            "assert 'plant_fmu' not in sys.modules; print(f.preset('approx').k)")
+            "assert 'fmpy' not in sys.modules; "
+            "print(f.preset('approx').k)")
     env = {**os.environ, "PYTHONPATH": str(Path(models.__file__).parents[1])}
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
                          capture_output=True, text=True)

@@ -1,7 +1,8 @@
 /*
  * The controller FMU's memory between steps (plant_fmu's discrete models keep
- * it in the instance, so FMU states hold it). CTRL_G, the horizon's grid
- * points, comes from the generated controller_size.h.
+ * it in the instance, so FMU states hold it: no pointers in here). The sizes
+ * come from the generated controller_size.h, the structs from the core's
+ * layout (fptc_layout.h).
  */
 #ifndef CONTROLLER_MEMORY_H
 #define CONTROLLER_MEMORY_H
@@ -9,18 +10,18 @@
 #include <stdint.h>
 
 #include "controller_size.h"
-#include "fpt_controller.h"
+#include "fptc.h"
 
 typedef struct {
     int initialized;        /* the settings below are read from the parameters */
     int64_t k;              /* steps committed by doStep */
-    int64_t ip[FPTC_IP_SIZE];
-    double fp[FPTC_FP_SIZE];
-    double cfg[FPTC_CFG_SIZE];
-    double opt[FPTC_OPT_SIZE];
-    double state[FPTC_STATE_SIZE(CTRL_G)];   /* after the last committed step */
-    double pending[FPTC_STATE_SIZE(CTRL_G)]; /* after this step's tick */
-    double work[FPTC_WORK_SIZE(CTRL_G)];
+    FptcController ctrl;    /* the compiled-in controller with the parameters' values */
+    FptcMemory state;       /* the controller's memory after the last committed step */
+    FptcMemory pending;     /* ... after this step's tick */
+    double plan[CTRL_PLAN_SIZE];     /* its plan after the last committed step */
+    double plan_pending[CTRL_PLAN_SIZE];
+    double work[CTRL_WORK_SIZE];
+    double hist[CTRL_HISTORY];
     double window[CTRL_G];  /* the nominal of this step's horizon */
     double v_prev;          /* the velocity input of the last committed step */
     int has_v_prev;

@@ -156,7 +156,7 @@ def test_a_solver_without_c_is_refused(tmp_path, capsys, toy):
     out = tmp_path / "c.fmu"
     assert main(["export-controller", "--out", str(out), "--set", "horizon.solver=toy"]) == 2
     err = capsys.readouterr().err
-    assert "fpt and newton solvers only" in err and len(err.strip().splitlines()) == 1
+    assert "the solver 'toy' has no compiled path" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
 
 
@@ -258,7 +258,7 @@ def test_a_step_of_another_size_is_refused(tmp_path):
 @pytest.mark.parametrize("args, words", [
     (["--config", "no/such/scenario.toml"], "no/such/scenario.toml"),
     (["--set", "fpt.no_such_key=1"], "no_such_key"),
-    (["--set", f"models.approx={__name__}:OwnModel"], "VanDerPol and the model family"),
+    (["--set", f"models.approx={__name__}:OwnModel"], "not a VanDerPol or AffineModel"),
 ])
 def test_bad_input_is_one_message_and_exit_2(tmp_path, capsys, args, words):
     out = tmp_path / "c.fmu"

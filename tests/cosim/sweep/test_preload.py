@@ -21,10 +21,10 @@ ROOT = Path(__file__).resolve().parents[3]
 PROBE = """
 import gc, json, sys
 import cosim.sweep._preload
-from cosim import compiled_loop as fastloop
-from fpt_controller import _generator_kernel
-print(json.dumps({"loop": len(fastloop._chunk.signatures),
-                  "generator": len(_generator_kernel.vdp_positions.signatures),
+from cosim import core as loop_core
+from fpt_controller import core
+print(json.dumps({"loop": loop_core.library.cache_info().currsize,
+                  "controller": core.library.cache_info().currsize,
                   "fmpy": "fmpy" in sys.modules, "frozen": gc.get_freeze_count() > 0}))
 """
 
@@ -43,12 +43,12 @@ def _loaded(env_fmu: str | None) -> dict:
 
 def test_with_the_builtin_fmu_named_the_warm_up_loads_the_compiled_loop_and_fmpy(build_fmu):
     fmu = str(build_fmu("vanderpol", 2))
-    assert _loaded(fmu) == {"loop": 1, "generator": 1, "fmpy": True, "frozen": True}
+    assert _loaded(fmu) == {"loop": 1, "controller": 1, "fmpy": True, "frozen": True}
 
 
 def test_without_an_fmu_named_the_warm_up_runs_no_fmu():
     got = _loaded(None)
-    assert got["loop"] == 0 and not got["fmpy"] and got["frozen"]
+    assert got["loop"] == 0 and got["controller"] == 1 and not got["fmpy"] and got["frozen"]
 
 
 def test_only_the_builtin_fmu_is_named_for_the_warm_up(tmp_path):
@@ -71,16 +71,16 @@ def test_the_warm_up_fmu_is_named_only_while_the_workers_start(monkeypatch):
         assert WARMUP_FMU not in os.environ
 
 
-#: A runner that reports how many signatures of the compiled loop its worker
-#: process had loaded before the run (written next to the sweep, importable by
-#: the pool's workers through PYTHONPATH).
+#: A runner that reports whether its worker process had the compiled loop's library
+#: loaded before the run (written next to the sweep, importable by the pool's workers
+#: through PYTHONPATH).
 FIRST_RUN = """
-from cosim import compiled_loop as fastloop
+from cosim import core
 from cosim.sweep.worker import execute
 
 
 def first_run_loads(task, fmu=None, series=None):
-    before = len(fastloop._chunk.signatures)
+    before = core.library.cache_info().currsize
     record, files = execute(task, fmu, series)
     record["summary"] = dict(record["summary"], loop_signatures_before=before)
     return record, files

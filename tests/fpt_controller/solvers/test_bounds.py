@@ -19,7 +19,7 @@ from fpt_controller import (
 )
 
 APPROX = preset("approx")
-BACKENDS = ["numpy", "numba"]
+BACKENDS = ["numpy", "c"]
 
 
 def _case(nominal, G, bound, offset):
@@ -139,7 +139,7 @@ def test_bounded_newton_agrees_with_scipy_slsqp(G, bound, offset, nominal):
 def test_bounded_kernel_agrees_with_the_reference(G, bound, offset, nominal):
     problem, x_nom = _case(nominal, G, bound, offset)
     a = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", backend="numpy")
-    b = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", backend="numba")
+    b = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", backend="c")
     assert a.status == b.status == "converged"
     assert a.iterations == b.iterations
     scale = np.maximum(1.0, np.abs(a.X))

@@ -116,13 +116,15 @@ def test_option_metadata_for_the_scenario_layer():
         FPTOptions(preconditioner=choice)
 
 
-def test_kernels_import_nothing_of_the_package():
-    path = Path(fpt_controller.__file__).parent / "solvers" / "_kernels.py"
+def test_the_layout_imports_nothing_of_the_package():
+    """fpt_controller.layout, which the models, the solvers and the core read, sits below
+    them all: the standard library and plant_fmu's layout reader only."""
+    path = Path(fpt_controller.__file__).parent / "layout.py"
     imported = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            imported.update(alias.name.split(".")[0] for alias in node.names)
+            imported.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
-            assert node.level == 0, f"relative import from {node.module!r} in _kernels.py"
-            imported.add(node.module.split(".")[0])
-    assert imported <= {"__future__", "math", "numpy", "numba"}, imported
+            assert node.level == 0, f"relative import from {node.module!r} in layout.py"
+            imported.add(node.module)
+    assert imported <= {"__future__", "pathlib", "plant_fmu.layout"}, imported

@@ -24,7 +24,7 @@ from fpt_controller import (
 
 APPROX = preset("approx")
 RNG = np.random.default_rng(3)
-BACKENDS = ["numpy", "numba"]
+BACKENDS = ["numpy", "c"]
 
 
 def random_point(problem):
@@ -89,7 +89,7 @@ def test_compiled_kernels_agree_with_the_numpy_reference(solver, fpt_chain, prob
         fast = solve_horizon(problem, h.x1, h.x2, h.x_nom, X0=h.X0, solver=solver, eigenvalues=True)
         ref = solve_horizon(problem, h.x1, h.x2, h.x_nom, X0=h.X0, solver=solver, eigenvalues=True,
                             backend="numpy")
-        assert (fast.backend, ref.backend) == ("numba", "numpy")
+        assert (fast.backend, ref.backend) == ("c", "numpy")
         assert fast.status == ref.status and fast.iterations == ref.iterations
         np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-12)
         if solver == "fpt":
@@ -316,14 +316,14 @@ def test_kernels_agree_with_the_reference_for_any_G(G, solver, nominal):
     x_nom = nominal.window(40, G) + 0.1
     fast = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver)
     ref = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver, backend="numpy")
-    assert fast.backend == "numba" and fast.status == ref.status and fast.iterations == ref.iterations
+    assert fast.backend == "c" and fast.status == ref.status and fast.iterations == ref.iterations
     np.testing.assert_allclose(fast.x, ref.x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fast.grad_norm[0], ref.grad_norm[0], rtol=1e-12)
     if G == 200 and solver == "fpt":       # a long horizon makes A_opt = -1e-2 unstable
         assert fast.status == "diverged"
 
 
-# ------------------------------------------------- the kernels' entry points and work arrays
+# ------------------------------------------------- the core's work arrays
 @pytest.mark.parametrize("solver, options", [
     ("fpt", FPTOptions(a_opt=-1e-3, iterations=40)),
     ("newton", NewtonOptions()),
@@ -340,7 +340,7 @@ def test_one_solver_object_reuses_its_work_arrays_over_horizons_of_any_G(solver,
         r = obj.solve(problem, 0.01, 0.012, x_nom)
         fresh = SOLVERS[solver](options).solve(problem, 0.01, 0.012, x_nom)
         ref = SOLVERS[solver](options).solve(problem, 0.01, 0.012, x_nom, backend="numpy")
-        assert r.backend == "numba" and r.status == fresh.status == ref.status
+        assert r.backend == "c" and r.status == fresh.status == ref.status
         np.testing.assert_array_equal(r.X, fresh.X)
         np.testing.assert_array_equal(r.grad_norm, fresh.grad_norm)
         np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=1e-9)
@@ -349,62 +349,9 @@ def test_one_solver_object_reuses_its_work_arrays_over_horizons_of_any_G(solver,
             np.testing.assert_allclose(r.grad_norm, ref.grad_norm, rtol=1e-9)
         # the result owns its arrays: the next solve does not change them
         keep = (r.X.copy(), r.grad_norm.copy(), r.residuals.copy())
-        spaces = obj._workspaces[problem.n_unknowns]
-        seen.setdefault(G, spaces)
-        assert all(a is b for a, b in zip(spaces, seen[G]))          # made once per shape
+        space = obj._workspaces[G]
+        assert space is seen.setdefault(G, space)                   # made once per length
         obj.solve(problem, 0.0, 0.0, x_nom)
         for a, b in zip((r.X, r.grad_norm, r.residuals), keep):
             np.testing.assert_array_equal(a, b)
-    assert sorted(obj._workspaces) == sorted(p.n_unknowns for p in problems.values())
-
-
-def test_the_entry_points_are_callable_from_compiled_code(nominal):
-    """fpt_solve_kernel and newton_solve_kernel run inside another numba function (with
-    work arrays made outside, as a compiled loop would get them) and give the solvers'
-    results."""
-    import numba as nb
-
-    from fpt_controller.problem import BANDWIDTH
-    from fpt_controller.solvers import _kernels as K
-    from fpt_controller.solvers.base import _kernel_config
-
-    @nb.njit
-    def both(X, x1, x2, xn, cfg, fopt, nopt, regs, fpt_work, newton_work):
-        n = X.shape[0]
-        vec, co = fpt_work
-        hist = np.empty(int(fopt[K.FPT_ITERATIONS]) + 1)
-        none = np.empty((1, 1))
-        Xf = X.copy()
-        res = np.empty(n // 3)
-        kf, sf, f0, f1, tf, cf, lf = K.fpt_solve_kernel(Xf, x1, x2, xn, cfg, fopt, vec, co, hist,
-                                                        none, False, res)
-        psi_f = tf + cf + lf
-        nvec, nco, band, flags = newton_work
-        nhist = np.empty(int(nopt[K.NT_MAX_ITER]) + 1)
-        Xn = X.copy()
-        kn, sn, n0, n1, tn, cn, ln = K.newton_solve_kernel(Xn, x1, x2, xn, cfg, nopt, regs, nvec,
-                                                           nco, band, flags, nhist, none, False,
-                                                           res)
-        return Xf, kf, sf, f0, f1, psi_f, Xn, kn, sn, n0, n1, tn + cn + ln, res
-
-    problem = HorizonProblem(APPROX)
-    x_nom = nominal.window(40, 10) + 0.05
-    X0 = initial_guess(problem, 0.01, 0.012, x_nom)
-    fo, no = FPTOptions(a_opt=-1e-2, iterations=30), NewtonOptions()
-    fopt = K.fpt_options(fo.a_opt, fo.phi.slope, fo.phi.offset, fo.xi_star, fo.iterations, -1.0,
-                         0, fo.divergence_factor)
-    nopt = K.newton_options(no.tol, no.max_iter, no.armijo, no.min_step, no.divergence_factor,
-                            no.polish, no.polish_residual_cap, no.roundoff_floor)
-    Xf, kf, sf, f0, f1, psi_f, Xn, kn, sn, n0, n1, psi_n, res = both(
-        X0, 0.01, 0.012, x_nom, _kernel_config(problem), fopt, nopt,
-        np.asarray(no.regularization), K.fpt_workspace(X0.size),
-        K.newton_workspace(X0.size, BANDWIDTH))
-    rf = solve_horizon(problem, 0.01, 0.012, x_nom, X0=X0, options=fo)
-    rn = solve_horizon(problem, 0.01, 0.012, x_nom, X0=X0, solver="newton", options=no)
-    np.testing.assert_array_equal(Xf, rf.X)
-    np.testing.assert_array_equal(Xn, rn.X)
-    assert (kf, K._STATUS[sf], f0, f1) == (rf.iterations, rf.status, rf.grad_norm[0], rf.grad_norm[-1])
-    assert (kn, K._STATUS[sn], n0, n1) == (rn.iterations, rn.status, rn.grad_norm[0], rn.grad_norm[-1])
-    assert rn.status == "converged" and n1 <= no.tol
-    assert (psi_f, psi_n) == (rf.psi, rn.psi)
-    np.testing.assert_array_equal(res, rn.residuals)
+    assert sorted(obj._workspaces) == sorted(problems)

@@ -1,4 +1,4 @@
-"""The compiled kernels on members of the model family against the numpy reference
+"""The compiled core on members of the model family against the numpy reference
 (HorizonProblem on the same model): gradient, Hessian (products, band, eigenvalues),
 floor, residuals and costs on random horizons, and both solvers end to end."""
 
@@ -9,9 +9,10 @@ from conftest import family_members
 from fpt_controller import (
     AffineModel, FPTOptions, HorizonProblem, NewtonOptions, initial_guess, preset, solve_horizon,
 )
+from fpt_controller import core
 from fpt_controller.problem import BANDWIDTH
-from fpt_controller.solvers import _kernels
-from fpt_controller.solvers.base import _kernel_config, _use_kernels
+from fpt_controller.solvers import FPTSolver
+from fpt_controller.solvers.base import _use_core
 
 MEMBERS = {**family_members(), "vanderpol_eq9": preset("approx")}
 RNG = np.random.default_rng(21)
@@ -43,42 +44,29 @@ def close(got, want, rtol=1e-9):
 
 @pytest.mark.parametrize("G", [3, 4, 10, 23])
 @pytest.mark.parametrize("name", sorted(MEMBERS))
-def test_kernel_pieces_agree_with_the_reference(name, G):
+def test_core_pieces_agree_with_the_reference(name, G):
     problem = HorizonProblem(MEMBERS[name], G=G, terminal_weight=0.5)
-    cfg = _kernel_config(problem)
-    m, n = problem.m, problem.n_unknowns
+    n = problem.n_unknowns
     for _ in range(3):
         X, x1, x2, x_nom = random_horizon(problem)
         ref = problem.gradient(X, x1, x2, x_nom)
         H = problem.hessian(X, x1, x2, x_nom)
-        g = np.empty(n)
-        assert _kernels._gradient(X, x1, x2, x_nom, cfg, g) == pytest.approx(np.linalg.norm(ref), rel=1e-12)
-        close(g, ref)
-        co = np.empty((_kernels.N_COEFFICIENTS, m))
-        g2 = np.empty(n)
-        _kernels._gradient_coefficients(X, x1, x2, x_nom, cfg, g2, co, True)   # fpt's powers
-        close(g2, ref)
-        co_pow = np.empty_like(co)
-        _kernels._gradient_coefficients(X, x1, x2, x_nom, cfg, g2, co_pow, False)
-        close(g2, ref)
-        close(co, co_pow, rtol=1e-13)
         for y in (RNG.normal(size=n), np.eye(n)[RNG.integers(n)]):
-            out = np.empty(n)
-            _kernels._hess_vec(m, co, y, out)
-            close(out, H @ y)
-        band = np.empty((n, 3 * BANDWIDTH + 1))
-        _kernels._assemble(co, m, band)
+            got = core.pieces(problem, X, x1, x2, x_nom, y)
+            assert got["norm"] == pytest.approx(np.linalg.norm(ref), rel=1e-12)
+            close(got["g"], ref)
+            close(got["g_fpt"], ref)                     # fpt's whole powers
+            close(got["hy"], H @ y)
         perm = problem.band_permutation()
         Hp = np.zeros((n, n))
         Hp[np.ix_(perm, perm)] = H
-        close(dense_from_band(band, BANDWIDTH), Hp)
-        assert _kernels._floor(X, x1, x2, x_nom, cfg) == pytest.approx(
-            problem.gradient_floor(X, x1, x2, x_nom), rel=1e-9)
-        res = np.empty(m)
-        tracking, control, lc = _kernels._finish(X, x1, x2, x_nom, cfg, res)
-        close(res, problem.residuals(X, x1, x2))
-        np.testing.assert_allclose((tracking, control), problem.cost_terms(X, x_nom), rtol=1e-12)
-        assert tracking + control + lc == pytest.approx(problem.psi(X, x1, x2, x_nom), rel=1e-9, abs=1e-12)
+        close(dense_from_band(got["band"], BANDWIDTH), Hp)
+        assert got["floor"] == pytest.approx(problem.gradient_floor(X, x1, x2, x_nom), rel=1e-9)
+        close(got["residuals"], problem.residuals(X, x1, x2))
+        np.testing.assert_allclose((got["tracking"], got["control"]),
+                                   problem.cost_terms(X, x_nom), rtol=1e-12)
+        psi = got["tracking"] + got["control"] + got["lambda_c"]
+        assert psi == pytest.approx(problem.psi(X, x1, x2, x_nom), rel=1e-9, abs=1e-12)
 
 
 def test_the_family_uses_every_hessian_entry():
@@ -86,9 +74,7 @@ def test_the_family_uses_every_hessian_entry():
     (caa .. cbu of HorizonProblem.hessian_entries), so the test above covers them."""
     problem = HorizonProblem(MEMBERS["coupled"], G=6)
     X, x1, x2, x_nom = random_horizon(problem)
-    co = np.empty((_kernels.N_COEFFICIENTS, problem.m))
-    _kernels._gradient_coefficients(X, x1, x2, x_nom, _kernel_config(problem), np.empty(12), co,
-                                    False)
+    co = core.pieces(problem, X, x1, x2, x_nom, np.zeros(problem.n_unknowns))["co"]
     assert np.all(co[4:, 2:] != 0.0)                    # caa, cab, cu, cbb, cau, cbu
     x, xd, u = 0.3, 1.2, 40.0
     model = problem.model
@@ -110,14 +96,13 @@ def test_compiled_solves_agree_with_the_reference(name, solver, options, nominal
                          eigenvalues=True)
     ref = solve_horizon(problem, 0.01, 0.012, x_nom, X0=X0, solver=solver, options=options,
                         eigenvalues=True, backend="numpy")
-    assert (fast.backend, ref.backend) == ("numba", "numpy")
+    assert (fast.backend, ref.backend) == ("c", "numpy")
     assert fast.status == ref.status and fast.iterations == ref.iterations, (fast.message, ref.message)
     assert fast.status != "diverged"
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
     close(fast.lambda_, ref.lambda_)
     np.testing.assert_allclose(fast.grad_norm[0], ref.grad_norm[0], rtol=1e-12)
     np.testing.assert_allclose(fast.residuals, ref.residuals, rtol=0, atol=1e-12)
-    # the kernel takes the eigenvalues of J permuted to the banded order
     np.testing.assert_allclose(fast.eig_max, ref.eig_max, rtol=1e-8)
     if solver == "fpt":
         close(fast.X, ref.X)
@@ -131,8 +116,8 @@ def test_a_member_other_than_van_der_pol_is_really_compiled(name, nominal):
     problem = HorizonProblem(MEMBERS[name])
     x_nom = nominal.window(0, 10)
     for solver in ("fpt", "newton"):
-        assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver).backend == "numba"
-        assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver, backend="numba").backend == "numba"
+        assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver).backend == "c"
+        assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver, backend="c").backend == "c"
 
 
 def test_which_models_take_the_compiled_path():
@@ -140,51 +125,43 @@ def test_which_models_take_the_compiled_path():
         pass
 
     tweaked = Tweaked({"x": -1.0}, {"1": 1.0})
+    solver = FPTSolver()
     for model, compiled in ((preset("approx"), True), (MEMBERS["coupled"], True), (tweaked, False)):
-        assert _use_kernels(HorizonProblem(model), "auto") is compiled
-        assert not _use_kernels(HorizonProblem(model), "numpy")
+        assert _use_core(HorizonProblem(model), "auto", solver) is compiled
+        assert not _use_core(HorizonProblem(model), "numpy", solver)
     with pytest.raises(ValueError, match="needs an AffineModel or VanDerPol model, got Tweaked"):
-        _use_kernels(HorizonProblem(tweaked), "numba")
+        _use_core(HorizonProblem(tweaked), "c", solver)
 
 
-def test_van_der_pol_runs_the_kernels_as_its_affine_member():
+def test_van_der_pol_runs_the_core_as_its_affine_member():
     vdp = preset("approx")
-    np.testing.assert_array_equal(_kernel_config(HorizonProblem(vdp)),
-                                  _kernel_config(HorizonProblem(vdp.as_affine())))
-    cfg = _kernel_config(HorizonProblem(vdp))
-    assert cfg[_kernels.TRIG] == cfg[_kernels.TANH] == cfg[_kernels.GVAR] == 0.0
-    assert cfg[_kernels.SHAPE9] == 1.0
-    assert cfg[_kernels.G0] == vdp.e / vdp.m
+    a, b = (core.problem_struct(HorizonProblem(m)) for m in (vdp, vdp.as_affine()))
+    assert bytes(a) == bytes(b)
+    assert a.model.g[0] == vdp.e / vdp.m and not any(a.model.g[1:])
+    assert core.is_eq9(vdp)
 
 
 @pytest.mark.parametrize("name", sorted(MEMBERS))
-def test_the_path_of_eq9s_shape_gives_the_values_of_the_general_path(name):
+def test_the_evaluation_of_eq9s_shape_gives_the_values_of_the_general_one(name):
     """A member of eq. (9)'s shape runs a shorter evaluation of f: the same sums without
     their zero terms, so bit for bit the values of the general polynomial."""
     problem = HorizonProblem(MEMBERS[name], G=12, terminal_weight=0.5)
-    cfg = _kernel_config(problem)
     model = problem.model
     terms = set((model.as_affine() if hasattr(model, "as_affine") else model).f_terms)
-    in_shape = (terms <= {"1", "x", "v", "x^3", "x^2*v"} and cfg[_kernels.TRIG] == 0.0
-                and cfg[_kernels.TANH] == 0.0 and cfg[_kernels.GVAR] == 0.0)
-    assert cfg[_kernels.SHAPE9] == float(in_shape)
-    general = cfg.copy()
-    general[_kernels.SHAPE9] = 0.0
-    n, m = problem.n_unknowns, problem.m
+    g_terms = set((model.as_affine() if hasattr(model, "as_affine") else model).g_terms)
+    in_shape = terms <= {"1", "x", "v", "x^3", "x^2*v"} and g_terms <= {"1"}
+    assert core.is_eq9(model) == in_shape
+    if not in_shape:
+        return
     for _ in range(3):
         X, x1, x2, x_nom = random_horizon(problem)
-        out = []
-        for c in (cfg, general):
-            g = np.empty(n)
-            co = np.empty((_kernels.N_COEFFICIENTS, m))
-            _kernels._gradient_coefficients(X, x1, x2, x_nom, c, g, co, True)
-            out.append((g, co))
-        np.testing.assert_array_equal(out[0][0], out[1][0])
-        np.testing.assert_array_equal(out[0][1], out[1][1])
+        y = RNG.normal(size=problem.n_unknowns)
+        short, general = (core.pieces(problem, X, x1, x2, x_nom, y, eq9=e) for e in (True, False))
+        for key in ("g_fpt", "g", "co", "hy", "band", "residuals"):
+            np.testing.assert_array_equal(short[key], general[key], err_msg=key)
 
 
 def test_the_shape_of_eq9_takes_its_path_for_members_outside_van_der_pol():
     inside = AffineModel({"1": 0.3, "x": -2.0, "x^3": -0.1}, {"1": 0.5})
     outside = AffineModel({"x": -2.0, "x*v": 0.1}, {"1": 0.5})
-    assert _kernel_config(HorizonProblem(inside))[_kernels.SHAPE9] == 1.0
-    assert _kernel_config(HorizonProblem(outside))[_kernels.SHAPE9] == 0.0
+    assert core.is_eq9(inside) and not core.is_eq9(outside)
