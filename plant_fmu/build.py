@@ -33,10 +33,14 @@ __all__ = ["BuildError", "build", "build_model", "build_library", "default_cache
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 GLUE_DIR = PACKAGE_DIR / "sources"
-GLUE_FILES = ("fmi_glue.c", "model.h")
 VANDERPOL_DIR = PACKAGE_DIR / "models" / "vanderpol"
 #: The FMI versions the build step writes.
 FMI_VERSIONS = (2, 3)
+#: The files of ``GLUE_DIR`` each FMI version's FMU is built from and carries in
+#: ``sources/``: the glue's C files (compiled, in this order, before the model's) and
+#: its headers.
+GLUE_FILES = {version: (*modeltable.GLUE_SOURCES[version], *modeltable.GLUE_HEADERS)
+              for version in FMI_VERSIONS}
 
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
           "-Wextra")
@@ -226,7 +230,7 @@ def cache_key(table: ModelTable, fmi_version: int, compiler: tuple[str, ...], he
     add("compiler-version", _compiler_identity(compiler).encode())
     add("cflags", " ".join(CFLAGS).encode())
     add("platform", _platform_dir(fmi_version).encode())
-    for name in GLUE_FILES:
+    for name in GLUE_FILES[fmi_version]:
         add(f"glue/{name}", (GLUE_DIR / name).read_bytes())
     for path in _model_files(table):
         add(f"model/{path.name}", path.read_bytes())
@@ -243,12 +247,12 @@ def _write_tree(table: ModelTable, fmi_version: int, tree: Path, token: str) -> 
     (tree / "modelDescription.xml").write_text(
         modeltable.model_description_xml(table, fmi_version, token), encoding="utf-8"
     )
-    (src / "model_variables.h").write_text(
+    (src / modeltable.VARIABLES_HEADER).write_text(
         modeltable.variables_header(table, fmi_version, token), encoding="utf-8"
     )
     if fmi_version == 3:
         (src / "buildDescription.xml").write_text(modeltable.build_description_xml(table), encoding="utf-8")
-    for name in GLUE_FILES:
+    for name in GLUE_FILES[fmi_version]:
         shutil.copyfile(GLUE_DIR / name, src / name)
     for path in sorted(_c_files(table)):
         shutil.copyfile(path, src / path.name)
@@ -260,7 +264,7 @@ def _compile(compiler: tuple[str, ...], headers: Path, table: ModelTable, fmi_ve
     bindir = tree / "binaries" / _platform_dir(fmi_version)
     bindir.mkdir(parents=True)
     lib = bindir / (table.name + _shared_lib_suffix())
-    sources = [str(src / "fmi_glue.c"), *(str(src / Path(s).name) for s in table.sources)]
+    sources = [str(src / name) for name in modeltable.c_sources(table, fmi_version)]
     cmd = [*compiler, *CFLAGS, "-I", str(src), "-I", str(headers), *sources, "-o", str(lib), "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)

@@ -49,6 +49,7 @@ __all__ = [
     "load_table",
     "model_description_xml",
     "build_description_xml",
+    "c_sources",
     "variables_header",
 ]
 
@@ -61,6 +62,22 @@ GENERATION_TOOL = "fpt-cosim plant_fmu"
 DEFAULT_MAX_SUBSTEP = 1e-4
 
 TABLE_FILE = "variables.toml"
+#: The FMI glue (``plant_fmu/sources``) compiled into every FMU of an FMI version, in
+#: this order before the model's own sources: the instance, FMU states, Co-Simulation
+#: and Model Exchange (the same for both versions), then the version's entry points.
+GLUE_SOURCES = {
+    version: ("glue_instance.c", "glue_fmu_state.c", "glue_cosimulation.c",
+              "glue_model_exchange.c", f"fmi{version}_functions.c")
+    for version in (2, 3)
+}
+#: The glue's headers: the contract between glue and model, and the glue's own.
+GLUE_HEADERS = ("model.h", "glue.h")
+#: The generated header of every build (``variables_header``).
+VARIABLES_HEADER = "model_variables.h"
+#: File names a model folder's sources cannot have: every FMU's ``sources/`` holds
+#: these.
+RESERVED_FILES = frozenset({*(f for files in GLUE_SOURCES.values() for f in files),
+                            *GLUE_HEADERS, VARIABLES_HEADER})
 #: The header of a discrete model's memory (``[model] kind = "discrete"``).
 MEMORY_FILE = "model_memory.h"
 #: Values of ``[model] kind``.
@@ -282,8 +299,9 @@ def load_table(model_dir: str | Path) -> ModelTable:
     for src in sources:
         if not (model_dir / src).is_file():
             raise fail(f"source file {src!r} not found in {model_dir}")
-        if src in ("fmi_glue.c", "model.h", "model_variables.h"):
-            raise fail(f"source file name {src!r} is reserved for the glue")
+        if Path(src).name in RESERVED_FILES:
+            raise fail(f"source file {src!r}: the name {Path(src).name!r} is reserved for the glue "
+                       f"(reserved: {', '.join(sorted(RESERVED_FILES))}); rename it")
 
     experiment = {k: float(v) for k, v in data.get("experiment", {}).items()}
     unknown = set(experiment) - {"start", "stop", "step", "tolerance"}
@@ -518,7 +536,7 @@ def _common_header(table: ModelTable) -> dict[str, str]:
 
 
 def _fmi2_xml(table: ModelTable, token: str) -> str:
-    files = "".join(f'<File name="{s}"/>' for s in _c_sources(table))
+    files = "".join(f'<File name="{s}"/>' for s in c_sources(table, 2))
     caps = dict(
         modelIdentifier=table.name,
         canGetAndSetFMUstate="true",
@@ -663,13 +681,15 @@ def _dependencies(table: ModelTable, var: Variable, ref) -> str:
     return f' dependencies="{" ".join(str(ref(v)) for v in inputs)}"'
 
 
-def _c_sources(table: ModelTable) -> list[str]:
-    return ["fmi_glue.c", *table.sources]
+def c_sources(table: ModelTable, fmi_version: int) -> list[str]:
+    """The C files of an FMU's ``sources/`` that make its binary, in compile order:
+    the glue's, then the model's (the list in the model or build description)."""
+    return [*GLUE_SOURCES[fmi_version], *(Path(src).name for src in table.sources)]
 
 
 def build_description_xml(table: ModelTable) -> str:
     """``sources/buildDescription.xml`` (FMI 3.0) so importers can rebuild."""
-    files = "\n".join(f'      <SourceFile name="{s}"/>' for s in _c_sources(table))
+    files = "\n".join(f'      <SourceFile name="{s}"/>' for s in c_sources(table, 3))
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         '<fmiBuildDescription fmiVersion="3.0">\n'
@@ -784,7 +804,7 @@ def variables_header(table: ModelTable, fmi_version: int, token: str) -> str:
     a(f"#define MODEL_STATE_ARRAY_SIZE {n}")
     a(f"#define MODEL_INDICATOR_ARRAY_SIZE {max(len(table.event_indicators), 1)}")
     a("")
-    a("#ifdef MODEL_GLUE  /* the access table, for fmi_glue.c only */")
+    a("#ifdef MODEL_GLUE  /* the access table, for the glue's variable access only */")
     a("")
     a("static const ModelVariableInfo MODEL_VARIABLE_INFO[MODEL_N_VARIABLES] = {")
     for v in table.variables:

@@ -1,11 +1,13 @@
 /*
- * The contract between a model and the FMI glue (fmi_glue.c).
+ * The contract between a model and the FMI glue (the other files of this
+ * folder; glue.h lists them).
  *
  * A model is a plain C file that fills in the functions declared here. It
  * sees only its own variables (the ModelVariables struct generated from its
  * variable table into model_variables.h) and plain C types: no fmi2/fmi3
  * symbol appears in model code, so the same equations serve FMI 2.0 and 3.0,
- * Co-Simulation and Model Exchange.
+ * Co-Simulation and Model Exchange. Names beginning with glue_ belong to the
+ * glue, which shares them between its files.
  */
 #ifndef FPT_MODEL_H
 #define FPT_MODEL_H

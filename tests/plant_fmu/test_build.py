@@ -269,13 +269,36 @@ def test_fmu_holds_binary_and_complete_sources(fmu_paths, version):
     fmu = fmu_paths["vanderpol", version]
     md = read_model_description(str(fmu))
     files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert files == ["fmi_glue.c", "model.c"]
+    assert files == [*modeltable.GLUE_SOURCES[version], "model.c"]
+    assert f"fmi{version}_functions.c" in files  # the entry points of this version only
+    assert not any(f.startswith(f"fmi{5 - version}") for f in files)
     with zipfile.ZipFile(fmu) as zf:
         names = set(zf.namelist())
     platform = fmpy.platform if version == 2 else fmpy.platform_tuple
     assert f"binaries/{platform}/vanderpol.so" in names or sys.platform != "linux"
-    assert {f"sources/{f}" for f in files} | {"sources/model.h", "sources/model_variables.h"} <= names
+    headers = {"sources/model.h", "sources/glue.h", "sources/model_variables.h"}
+    assert {f"sources/{f}" for f in files} | headers <= names
     assert ("sources/buildDescription.xml" in names) == (version == 3)
+
+
+def test_every_file_of_the_glue_goes_into_an_fmu():
+    """No file in plant_fmu/sources is left out of the builds (nor listed without existing)."""
+    on_disk = {p.name for p in builder.GLUE_DIR.iterdir() if p.suffix in (".c", ".h")}
+    assert on_disk == {f for version in plant_fmu.FMI_VERSIONS for f in builder.GLUE_FILES[version]}
+    shared = set(builder.GLUE_FILES[2]) & set(builder.GLUE_FILES[3])
+    assert on_disk - shared == {"fmi2_functions.c", "fmi3_functions.c"}
+
+
+@pytest.mark.parametrize("name", ["glue_instance.c", "sub/fmi3_functions.c"])
+def test_a_model_source_with_the_name_of_a_glue_file_is_a_table_error(tmp_path, name):
+    model = tmp_path / "msd"
+    shutil.copytree(MODELS / "msd", model)
+    (model / name).parent.mkdir(exist_ok=True)
+    (model / name).write_text("/* would replace the glue's file of that name in sources/ */\n")
+    table = model / "variables.toml"
+    table.write_text(table.read_text().replace('sources = ["model.c"]', f'sources = ["model.c", "{name}"]'))
+    with pytest.raises(modeltable.TableError, match=f"{Path(name).name!r} is reserved for the glue"):
+        modeltable.load_table(model)
 
 
 @pytest.mark.parametrize("version", [2, 3])
