@@ -15,6 +15,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 import plant_fmu
+from conftest import TEST_MODELS
 from cosim import cli
 from plant_fmu import BuildError, modeltable
 
@@ -287,6 +288,19 @@ def test_every_file_of_the_glue_goes_into_an_fmu():
     assert on_disk == {f for version in plant_fmu.FMI_VERSIONS for f in builder.GLUE_FILES[version]}
     shared = set(builder.GLUE_FILES[2]) & set(builder.GLUE_FILES[3])
     assert on_disk - shared == {"fmi2_functions.c", "fmi3_functions.c"}
+
+
+@pytest.mark.parametrize("model", ["vanderpol", *TEST_MODELS])
+@pytest.mark.parametrize("version", [2, 3])
+def test_every_listed_source_is_in_the_fmu(fmu_paths, model, version):
+    """The model (or build) description names files of sources/, as the build copied
+    them (msd_int's "../msd/model.c" is sources/model.c)."""
+    fmu = fmu_paths[model, version]
+    files = read_model_description(str(fmu)).buildConfigurations[0].sourceFileSets[0].sourceFiles
+    with zipfile.ZipFile(fmu) as zf:
+        names = set(zf.namelist())
+    assert files[:len(modeltable.GLUE_SOURCES[version])] == list(modeltable.GLUE_SOURCES[version])
+    assert {f"sources/{f}" for f in files} <= names
 
 
 @pytest.mark.parametrize("name", ["glue_instance.c", "sub/fmi3_functions.c"])
