@@ -74,8 +74,8 @@ GLUE_SOURCES = {
 GLUE_HEADERS = ("model.h", "glue.h")
 #: The generated header of every build (``variables_header``).
 VARIABLES_HEADER = "model_variables.h"
-#: File names a model folder's sources cannot have: every FMU's ``sources/`` holds
-#: these.
+#: File names a model folder's sources and headers cannot have: every FMU's
+#: ``sources/`` holds these.
 RESERVED_FILES = frozenset({*(f for files in GLUE_SOURCES.values() for f in files),
                             *GLUE_HEADERS, VARIABLES_HEADER})
 #: The header of a discrete model's memory (``[model] kind = "discrete"``).
@@ -302,6 +302,10 @@ def load_table(model_dir: str | Path) -> ModelTable:
         if Path(src).name in RESERVED_FILES:
             raise fail(f"source file {src!r}: the name {Path(src).name!r} is reserved for the glue "
                        f"(reserved: {', '.join(sorted(RESERVED_FILES))}); rename it")
+    clashes = sorted(h.name for h in model_dir.glob("*.h") if h.name in RESERVED_FILES)
+    if clashes:
+        raise fail(f"header {clashes[0]!r} of the model folder: the name {clashes[0]!r} is reserved "
+                   f"for the glue (reserved: {', '.join(sorted(RESERVED_FILES))}); rename it")
 
     experiment = {k: float(v) for k, v in data.get("experiment", {}).items()}
     unknown = set(experiment) - {"start", "stop", "step", "tolerance"}

@@ -303,14 +303,19 @@ def test_every_listed_source_is_in_the_fmu(fmu_paths, model, version):
     assert {f"sources/{f}" for f in files} <= names
 
 
-@pytest.mark.parametrize("name", ["glue_instance.c", "sub/fmi3_functions.c"])
-def test_a_model_source_with_the_name_of_a_glue_file_is_a_table_error(tmp_path, name):
+@pytest.mark.parametrize("name, kind", [("glue_instance.c", "source"), ("sub/fmi3_functions.c", "source"),
+                                        ("glue.h", "header"), ("model.h", "header"),
+                                        ("model_variables.h", "header")])
+def test_a_model_file_with_the_name_of_a_glue_file_is_a_table_error(tmp_path, name, kind):
+    """It would replace the glue's file of that name in sources/ (headers are copied
+    whether listed or not)."""
     model = tmp_path / "msd"
     shutil.copytree(MODELS / "msd", model)
     (model / name).parent.mkdir(exist_ok=True)
-    (model / name).write_text("/* would replace the glue's file of that name in sources/ */\n")
-    table = model / "variables.toml"
-    table.write_text(table.read_text().replace('sources = ["model.c"]', f'sources = ["model.c", "{name}"]'))
+    (model / name).write_text("/* not the glue's */\n")
+    if kind == "source":
+        table = model / "variables.toml"
+        table.write_text(table.read_text().replace('sources = ["model.c"]', f'sources = ["model.c", "{name}"]'))
     with pytest.raises(modeltable.TableError, match=f"{Path(name).name!r} is reserved for the glue"):
         modeltable.load_table(model)
 
