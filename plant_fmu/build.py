@@ -33,14 +33,14 @@ __all__ = ["BuildError", "build", "build_model", "build_library", "default_cache
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 GLUE_DIR = PACKAGE_DIR / "sources"
-VANDERPOL_DIR = PACKAGE_DIR / "models" / "vanderpol"
-#: The FMI versions the build step writes.
-FMI_VERSIONS = (2, 3)
 #: The files of ``GLUE_DIR`` each FMI version's FMU is built from and carries in
 #: ``sources/``: the glue's C files (compiled, in this order, before the model's) and
 #: its headers.
-GLUE_FILES = {version: (*modeltable.GLUE_SOURCES[version], *modeltable.GLUE_HEADERS)
-              for version in FMI_VERSIONS}
+GLUE_FILES = {version: (*sources, *modeltable.GLUE_HEADERS)
+              for version, sources in modeltable.GLUE_SOURCES.items()}
+VANDERPOL_DIR = PACKAGE_DIR / "models" / "vanderpol"
+#: The FMI versions the build step writes.
+FMI_VERSIONS = (2, 3)
 
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
           "-Wextra")
