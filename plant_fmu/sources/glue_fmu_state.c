@@ -46,21 +46,24 @@ static Snapshot *as_snapshot(Instance *inst, void *ptr, const char *fname)
     return snap;
 }
 
+/* The snapshot to write into: the importer's (`existing`, checked) or a new
+ * one; NULL (logged) if `existing` is not a snapshot or memory ran out. */
+static Snapshot *reuse_or_new(Instance *inst, void *existing, const char *fname)
+{
+    Snapshot *snap;
+    if (existing) return as_snapshot(inst, existing, fname);
+    snap = (Snapshot *)calloc(1, sizeof(Snapshot));
+    if (!snap) LOG_ERR(inst, "%s: out of memory", fname);
+    return snap;
+}
+
 Status glue_get_state(Instance *inst, void **state)
 {
     Snapshot *snap;
     CHECK_INSTANCE(inst);
     CHECK_NOT_NULL(inst, state, "getFMUState");
-    if (*state) {
-        snap = as_snapshot(inst, *state, "getFMUState");
-        if (!snap) return ST_ERROR;
-    } else {
-        snap = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (!snap) {
-            LOG_ERR(inst, "getFMUState: out of memory");
-            return ST_ERROR;
-        }
-    }
+    snap = reuse_or_new(inst, *state, "getFMUState");
+    if (!snap) return ST_ERROR;
     snap->magic = SNAPSHOT_MAGIC;
     snap->interface = inst->interface;
     snap->mode = inst->mode;
@@ -162,16 +165,8 @@ Status glue_deserialize(Instance *inst, const unsigned char *buf, size_t size, v
         LOG_ERR(inst, "deserializeFMUState: the state was serialised by another FMU (token %s)", hdr.token);
         return ST_ERROR;
     }
-    if (*state) {
-        snap = as_snapshot(inst, *state, "deserializeFMUState");
-        if (!snap) return ST_ERROR;
-    } else {
-        snap = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (!snap) {
-            LOG_ERR(inst, "deserializeFMUState: out of memory");
-            return ST_ERROR;
-        }
-    }
+    snap = reuse_or_new(inst, *state, "deserializeFMUState");
+    if (!snap) return ST_ERROR;
     snap->magic = SNAPSHOT_MAGIC;
     snap->interface = hdr.interface;
     snap->mode = hdr.mode;
