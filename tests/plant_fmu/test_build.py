@@ -15,6 +15,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 import plant_fmu
+from conftest import TEST_MODELS
 from cosim import cli
 from plant_fmu import BuildError, modeltable
 
@@ -269,13 +270,54 @@ def test_fmu_holds_binary_and_complete_sources(fmu_paths, version):
     fmu = fmu_paths["vanderpol", version]
     md = read_model_description(str(fmu))
     files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert files == ["fmi_glue.c", "model.c"]
+    assert files == [*modeltable.GLUE_SOURCES[version], "model.c"]
+    assert f"fmi{version}_functions.c" in files  # the entry points of this version only
+    assert not any(f.startswith(f"fmi{5 - version}") for f in files)
     with zipfile.ZipFile(fmu) as zf:
         names = set(zf.namelist())
     platform = fmpy.platform if version == 2 else fmpy.platform_tuple
     assert f"binaries/{platform}/vanderpol.so" in names or sys.platform != "linux"
-    assert {f"sources/{f}" for f in files} | {"sources/model.h", "sources/model_variables.h"} <= names
+    headers = {"sources/model.h", "sources/glue.h", "sources/model_variables.h"}
+    assert {f"sources/{f}" for f in files} | headers <= names
     assert ("sources/buildDescription.xml" in names) == (version == 3)
+
+
+def test_every_file_of_the_glue_goes_into_an_fmu():
+    """No file in plant_fmu/sources is left out of the builds (nor listed without existing)."""
+    on_disk = {p.name for p in builder.GLUE_DIR.iterdir() if p.suffix in (".c", ".h")}
+    assert on_disk == {f for version in plant_fmu.FMI_VERSIONS for f in builder.GLUE_FILES[version]}
+    shared = set(builder.GLUE_FILES[2]) & set(builder.GLUE_FILES[3])
+    assert on_disk - shared == {"fmi2_functions.c", "fmi3_functions.c"}
+
+
+@pytest.mark.parametrize("model", ["vanderpol", *TEST_MODELS])
+@pytest.mark.parametrize("version", [2, 3])
+def test_every_listed_source_is_in_the_fmu(fmu_paths, model, version):
+    """The model (or build) description names files of sources/, as the build copied
+    them (msd_int's "../msd/model.c" is sources/model.c)."""
+    fmu = fmu_paths[model, version]
+    files = read_model_description(str(fmu)).buildConfigurations[0].sourceFileSets[0].sourceFiles
+    with zipfile.ZipFile(fmu) as zf:
+        names = set(zf.namelist())
+    assert files[:len(modeltable.GLUE_SOURCES[version])] == list(modeltable.GLUE_SOURCES[version])
+    assert {f"sources/{f}" for f in files} <= names
+
+
+@pytest.mark.parametrize("name, kind", [("glue_instance.c", "source"), ("sub/fmi3_functions.c", "source"),
+                                        ("glue.h", "header"), ("model.h", "header"),
+                                        ("model_variables.h", "header")])
+def test_a_model_file_with_the_name_of_a_glue_file_is_a_table_error(tmp_path, name, kind):
+    """It would replace the glue's file of that name in sources/ (headers are copied
+    whether listed or not)."""
+    model = tmp_path / "msd"
+    shutil.copytree(MODELS / "msd", model)
+    (model / name).parent.mkdir(exist_ok=True)
+    (model / name).write_text("/* not the glue's */\n")
+    if kind == "source":
+        table = model / "variables.toml"
+        table.write_text(table.read_text().replace('sources = ["model.c"]', f'sources = ["model.c", "{name}"]'))
+    with pytest.raises(modeltable.TableError, match=f"{Path(name).name!r} is reserved for the glue"):
+        modeltable.load_table(model)
 
 
 @pytest.mark.parametrize("version", [2, 3])
