@@ -8,7 +8,7 @@ definition (in the order of the dict).
 The NaN rule, the same for every metric:
 
 * **Closed-loop signals** (the errors ``*_track_err``, ``*_plan_err``,
-  ``*_nominal_err`` and ``peak_force``) are over the recorded steps; a
+  ``*_nominal_err``, ``peak_force`` and ``rms_force``) are over the recorded steps; a
   non-finite sample (a diverged run) counts as infinitely large, so it makes
   their max and RMS ``inf``.
 * **Statistics of diagnostics** (||grad Psi||, residuals, eigenvalues, planned
@@ -21,6 +21,12 @@ The NaN rule, the same for every metric:
 The helpers :func:`abs_error`, :func:`peak`, :func:`rms` and
 :func:`finite_stat` apply the rule; claims that need the same quantities over a
 part of a run (after the tracker's switch-on, the second half) use them.
+
+The same rule holds for the other quantities computed here: the cost of eq.
+(10a) along a run or over a plan (:func:`closed_loop_cost`, :func:`plan_cost`;
+a non-finite term makes it ``inf``, nothing recorded NaN) and the summary of a
+run's comparison with the exact solution of its horizons
+(:func:`comparison_metrics`, :data:`COMPARISON_METRICS`).
 """
 
 from __future__ import annotations
@@ -32,7 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Metric", "METRICS", "UNITS", "run_metrics", "column", "abs_error", "peak", "rms",
-           "finite_stat", "roughness", "executed"]
+           "finite_stat", "roughness", "executed", "COST_WEIGHTS", "horizon_cost",
+           "closed_loop_cost", "plan_cost", "relative_difference", "COMPARISON_METRICS",
+           "comparison_metrics"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("rms_nominal_err", "m", "RMS of x - x_nom"),
     Metric("max_nominal_err", "m", "max |x - x_nom|"),
     Metric("peak_force", "N", "max |u| of the applied force"),
+    Metric("rms_force", "N", "RMS of the applied force u"),
     Metric("peak_planned_u", "N", "max |u_j| over every planned control"),
     Metric("peak_lambda", "", "max |lambda_j| over every plan's multipliers"),
     Metric("saturated_steps", "", "number of steps whose force was clipped to the force limits"),
@@ -214,6 +223,7 @@ def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime)
         "rms_plan_err": rms(plan), "max_plan_err": peak(plan),
         "rms_nominal_err": rms(nominal), "max_nominal_err": peak(nominal),
         "peak_force": peak(abs_error(force)),
+        "rms_force": rms(abs_error(force)),
         "peak_planned_u": _max_abs(u_plan),
         "peak_lambda": _max_abs(lam_plan),
         "saturated_steps": int(np.sum(column(steps, "saturated") > 0)),
@@ -254,3 +264,108 @@ def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime)
     for s in ("converged", "max_iter", "diverged", "singular"):
         m[f"horizons_{s}"] = status.count(s)
     return m
+
+
+# ------------------------------------------------------------ the cost of eq. (10a)
+#: The weights of the cost of eq. (10a) by their scenario names (``horizon.<name>``):
+#: A_x (m), alpha_x, A_u (N), alpha_u, B_u.
+COST_WEIGHTS = ("a_x", "alpha_x", "a_u", "alpha_u", "b_u")
+
+
+def horizon_cost(x, x_nom, u, weights: Mapping[str, float]) -> float:
+    """The tracking and control terms of eq. (10a),
+    ``sum_j |(x^N_j - x_j)/A_x|^alpha_x + B_u sum_j |u_j/A_u|^alpha_u``
+    (no multiplier term), with ``weights`` keyed by :data:`COST_WEIGHTS`;
+    positions in m, forces in N. A non-finite term (a diverged sample) makes
+    it inf; nothing to sum gives NaN."""
+    x, x_nom, u = (np.asarray(a, dtype=float) for a in (x, x_nom, u))
+    if x.size == 0 and u.size == 0:
+        return math.nan
+    with np.errstate(over="ignore", invalid="ignore"):
+        track = np.abs((x_nom - x) / weights["a_x"]) ** weights["alpha_x"]
+        force = np.abs(u / weights["a_u"]) ** weights["alpha_u"]
+    if not (np.all(np.isfinite(track)) and np.all(np.isfinite(force))):
+        return math.inf
+    return float(np.sum(track) + weights["b_u"] * np.sum(force))
+
+
+def closed_loop_cost(steps: Mapping[str, np.ndarray], weights: Mapping[str, float]) -> float:
+    """The horizon cost of eq. (10a) summed along the realised trajectory:
+    :func:`horizon_cost` of the recorded x, x_nom and applied u of every step
+    (``weights`` may be another run's, so that runs planned with other weights
+    compare on one scale). A run that stopped early counts the steps it made."""
+    x, x_nom, u = column(steps, "x"), column(steps, "x_nom"), column(steps, "u")
+    n = min(x.size, x_nom.size, u.size)
+    return horizon_cost(x[:n], x_nom[:n], u[:n], weights)
+
+
+def plan_cost(x_plan, u_plan, x_nom, weights: Mapping[str, float]) -> float:
+    """The cost of eq. (10a) of one plan: :func:`horizon_cost` over its
+    positions x_3..x_G against the nominal window (x_1, x_2 are given, not
+    planned) and its controls u_1..u_{G-2}."""
+    return horizon_cost(np.asarray(x_plan, dtype=float)[2:], np.asarray(x_nom, dtype=float)[2:],
+                        u_plan, weights)
+
+
+def relative_difference(a, b):
+    """(a - b) / |b| elementwise (|b| floored at 1e-300, so b = 0 gives a huge
+    number rather than a division by zero)."""
+    return (np.asarray(a, dtype=float) - b) / np.maximum(np.abs(b), 1e-300)
+
+
+# ------------------------------------------- the plans against the exact solution
+#: The summary of a run's comparison with the exact solution of its horizons
+#: (:func:`comparison_metrics`, from the columns of ``exact_comparison.csv``).
+COMPARISON_METRICS: tuple[Metric, ...] = (
+    Metric("optimality_gap", "",
+           "sum |cost_plan - cost_exact| / sum |cost_exact| over the compared horizons (0 when "
+           "both are 0, inf when only the exact cost is)"),
+    Metric("optimality_gap_propagated", "",
+           "sum (cost_propagated - cost_exact) / sum |cost_exact|: the excess cost of the "
+           "trajectory the recorded controls give (0 when the exact costs sum to 0)"),
+    Metric("plan_distance_median", "m", "median over compared horizons of max |x_plan - x_exact|"),
+    Metric("plan_distance_max", "m", "largest max |x_plan - x_exact| of a compared horizon"),
+    Metric("residual_plan_max", "m", "max |c_j| of the recorded plans compared"),
+    Metric("residual_exact_max", "m", "max |c_j| of the exact solutions"),
+    Metric("grad_plan_median", "", "median ||grad Psi|| of the recorded plans compared"),
+    Metric("grad_exact_median", "", "median ||grad Psi|| of the exact solutions"),
+    Metric("horizons_compared", "", "number of horizons compared"),
+    Metric("nlp_horizons", "", "number of compared horizons also solved by the NLP solver"),
+    Metric("nlp_cost_rel_diff_max", "",
+           "largest |cost_nlp - cost_exact| / |cost_exact| of those horizons"),
+    Metric("nlp_plan_distance_max", "m", "largest max |x_plan - x_nlp| of those horizons"),
+)
+
+
+def comparison_metrics(cmp: Mapping[str, np.ndarray]) -> dict[str, float | int]:
+    """Every metric of :data:`COMPARISON_METRICS` of the comparison columns
+    ``cmp`` (``cost_plan``, ``cost_exact``, ``cost_propagated``,
+    ``plan_distance``, ``residual_*``, ``grad_*``, ``cost_nlp``,
+    ``plan_distance_nlp``, one entry per compared horizon). The statistics
+    ignore non-finite entries (the NaN rule of the diagnostics); the NLP
+    columns are NaN on the horizons it did not solve."""
+    plan, exact, prop = (column(cmp, c) for c in ("cost_plan", "cost_exact", "cost_propagated"))
+    total = float(np.sum(np.abs(exact)))
+    if total > 0:
+        gap = float(np.sum(np.abs(plan - exact))) / total
+        gap_prop = float(np.sum(prop - exact)) / total
+    else:
+        gap = 0.0 if np.allclose(plan, 0.0) else math.inf
+        gap_prop = 0.0
+    nlp = column(cmp, "cost_nlp")
+    solved = np.isfinite(nlp)
+    return {
+        "optimality_gap": gap, "optimality_gap_propagated": gap_prop,
+        "plan_distance_median": finite_stat(np.median, column(cmp, "plan_distance")),
+        "plan_distance_max": finite_stat(np.max, column(cmp, "plan_distance")),
+        "residual_plan_max": finite_stat(np.max, column(cmp, "residual_plan")),
+        "residual_exact_max": finite_stat(np.max, column(cmp, "residual_exact")),
+        "grad_plan_median": finite_stat(np.median, column(cmp, "grad_plan")),
+        "grad_exact_median": finite_stat(np.median, column(cmp, "grad_exact")),
+        "horizons_compared": int(exact.size),
+        "nlp_horizons": int(np.sum(solved)),
+        "nlp_cost_rel_diff_max": finite_stat(
+            np.max, np.abs(relative_difference(nlp[solved], exact[solved]))),
+        "nlp_plan_distance_max": finite_stat(np.max,
+                                             column(cmp, "plan_distance_nlp")[solved]),
+    }

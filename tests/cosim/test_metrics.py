@@ -17,7 +17,7 @@ DT = 1e-3
 COUNTS = {"deadline_misses", "realtime_misses", "saturated_steps", "n_steps", "n_horizons",
           "horizons_converged", "horizons_max_iter", "horizons_diverged", "horizons_singular"}
 SIGNALS = {"rms_track_err", "max_track_err", "rms_plan_err", "max_plan_err",
-           "rms_nominal_err", "max_nominal_err", "peak_force"}
+           "rms_nominal_err", "max_nominal_err", "peak_force", "rms_force"}
 
 
 def _steps(**cols):
@@ -76,7 +76,7 @@ def test_normal_run():
     assert m["rms_track_err"] == pytest.approx(math.sqrt((0.09 + 0.16) / 4))
     assert m["max_plan_err"] == pytest.approx(0.2) and m["max_nominal_err"] == pytest.approx(0.3)
     assert m["rms_plan_err"] == pytest.approx(math.sqrt(0.06 / 4))
-    assert m["peak_force"] == 5.0
+    assert m["peak_force"] == 5.0 and m["rms_force"] == pytest.approx(math.sqrt(30.0 / 4))
     assert m["peak_planned_u"] == 9.5 and m["peak_lambda"] == 4.75
     assert m["roughness_u_plan"] == pytest.approx(metrics.roughness([1.0, -2.0, 3.0, 4.0]))
     assert m["grad_norm_first_h1"] == 15.0 and m["grad_norm_last_h1"] == 0.15
@@ -104,7 +104,7 @@ def test_a_diverged_sample_makes_the_errors_infinite_and_diagnostics_ignore_it(b
     detail = {"u": np.array([[1.0, bad], [2.0, 3.0]]), "lambda_": np.array([[bad, -4.0]])}
     m = run_metrics(steps, horizons, detail, dt=DT, wall_time=1.0)
     for k in ("rms_track_err", "max_track_err", "rms_nominal_err", "max_nominal_err",
-              "peak_force"):
+              "peak_force", "rms_force"):
         assert m[k] == math.inf, k
     assert m["max_plan_err"] == pytest.approx(0.1)          # x_opt stayed finite
     assert m["grad_norm_first_median"] == 10.0 and m["grad_norm_last_median"] == 0.75
@@ -132,3 +132,71 @@ def test_run_json_and_the_folder_read_back_give_the_same_metrics(tmp_path):
     for k, v in result.summary.items():
         for got in (again, claimed, data.summary):
             assert got[k] == pytest.approx(v, rel=0, abs=0, nan_ok=True), k
+
+
+PAPER_WEIGHTS = dict(a_x=0.5, alpha_x=6.1, a_u=100.0, alpha_u=8.0, b_u=100.0)
+
+
+def test_closed_loop_cost_sums_the_horizon_cost_along_the_run():
+    x_nom = np.array([0.0, 1.0, 2.0, 3.0])
+    x = x_nom + [0.0, 0.1, -0.3, 0.2]
+    u = np.array([10.0, -50.0, 120.0, 0.0])
+    steps = _steps(x_nom=x_nom, x=x, u=u)
+    own = float(np.sum(np.abs((x_nom - x) / 0.5) ** 6.1) + 100.0 * np.sum(np.abs(u / 100.0) ** 8))
+    assert metrics.closed_loop_cost(steps, PAPER_WEIGHTS) == pytest.approx(own, rel=1e-14)
+    # other weights: the cost on that scale
+    w = dict(a_x=1.0, alpha_x=2.0, a_u=50.0, alpha_u=2.0, b_u=1.0)
+    other = float(np.sum((x_nom - x) ** 2) + np.sum((u / 50.0) ** 2))
+    assert metrics.closed_loop_cost(steps, w) == pytest.approx(other, rel=1e-14)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_the_cost_follows_the_nan_rule(bad):
+    diverged = _steps(x_nom=np.zeros(3), x=[0.0, bad, 0.1], u=np.ones(3))
+    assert metrics.closed_loop_cost(diverged, PAPER_WEIGHTS) == math.inf
+    assert math.isnan(metrics.closed_loop_cost(_steps(x=[], u=[]), PAPER_WEIGHTS))
+    assert metrics.plan_cost([0.0, 0.0, bad], [1.0], [0.0, 0.0, 0.0], PAPER_WEIGHTS) == math.inf
+
+
+def test_the_cost_of_a_plan_leaves_out_its_given_first_two_positions():
+    x_nom = np.array([0.0, 0.5, 1.0, 1.5])
+    x_plan = np.array([9.0, -9.0, 1.25, 1.0])          # x_1, x_2 far off: not counted
+    u = np.array([50.0, -100.0])
+    want = (0.25 / 0.5) ** 6.1 + (0.5 / 0.5) ** 6.1 + 100.0 * (0.5 ** 8 + 1.0)
+    assert metrics.plan_cost(x_plan, u, x_nom, PAPER_WEIGHTS) == pytest.approx(want, rel=1e-14)
+
+
+def _comparison(**cols):
+    n = len(next(iter(cols.values())))
+    base = {c: np.zeros(n) for c in ("cost_plan", "cost_exact", "cost_propagated",
+                                     "plan_distance", "residual_plan", "residual_exact",
+                                     "grad_plan", "grad_exact")}
+    base.update({"cost_nlp": np.full(n, np.nan), "plan_distance_nlp": np.full(n, np.nan)})
+    base.update({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+    return base
+
+
+def test_comparison_metrics():
+    cmp = _comparison(cost_plan=[1.1, 2.0, 3.3], cost_exact=[1.0, 2.0, 3.0],
+                      cost_propagated=[1.0, 2.2, 3.0], plan_distance=[1e-3, 5e-3, 2e-3],
+                      grad_exact=[1e-9, np.nan, 3e-9], cost_nlp=[np.nan, 2.002, np.nan],
+                      plan_distance_nlp=[np.nan, 4e-3, np.nan])
+    c = metrics.comparison_metrics(cmp)
+    assert list(c) == [m.name for m in metrics.COMPARISON_METRICS]
+    assert c["optimality_gap"] == pytest.approx(0.4 / 6.0, rel=1e-12)
+    assert c["optimality_gap_propagated"] == pytest.approx(0.2 / 6.0, rel=1e-12)
+    assert c["plan_distance_median"] == 2e-3 and c["plan_distance_max"] == 5e-3
+    assert c["grad_exact_median"] == pytest.approx(2e-9)        # the NaN left out
+    assert c["horizons_compared"] == 3 and c["nlp_horizons"] == 1
+    assert c["nlp_cost_rel_diff_max"] == pytest.approx(1e-3, rel=1e-9)
+    assert c["nlp_plan_distance_max"] == 4e-3
+
+
+def test_comparison_metrics_of_zero_costs_and_of_nothing():
+    zero = metrics.comparison_metrics(_comparison(cost_plan=[0.0, 0.0]))
+    assert zero["optimality_gap"] == 0.0 and zero["optimality_gap_propagated"] == 0.0
+    off = metrics.comparison_metrics(_comparison(cost_plan=[0.0, 1.0]))
+    assert off["optimality_gap"] == math.inf
+    none = metrics.comparison_metrics(_comparison(cost_plan=[]))
+    assert none["horizons_compared"] == 0 and none["nlp_horizons"] == 0
+    assert math.isnan(none["plan_distance_max"]) and math.isnan(none["nlp_cost_rel_diff_max"])
