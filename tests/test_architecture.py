@@ -80,3 +80,87 @@ def test_cosim_layers_import_downwards(name, is_package, path):
 def test_the_kernels_import_nothing_of_the_package():
     path = ROOT / "fpt_controller" / "solvers" / "_kernels.py"
     assert _imports("fpt_controller.solvers._kernels", False, path) == set()
+
+
+# ------------------------------------------------------------------ import cycles
+KNOWN = {name for name, _, _ in MODULES}
+
+
+def _imported_modules(name: str, is_package: bool, source: str) -> set[str]:
+    """The project modules (of KNOWN) the module ``name`` imports, at module level
+    or inside a function: ``from P import x`` imports the module ``P.x`` where
+    that is one, else ``P``; an import of a name inside a module is one of it."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = name.split(".") if is_package else name.split(".")[:-1]
+                base = base[:len(base) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module
+            subs = {f"{module}.{a.name}" for a in node.names} & KNOWN
+            out |= subs
+            if len(subs) < len(node.names):
+                out.add(module)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    resolved = set()
+    for m in out:
+        while m and m not in KNOWN:
+            m = m.rpartition(".")[0]
+        if m and m != name:
+            resolved.add(m)
+    return resolved
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of ``graph`` (module -> modules it imports) as a path that ends
+    where it starts, or None."""
+    state: dict[str, int] = {}          # 1: on the current path, 2: finished
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        state[node] = 2
+        path.pop()
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
+
+
+#: Every subpackage (a package inside one of PACKAGES).
+SUBPACKAGES = [name for name, is_package, _ in MODULES if is_package and "." in name]
+
+
+@pytest.mark.parametrize("package", SUBPACKAGES)
+def test_no_import_cycle_inside_a_subpackage(package):
+    inside = {name: (is_package, path) for name, is_package, path in MODULES
+              if name == package or name.startswith(package + ".")}
+    graph = {name: _imported_modules(name, is_package, path.read_text()) & set(inside)
+             for name, (is_package, path) in inside.items()}
+    cycle = _cycle(graph)
+    assert cycle is None, f"import cycle in {package}: {' -> '.join(cycle)}"
+
+
+def test_the_cycle_check_sees_imports_inside_functions_and_finds_cycles():
+    source = "import numpy\n\ndef f():\n    from .exact import compare_exact\n"
+    assert _imported_modules("cosim.reproduction.claims", False, source) == {
+        "cosim.reproduction.exact"}
+    assert _imported_modules("cosim.reproduction.cases", False, "from . import claims, X\n") == {
+        "cosim.reproduction.claims", "cosim.reproduction"}
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None

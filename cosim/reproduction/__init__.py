@@ -5,6 +5,8 @@ Modules
 cases
     The runs ``fpt-cosim reproduce`` makes (the paper's cases, the well-posed
     variant, the trade-off and sensitivity studies) and how they are chosen.
+runs
+    The run folders as the reproduction reads them (settings, data, metrics).
 claims
     Every claim of the paper as data with a verdict computed from run folders.
 exact

@@ -44,8 +44,10 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import UserError
+from ..metrics import plan_cost, relative_difference
 from . import claims as _claims
 from .exact import compare_exact, write_comparison
+from .runs import cost_weights, open_run, scenario_setting
 
 __all__ = ["reproduce", "Case", "Plan", "make_plan", "choose_G",
            "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed", "grad_probe", "largest_stable",
@@ -238,36 +240,16 @@ def _vdp_params(spec) -> dict[str, float]:
     return dataclasses.asdict(resolve_model(spec, "approx"))
 
 
-def _cost_weights(setting: Callable[[str], Any]) -> dict[str, float]:
-    """The cost weights of eq. (10a) (a_x, alpha_x, a_u, alpha_u, b_u) read by ``setting``."""
-    return {k: float(setting(f"horizon.{k}")) for k in ("a_x", "alpha_x", "a_u", "alpha_u", "b_u")}
-
-
-def _own_cost(x, u, x_nom, h: dict) -> float:
-    ex = (np.asarray(x_nom)[2:] - np.asarray(x)[2:]) / h["a_x"]
-    return float(np.sum(np.abs(ex) ** h["alpha_x"])
-                 + h["b_u"] * np.sum(np.abs(np.asarray(u) / h["a_u"]) ** h["alpha_u"]))
-
-
-def _own_residuals(x, u, params: dict, dt: float) -> np.ndarray:
-    from .nlp_check import _vdp
-
-    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-    n = x.size - 2
-    f = _vdp(params, x[:n], (x[1:n + 1] - x[:n]) / dt, u)[0]
-    return x[2:] - 2.0 * x[1:n + 1] + x[:n] - dt * dt * f
-
-
 def verify_wellposed(run_dir: str | Path, n_samples: int) -> list[dict[str, Any]]:
     """Re-solve ``n_samples`` evenly spaced horizons of a well-posed run with the
     independent NLP solver and compare with the recorded Newton plans."""
     from ..master import make_nominal
     from ..scenario import scenario_from_dict
-    from .nlp_check import solve_nlp
+    from .nlp_check import dynamics_residuals, solve_nlp
 
-    view = _claims.open_run(run_dir)
+    view = open_run(run_dir)
     s = scenario_from_dict(view.scenario)
-    h = _cost_weights(view.setting)
+    h = cost_weights(view.setting)
     G, dt = int(view.setting("horizon.G")), float(view.setting("timing.dt"))
     t0 = float(view.setting("timing.t0"))
     params = _vdp_params(view.setting("models.approx"))
@@ -283,15 +265,15 @@ def verify_wellposed(run_dir: str | Path, n_samples: int) -> list[dict[str, Any]
         x_nom = nominal.window(k, G)
         x, u = x_plan[i], u_plan[i]
         sol = solve_nlp(params, float(x[0]), float(x[1]), x_nom, dt=dt, **h)
-        c_newton, c_nlp = _own_cost(x, u, x_nom, h), sol.cost
+        c_newton, c_nlp = plan_cost(x, u, x_nom, h), sol.cost
         rows.append({
             "horizon": int(i), "t_start": float(t_start[i]),
-            "newton_residual_max": float(np.max(np.abs(_own_residuals(x, u, params, dt)))),
+            "newton_residual_max": float(np.max(np.abs(dynamics_residuals(params, x, u, dt)))),
             "nlp_constraint_max": sol.constraint_max,
             "max_abs_dx": float(np.max(np.abs(sol.x - x))),
             "max_abs_du": float(np.max(np.abs(sol.u - u))),
             "cost_newton": c_newton, "cost_nlp": c_nlp,
-            "cost_rel_diff": (c_newton - c_nlp) / max(abs(c_nlp), 1e-300),
+            "cost_rel_diff": float(relative_difference(c_newton, c_nlp)),
             "nlp_success": bool(sol.success), "nlp_iterations": sol.iterations,
         })
     return rows
@@ -314,11 +296,11 @@ def grad_probe(common: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     from ..scenario import load_scenario
 
     s = load_scenario(None, dict(common or {}))
-    setting = functools.partial(_claims.scenario_setting, s)
+    setting = functools.partial(scenario_setting, s)
     G, dt = int(setting("horizon.G")), float(setting("timing.dt"))
     iterations = int(setting("fpt.iterations"))
     problem = HorizonProblem(resolve_model(setting("models.approx"), "approx"), G=G, dt=dt,
-                             **_cost_weights(setting))
+                             **cost_weights(setting))
     k = int(round(PROBE_T_START / dt))
     x_nom = make_nominal(s, k + G + 1).window(k, G)
     rows = []

@@ -15,7 +15,6 @@ key to run folder (or already loaded :class:`RunView`).
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -23,8 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import abs_error, column, peak, rms, run_metrics
-from ..scenario import PAPER_SCENARIO, Scenario, canonical, legacy_keys, scenario_to_dict
+from ..metrics import abs_error, column, comparison_metrics, peak, rms
+from ..scenario import PAPER_SCENARIO
+from .exact import read_comparison
+# the run folders' views live in .runs; the names stay importable from here
+from .runs import RunView, case_metrics, open_run, scenario_setting
 
 __all__ = [
     "CASE_SLOW",
@@ -34,8 +36,6 @@ __all__ = [
     "CASE_WELLPOSED_OFF",
     "WELLPOSED_CLAIMS",
     "wellposed_runs",
-    "closed_loop_cost",
-    "COST_WEIGHTS",
     "required_force_of",
     "HOLDS",
     "PARTLY",
@@ -120,94 +120,7 @@ class Thresholds:
 THRESHOLDS = Thresholds()
 
 
-# --------------------------------------------------------------------------- runs
-@functools.lru_cache(maxsize=1)
-def _paper_settings() -> dict:
-    return scenario_to_dict(PAPER_SCENARIO)
-
-
-_MISSING = object()
-
-
-def scenario_setting(scenario: Mapping | Scenario, dotted: str):
-    """The value of the dotted key (``"horizon.a_x"``) in a resolved scenario
-    (its dict, as in run.json, or a :class:`cosim.scenario.Scenario`); where the
-    scenario lacks the key, the paper scenario's value
-    (:data:`cosim.scenario.PAPER_SCENARIO`), as
-    :func:`cosim.scenario.scenario_from_dict` fills it. Every read of a
-    scenario setting in the reproduction goes through here."""
-    if isinstance(scenario, Scenario):
-        scenario = scenario_to_dict(scenario)
-    # a run folder of an older version names solver settings by their older keys
-    scenario = canonical(scenario)
-    dotted = legacy_keys().get(dotted, dotted)
-    for source in (scenario, _paper_settings()):
-        node = source
-        for part in dotted.split("."):
-            node = node.get(part, _MISSING) if isinstance(node, Mapping) else _MISSING
-        if node is not _MISSING:
-            return node
-    raise KeyError(f"no scenario setting {dotted!r}")
-
-
-@dataclass
-class RunView:
-    """The parts of a run folder the claims read (plain arrays and dicts)."""
-
-    path: Path | None
-    steps: dict[str, np.ndarray]
-    horizons: dict[str, np.ndarray]
-    detail: dict[str, np.ndarray]
-    meta: dict
-
-    @property
-    def scenario(self) -> dict:
-        return self.meta.get("scenario", {}) or {}
-
-    @property
-    def status(self) -> str:
-        """The run's status word from run.json ("" when absent)."""
-        return str(self.meta.get("status", ""))
-
-    @functools.cached_property
-    def metrics(self) -> dict[str, float | int]:
-        """:func:`cosim.metrics.run_metrics` of this run's data (computed once)."""
-        summary = self.meta.get("summary") or {}
-        return run_metrics(self.steps, self.horizons, self.detail,
-                           dt=float(self.setting("timing.dt")),
-                           wall_time=float(summary.get("wall_time", math.nan)),
-                           replan_every=int(self.setting("horizon.replan_every")),
-                           realtime=float(self.setting("master.realtime")))
-
-    def setting(self, dotted: str):
-        """The run's scenario value by dotted key (``"horizon.a_x"``), the paper
-        scenario's where the run's lacks it (:func:`scenario_setting`)."""
-        return scenario_setting(self.scenario, dotted)
-
-
-def open_run(run: str | Path | RunView) -> RunView:
-    """A run folder read by :func:`cosim.results.load_run` (or a view as it is)."""
-    if isinstance(run, RunView):
-        return run
-    from ..results import load_run
-
-    path = Path(run)
-    if not (path / "run.json").is_file():
-        from ..errors import UserError
-
-        raise UserError(f"{str(path)!r} is not a run folder (no run.json)")
-    data = load_run(path)
-    return RunView(path, dict(data.steps), dict(data.horizons), dict(data.detail),
-                   dict(data.meta))
-
-
 # ------------------------------------------------------------------------ metrics
-def case_metrics(run: str | Path | RunView) -> dict[str, float | int]:
-    """The metrics of one run (:func:`cosim.metrics.run_metrics` of its CSV/npz
-    data, see :data:`cosim.metrics.METRICS`)."""
-    return dict(open_run(run).metrics)
-
-
 def _after(run: RunView, t_from: float) -> np.ndarray:
     return column(run.steps, "time") >= t_from - 1e-12
 
@@ -239,35 +152,6 @@ def required_force_of(run: RunView) -> np.ndarray:
     x_nom = x_nom[np.isfinite(x_nom)]
     model = resolve_model(run.setting("models.approx"), "approx")
     return required_force(model, x_nom, float(run.setting("timing.dt")))
-
-
-#: The weights of eq. (10a) the closed-loop cost reads (horizon.<name>).
-COST_WEIGHTS = ("a_x", "alpha_x", "a_u", "alpha_u", "b_u")
-
-
-def closed_loop_cost(run: RunView, weights: Mapping[str, float] | None = None) -> float:
-    """The horizon cost of eq. (10a) summed along the realised trajectory:
-    sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u over the run's steps,
-    with ``weights`` (a_x, alpha_x, a_u, alpha_u, b_u; default the run's own), so
-    that runs with other weights can be compared on one scale. A run that stopped
-    early counts the steps it made; a non-finite term makes it inf."""
-    w = {k: float(run.setting(f"horizon.{k}")) for k in COST_WEIGHTS}
-    w.update({k: float(v) for k, v in (weights or {}).items()})
-    x, x_nom, u = (column(run.steps, c) for c in ("x", "x_nom", "u"))
-    n = min(x.size, x_nom.size, u.size)
-    x, x_nom, u = x[:n], x_nom[:n], u[:n]
-    with np.errstate(over="ignore", invalid="ignore"):
-        terms = (np.abs((x_nom - x) / w["a_x"]) ** w["alpha_x"]
-                 + w["b_u"] * np.abs(u / w["a_u"]) ** w["alpha_u"])
-    if terms.size and not np.all(np.isfinite(terms)):
-        return math.inf
-    return float(np.sum(terms))
-
-
-def _comparison(run: RunView):
-    from .exact import read_comparison
-
-    return read_comparison(run.path)
 
 
 # ------------------------------------------------------------------------- claims
@@ -463,28 +347,25 @@ def _judge_grad_contrast(runs: Mapping[str, RunView], th: Thresholds) -> Verdict
     return Verdict("fig2_grad_contrast", verdict, vals, checks)
 
 
+#: The comparison metrics (cosim.metrics.COMPARISON_METRICS) fpt_replaces_nlp reports.
+_COMPARISON_VALUES = ("optimality_gap", "optimality_gap_propagated", "plan_distance_median",
+                      "plan_distance_max", "residual_exact_max", "grad_plan_median",
+                      "grad_exact_median", "horizons_compared")
+
+
 def _judge_replaces_nlp(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
     run = runs[CASE_FAST]
     m = case_metrics(run)
     vals = {"residual_max": m["residual_max"]}
     feasible = bool(m["residual_max"] <= th.feasible_residual)
     checks = {f"plans feasible: max |c_j| <= {th.feasible_residual:g} m": feasible}
-    cmp = _comparison(run)
+    cmp = read_comparison(run.path)
     if cmp is None or not cmp["horizon"].size:
         return Verdict("fpt_replaces_nlp", NOT_JUDGED, vals, checks,
                        "no comparison with the exact solver in the run folder")
-    total = float(np.sum(np.abs(cmp["cost_exact"])))
-    gap = float(np.sum(np.abs(cmp["cost_plan"] - cmp["cost_exact"]))) / total if total > 0 \
-        else (0.0 if np.allclose(cmp["cost_plan"], 0.0) else math.inf)
-    gap_prop = float(np.sum(cmp["cost_propagated"] - cmp["cost_exact"])) / total if total > 0 \
-        else 0.0
-    vals.update({"optimality_gap": gap, "optimality_gap_propagated": gap_prop,
-                 "plan_distance_median": float(np.median(cmp["plan_distance"])),
-                 "plan_distance_max": float(np.max(cmp["plan_distance"])),
-                 "residual_exact_max": float(np.max(cmp["residual_exact"])),
-                 "grad_plan_median": float(np.median(cmp["grad_plan"])),
-                 "grad_exact_median": float(np.median(cmp["grad_exact"])),
-                 "horizons_compared": int(cmp["horizon"].size)})
+    c = comparison_metrics(cmp)
+    vals.update({k: c[k] for k in _COMPARISON_VALUES})
+    gap = c["optimality_gap"]
     optimal = bool(gap <= th.optimality_gap)
     checks[f"cost within {100 * th.optimality_gap:g} % of the exact optimum"] = optimal
     return Verdict("fpt_replaces_nlp", _combine(checks), vals, checks)

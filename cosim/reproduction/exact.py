@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from . import claims as _claims
+from ..metrics import relative_difference
+from .runs import RunView, open_run
 
 __all__ = ["FILE", "COLUMNS", "horizon_problem", "compare_exact", "write_comparison",
            "read_comparison"]
@@ -43,7 +44,7 @@ COLUMNS = ("horizon", "t_start", "psi_plan", "psi_exact", "grad_plan", "grad_exa
            "gap", "plan_distance", "exact_status", "cost_nlp", "plan_distance_nlp")
 
 
-def horizon_problem(view: _claims.RunView):
+def horizon_problem(view: RunView):
     """The run's horizon problem and its nominal on every grid point it needs."""
     from fpt_controller import HorizonProblem
 
@@ -72,14 +73,14 @@ def _picks(n_h: int, every: int) -> list[int]:
     return list(range(0, n_h, max(1, int(every))))
 
 
-def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
+def compare_exact(run_dir: str | Path | RunView, every: int = 1, *,
                   nlp_every: int = 0) -> list[dict[str, Any]]:
     """Rows of the comparison (see the module text) for horizons 0, every, 2 every, ...;
     ``nlp_every`` > 0 also solves every ``nlp_every``-th of those with the NLP,
     starting from the ``nlp_every // 2``-th (the first horizons start at rest)."""
     from fpt_controller import initial_guess, solve_horizon
 
-    view = _claims.open_run(run_dir)
+    view = open_run(run_dir)
     problem, nominal = horizon_problem(view)
     G, dt = problem.G, problem.dt
     t0 = float(view.setting("timing.t0"))
@@ -118,7 +119,7 @@ def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
             "residual_plan": float(np.max(np.abs(problem.residuals(X, x1, x2)))),
             "residual_exact": float(np.max(np.abs(ex.residuals))),
             "cost_plan": cost_plan, "cost_exact": cost_exact, "cost_propagated": cost_prop,
-            "gap": (cost_prop - cost_exact) / max(abs(cost_exact), 1e-300),
+            "gap": float(relative_difference(cost_prop, cost_exact)),
             "plan_distance": float(np.max(np.abs(x - ex.x))),
             "exact_status": ex.status, "cost_nlp": math.nan, "plan_distance_nlp": math.nan,
         }
@@ -137,7 +138,7 @@ def compare_exact(run_dir: str | Path | _claims.RunView, every: int = 1, *,
     return rows
 
 
-def _vdp_parameters(view: _claims.RunView) -> dict[str, float] | None:
+def _vdp_parameters(view: RunView) -> dict[str, float] | None:
     """The van der Pol parameters of the run's model (None for another model)."""
     import dataclasses
 

@@ -20,7 +20,7 @@ from scipy.optimize import minimize
 
 from fpt_controller import VANDERPOL_PARAMETERS
 
-__all__ = ["NLPSolution", "solve_nlp"]
+__all__ = ["NLPSolution", "solve_nlp", "dynamics_residuals"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,17 @@ def _vdp(params: Mapping[str, float], x, xd, u):
     fxx = (-2.0 * b * xd - 6.0 * c * x) / m
     fxxd = -2.0 * b * x / m
     return f, fx, fxd, fu, fxx, fxxd
+
+
+def dynamics_residuals(params: Mapping[str, float], x, u, dt: float) -> np.ndarray:
+    """The NLP's equality constraints of a plan, m: ``c_j = x_{j+2} - 2 x_{j+1} + x_j
+    - dt^2 f(x_j, (x_{j+1} - x_j)/dt, u_j)`` for j = 1..G-2, with the model of
+    :func:`_vdp` (``params``: m, k, b, d, c, e), positions ``x`` at grid points
+    1..G (m), controls ``u`` (N) and the step ``dt`` (s)."""
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    n = x.size - 2
+    f = _vdp(params, x[:n], (x[1:n + 1] - x[:n]) / dt, u)[0]
+    return x[2:] - 2.0 * x[1:n + 1] + x[:n] - dt * dt * f
 
 
 def solve_nlp(params: Mapping[str, float], x1: float, x2: float, x_nom, *, dt: float = 1e-3,
@@ -107,8 +118,8 @@ def solve_nlp(params: Mapping[str, float], x1: float, x2: float, x_nom, *, dt: f
             b_u * alpha_u * (alpha_u - 1.0) * np.abs(v) ** (alpha_u - 2.0))))
 
     def cons(z):
-        x, _, (f, *_) = parts(z)
-        return x[2:] - 2.0 * x[1:n + 1] + x[:n] - dt * dt * f
+        x, v = split(z)
+        return dynamics_residuals(params, x, v * a_u, dt)
 
     def cons_jac(z):
         _, _, (_, fx, fxd, fu, _, _) = parts(z)

@@ -23,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import UNITS, column, rms
+from ..metrics import UNITS, closed_loop_cost, comparison_metrics
 from . import claims as _claims
+from .exact import read_comparison
+from .runs import RunView, open_run, paper_weights
 
 __all__ = ["MANIFEST", "CLAIMS_FILE", "write_report", "fmt"]
 
@@ -221,7 +223,7 @@ _METRIC_ROWS = [
 ]
 
 
-def _metrics_table(views: Mapping[str, _claims.RunView], metrics: Mapping[str, Mapping],
+def _metrics_table(views: Mapping[str, RunView], metrics: Mapping[str, Mapping],
                    labels: Mapping[str, str]) -> Table:
     header = ["metric", "unit"] + [labels[k] for k in metrics]
     rows = [["run status", ""] + [views[k].status for k in metrics]]
@@ -319,7 +321,7 @@ def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
         paths = list(plots.plot_run(run_dir, figdir))
     else:
         paths = [figdir / name for name in plots.FIGURES if (figdir / name).is_file()]
-    view = _claims.open_run(run_dir)
+    view = open_run(run_dir)
     has_eig = bool(view.setting("horizon.eigenvalues"))
     out = []
     for p in paths:
@@ -336,7 +338,7 @@ def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
     return out
 
 
-def _fmu_rows(view: _claims.RunView) -> list[list[str]]:
+def _fmu_rows(view: RunView) -> list[list[str]]:
     """Provenance of the plant FMU: path, FMI version, interface, GUID, sha256."""
     fmu = view.meta.get("fmu", {}) or {}
     path = fmu.get("path") or ""
@@ -351,7 +353,7 @@ def _fmu_rows(view: _claims.RunView) -> list[list[str]]:
             ["sha256 of the FMU file", digest]]
 
 
-def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
+def _scenario_rows(view: RunView) -> list[list[str]]:
     keys = ["plant.fmu", "plant.fmi_version", "models.plant", "models.approx",
             "models.generator", "nominal.force", "timing.dt", "timing.t_end", "horizon.solver",
             "horizon.G", "horizon.replan_every", "horizon.start", "fpt.a_opt",
@@ -384,9 +386,9 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
     root = Path(out_dir)
     man = json.loads((root / MANIFEST).read_text())
     cases: dict[str, dict] = man["cases"]            # key -> {"dir", "label", ...}
-    views = {k: _claims.open_run(root / c["dir"]) for k, c in cases.items()}
+    views = {k: open_run(root / c["dir"]) for k, c in cases.items()}
     labels = {k: c["label"] for k, c in cases.items()}
-    metrics = {k: _claims.case_metrics(v) for k, v in views.items()}
+    metrics = {k: v.metrics for k, v in views.items()}
     verdicts = _claims.judge_all({k: views[k] for k in views
                                   if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
                                            _claims.CASE_OFF)})
@@ -580,8 +582,8 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
         return []
     rows, series = [], {}
     for entry in study:
-        view = _claims.open_run(root / entry["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / entry["dir"])
+        m = view.metrics
         a_u, a_x = view.setting("horizon.a_u"), view.setting("horizon.a_x")
         rows.append([fmt(a_u), fmt(a_x), fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]),
                      fmt(m["rms_plan_err"]), fmt(m["peak_force"]), fmt(m["peak_planned_u"]),
@@ -592,8 +594,8 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
     reference = []
     if ref_key and ref_key in man.get("cases", {}):
         ref = man["cases"][ref_key]
-        view = _claims.open_run(root / ref["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / ref["dir"])
+        m = view.metrics
         rows.append([fmt(view.setting("horizon.a_u")), fmt(view.setting("horizon.a_x")),
                      fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]), fmt(m["rms_plan_err"]),
                      fmt(m["peak_force"]), fmt(m["peak_planned_u"]), fmt(m["residual_max"]),
@@ -627,8 +629,8 @@ def _sensitivity_section(root: Path, man: Mapping) -> list:
         return []
     rows = []
     for e in entries:
-        view = _claims.open_run(root / e["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / e["dir"])
+        m = view.metrics
         verdicts = {v.claim_id: v.verdict for v in _claims.judge_all({_claims.CASE_FAST: view})}
         rows.append([e["label"], ", ".join(f"{k}={v}" for k, v in e["overrides"].items()) or "-",
                      view.status, fmt(m["rms_nominal_err"]), fmt(m["max_plan_err"]),
@@ -722,12 +724,12 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                          f"A_u = {fmt(best[0])} N and A_x = {fmt(best[1])} m it follows the "
                          f"nominal to RMS {fmt(best[2])} m with a peak force of {fmt(best[3])} N "
                          "(trade-off study).")
-    w = _paper_weights()
+    w = paper_weights()
     if wp is not None:
         lines.append("Closed-loop cost with the paper's weights (the horizon cost summed along "
-                     f"the realised trajectory): {fmt(_claims.closed_loop_cost(view, w))} for the "
+                     f"the realised trajectory): {fmt(closed_loop_cost(view.steps, w))} for the "
                      "paper's controller, "
-                     f"{fmt(_claims.closed_loop_cost(views[_claims.CASE_WELLPOSED], w))} for the "
+                     f"{fmt(closed_loop_cost(views[_claims.CASE_WELLPOSED].steps, w))} for the "
                      "well-posed variant.")
     return [Bullets(lines)]
 
@@ -737,7 +739,7 @@ def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float
     nominal among those that completed."""
     best = None
     for entry in man.get("tradeoff") or []:
-        view = _claims.open_run(root / entry["dir"])
+        view = open_run(root / entry["dir"])
         m = view.metrics
         if view.status == "ok" and (best is None or m["rms_nominal_err"] < best[2]):
             best = (float(entry["a_u"]), float(entry["a_x"]), m["rms_nominal_err"],
@@ -750,8 +752,6 @@ _EXACT_CASES = (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable", _claims.CAS
 
 
 def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
-    from .exact import read_comparison
-
     series, rows = {}, []
     for key in _EXACT_CASES:
         if key not in views:
@@ -761,20 +761,13 @@ def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
             continue
         label = man["cases"][key]["label"]
         series[label] = cmp
-        total = float(np.sum(np.abs(cmp["cost_exact"])))
-        gap = float(np.sum(np.abs(cmp["cost_plan"] - cmp["cost_exact"]))) / total \
-            if total > 0 else math.nan
-        gap_p = float(np.sum(cmp["cost_propagated"] - cmp["cost_exact"])) / total \
-            if total > 0 else math.nan
-        rows.append([label, str(cmp["horizon"].size),
-                     fmt(float(np.median(cmp["grad_plan"]))) + " / "
-                     + fmt(float(np.median(cmp["grad_exact"]))),
-                     fmt(float(np.max(cmp["residual_plan"]))) + " / "
-                     + fmt(float(np.max(cmp["residual_exact"]))),
-                     fmt(gap), fmt(gap_p),
-                     fmt(float(np.median(cmp["plan_distance"]))) + " / "
-                     + fmt(float(np.max(cmp["plan_distance"]))),
-                     _nlp_cell(cmp)])
+        c = comparison_metrics(cmp)
+        rows.append([label, str(c["horizons_compared"]),
+                     f"{fmt(c['grad_plan_median'])} / {fmt(c['grad_exact_median'])}",
+                     f"{fmt(c['residual_plan_max'])} / {fmt(c['residual_exact_max'])}",
+                     fmt(c["optimality_gap"]), fmt(c["optimality_gap_propagated"]),
+                     f"{fmt(c['plan_distance_median'])} / {fmt(c['plan_distance_max'])}",
+                     _nlp_cell(c)])
     if not series:
         return []
     out = [Heading("Plans against the exact solution of the same horizons"),
@@ -831,46 +824,37 @@ def _spread(n: int) -> list[int]:
     return sorted(set(np.linspace(0, n - 1, _PER_HORIZON_ROWS).round().astype(int).tolist()))
 
 
-def _nlp_cell(cmp) -> str:
-    ok = np.isfinite(cmp["cost_nlp"])
-    if not np.any(ok):
+def _nlp_cell(c: Mapping) -> str:
+    """The NLP column of the comparison table, from :func:`cosim.metrics.comparison_metrics`."""
+    if not c["nlp_horizons"]:
         return "not solved"
-    rel = np.abs(cmp["cost_nlp"][ok] - cmp["cost_exact"][ok]) / np.maximum(
-        np.abs(cmp["cost_exact"][ok]), 1e-300)
-    return (f"{int(ok.sum())} horizons: max rel. cost difference NLP - Newton {fmt(float(np.max(rel)))}, "
-            f"max |x_plan - x_nlp| {fmt(float(np.max(cmp['plan_distance_nlp'][ok])))}")
-
-
-def _paper_weights() -> dict[str, float]:
-    from ..scenario import PAPER_SCENARIO
-
-    return {k: float(_claims.scenario_setting(PAPER_SCENARIO, f"horizon.{k}"))
-            for k in _claims.COST_WEIGHTS}
+    return (f"{c['nlp_horizons']} horizons: max rel. cost difference NLP - Newton "
+            f"{fmt(c['nlp_cost_rel_diff_max'])}, max |x_plan - x_nlp| "
+            f"{fmt(c['nlp_plan_distance_max'])}")
 
 
 def _cost_section(root: Path, man: Mapping, views, metrics, labels) -> list:
-    w = _paper_weights()
+    w = paper_weights()
     rows = []
     keys = [k for k in views if man["cases"][k].get("role") != "tradeoff"]
     for k in keys:
         v, m = views[k], metrics[k]
-        rows.append([labels[k], v.status, fmt(_claims.closed_loop_cost(v, w)),
-                     fmt(m["rms_nominal_err"]), fmt(m["peak_force"]),
-                     fmt(rms(np.abs(column(v.steps, "u"))))])
+        rows.append([labels[k], v.status, fmt(closed_loop_cost(v.steps, w)),
+                     fmt(m["rms_nominal_err"]), fmt(m["peak_force"]), fmt(m["rms_force"])])
     for entry in man.get("tradeoff") or []:
-        v = _claims.open_run(root / entry["dir"])
+        v = open_run(root / entry["dir"])
         m = v.metrics
         rows.append([f"trade-off A_u = {fmt(float(entry['a_u']))} N, A_x = "
                      f"{fmt(float(entry['a_x']))} m", v.status,
-                     fmt(_claims.closed_loop_cost(v, w)), fmt(m["rms_nominal_err"]),
-                     fmt(m["peak_force"]), fmt(rms(np.abs(column(v.steps, "u"))))])
+                     fmt(closed_loop_cost(v.steps, w)), fmt(m["rms_nominal_err"]),
+                     fmt(m["peak_force"]), fmt(m["rms_force"])])
     return [Heading("Closed-loop cost"),
             Para("The closed-loop cost is the horizon cost of eq. (10a) summed along the "
                  "realised trajectory, sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u "
                  f"over the steps of the run, always with the paper's weights (A_x = "
                  f"{fmt(w['a_x'])} m, alpha_x = {fmt(w['alpha_x'])}, A_u = {fmt(w['a_u'])} N, "
                  f"alpha_u = {fmt(w['alpha_u'])}, B_u = {fmt(w['b_u'])}), so that runs with other "
-                 "weights are measured on the same scale (`claims.closed_loop_cost`). A run that "
+                 "weights are measured on the same scale (`cosim.metrics.closed_loop_cost`). A run that "
                  "did not complete counts the steps it made."),
             Table(["run", "status", "closed-loop cost", "RMS |x - x^N| [m]", "peak |u| [N]",
                    "RMS |u| [N]"], rows)]

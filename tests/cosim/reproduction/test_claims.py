@@ -158,17 +158,6 @@ def test_a_setting_the_run_lacks_is_the_paper_scenario(tmp_path):
         run.setting("horizon.no_such_key")
 
 
-def test_closed_loop_cost_sums_the_horizon_cost_along_the_run(tmp_path):
-    view = claims.open_run(write_run(tmp_path / "r", plan_err=0.3, track_err=0.01))
-    x, x_nom, u = (np.asarray(view.steps[c], dtype=float) for c in ("x", "x_nom", "u"))
-    own = float(np.sum(np.abs((x_nom - x) / 0.5) ** 6.1 + 100.0 * np.abs(u / 100.0) ** 8.0))
-    assert claims.closed_loop_cost(view) == pytest.approx(own, rel=1e-12)
-    # other weights: the cost on that scale
-    w = dict(a_x=1.0, alpha_x=2.0, a_u=50.0, alpha_u=2.0, b_u=1.0)
-    other = float(np.sum((x_nom - x) ** 2 + (u / 50.0) ** 2))
-    assert claims.closed_loop_cost(view, w) == pytest.approx(other, rel=1e-12)
-
-
 def test_the_wellposed_runs_are_judged_under_the_paper_case_keys(tmp_path):
     good = write_run(tmp_path / "wp", residual=1e-12)
     off = write_run(tmp_path / "wp_off", adaptive=False, track_err=0.3)
