@@ -112,8 +112,8 @@ class Thresholds:
     #: ... and optimal when sum |Psi_plan - Psi_exact| / sum Psi_exact over the compared
     #: horizons is at most this.
     optimality_gap: float = 0.01
-    #: "evades dynamical overloads": peak and RMS |u| at most this many times the larger of
-    #: A_u and what the nominal needs (peak, RMS of fpt_controller.required_force).
+    #: "evades dynamical overloads": the peak |u| at most this many times the larger of
+    #: A_u and the peak force the nominal needs (fpt_controller.required_force).
     overload_factor: float = 1.5
 
 
@@ -371,22 +371,28 @@ def _judge_replaces_nlp(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
     return Verdict("fpt_replaces_nlp", _combine(checks), vals, checks)
 
 
+def _overload_reference(run: RunView) -> dict[str, float]:
+    """A_u and the peak and RMS force the nominal needs (N), the scale the applied
+    force is measured against."""
+    need = abs_error(required_force_of(run))
+    return {"A_u": float(run.setting("horizon.a_u")), "peak_required_force": peak(need),
+            "rms_required_force": rms(need)}
+
+
 def _judge_overloads(runs: Mapping[str, RunView], th: Thresholds) -> Verdict:
     run = runs[CASE_FAST]
-    u = column(run.steps, "u")
-    u = u[np.isfinite(u)]
-    a_u = float(run.setting("horizon.a_u"))
-    need = required_force_of(run)
-    vals = {"peak_force": peak(np.abs(u)), "rms_force": rms(np.abs(u)), "A_u": a_u,
-            "peak_required_force": peak(np.abs(need)), "rms_required_force": rms(np.abs(need))}
-    ref_peak = max(a_u, vals["peak_required_force"])
-    ref_rms = max(a_u, vals["rms_required_force"])
+    m = case_metrics(run)
+    ref = _overload_reference(run)
+    allowed = max(ref["A_u"], ref["peak_required_force"])
+    vals = {"peak_force": m["peak_force"], **ref,
+            "overload_ratio": m["peak_force"] / allowed,
+            # context only: an overload is a peak event, the RMS does not decide
+            "rms_force": m["rms_force"],
+            "rms_force_ratio": m["rms_force"] / max(ref["A_u"], ref["rms_required_force"])}
     k = th.overload_factor
-    checks = {f"peak |u| <= {k:g} max(A_u, peak force needed) = {k * ref_peak:.4g} N":
-              bool(vals["peak_force"] <= k * ref_peak),
-              f"RMS |u| <= {k:g} max(A_u, RMS force needed) = {k * ref_rms:.4g} N":
-              bool(vals["rms_force"] <= k * ref_rms)}
-    return Verdict("evades_overloads", _combine(checks), vals, checks)
+    within = bool(m["peak_force"] <= k * allowed)
+    checks = {f"peak |u| <= {k:g} max(A_u, peak force needed) = {k * allowed:.4g} N": within}
+    return Verdict("evades_overloads", HOLDS if within else DOES_NOT_HOLD, vals, checks)
 
 
 #: What the paper reports for Fig. 3: ||grad Psi|| from about 15 to about 0.13.
@@ -470,10 +476,12 @@ def _replaces_nlp_criterion(th: Thresholds) -> str:
 
 def _overloads_criterion(th: Thresholds) -> str:
     k = f"{th.overload_factor:g}"
-    return (f"(a) peak |u| <= {k} max(A_u, peak force the nominal needs); (b) RMS |u| <= {k} "
-            "max(A_u, RMS force the nominal needs); the force needed is "
-            "fpt_controller.required_force of x^N through the controller's model. Both: holds; "
-            "one: partly; neither: does not hold.")
+    return (f"holds if the peak applied |u| <= {k} max(A_u, peak force the nominal needs); "
+            "does not hold otherwise. An overload is a peak event: one step beyond that bound "
+            "is one, however small the force is elsewhere, so the RMS |u| (against "
+            "max(A_u, RMS force the nominal needs)) is reported as context and does not "
+            "decide. The force needed is fpt_controller.required_force of x^N through the "
+            "controller's model.")
 
 
 CLAIMS: tuple[Claim, ...] = (
@@ -491,7 +499,8 @@ CLAIMS: tuple[Claim, ...] = (
         "evades_overloads", "Introduction, eq. (10a)",
         "The control-force term of the cost lets the controller evade dynamical overloads.",
         (CASE_FAST,),
-        ("peak and RMS applied |u|", "A_u", "peak and RMS force the nominal needs"),
+        ("peak applied |u|", "A_u", "peak force the nominal needs",
+         "RMS applied |u| and RMS force the nominal needs (context)"),
         _overloads_criterion,
         _judge_overloads,
     ),

@@ -256,6 +256,8 @@ _VALUE_LABELS = {
     "rms_force": "RMS applied force [N]", "A_u": "A_u [N]",
     "peak_required_force": "peak force the nominal needs [N]",
     "rms_required_force": "RMS force the nominal needs [N]",
+    "overload_ratio": "peak |u| / max(A_u, peak force needed)",
+    "rms_force_ratio": "RMS |u| / max(A_u, RMS force needed), context",
     "residual_max": "max |c_j| of the plans [m]", "optimality_gap": "cost gap to the exact optimum",
     "optimality_gap_propagated": "cost gap of the propagated controls",
     "plan_distance_median": "median max |x_plan - x_exact| [m]",
@@ -681,10 +683,7 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                      f"**{rn.verdict}**).")
     ov = _v(verdicts, "evades_overloads")
     if ov is not None:
-        lines.append(f"The adaptive tracker makes the plant follow these plans with forces up to "
-                     f"{fmt(ov.values['peak_force'])} N ({fmt(ov.values['peak_force'] / a_u)} A_u; "
-                     f"the nominal needs {fmt(ov.values['peak_required_force'])} N at most), RMS "
-                     f"{fmt(ov.values['rms_force'])} N (evades_overloads: **{ov.verdict}**).")
+        lines.append(_overload_sentence(ov, a_u))
     off = _v(verdicts, "adaptive_off")
     if off is not None and _claims.CASE_OFF in metrics:
         lines.append(f"Without adaptivity the realised trajectory departs from the optimised one "
@@ -732,6 +731,20 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                      f"{fmt(closed_loop_cost(views[_claims.CASE_WELLPOSED].steps, w))} for the "
                      "well-posed variant.")
     return [Bullets(lines)]
+
+
+def _overload_sentence(ov: _claims.Verdict, a_u: float) -> str:
+    """The conclusion on evades_overloads: the peak against what the nominal
+    needs (what decides), the RMS as context."""
+    k = _claims.THRESHOLDS.overload_factor
+    return (f"The adaptive tracker makes the plant follow these plans with forces up to "
+            f"{fmt(ov.values['peak_force'])} N ({fmt(ov.values['peak_force'] / a_u)} A_u), "
+            f"{fmt(ov.values['overload_ratio'])} times the larger of A_u and the "
+            f"{fmt(ov.values['peak_required_force'])} N the nominal needs at most, where the "
+            f"criterion allows {fmt(k)} times: an overload is a peak event, so the peak decides "
+            f"(evades_overloads: **{ov.verdict}**). As context, the RMS force is "
+            f"{fmt(ov.values['rms_force'])} N against the {fmt(ov.values['rms_required_force'])} "
+            "N RMS the nominal needs.")
 
 
 def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float] | None:

@@ -73,7 +73,7 @@ FLIPS = [
     ("fpt_replaces_nlp", {CASE_FAST: dict(cost_gap=0.2)}, PARTLY),       # far from optimal
     ("fpt_replaces_nlp", {CASE_FAST: dict(residual=1e-3, cost_gap=-0.2)}, DOES_NOT_HOLD),
     ("fpt_replaces_nlp", {CASE_FAST: dict(comparison=False)}, claims.NOT_JUDGED),
-    ("evades_overloads", {CASE_FAST: dict(u_spike=5000.0)}, PARTLY),     # one overload
+    ("evades_overloads", {CASE_FAST: dict(u_spike=5000.0)}, DOES_NOT_HOLD),  # one overload
     ("evades_overloads", {CASE_FAST: dict(u_amp=5000.0)}, DOES_NOT_HOLD),
     ("fig3_tracking", {CASE_FAST: dict(plan_err=0.5005)}, PARTLY),     # just over, briefly
     ("fig3_tracking", {CASE_FAST: dict(plan_err=1.0)}, DOES_NOT_HOLD),
@@ -176,17 +176,44 @@ def test_the_wellposed_runs_are_judged_under_the_paper_case_keys(tmp_path):
     assert got["adaptive_off"] == claims.NOT_JUDGED          # its run is absent
 
 
+def _overloads(path: Path, **kw) -> claims.Verdict:
+    runs = {CASE_FAST: write_run(path, **kw)}
+    return next(v for v in claims.judge_all(runs) if v.claim_id == "evades_overloads")
+
+
 def test_the_overload_reference_is_the_force_the_nominal_needs(tmp_path):
     from fpt_controller import preset, required_force
 
     view = claims.open_run(write_run(tmp_path / "r"))
     need = claims.required_force_of(view)
     np.testing.assert_allclose(need, required_force(preset("approx"), view.steps["x_nom"], 1e-3))
-    (v,) = [v for v in claims.judge_all({CASE_FAST: view}) if v.claim_id == "evades_overloads"]
+    v = _overloads(tmp_path / "r")
     assert v.values["peak_required_force"] == pytest.approx(float(np.max(np.abs(need))))
-    # a force just over 1.5 times the larger of A_u and the need: one check fails
-    limit = 1.5 * max(100.0, v.values["peak_required_force"])
-    over = claims.judge_all({CASE_FAST: write_run(tmp_path / "o", u_spike=limit * 1.01)})
-    assert next(x for x in over if x.claim_id == "evades_overloads").verdict == PARTLY
-    under = claims.judge_all({CASE_FAST: write_run(tmp_path / "u", u_spike=limit * 0.95 - 100)})
-    assert next(x for x in under if x.claim_id == "evades_overloads").verdict == HOLDS
+    assert v.values["rms_required_force"] == pytest.approx(float(np.sqrt(np.mean(need ** 2))))
+
+
+@pytest.mark.parametrize("spike_over_bound, expected", [(0.95, HOLDS), (1.01, DOES_NOT_HOLD)])
+def test_evades_overloads_is_judged_by_the_peak(tmp_path, spike_over_bound, expected):
+    """One step's force just inside or just beyond the bound decides, though the
+    RMS force stays far inside its own bound in both runs."""
+    need = _overloads(tmp_path / "ref").values["peak_required_force"]
+    bound = claims.THRESHOLDS.overload_factor * max(100.0, need)     # A_u = 100 N
+    # the synthetic force is 100 cos(w t); the spike adds to it at t = 0.5 s, where it is 0
+    v = _overloads(tmp_path / "run", u_spike=spike_over_bound * bound)
+    assert v.values["peak_force"] == pytest.approx(spike_over_bound * bound, rel=1e-9)
+    assert v.values["overload_ratio"] == pytest.approx(
+        spike_over_bound * claims.THRESHOLDS.overload_factor, rel=1e-9)
+    assert v.verdict == expected, (v.values, v.checks)
+    # the RMS is context: well within its bound either way, and not a check
+    assert v.values["rms_force_ratio"] < 1.0
+    assert [k for k in v.checks if k != "run(s) completed"] == [
+        f"peak |u| <= 1.5 max(A_u, peak force needed) = {bound:.4g} N"]
+
+
+def test_the_overload_criterion_says_the_peak_decides():
+    by_id = {c.id: c for c in claims.CLAIMS}
+    text = by_id["evades_overloads"].criterion_text()
+    assert "peak applied |u| <= 1.5 max(A_u, peak force the nominal needs)" in text
+    assert "context" in text and "does not decide" in text
+    th = dataclasses.replace(claims.THRESHOLDS, overload_factor=2.5)
+    assert "<= 2.5 max(A_u" in by_id["evades_overloads"].criterion_text(th)
