@@ -4,7 +4,11 @@ Modules
 -------
 cases
     The runs ``fpt-cosim reproduce`` makes (the paper's cases, the well-posed
-    variant, the trade-off and sensitivity studies) and how they are chosen.
+    variant, the trade-off and sensitivity studies), how they are chosen, and
+    the named stages that make them (``reproduce``).
+driver
+    How the stages run: the worker pool (the sweep's executors) and
+    ``reproduce.json``'s record of the stages done.
 runs
     The run folders as the reproduction reads them (settings, data, metrics).
 claims

@@ -22,36 +22,41 @@ What it runs (each a normal run folder under ``--out``):
    **robustness sweeps** (:mod:`cosim.reproduction.robustness`).
 
 ``--quick`` shortens every run (and the candidate lists) and the report says so.
+
+:func:`reproduce` runs these as the named stages of :data:`STAGES`, one after
+the other (:mod:`cosim.reproduction.driver`: the worker pool and the
+record of the stages done in ``reproduce.json``); the report is written once,
+by the last stage.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import dataclasses
 import functools
 import json
 import math
-import multiprocessing
 import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..errors import UserError
 from ..metrics import plan_cost, relative_difference
-from . import claims as _claims
+from . import report
+from .claims import CASE_FAST, CASE_OFF, CASE_SLOW, CASE_WELLPOSED, CASE_WELLPOSED_OFF
+from .driver import Pool, Stage, run_stages, save_manifest
 from .exact import compare_exact, write_comparison
 from .runs import cost_weights, open_run, scenario_setting
 
-__all__ = ["reproduce", "Case", "Plan", "make_plan", "choose_G",
-           "G_CANDIDATES", "G_TOLERANCE", "verify_wellposed", "grad_probe", "largest_stable",
-    "A_OPT_SEARCH"]
+__all__ = ["reproduce", "Case", "Plan", "make_plan", "choose_G", "G_CANDIDATES", "G_TOLERANCE",
+           "verify_wellposed", "grad_probe", "largest_stable", "A_OPT_SEARCH", "STAGES"]
 
 #: Horizon lengths tried for the well-posed variant (full run).
 G_CANDIDATES = (10, 50, 100, 200, 400, 800, 1600)
@@ -84,13 +89,18 @@ TRADEOFF_A_X = (0.05, 0.1, 0.5, 1.0)
 
 @dataclass(frozen=True)
 class Case:
-    """One run: its folder (relative to ``--out``), label and scenario overrides."""
+    """One run of the reproduction."""
 
     key: str
+    """Its key in ``reproduce.json`` (the claims' case keys for the paper's runs)."""
     dir: str
+    """Its run folder, relative to the output folder."""
     label: str
+    """How the log and the report name it."""
     overrides: dict[str, Any]
-    role: str = "paper"          # "paper", "g_study", "wellposed", "tradeoff"
+    """Its scenario overrides of the paper's scenario (dotted keys)."""
+    role: str = "paper"
+    """What it is for: "paper", "aopt_search", "g_study", "wellposed", "tradeoff", ..."""
 
 
 @dataclass(frozen=True)
@@ -127,11 +137,11 @@ def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan
     t_end = 0.4 if quick else 5.0
     common = {"timing.t_end": t_end, "output.progress": "off", **(common or {})}
     paper = (
-        Case(_claims.CASE_SLOW, _claims.CASE_SLOW, "A_opt = -1e-5 (Fig. 2)",
+        Case(CASE_SLOW, CASE_SLOW, "A_opt = -1e-5 (Fig. 2)",
              {"fpt.a_opt": -1e-5}),
-        Case(_claims.CASE_FAST, _claims.CASE_FAST, "A_opt = -1e-2 (Figs. 3, 5, 6, 7)",
+        Case(CASE_FAST, CASE_FAST, "A_opt = -1e-2 (Figs. 3, 5, 6, 7)",
              {"fpt.a_opt": -1e-2, "horizon.eigenvalues": True}),
-        Case(_claims.CASE_OFF, _claims.CASE_OFF, "A_opt = -1e-2, adaptivity off (Fig. 4)",
+        Case(CASE_OFF, CASE_OFF, "A_opt = -1e-2, adaptivity off (Fig. 4)",
              {"fpt.a_opt": -1e-2, "tracker.adaptive": False}),
     )
     if quick:
@@ -140,18 +150,7 @@ def make_plan(quick: bool = False, common: dict[str, Any] | None = None) -> Plan
     return Plan(False, t_end, paper, G_CANDIDATES, TRADEOFF_A_U, TRADEOFF_A_X, 10, common)
 
 
-# --------------------------------------------------------------------------- runs
-def _run_case(out_dir: str, overrides: dict[str, Any]) -> tuple[str, str, float]:
-    """Run one scenario into ``out_dir`` (in a worker process)."""
-    from ..master import run
-    from ..scenario import load_scenario
-
-    t0 = time.perf_counter()
-    scenario = load_scenario(None, overrides)
-    result = run(scenario, out_dir=out_dir, progress=False)
-    return result.status, result.message, time.perf_counter() - t0
-
-
+# ------------------------------------------------------------- in the workers
 def _draw(run_dir: str) -> float:
     """Figs 2-7 of one run folder into its figures/ (in a worker process)."""
     from .. import plots
@@ -170,44 +169,6 @@ def _compare(run_dir: str, every: int, nlp_every: int) -> float:
 
 #: Roles of the cases whose figures the report shows.
 FIGURE_ROLES = ("paper", "wellposed")
-
-
-class _Runner:
-    """Runs cases in up to ``jobs`` worker processes and reports each on ``log``."""
-
-    def __init__(self, root: Path, jobs: int, log: Callable[[str], None]):
-        self.root, self.jobs, self.log = root, max(1, int(jobs)), log
-        self.times: dict[str, float] = {}
-        self.pool = None
-        if self.jobs > 1:
-            self.pool = cf.ProcessPoolExecutor(self.jobs,
-                                               mp_context=multiprocessing.get_context("spawn"))
-
-    def close(self):
-        if self.pool is not None:
-            self.pool.shutdown()
-
-    def map(self, fn: Callable, *iterables) -> list:
-        """``fn`` over the arguments, in the workers (here without a pool)."""
-        if self.pool is None:
-            return list(map(fn, *iterables))
-        return list(self.pool.map(fn, *iterables))
-
-    def run(self, cases: list[Case], common: dict[str, Any], stage: str) -> None:
-        n = len(cases)
-        self.log(f"{stage}: {n} run{'s' if n != 1 else ''}")
-        args = [(str(self.root / c.dir), {**common, **c.overrides}) for c in cases]
-        if self.pool is None:
-            results = (_run_case(*a) for a in args)
-        else:
-            futures = [self.pool.submit(_run_case, *a) for a in args]
-            results = (f.result() for f in futures)
-        for i, (case, (status, message, wall)) in enumerate(zip(cases, results), 1):
-            self.times[case.key] = wall
-            m = _claims.case_metrics(self.root / case.dir)
-            self.log(f"  [{i}/{n}] {case.label}: {status} in {wall:.1f} s; "
-                     f"RMS |x - x^N| {m['rms_nominal_err']:.3g} m, peak force "
-                     f"{m['peak_force']:.4g} N" + ("" if status == "ok" else f" ({message})"))
 
 
 # ------------------------------------------------------------------- choice of G
@@ -324,207 +285,329 @@ def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
 
 
-# ------------------------------------------------------------------------- driver
+# ---------------------------------------------------------------------- stages
+@dataclass
+class Reproduction:
+    """A reproduction in progress: what its stages share and hand on."""
+
+    root: Path
+    """The output folder."""
+    plan: Plan
+    """What is run."""
+    pool: Pool
+    """Where the co-simulations and the comparisons run."""
+    log: Callable[[str], None]
+    """Where the progress lines go."""
+    scheduler: Any
+    """A Dask scheduler for the robustness sweeps (None: the local pool)."""
+    manifest: dict[str, Any]
+    """reproduce.json: the cases, the studies' results, the times."""
+    started: float
+    """time.perf_counter() at the start."""
+    stage: Stage | None = None
+    """The stage running (set by :func:`cosim.reproduction.driver.run_stages`)."""
+    a_cases: list[Case] = field(default_factory=list)
+    """The runs of the A_opt search (stage g_study)."""
+    g_cases: list[Case] = field(default_factory=list)
+    """The runs of the G study (stage g_study)."""
+    chosen: Case | None = None
+    """The well-posed run of the chosen G (stage choice_of_G)."""
+
+    @property
+    def times(self) -> dict[str, float]:
+        """Wall times (s) by case key and stage name."""
+        return self.manifest["times"]
+
+    @property
+    def G(self) -> int:
+        """The chosen G (after stage choice_of_G)."""
+        return int(self.chosen.overrides["horizon.G"])
+
+    def record(self, case: Case, key: str | None = None, **extra) -> None:
+        """``case`` in the manifest's cases (under ``key``, default its own)."""
+        self.manifest["cases"][key or case.key] = {"dir": case.dir, "label": case.label,
+                                                   "overrides": case.overrides,
+                                                   "role": case.role, **extra}
+
+    def run(self, cases: list[Case]) -> None:
+        """Run ``cases`` into their folders on the pool, a line on the log for each."""
+        n = len(cases)
+        self.log(f"{self.stage.label}: {n} run{'s' if n != 1 else ''}")
+        by_key = {c.key: c for c in cases}
+        count = [0]
+
+        def report(record: dict[str, Any]) -> None:
+            count[0] += 1
+            case = by_key[record["run_id"]]
+            self.times[case.key] = wall = float(record["task_time"])
+            m = record.get("summary") or {}
+            status = record["status"]
+            self.log(f"  [{count[0]}/{n}] {case.label}: {status} in {wall:.1f} s; RMS |x - x^N| "
+                     f"{m.get('rms_nominal_err', math.nan):.3g} m, peak force "
+                     f"{m.get('peak_force', math.nan):.4g} N"
+                     + ("" if status == "ok" else f" ({record.get('message', '')})"))
+
+        self.pool.run([(c.key, self.root / c.dir, {**self.plan.common, **c.overrides})
+                       for c in cases], report)
+
+
+def _plant_fmu(r: Reproduction) -> None:
+    """Build (or find in the cache) the plant FMU once, before the workers need it."""
+    common = r.plan.common
+    if common.get("plant.kind", "fmu") != "fmu" or common.get("plant.fmu"):
+        return
+    from ..master import builtin_fmu
+
+    t0 = time.perf_counter()
+    path = builtin_fmu(int(common.get("plant.fmi_version", 2)))
+    r.log(f"plant FMU: {path} ({time.perf_counter() - t0:.1f} s)")
+
+
+def _paper_case(plan: Plan, key: str) -> Case:
+    return next(c for c in plan.paper if c.key == key)
+
+
+def _paper_cases(r: Reproduction) -> None:
+    r.run(list(r.plan.paper))
+    for c in r.plan.paper:
+        r.record(c)
+
+
+def _g_study(r: Reproduction) -> None:
+    r.a_cases = [Case(f"aopt_search_{a:g}", f"aopt_search/aopt{a:g}",
+                      f"A_opt = {a:g} (stability search)", {"fpt.a_opt": a}, "aopt_search")
+                 for a in r.plan.a_opt_search]
+    r.g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",
+                      wellposed_overrides(G), "g_study") for G in r.plan.g_candidates]
+    # one stage, longest runs first: the short ones fill the workers beside the long ones
+    r.run(r.g_cases[::-1] + r.a_cases)
+
+
+def _stability(r: Reproduction) -> None:
+    """The largest stable A_opt, from the runs of the search (aopt_search.csv)."""
+    fast = _paper_case(r.plan, CASE_FAST)
+    rows = []
+    for c in [fast] + r.a_cases:
+        view = open_run(r.root / c.dir)
+        m = view.metrics
+        rows.append({"a_opt": float(c.overrides["fpt.a_opt"]), "status": view.status,
+                     "horizons_diverged": int(m["horizons_diverged"]),
+                     "t_last": m["t_end"], "rms_nominal_err": m["rms_nominal_err"],
+                     "peak_force": m["peak_force"], "residual_max": m["residual_max"],
+                     "grad_norm_last_median": m["grad_norm_last_median"], "dir": c.dir})
+    _write_rows(r.root / "aopt_search.csv", rows)
+    stable = largest_stable(rows)
+    r.manifest["a_opt_search"] = {"values": [row["a_opt"] for row in rows], "stable": stable}
+    if stable is not None and stable != fast.overrides["fpt.a_opt"]:
+        c = next(c for c in r.a_cases if c.overrides["fpt.a_opt"] == stable)
+        r.record(c, "aopt_stable", label=f"A_opt = {stable:g} (largest stable found)",
+                 role="aopt")
+    r.log(f"  largest stable A_opt: {stable:g}" if stable is not None
+          else "  no A_opt of the search completed")
+
+
+def _choice_of_G(r: Reproduction) -> None:
+    """G by measurement (g_study.csv): the smallest within G_TOLERANCE of the best."""
+    rows = []
+    for c in r.g_cases:
+        view = open_run(r.root / c.dir)
+        m = view.metrics
+        rows.append({"G": c.overrides["horizon.G"], "status": view.status,
+                     "rms_nominal_err": m["rms_nominal_err"],
+                     "max_nominal_err": m["max_nominal_err"],
+                     "peak_force": m["peak_force"], "residual_max": m["residual_max"],
+                     "solve_time_median": m["solve_time_median"],
+                     "wall_time": r.times[c.key]})
+    _write_rows(r.root / "g_study.csv", rows)
+    G = choose_G(rows)
+    r.chosen = next(c for c in r.g_cases if c.overrides["horizon.G"] == G)
+    best = min(row["rms_nominal_err"] for row in rows if math.isfinite(row["rms_nominal_err"]))
+    reason = (f"G = {G}: the closed loop was run for G = "
+              f"{', '.join(str(row['G']) for row in rows)}; G = {G} is the smallest whose "
+              f"RMS |x - x^N| is within {100 * G_TOLERANCE:g} % of the best measured "
+              f"({best:.4g} m); longer horizons cost solve time roughly in proportion to G "
+              "and buy less than that.")
+    r.log("  " + reason)
+    r.record(r.chosen, CASE_WELLPOSED, label=f"well-posed (Newton, G = {G})", role="wellposed",
+             g_reason=reason)
+    r.manifest["wellposed"] = CASE_WELLPOSED
+    r.manifest["tradeoff_reference"] = CASE_FAST
+    r.times[CASE_WELLPOSED] = r.times[r.chosen.key]
+
+
+def _exact_comparison(r: Reproduction) -> None:
+    """The recorded plans against the exact solution of the same horizons: the
+    paper's runs (some horizons also by the NLP solver) and the well-posed run."""
+    t0 = time.perf_counter()
+    keys = [k for k in (CASE_SLOW, CASE_FAST, "aopt_stable") if k in r.manifest["cases"]]
+    dirs = [str(r.root / r.manifest["cases"][k]["dir"]) for k in keys]
+    dirs.append(str(r.root / r.chosen.dir))
+    nlp = [r.plan.nlp_every] * len(keys) + [0]
+    r.pool.map(_compare, dirs, [r.plan.exact_every] * len(dirs), nlp)
+    r.log(f"plans against the exact solution of the same horizons "
+          f"({time.perf_counter() - t0:.1f} s)")
+
+
+def _probe(r: Reproduction) -> None:
+    """The single-horizon probe of ||grad Psi|| (Fig. 3's "from 15 to 0.13")."""
+    rows = grad_probe({k: v for k, v in r.plan.common.items() if k.startswith("plant.")})
+    _write_rows(r.root / "grad_probe.csv", rows)
+    r.log(f"single-horizon probe of ||grad Psi||: {len(rows)} solves")
+
+
+def _verification(r: Reproduction) -> None:
+    """Sampled well-posed horizons against the independent NLP solver."""
+    r.log(f"well-posed variant: checking {r.plan.n_verify} horizons against the NLP solver")
+    t0 = time.perf_counter()
+    rows = verify_wellposed(r.root / r.chosen.dir, r.plan.n_verify)
+    _write_rows(r.root / "verification.csv", rows)
+    worst = max(row["max_abs_dx"] for row in rows)
+    r.log(f"  max |x_newton - x_nlp| = {worst:.3g} m over {len(rows)} horizons "
+          f"({time.perf_counter() - t0:.1f} s)")
+
+
+def _tradeoff(r: Reproduction) -> None:
+    """The well-posed run without adaptivity and the trade-off grid of A_u, A_x."""
+    from ..scenario import load_scenario
+
+    G = r.G
+    own = load_scenario(None, {**r.plan.common, **r.chosen.overrides}).horizon
+    cases = [Case(f"tradeoff_au{a_u:g}_ax{a_x:g}", f"tradeoff/au{a_u:g}_ax{a_x:g}",
+                  f"well-posed, A_u = {a_u:g} N, A_x = {a_x:g} m",
+                  {**wellposed_overrides(G), "horizon.a_u": a_u, "horizon.a_x": a_x},
+                  "tradeoff")
+             for a_x in r.plan.tradeoff_a_x for a_u in r.plan.tradeoff_a_u]
+    # the grid point with the chosen run's own A_u, A_x is that run
+    reuse = {c.key for c in cases
+             if (c.overrides["horizon.a_u"], c.overrides["horizon.a_x"]) == (own.a_u, own.a_x)}
+    off = Case(CASE_WELLPOSED_OFF, f"g_study/G{G}_noadapt",
+               f"well-posed (Newton, G = {G}), adaptivity off",
+               {**wellposed_overrides(G), "tracker.adaptive": False}, "wellposed_off")
+    r.run([off] + [c for c in cases if c.key not in reuse])
+    r.record(off)
+    for c in cases:
+        r.manifest["tradeoff"].append({"dir": r.chosen.dir if c.key in reuse else c.dir,
+                                       "a_u": c.overrides["horizon.a_u"],
+                                       "a_x": c.overrides["horizon.a_x"]})
+
+
+def _robustness(r: Reproduction) -> None:
+    """The robustness sweeps of the well-posed run, adaptivity on and off."""
+    from .robustness import SUMMARY_DIR, T_END, run_robustness
+
+    r.log("robustness: model error, measurement noise, force disturbances, force limits "
+          "(sweeps, adaptivity on and off)")
+    t0 = time.perf_counter()
+    t_rob = min(r.plan.t_end, T_END)
+    rows = run_robustness(r.root / SUMMARY_DIR,
+                          {**r.plan.common, **wellposed_overrides(r.G), "output.plots": False,
+                           "timing.t_end": t_rob},
+                          t_rob, quick=r.plan.quick, workers=r.pool.jobs, scheduler=r.scheduler)
+    _write_rows(r.root / "robustness.csv", rows)
+    r.manifest["robustness"] = {"dir": SUMMARY_DIR, "table": "robustness.csv"}
+    r.log(f"  {len(rows)} runs in {time.perf_counter() - t0:.1f} s")
+
+
+def _sensitivity(r: Reproduction) -> None:
+    """The A_opt = -1e-2 case with one reading choice changed at a time."""
+    fast = _paper_case(r.plan, CASE_FAST)
+    cases = [Case(f"sensitivity_{name}", f"sensitivity/{name}", label,
+                  {"fpt.a_opt": fast.overrides["fpt.a_opt"], **ov}, "sensitivity")
+             for name, label, ov in SENSITIVITY]
+    r.run(cases)
+    r.manifest["sensitivity"] = [{"dir": fast.dir, "label": "as the paper's case (reference)",
+                                  "overrides": {}}] + [
+        {"dir": c.dir, "label": c.label,
+         "overrides": {k: v for k, v in c.overrides.items() if k != "fpt.a_opt"}}
+        for c in cases]
+
+
+def _figures(r: Reproduction) -> None:
+    """Figs. 2-7 of the report's cases, drawn in the workers."""
+    r.pool.map(_draw, [str(r.root / c["dir"]) for c in r.manifest["cases"].values()
+                       if c["role"] in FIGURE_ROLES])
+
+
+def _remove_report(root: Path) -> None:
+    """The report's files gone (at the start, an earlier reproduction's report would
+    describe runs this one replaces; after a failed report stage, a partial one)."""
+    for name in report.FILES:
+        (root / name).unlink(missing_ok=True)
+
+
+def _report(r: Reproduction) -> None:
+    """report.md, report.html and claims.json, once, from the folder."""
+    r.log("report: writing report.md / report.html")
+    r.times["total_runs"] = time.perf_counter() - r.started
+    save_manifest(r.root, r.manifest)
+    try:
+        report.write_report(r.root, draw_figures=False)   # the figures are drawn already
+    except BaseException:
+        _remove_report(r.root)          # no half-written report
+        raise
+
+
+#: The stages of a reproduction, in the order they run.
+STAGES: tuple[Stage, ...] = (
+    Stage("plant_fmu", "plant FMU", _plant_fmu),
+    Stage("paper", "paper's cases", _paper_cases),
+    Stage("g_study", "largest stable A_opt; well-posed variant: choice of G", _g_study),
+    Stage("stability", "largest stable A_opt", _stability),
+    Stage("choice_of_G", "choice of G", _choice_of_G),
+    Stage("exact_comparison", "plans against the exact solution", _exact_comparison),
+    Stage("probe", "single-horizon probe", _probe),
+    Stage("verification", "check against the NLP solver", _verification),
+    Stage("tradeoff", "well-posed without adaptivity; trade-off study", _tradeoff),
+    Stage("robustness", "robustness sweeps", _robustness),
+    Stage("sensitivity", "reading-choice sensitivity (A_opt = -1e-2)", _sensitivity),
+    Stage("figures", "figures", _figures),
+    Stage("report", "report", _report),
+)
+
+
+# ------------------------------------------------------------------------ driver
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _manifest(plan: Plan, jobs: int) -> dict[str, Any]:
+    return {"quick": plan.quick, "quick_note": plan.quick_note if plan.quick else "",
+            "cases": {}, "tradeoff": [], "times": {},
+            "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
+                       f"Python {platform.python_version()}",
+            "jobs": max(1, int(jobs))}
+
+
 def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
               common: dict[str, Any] | None = None,
               log: Callable[[str], None] | None = None,
               scheduler: Any = None) -> tuple[Path, Path]:
-    """Run everything into ``out`` and write the report; returns (md, html) paths.
+    """Run every stage of :data:`STAGES` into ``out`` (the report last); returns
+    the (md, html) paths.
 
     ``common`` are scenario overrides applied to every run (e.g. the FMI version);
     ``scheduler`` (a Dask scheduler address) runs the robustness sweeps on that
     cluster instead of the local pool.
     """
-    from . import report
-
-    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    log = log or _to_stderr
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     plan = make_plan(quick, common)
-    t_all = time.perf_counter()
     if quick:
         log("reproduce --quick: every run is shortened (" + plan.quick_note + ")")
-    _ensure_fmu(plan, log)
-    runner = _Runner(root, jobs, log)
-    manifest: dict[str, Any] = {"quick": plan.quick, "quick_note": plan.quick_note if quick else "",
-                                "cases": {}, "tradeoff": [], "times": {},
-                                "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
-                                           f"Python {platform.python_version()}",
-                                "jobs": runner.jobs}
-    try:
-        # 1. the paper's cases
-        runner.run(list(plan.paper), plan.common, "paper's cases")
-        for c in plan.paper:
-            manifest["cases"][c.key] = {"dir": c.dir, "label": c.label,
-                                        "overrides": c.overrides, "role": c.role}
-
-        # 1a. the largest stable A_opt, by measurement
-        a_cases = [Case(f"aopt_search_{a:g}", f"aopt_search/aopt{a:g}",
-                        f"A_opt = {a:g} (stability search)", {"fpt.a_opt": a}, "aopt_search")
-                   for a in plan.a_opt_search]
-        g_cases = [Case(f"wellposed_G{G}", f"g_study/G{G}", f"well-posed, G = {G}",
-                        wellposed_overrides(G), "g_study") for G in plan.g_candidates]
-        # one stage with the G study, longest runs first: the short ones fill the workers
-        # beside the long ones
-        runner.run(g_cases[::-1] + a_cases, plan.common,
-                   "largest stable A_opt; well-posed variant: choice of G")
-        fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
-        a_rows = []
-        for c in [fast] + a_cases:
-            view = _claims.open_run(root / c.dir)
-            m = _claims.case_metrics(view)
-            a_rows.append({"a_opt": float(c.overrides["fpt.a_opt"]), "status": view.status,
-                           "horizons_diverged": int(m["horizons_diverged"]),
-                           "t_last": m["t_end"], "rms_nominal_err": m["rms_nominal_err"],
-                           "peak_force": m["peak_force"], "residual_max": m["residual_max"],
-                           "grad_norm_last_median": m["grad_norm_last_median"], "dir": c.dir})
-        _write_rows(root / "aopt_search.csv", a_rows)
-        a_stable = largest_stable(a_rows)
-        manifest["a_opt_search"] = {"values": [r["a_opt"] for r in a_rows], "stable": a_stable}
-        if a_stable is not None and a_stable != fast.overrides["fpt.a_opt"]:
-            c = next(c for c in a_cases if c.overrides["fpt.a_opt"] == a_stable)
-            manifest["cases"]["aopt_stable"] = {
-                "dir": c.dir, "label": f"A_opt = {a_stable:g} (largest stable found)",
-                "overrides": c.overrides, "role": "aopt"}
-        log(f"  largest stable A_opt: {a_stable:g}" if a_stable is not None
-            else "  no A_opt of the search completed")
-
-        # 1b. the recorded plans against the exact solution of the same horizons
-        t0 = time.perf_counter()
-        dirs = [str(root / manifest["cases"][key]["dir"])
-                for key in (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable")
-                if key in manifest["cases"]]
-        runner.map(_compare, dirs, [plan.exact_every] * len(dirs), [plan.nlp_every] * len(dirs))
-        runner.times["exact_comparison"] = time.perf_counter() - t0
-        log(f"plans against the exact solution of the same horizons "
-            f"({runner.times['exact_comparison']:.1f} s)")
-
-        # 1c. the single-horizon probe of ||grad Psi|| (Fig. 3's "from 15 to 0.13")
-        probe = grad_probe({k: v for k, v in plan.common.items() if k.startswith("plant.")})
-        _write_rows(root / "grad_probe.csv", probe)
-        log(f"single-horizon probe of ||grad Psi||: {len(probe)} solves")
-
-        # 2. the well-posed variant: G by measurement
-        g_rows = []
-        for c in g_cases:
-            view = _claims.open_run(root / c.dir)
-            m = _claims.case_metrics(view)
-            g_rows.append({"G": c.overrides["horizon.G"], "status": view.status,
-                           "rms_nominal_err": m["rms_nominal_err"],
-                           "max_nominal_err": m["max_nominal_err"],
-                           "peak_force": m["peak_force"], "residual_max": m["residual_max"],
-                           "solve_time_median": m["solve_time_median"],
-                           "wall_time": runner.times[c.key]})
-        _write_rows(root / "g_study.csv", g_rows)
-        G = choose_G(g_rows)
-        chosen = next(c for c in g_cases if c.overrides["horizon.G"] == G)
-        best = min(r["rms_nominal_err"] for r in g_rows if math.isfinite(r["rms_nominal_err"]))
-        reason = (f"G = {G}: the closed loop was run for G = "
-                  f"{', '.join(str(r['G']) for r in g_rows)}; G = {G} is the smallest whose "
-                  f"RMS |x - x^N| is within {100 * G_TOLERANCE:g} % of the best measured "
-                  f"({best:.4g} m); longer horizons cost solve time roughly in proportion to G "
-                  "and buy less than that.")
-        log("  " + reason)
-        manifest["cases"]["wellposed"] = {"dir": chosen.dir, "label": f"well-posed (Newton, G = {G})",
-                                          "overrides": chosen.overrides, "role": "wellposed",
-                                          "g_reason": reason}
-        manifest["wellposed"] = "wellposed"
-        manifest["tradeoff_reference"] = _claims.CASE_FAST
-        runner.times["wellposed"] = runner.times[chosen.key]
-        d = root / chosen.dir
-        write_comparison(d, compare_exact(d, plan.exact_every))
-
-        # 3. the independent check of sampled horizons
-        log(f"well-posed variant: checking {plan.n_verify} horizons against the NLP solver")
-        t0 = time.perf_counter()
-        ver = verify_wellposed(root / chosen.dir, plan.n_verify)
-        _write_rows(root / "verification.csv", ver)
-        worst = max(r["max_abs_dx"] for r in ver)
-        log(f"  max |x_newton - x_nlp| = {worst:.3g} m over {len(ver)} horizons "
-            f"({time.perf_counter() - t0:.1f} s)")
-        runner.times["verification"] = time.perf_counter() - t0
-
-        # 4. the trade-off study
-        t_cases = [Case(f"tradeoff_au{a_u:g}_ax{a_x:g}", f"tradeoff/au{a_u:g}_ax{a_x:g}",
-                        f"well-posed, A_u = {a_u:g} N, A_x = {a_x:g} m",
-                        {**wellposed_overrides(G), "horizon.a_u": a_u, "horizon.a_x": a_x},
-                        "tradeoff")
-                   for a_x in plan.tradeoff_a_x for a_u in plan.tradeoff_a_u]
-        reuse = {c.key for c in t_cases if c.overrides["horizon.a_u"] == 100.0
-                 and c.overrides["horizon.a_x"] == 0.5}
-        to_run = [c for c in t_cases if c.key not in reuse]
-        off = Case(_claims.CASE_WELLPOSED_OFF, f"g_study/G{G}_noadapt",
-                   f"well-posed (Newton, G = {G}), adaptivity off",
-                   {**wellposed_overrides(G), "tracker.adaptive": False}, "wellposed_off")
-        runner.run([off] + to_run, plan.common, "well-posed without adaptivity; trade-off study")
-        manifest["cases"][off.key] = {"dir": off.dir, "label": off.label,
-                                      "overrides": off.overrides, "role": off.role}
-        for c in t_cases:
-            d = chosen.dir if c.key in reuse else c.dir   # the paper's A_u, A_x: the run above
-            manifest["tradeoff"].append({"dir": d, "a_u": c.overrides["horizon.a_u"],
-                                         "a_x": c.overrides["horizon.a_x"]})
-
-        # 4b. robustness of the well-posed variant, adaptivity on and off (sweeps)
-        from .robustness import SUMMARY_DIR, T_END, run_robustness
-
-        log("robustness: model error, measurement noise, force disturbances, force limits "
-            "(sweeps, adaptivity on and off)")
-        t0 = time.perf_counter()
-        t_rob = min(plan.t_end, T_END)
-        rob = run_robustness(root / SUMMARY_DIR,
-                             {**plan.common, **wellposed_overrides(G), "output.plots": False,
-                              "timing.t_end": t_rob},
-                             t_rob, quick=plan.quick, workers=runner.jobs,
-                             scheduler=scheduler)
-        _write_rows(root / "robustness.csv", rob)
-        runner.times["robustness"] = time.perf_counter() - t0
-        manifest["robustness"] = {"dir": SUMMARY_DIR, "table": "robustness.csv"}
-        log(f"  {len(rob)} runs in {runner.times['robustness']:.1f} s")
-
-        # 5. sensitivity of the A_opt = -1e-2 case to the reading choices
-        fast = next(c for c in plan.paper if c.key == _claims.CASE_FAST)
-        s_cases = [Case(f"sensitivity_{name}", f"sensitivity/{name}", label,
-                        {"fpt.a_opt": -1e-2, **ov}, "sensitivity")
-                   for name, label, ov in SENSITIVITY]
-        runner.run(s_cases, plan.common, "reading-choice sensitivity (A_opt = -1e-2)")
-        manifest["sensitivity"] = [{"dir": fast.dir, "label": "as the paper's case (reference)",
-                                    "overrides": {}}] + [
-            {"dir": c.dir, "label": c.label,
-             "overrides": {k: v for k, v in c.overrides.items() if k != "fpt.a_opt"}}
-            for c in s_cases]
-
-        # 6. the figures of the report's cases, drawn in the workers
-        t0 = time.perf_counter()
-        runner.map(_draw, [str(root / c["dir"]) for c in manifest["cases"].values()
-                           if c["role"] in FIGURE_ROLES])
-        runner.times["figures"] = time.perf_counter() - t0
-    finally:
-        runner.close()
-    manifest["times"] = {**runner.times, "total_runs": time.perf_counter() - t_all}
-    (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
-
-    log("report: drawing figures and writing report.md / report.html")
-    t0 = time.perf_counter()
-    report.write_report(root, draw_figures=False)   # the figures are drawn already
-    manifest["times"]["report"] = time.perf_counter() - t0
-    manifest["times"]["total"] = time.perf_counter() - t_all
-    (root / report.MANIFEST).write_text(json.dumps(manifest, indent=2))
-    md, html = report.write_report(root, draw_figures=False)   # again, with the final times
+    r = Reproduction(root, plan, Pool(jobs), log, scheduler, _manifest(plan, jobs),
+                     time.perf_counter())
+    _remove_report(root)
+    run_stages(STAGES, r, root, r.manifest)
+    r.times["total"] = time.perf_counter() - r.started
+    save_manifest(root, r.manifest)
     judged = json.loads((root / report.CLAIMS_FILE).read_text())
     for v in judged["paper"]:
         log(f"  {v['id']:18s} {v['verdict']}")
     for v in judged["wellposed"]:
         log(f"  {v['id'] + ' (well-posed)':18s} {v['verdict']}")
-    log(f"done in {manifest['times']['total']:.1f} s: {md}, {html}")
+    md, html = root / report.REPORT_MD, root / report.REPORT_HTML
+    log(f"done in {r.times['total']:.1f} s: {md}, {html}")
     return md, html
 
 
-def _ensure_fmu(plan: Plan, log) -> None:
-    """Build (or find in the cache) the plant FMU once, before the workers need it."""
-    if plan.common.get("plant.kind", "fmu") != "fmu" or plan.common.get("plant.fmu"):
-        return
-    from ..master import builtin_fmu
-
-    t0 = time.perf_counter()
-    path = builtin_fmu(int(plan.common.get("plant.fmi_version", 2)))
-    log(f"plant FMU: {path} ({time.perf_counter() - t0:.1f} s)")

@@ -25,16 +25,20 @@ import numpy as np
 
 from ..metrics import UNITS, closed_loop_cost, comparison_metrics
 from . import claims as _claims
+from .driver import MANIFEST
 from .exact import read_comparison
 from .runs import RunView, open_run, paper_weights
 
-__all__ = ["MANIFEST", "CLAIMS_FILE", "write_report", "fmt"]
+__all__ = ["MANIFEST", "CLAIMS_FILE", "REPORT_MD", "REPORT_HTML", "FILES", "write_report", "fmt"]
 
-#: The file in the output folder that tells the report what is where.
-MANIFEST = "reproduce.json"
+#: The report, as Markdown and as self-contained HTML.
+REPORT_MD = "report.md"
+REPORT_HTML = "report.html"
 #: The verdicts, as data: {"paper": [...], "wellposed": [...]}, one entry per claim
 #: with its id, statement, criterion, measured values, checks and verdict.
 CLAIMS_FILE = "claims.json"
+#: Every file :func:`write_report` writes.
+FILES = (REPORT_MD, REPORT_HTML, CLAIMS_FILE)
 
 
 # ------------------------------------------------------------------------ blocks
@@ -391,15 +395,8 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
     views = {k: open_run(root / c["dir"]) for k, c in cases.items()}
     labels = {k: c["label"] for k, c in cases.items()}
     metrics = {k: v.metrics for k, v in views.items()}
-    verdicts = _claims.judge_all({k: views[k] for k in views
-                                  if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
-                                           _claims.CASE_OFF)})
-    wp_runs = _claims.wellposed_runs(views)
-    wp_verdicts = _claims.judge_all(wp_runs, claims=[
-        c for c in _claims.CLAIMS if c.id in _claims.WELLPOSED_CLAIMS]) if wp_runs else []
-    (root / CLAIMS_FILE).write_text(json.dumps(
-        {"quick": bool(man.get("quick")), "paper": _verdict_data(verdicts),
-         "wellposed": _verdict_data(wp_verdicts)}, indent=2))
+    verdicts, wp_verdicts = _judge(root, man, views)
+    first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
 
     blocks: list = []
     if man.get("quick"):
@@ -413,15 +410,50 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
         f"(also as data in `{CLAIMS_FILE}`)."))
     blocks += [Heading("Conclusion")] + _conclusion(root, man, views, metrics, verdicts, wp_verdicts)
     blocks.append(Contents())
+    blocks += _claims_sections(verdicts, wp_verdicts)
+    blocks += _exact_section(root, man, views, draw_figures)
+    blocks += _cost_section(root, man, views, metrics, labels)
+    blocks += _timing_section(views, metrics, labels)
+    blocks += _scenario_sections(root, cases, first)
+    blocks += [Heading("Metrics per case"), _metrics_table(views, metrics, labels)]
+    blocks += _figure_sections(root, cases, draw_figures)
+    blocks += _wellposed_section(root, man, views, metrics)
+    blocks += _tradeoff_section(root, man)
+    blocks += _robustness_section(root, man, draw_figures)
+    blocks += _sensitivity_section(root, man)
+    blocks += _provenance_section(man, first)
 
-    blocks += [Heading("The paper's claims"),
-               Para("Each verdict is computed by `cosim.reproduction.claims` against the "
-                    "criterion shown, whose thresholds are those of `claims.THRESHOLDS`; the "
-                    "headline claims come first. A claim whose run did not complete (status "
-                    "other than ok) is at most `partly`, except the claim about adaptivity "
-                    "off, whose point is that tracking fails."),
-               Table(["claim", "paper's statement", "criterion", "measured", "checks", "verdict"],
-                     _verdict_rows(verdicts))]
+    title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
+    md, htm = root / REPORT_MD, root / REPORT_HTML
+    md.write_text(_md(blocks, title))
+    htm.write_text(_html(blocks, title, root))
+    return md, htm
+
+
+def _judge(root: Path, man: Mapping, views: Mapping[str, RunView]):
+    """The verdicts on the paper's runs and on the well-posed variant, also
+    written as claims.json."""
+    verdicts = _claims.judge_all({k: views[k] for k in views
+                                  if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
+                                           _claims.CASE_OFF)})
+    wp_runs = _claims.wellposed_runs(views)
+    wp_verdicts = _claims.judge_all(wp_runs, claims=[
+        c for c in _claims.CLAIMS if c.id in _claims.WELLPOSED_CLAIMS]) if wp_runs else []
+    (root / CLAIMS_FILE).write_text(json.dumps(
+        {"quick": bool(man.get("quick")), "paper": _verdict_data(verdicts),
+         "wellposed": _verdict_data(wp_verdicts)}, indent=2))
+    return verdicts, wp_verdicts
+
+
+def _claims_sections(verdicts, wp_verdicts) -> list:
+    blocks = [Heading("The paper's claims"),
+              Para("Each verdict is computed by `cosim.reproduction.claims` against the "
+                   "criterion shown, whose thresholds are those of `claims.THRESHOLDS`; the "
+                   "headline claims come first. A claim whose run did not complete (status "
+                   "other than ok) is at most `partly`, except the claim about adaptivity "
+                   "off, whose point is that tracking fails."),
+              Table(["claim", "paper's statement", "criterion", "measured", "checks", "verdict"],
+                    _verdict_rows(verdicts))]
     if wp_verdicts:
         paper_v = {v.claim_id: v.verdict for v in verdicts}
         blocks += [Heading("The claims judged on the well-posed variant"),
@@ -434,20 +466,19 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                          [[r[0], r[2], _as_wellposed(r[3]), _as_wellposed(r[4]),
                            paper_v.get(v.claim_id, "-"), r[5]]
                           for r, v in zip(_verdict_rows(wp_verdicts), wp_verdicts)])]
-    blocks += _exact_section(root, man, views, draw_figures)
-    blocks += _cost_section(root, man, views, metrics, labels)
-    blocks += _timing_section(views, metrics, labels)
+    return blocks
 
-    first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
-    blocks += [Heading("Scenario"),
-               Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
-                    "under *Cases*)."),
-               Table(["setting", "value"], _scenario_rows(first)),
-               Heading("Cases"),
-               Table(["case", "folder", "differs from the paper's scenario by"],
-                     [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
-                                                       c.get("overrides", {}).items()) or "-"]
-                      for c in cases.values()])]
+
+def _scenario_sections(root: Path, cases: Mapping[str, Mapping], first: RunView) -> list:
+    blocks = [Heading("Scenario"),
+              Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
+                   "under *Cases*)."),
+              Table(["setting", "value"], _scenario_rows(first)),
+              Heading("Cases"),
+              Table(["case", "folder", "differs from the paper's scenario by"],
+                    [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
+                                                      c.get("overrides", {}).items()) or "-"]
+                     for c in cases.values()])]
     probe = _read_table(root / "grad_probe.csv")
     if probe:
         blocks += [Heading("Probe: one horizon started off the nominal", 3),
@@ -460,40 +491,36 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                         "the iteration diverges, and how far the result is from obeying the "
                         "dynamics (max |c_j|)."),
                    Table(list(probe[0].keys()), [[_num(r[k]) for k in r] for r in probe])]
-    blocks += [Heading("Metrics per case"), _metrics_table(views, metrics, labels)]
+    return blocks
 
-    blocks.append(Heading("Figures of each case"))
-    blocks.append(Para("Figs. 2-7 of the paper's three cases and of the well-posed variant; the "
-                       "other runs' folders hold the same data (`fpt-cosim plot FOLDER` draws "
-                       "them)."))
-    for k, c in cases.items():
+
+def _figure_sections(root: Path, cases: Mapping[str, Mapping], draw: bool) -> list:
+    blocks = [Heading("Figures of each case"),
+              Para("Figs. 2-7 of the paper's three cases and of the well-posed variant; the "
+                   "other runs' folders hold the same data (`fpt-cosim plot FOLDER` draws "
+                   "them).")]
+    for c in cases.values():
         if c.get("role") not in ("paper", "wellposed"):
             continue
         blocks.append(Heading(f"Figures: {c['label']}", 3))
-        blocks += _figures(root / c["dir"], root, c["label"], draw_figures)
+        blocks += _figures(root / c["dir"], root, c["label"], draw)
+    return blocks
 
-    blocks += _wellposed_section(root, man, views, metrics)
-    blocks += _tradeoff_section(root, man)
-    blocks += _robustness_section(root, man, draw_figures)
-    blocks += _sensitivity_section(root, man)
 
-    blocks.append(Heading("Provenance and run times"))
-    blocks.append(Table(["item", "value"], _fmu_rows(first)))
+def _provenance_section(man: Mapping, first: RunView) -> list:
     versions = first.meta.get("versions", {}) or {}
-    blocks.append(Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]))
-    times = man.get("times", {})
-    names = {k: c["label"] for k, c in cases.items()}
-    blocks.append(Table(["stage or run", "wall time [s]"],
-                        [[names.get(k, k), fmt(v)] for k, v in times.items()]))
-    blocks.append(Para("Run wall times are measured in the worker process that ran them "
-                       f"({man.get('jobs', 1)} in parallel); `total` is the whole `reproduce` "
-                       f"call on {man.get('machine', 'this machine')}."))
-
-    title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
-    md, htm = root / "report.md", root / "report.html"
-    md.write_text(_md(blocks, title))
-    htm.write_text(_html(blocks, title, root))
-    return md, htm
+    names = {k: c["label"] for k, c in man["cases"].items()}
+    names.update({s["name"]: f"stage: {s['label']}" for s in man.get("stages", [])})
+    names["total_runs"] = "total, up to the report"
+    return [Heading("Provenance and run times"),
+            Table(["item", "value"], _fmu_rows(first)),
+            Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]),
+            Table(["stage or run", "wall time [s]"],
+                  [[names.get(k, k), fmt(v)] for k, v in man.get("times", {}).items()]),
+            Para("Run wall times are measured in the worker process that ran them "
+                 f"({man.get('jobs', 1)} in parallel); the total is the `reproduce` call on "
+                 f"{man.get('machine', 'this machine')} up to this report (the report's "
+                 f"own time and the grand total are in `{MANIFEST}`).")]
 
 
 def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:

@@ -21,7 +21,7 @@ from typing import Any
 from ..errors import UserError
 from .worker import RunTask, execute, install_fmus
 
-__all__ = ["execute_local", "execute_dask", "Runner", "Deliver"]
+__all__ = ["execute_local", "execute_dask", "map_local", "Runner", "Deliver"]
 
 Runner = Callable[..., tuple[dict[str, Any], dict[str, bytes]]]
 
@@ -222,6 +222,26 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
                                      "this run (run alone to confirm)"), {})
                 else:
                     suspects.extend(group)
+
+
+def map_local(fn: Callable[..., Any], items: Sequence[tuple], *, workers: int) -> list:
+    """``fn(*item)`` for every item, the results in order, on a pool of up to
+    ``workers`` processes started as :func:`execute_local`'s are (1 or less:
+    in this process). An exception (Ctrl-C, SIGTERM, an error of ``fn``) kills
+    the workers before it propagates."""
+    if workers <= 1:
+        return [fn(*item) for item in items]
+    with _worker_environment():
+        pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(items))),
+                                   mp_context=_pool_context())
+        try:
+            futures = [pool.submit(fn, *item) for item in items]
+            return [f.result() for f in futures]
+        except BaseException:
+            _stop_workers(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _connect(scheduler: str):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.sweep.executors import execute_local
+from cosim.sweep.executors import execute_local, map_local
 from cosim.sweep.worker import RunTask, worker_name
 
 
@@ -307,3 +307,26 @@ def test_a_pool_that_breaks_while_runs_are_submitted_loses_none(monkeypatch):
                   runner=stand_in)
     assert calls["n"] > 3 and sorted(got) == list(range(len(kinds)))
     assert all(r["status"] == "ok" for r in got.values())
+
+
+def _square_in(x: int) -> tuple[int, int]:
+    return x * x, os.getpid()
+
+
+def _fail_on(x: int) -> int:
+    if x == 2:
+        raise ValueError("stand-in failure")
+    return x
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_map_local_returns_the_results_in_order(workers):
+    got = map_local(_square_in, [(i,) for i in range(6)], workers=workers)
+    assert [v for v, _ in got] == [i * i for i in range(6)]
+    pids = {pid for _, pid in got}
+    assert (pids == {os.getpid()}) if workers == 0 else (os.getpid() not in pids)
+
+
+def test_map_local_passes_an_error_on():
+    with pytest.raises(ValueError, match="stand-in failure"):
+        map_local(_fail_on, [(i,) for i in range(4)], workers=2)
