@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 from plant_fmu import FMI_VERSIONS
 
@@ -36,7 +37,12 @@ def cmd_reproduce(args) -> int:
     if args.jobs < 1:
         raise UserError("--jobs must be at least 1")
     from ..reproduction.cases import reproduce
+    from ..reproduction.driver import ReproductionInterrupted
 
-    reproduce(args.out, quick=args.quick, jobs=args.jobs,
-              common={"plant.fmi_version": args.fmi}, scheduler=args.scheduler)
+    try:
+        reproduce(args.out, quick=args.quick, jobs=args.jobs,
+                  common={"plant.fmi_version": args.fmi}, scheduler=args.scheduler)
+    except ReproductionInterrupted as exc:   # SIGINT: 130, SIGTERM: 143
+        print(f"fpt-cosim: {exc.message}", file=sys.stderr)
+        return 128 + exc.signum
     return 0

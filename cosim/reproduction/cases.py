@@ -24,7 +24,7 @@ What it runs (each a normal run folder under ``--out``):
 ``--quick`` shortens every run (and the candidate lists) and the report says so.
 
 :func:`reproduce` runs these as the named stages of :data:`STAGES`, one after
-the other (:mod:`cosim.reproduction.driver`: the worker pool and the
+the other (:mod:`cosim.reproduction.driver`: the worker pool, signals and the
 record of the stages done in ``reproduce.json``); the report is written once,
 by the last stage.
 """
@@ -51,7 +51,7 @@ from ..errors import UserError
 from ..metrics import plan_cost, relative_difference
 from . import report
 from .claims import CASE_FAST, CASE_OFF, CASE_SLOW, CASE_WELLPOSED, CASE_WELLPOSED_OFF
-from .driver import Pool, Stage, run_stages, save_manifest
+from .driver import Pool, Signals, Stage, check_signal_at, run_stages, save_manifest
 from .exact import compare_exact, write_comparison
 from .runs import cost_weights, open_run, scenario_setting
 
@@ -348,7 +348,7 @@ class Reproduction:
                      + ("" if status == "ok" else f" ({record.get('message', '')})"))
 
         self.pool.run([(c.key, self.root / c.dir, {**self.plan.common, **c.overrides})
-                       for c in cases], report)
+                       for c in cases], self.stage.name, report)
 
 
 def _plant_fmu(r: Reproduction) -> None:
@@ -587,18 +587,23 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
 
     ``common`` are scenario overrides applied to every run (e.g. the FMI version);
     ``scheduler`` (a Dask scheduler address) runs the robustness sweeps on that
-    cluster instead of the local pool.
+    cluster instead of the local pool. The first SIGINT or SIGTERM stops it:
+    ``reproduce.json`` marks the folder ``interrupted`` and
+    :class:`cosim.reproduction.driver.ReproductionInterrupted` is raised.
     """
     log = log or _to_stderr
+    check_signal_at(STAGES)      # a misspelt test hook fails before anything is written
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     plan = make_plan(quick, common)
     if quick:
         log("reproduce --quick: every run is shortened (" + plan.quick_note + ")")
-    r = Reproduction(root, plan, Pool(jobs), log, scheduler, _manifest(plan, jobs),
-                     time.perf_counter())
-    _remove_report(root)
-    run_stages(STAGES, r, root, r.manifest)
+    signals = Signals()
+    with signals.installed():
+        r = Reproduction(root, plan, Pool(jobs, signals), log, scheduler, _manifest(plan, jobs),
+                         time.perf_counter())
+        _remove_report(root)
+        run_stages(STAGES, r, root, r.manifest, signals)
     r.times["total"] = time.perf_counter() - r.started
     save_manifest(root, r.manifest)
     judged = json.loads((root / report.CLAIMS_FILE).read_text())
