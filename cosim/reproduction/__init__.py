@@ -7,8 +7,8 @@ cases
     variant, the trade-off and sensitivity studies), how they are chosen, and
     the named stages that make them (``reproduce``).
 driver
-    How the stages run: the worker pool (the sweep's executors), signals,
-    and ``reproduce.json``'s record of the stages done.
+    How the stages run: the output folder, the worker pool (the sweep's
+    executors), signals, and ``reproduce.json``'s record of the stages done.
 runs
     The run folders as the reproduction reads them (settings, data, metrics).
 claims

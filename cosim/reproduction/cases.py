@@ -51,7 +51,8 @@ from ..errors import UserError
 from ..metrics import plan_cost, relative_difference
 from . import report
 from .claims import CASE_FAST, CASE_OFF, CASE_SLOW, CASE_WELLPOSED, CASE_WELLPOSED_OFF
-from .driver import Pool, Signals, Stage, check_signal_at, run_stages, save_manifest
+from .driver import (Pool, Signals, Stage, check_signal_at, prepare_out, run_stages,
+                     save_manifest)
 from .exact import compare_exact, write_comparison
 from .runs import cost_weights, open_run, scenario_setting
 
@@ -593,8 +594,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1,
     """
     log = log or _to_stderr
     check_signal_at(STAGES)      # a misspelt test hook fails before anything is written
-    root = Path(out)
-    root.mkdir(parents=True, exist_ok=True)
+    root = prepare_out(out)
     plan = make_plan(quick, common)
     if quick:
         log("reproduce --quick: every run is shortened (" + plan.quick_note + ")")

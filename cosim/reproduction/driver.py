@@ -1,5 +1,5 @@
-"""How ``fpt-cosim reproduce`` runs its stages: the worker pool, signals and
-the record of what was done.
+"""How ``fpt-cosim reproduce`` runs its stages: the output folder, the worker
+pool, signals and the record of what was done.
 
 A reproduction is a sequence of named stages (:class:`Stage`, listed in
 :data:`cosim.reproduction.cases.STAGES`) run one after the other by
@@ -33,6 +33,7 @@ import contextlib
 import json
 import os
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -42,7 +43,7 @@ from typing import Any
 
 from ..errors import Interrupted, UserError
 
-__all__ = ["Stage", "Pool", "Signals", "ReproductionInterrupted", "run_stages",
+__all__ = ["Stage", "Pool", "Signals", "ReproductionInterrupted", "prepare_out", "run_stages",
            "save_manifest", "checkpoint", "check_signal_at", "SIGNAL_AT", "EVENTS", "MANIFEST"]
 
 #: The file in the output folder that records what the reproduction did.
@@ -52,6 +53,32 @@ MANIFEST = "reproduce.json"
 SIGNAL_AT = "FPT_COSIM_REPRODUCE_SIGNAL_AT"
 #: The signals that interrupt a reproduction.
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+# ------------------------------------------------------------------ output folder
+def prepare_out(out: str | Path) -> Path:
+    """The output folder ``out``, created if it is missing (its parent must
+    exist) and checked to be writable; a :class:`UserError` naming the cause
+    otherwise (empty name, a file, a missing parent, a read-only place)."""
+    if not str(out).strip():
+        raise UserError("the output folder is empty: name the folder to write the "
+                        "reproduction into")
+    root = Path(out)
+    where = f"cannot write the reproduction into {str(root)!r}"
+    if root.exists() and not root.is_dir():
+        raise UserError(f"{where}: it is a file, not a folder")
+    parent = root.absolute().parent
+    if not root.exists() and not parent.is_dir():
+        raise UserError(f"{where}: its parent folder {str(parent)!r} does not exist"
+                        if not parent.exists() else
+                        f"{where}: {str(parent)!r} is not a folder")
+    try:
+        root.mkdir(exist_ok=True)
+        with tempfile.TemporaryFile(dir=root):
+            pass
+    except OSError as exc:
+        raise UserError(f"{where}: {exc.strerror or exc}") from None
+    return root
 
 
 # ------------------------------------------------------------------------ signals

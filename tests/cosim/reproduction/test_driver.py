@@ -1,7 +1,8 @@
-"""How ``fpt-cosim reproduce`` stops: a signal at a named point of a stage (sent
-by the process to itself, cosim.reproduction.driver.SIGNAL_AT) ends it with
-128 + the signal's number, one message, the stages done on disk and marked, and
-no process left."""
+"""How ``fpt-cosim reproduce`` stops and refuses: a signal at a named point of a
+stage (sent by the process to itself, cosim.reproduction.driver.SIGNAL_AT) ends
+it with 128 + the signal's number, one message, the stages done on disk and
+marked, and no process left; an output folder it cannot write into is one
+message before anything runs."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from _processes import wait_for_group_gone
@@ -73,3 +75,45 @@ def test_the_test_hook_names_a_signal_and_a_point(tmp_path, capsys, monkeypatch)
         assert cause in err and err.count("\n") == 1
         assert not (tmp_path / "x").exists()             # refused before anything is written
     assert f"{cases.STAGES[0].name}:start" in err        # the message lists the points
+
+
+def _read_only_place(tmp_path: Path) -> Path:
+    """A folder nothing can be written into (a read-only folder; for root, who
+    writes into those anyway, /sys)."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        (ro / "probe").touch()
+    except OSError:
+        return ro
+    (ro / "probe").unlink()
+    if not Path("/sys").is_dir():
+        pytest.skip("no read-only place for this user")
+    return Path("/sys")
+
+
+@pytest.mark.parametrize("where, cause", [
+    ("file", "it is a file, not a folder"),
+    ("missing_parent", "does not exist"),
+    ("read_only", "cannot write the reproduction into"),      # and the system's reason
+    ("empty", "the output folder is empty"),
+])
+def test_an_output_folder_it_cannot_write_is_one_message(tmp_path, capsys, where, cause):
+    target = {"file": lambda: tmp_path / "a_file",
+              "missing_parent": lambda: tmp_path / "no" / "such" / "out",
+              "read_only": lambda: _read_only_place(tmp_path) / "out",
+              "empty": lambda: ""}[where]()
+    if where == "file":
+        target.write_text("keep me")
+    assert main(["reproduce", "--quick", "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fpt-cosim: error: ") and err.count("\n") == 1, err
+    assert cause in err, err
+    if where == "read_only":
+        assert err.rstrip().rsplit(": ", 1)[1] in ("Permission denied", "Operation not permitted",
+                                                   "Read-only file system"), err
+    if where == "file":
+        assert target.read_text() == "keep me"
+    if where == "missing_parent":
+        assert not (tmp_path / "no").exists()
