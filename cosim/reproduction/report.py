@@ -23,16 +23,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import UNITS, column, rms
+from ..metrics import UNITS, closed_loop_cost, comparison_metrics
 from . import claims as _claims
+from .driver import MANIFEST
+from .exact import read_comparison
+from .runs import RunView, open_run, paper_weights
 
-__all__ = ["MANIFEST", "CLAIMS_FILE", "write_report", "fmt"]
+__all__ = ["MANIFEST", "CLAIMS_FILE", "REPORT_MD", "REPORT_HTML", "FILES", "write_report", "fmt"]
 
-#: The file in the output folder that tells the report what is where.
-MANIFEST = "reproduce.json"
+#: The report, as Markdown and as self-contained HTML.
+REPORT_MD = "report.md"
+REPORT_HTML = "report.html"
 #: The verdicts, as data: {"paper": [...], "wellposed": [...]}, one entry per claim
 #: with its id, statement, criterion, measured values, checks and verdict.
 CLAIMS_FILE = "claims.json"
+#: Every file :func:`write_report` writes.
+FILES = (REPORT_MD, REPORT_HTML, CLAIMS_FILE)
 
 
 # ------------------------------------------------------------------------ blocks
@@ -221,7 +227,7 @@ _METRIC_ROWS = [
 ]
 
 
-def _metrics_table(views: Mapping[str, _claims.RunView], metrics: Mapping[str, Mapping],
+def _metrics_table(views: Mapping[str, RunView], metrics: Mapping[str, Mapping],
                    labels: Mapping[str, str]) -> Table:
     header = ["metric", "unit"] + [labels[k] for k in metrics]
     rows = [["run status", ""] + [views[k].status for k in metrics]]
@@ -254,6 +260,8 @@ _VALUE_LABELS = {
     "rms_force": "RMS applied force [N]", "A_u": "A_u [N]",
     "peak_required_force": "peak force the nominal needs [N]",
     "rms_required_force": "RMS force the nominal needs [N]",
+    "overload_ratio": "peak |u| / max(A_u, peak force needed)",
+    "rms_force_ratio": "RMS |u| / max(A_u, RMS force needed), context",
     "residual_max": "max |c_j| of the plans [m]", "optimality_gap": "cost gap to the exact optimum",
     "optimality_gap_propagated": "cost gap of the propagated controls",
     "plan_distance_median": "median max |x_plan - x_exact| [m]",
@@ -319,7 +327,7 @@ def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
         paths = list(plots.plot_run(run_dir, figdir))
     else:
         paths = [figdir / name for name in plots.FIGURES if (figdir / name).is_file()]
-    view = _claims.open_run(run_dir)
+    view = open_run(run_dir)
     has_eig = bool(view.setting("horizon.eigenvalues"))
     out = []
     for p in paths:
@@ -336,7 +344,7 @@ def _figures(run_dir: Path, root: Path, label: str, draw: bool) -> list:
     return out
 
 
-def _fmu_rows(view: _claims.RunView) -> list[list[str]]:
+def _fmu_rows(view: RunView) -> list[list[str]]:
     """Provenance of the plant FMU: path, FMI version, interface, GUID, sha256."""
     fmu = view.meta.get("fmu", {}) or {}
     path = fmu.get("path") or ""
@@ -351,7 +359,7 @@ def _fmu_rows(view: _claims.RunView) -> list[list[str]]:
             ["sha256 of the FMU file", digest]]
 
 
-def _scenario_rows(view: _claims.RunView) -> list[list[str]]:
+def _scenario_rows(view: RunView) -> list[list[str]]:
     keys = ["plant.fmu", "plant.fmi_version", "models.plant", "models.approx",
             "models.generator", "nominal.force", "timing.dt", "timing.t_end", "horizon.solver",
             "horizon.G", "horizon.replan_every", "horizon.start", "fpt.a_opt",
@@ -384,18 +392,11 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
     root = Path(out_dir)
     man = json.loads((root / MANIFEST).read_text())
     cases: dict[str, dict] = man["cases"]            # key -> {"dir", "label", ...}
-    views = {k: _claims.open_run(root / c["dir"]) for k, c in cases.items()}
+    views = {k: open_run(root / c["dir"]) for k, c in cases.items()}
     labels = {k: c["label"] for k, c in cases.items()}
-    metrics = {k: _claims.case_metrics(v) for k, v in views.items()}
-    verdicts = _claims.judge_all({k: views[k] for k in views
-                                  if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
-                                           _claims.CASE_OFF)})
-    wp_runs = _claims.wellposed_runs(views)
-    wp_verdicts = _claims.judge_all(wp_runs, claims=[
-        c for c in _claims.CLAIMS if c.id in _claims.WELLPOSED_CLAIMS]) if wp_runs else []
-    (root / CLAIMS_FILE).write_text(json.dumps(
-        {"quick": bool(man.get("quick")), "paper": _verdict_data(verdicts),
-         "wellposed": _verdict_data(wp_verdicts)}, indent=2))
+    metrics = {k: v.metrics for k, v in views.items()}
+    verdicts, wp_verdicts = _judge(root, man, views)
+    first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
 
     blocks: list = []
     if man.get("quick"):
@@ -409,15 +410,50 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
         f"(also as data in `{CLAIMS_FILE}`)."))
     blocks += [Heading("Conclusion")] + _conclusion(root, man, views, metrics, verdicts, wp_verdicts)
     blocks.append(Contents())
+    blocks += _claims_sections(verdicts, wp_verdicts)
+    blocks += _exact_section(root, man, views, draw_figures)
+    blocks += _cost_section(root, man, views, metrics, labels)
+    blocks += _timing_section(views, metrics, labels)
+    blocks += _scenario_sections(root, cases, first)
+    blocks += [Heading("Metrics per case"), _metrics_table(views, metrics, labels)]
+    blocks += _figure_sections(root, cases, draw_figures)
+    blocks += _wellposed_section(root, man, views, metrics)
+    blocks += _tradeoff_section(root, man)
+    blocks += _robustness_section(root, man, draw_figures)
+    blocks += _sensitivity_section(root, man)
+    blocks += _provenance_section(man, first)
 
-    blocks += [Heading("The paper's claims"),
-               Para("Each verdict is computed by `cosim.reproduction.claims` against the "
-                    "criterion shown, whose thresholds are those of `claims.THRESHOLDS`; the "
-                    "headline claims come first. A claim whose run did not complete (status "
-                    "other than ok) is at most `partly`, except the claim about adaptivity "
-                    "off, whose point is that tracking fails."),
-               Table(["claim", "paper's statement", "criterion", "measured", "checks", "verdict"],
-                     _verdict_rows(verdicts))]
+    title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
+    md, htm = root / REPORT_MD, root / REPORT_HTML
+    md.write_text(_md(blocks, title))
+    htm.write_text(_html(blocks, title, root))
+    return md, htm
+
+
+def _judge(root: Path, man: Mapping, views: Mapping[str, RunView]):
+    """The verdicts on the paper's runs and on the well-posed variant, also
+    written as claims.json."""
+    verdicts = _claims.judge_all({k: views[k] for k in views
+                                  if k in (_claims.CASE_SLOW, _claims.CASE_FAST,
+                                           _claims.CASE_OFF)})
+    wp_runs = _claims.wellposed_runs(views)
+    wp_verdicts = _claims.judge_all(wp_runs, claims=[
+        c for c in _claims.CLAIMS if c.id in _claims.WELLPOSED_CLAIMS]) if wp_runs else []
+    (root / CLAIMS_FILE).write_text(json.dumps(
+        {"quick": bool(man.get("quick")), "paper": _verdict_data(verdicts),
+         "wellposed": _verdict_data(wp_verdicts)}, indent=2))
+    return verdicts, wp_verdicts
+
+
+def _claims_sections(verdicts, wp_verdicts) -> list:
+    blocks = [Heading("The paper's claims"),
+              Para("Each verdict is computed by `cosim.reproduction.claims` against the "
+                   "criterion shown, whose thresholds are those of `claims.THRESHOLDS`; the "
+                   "headline claims come first. A claim whose run did not complete (status "
+                   "other than ok) is at most `partly`, except the claim about adaptivity "
+                   "off, whose point is that tracking fails."),
+              Table(["claim", "paper's statement", "criterion", "measured", "checks", "verdict"],
+                    _verdict_rows(verdicts))]
     if wp_verdicts:
         paper_v = {v.claim_id: v.verdict for v in verdicts}
         blocks += [Heading("The claims judged on the well-posed variant"),
@@ -430,20 +466,19 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                          [[r[0], r[2], _as_wellposed(r[3]), _as_wellposed(r[4]),
                            paper_v.get(v.claim_id, "-"), r[5]]
                           for r, v in zip(_verdict_rows(wp_verdicts), wp_verdicts)])]
-    blocks += _exact_section(root, man, views, draw_figures)
-    blocks += _cost_section(root, man, views, metrics, labels)
-    blocks += _timing_section(views, metrics, labels)
+    return blocks
 
-    first = views.get(_claims.CASE_FAST) or next(iter(views.values()))
-    blocks += [Heading("Scenario"),
-               Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
-                    "under *Cases*)."),
-               Table(["setting", "value"], _scenario_rows(first)),
-               Heading("Cases"),
-               Table(["case", "folder", "differs from the paper's scenario by"],
-                     [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
-                                                       c.get("overrides", {}).items()) or "-"]
-                      for c in cases.values()])]
+
+def _scenario_sections(root: Path, cases: Mapping[str, Mapping], first: RunView) -> list:
+    blocks = [Heading("Scenario"),
+              Para("Settings of the A_opt = -1e-2 case (the other cases differ only as listed "
+                   "under *Cases*)."),
+              Table(["setting", "value"], _scenario_rows(first)),
+              Heading("Cases"),
+              Table(["case", "folder", "differs from the paper's scenario by"],
+                    [[c["label"], c["dir"], ", ".join(f"{k}={v}" for k, v in
+                                                      c.get("overrides", {}).items()) or "-"]
+                     for c in cases.values()])]
     probe = _read_table(root / "grad_probe.csv")
     if probe:
         blocks += [Heading("Probe: one horizon started off the nominal", 3),
@@ -456,40 +491,36 @@ def write_report(out_dir: str | Path, draw_figures: bool = True) -> tuple[Path, 
                         "the iteration diverges, and how far the result is from obeying the "
                         "dynamics (max |c_j|)."),
                    Table(list(probe[0].keys()), [[_num(r[k]) for k in r] for r in probe])]
-    blocks += [Heading("Metrics per case"), _metrics_table(views, metrics, labels)]
+    return blocks
 
-    blocks.append(Heading("Figures of each case"))
-    blocks.append(Para("Figs. 2-7 of the paper's three cases and of the well-posed variant; the "
-                       "other runs' folders hold the same data (`fpt-cosim plot FOLDER` draws "
-                       "them)."))
-    for k, c in cases.items():
+
+def _figure_sections(root: Path, cases: Mapping[str, Mapping], draw: bool) -> list:
+    blocks = [Heading("Figures of each case"),
+              Para("Figs. 2-7 of the paper's three cases and of the well-posed variant; the "
+                   "other runs' folders hold the same data (`fpt-cosim plot FOLDER` draws "
+                   "them).")]
+    for c in cases.values():
         if c.get("role") not in ("paper", "wellposed"):
             continue
         blocks.append(Heading(f"Figures: {c['label']}", 3))
-        blocks += _figures(root / c["dir"], root, c["label"], draw_figures)
+        blocks += _figures(root / c["dir"], root, c["label"], draw)
+    return blocks
 
-    blocks += _wellposed_section(root, man, views, metrics)
-    blocks += _tradeoff_section(root, man)
-    blocks += _robustness_section(root, man, draw_figures)
-    blocks += _sensitivity_section(root, man)
 
-    blocks.append(Heading("Provenance and run times"))
-    blocks.append(Table(["item", "value"], _fmu_rows(first)))
+def _provenance_section(man: Mapping, first: RunView) -> list:
     versions = first.meta.get("versions", {}) or {}
-    blocks.append(Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]))
-    times = man.get("times", {})
-    names = {k: c["label"] for k, c in cases.items()}
-    blocks.append(Table(["stage or run", "wall time [s]"],
-                        [[names.get(k, k), fmt(v)] for k, v in times.items()]))
-    blocks.append(Para("Run wall times are measured in the worker process that ran them "
-                       f"({man.get('jobs', 1)} in parallel); `total` is the whole `reproduce` "
-                       f"call on {man.get('machine', 'this machine')}."))
-
-    title = "fpt-cosim reproduction report" + (" (quick run)" if man.get("quick") else "")
-    md, htm = root / "report.md", root / "report.html"
-    md.write_text(_md(blocks, title))
-    htm.write_text(_html(blocks, title, root))
-    return md, htm
+    names = {k: c["label"] for k, c in man["cases"].items()}
+    names.update({s["name"]: f"stage: {s['label']}" for s in man.get("stages", [])})
+    names["total_runs"] = "total, up to the report"
+    return [Heading("Provenance and run times"),
+            Table(["item", "value"], _fmu_rows(first)),
+            Table(["package", "version"], [[k, str(v)] for k, v in versions.items()]),
+            Table(["stage or run", "wall time [s]"],
+                  [[names.get(k, k), fmt(v)] for k, v in man.get("times", {}).items()]),
+            Para("Run wall times are measured in the worker process that ran them "
+                 f"({man.get('jobs', 1)} in parallel); the total is the `reproduce` call on "
+                 f"{man.get('machine', 'this machine')} up to this report (the report's "
+                 f"own time and the grand total are in `{MANIFEST}`).")]
 
 
 def _wellposed_section(root: Path, man: Mapping, views, metrics) -> list:
@@ -580,8 +611,8 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
         return []
     rows, series = [], {}
     for entry in study:
-        view = _claims.open_run(root / entry["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / entry["dir"])
+        m = view.metrics
         a_u, a_x = view.setting("horizon.a_u"), view.setting("horizon.a_x")
         rows.append([fmt(a_u), fmt(a_x), fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]),
                      fmt(m["rms_plan_err"]), fmt(m["peak_force"]), fmt(m["peak_planned_u"]),
@@ -592,8 +623,8 @@ def _tradeoff_section(root: Path, man: Mapping) -> list:
     reference = []
     if ref_key and ref_key in man.get("cases", {}):
         ref = man["cases"][ref_key]
-        view = _claims.open_run(root / ref["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / ref["dir"])
+        m = view.metrics
         rows.append([fmt(view.setting("horizon.a_u")), fmt(view.setting("horizon.a_x")),
                      fmt(m["rms_nominal_err"]), fmt(m["max_nominal_err"]), fmt(m["rms_plan_err"]),
                      fmt(m["peak_force"]), fmt(m["peak_planned_u"]), fmt(m["residual_max"]),
@@ -627,8 +658,8 @@ def _sensitivity_section(root: Path, man: Mapping) -> list:
         return []
     rows = []
     for e in entries:
-        view = _claims.open_run(root / e["dir"])
-        m = _claims.case_metrics(view)
+        view = open_run(root / e["dir"])
+        m = view.metrics
         verdicts = {v.claim_id: v.verdict for v in _claims.judge_all({_claims.CASE_FAST: view})}
         rows.append([e["label"], ", ".join(f"{k}={v}" for k, v in e["overrides"].items()) or "-",
                      view.status, fmt(m["rms_nominal_err"]), fmt(m["max_plan_err"]),
@@ -679,10 +710,7 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                      f"**{rn.verdict}**).")
     ov = _v(verdicts, "evades_overloads")
     if ov is not None:
-        lines.append(f"The adaptive tracker makes the plant follow these plans with forces up to "
-                     f"{fmt(ov.values['peak_force'])} N ({fmt(ov.values['peak_force'] / a_u)} A_u; "
-                     f"the nominal needs {fmt(ov.values['peak_required_force'])} N at most), RMS "
-                     f"{fmt(ov.values['rms_force'])} N (evades_overloads: **{ov.verdict}**).")
+        lines.append(_overload_sentence(ov, a_u))
     off = _v(verdicts, "adaptive_off")
     if off is not None and _claims.CASE_OFF in metrics:
         lines.append(f"Without adaptivity the realised trajectory departs from the optimised one "
@@ -722,14 +750,28 @@ def _conclusion(root: Path, man: Mapping, views, metrics, verdicts, wp_verdicts)
                          f"A_u = {fmt(best[0])} N and A_x = {fmt(best[1])} m it follows the "
                          f"nominal to RMS {fmt(best[2])} m with a peak force of {fmt(best[3])} N "
                          "(trade-off study).")
-    w = _paper_weights()
+    w = paper_weights()
     if wp is not None:
         lines.append("Closed-loop cost with the paper's weights (the horizon cost summed along "
-                     f"the realised trajectory): {fmt(_claims.closed_loop_cost(view, w))} for the "
+                     f"the realised trajectory): {fmt(closed_loop_cost(view.steps, w))} for the "
                      "paper's controller, "
-                     f"{fmt(_claims.closed_loop_cost(views[_claims.CASE_WELLPOSED], w))} for the "
+                     f"{fmt(closed_loop_cost(views[_claims.CASE_WELLPOSED].steps, w))} for the "
                      "well-posed variant.")
     return [Bullets(lines)]
+
+
+def _overload_sentence(ov: _claims.Verdict, a_u: float) -> str:
+    """The conclusion on evades_overloads: the peak against what the nominal
+    needs (what decides), the RMS as context."""
+    k = _claims.THRESHOLDS.overload_factor
+    return (f"The adaptive tracker makes the plant follow these plans with forces up to "
+            f"{fmt(ov.values['peak_force'])} N ({fmt(ov.values['peak_force'] / a_u)} A_u), "
+            f"{fmt(ov.values['overload_ratio'])} times the larger of A_u and the "
+            f"{fmt(ov.values['peak_required_force'])} N the nominal needs at most, where the "
+            f"criterion allows {fmt(k)} times: an overload is a peak event, so the peak decides "
+            f"(evades_overloads: **{ov.verdict}**). As context, the RMS force is "
+            f"{fmt(ov.values['rms_force'])} N against the {fmt(ov.values['rms_required_force'])} "
+            "N RMS the nominal needs.")
 
 
 def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float] | None:
@@ -737,7 +779,7 @@ def _best_tradeoff(root: Path, man: Mapping) -> tuple[float, float, float, float
     nominal among those that completed."""
     best = None
     for entry in man.get("tradeoff") or []:
-        view = _claims.open_run(root / entry["dir"])
+        view = open_run(root / entry["dir"])
         m = view.metrics
         if view.status == "ok" and (best is None or m["rms_nominal_err"] < best[2]):
             best = (float(entry["a_u"]), float(entry["a_x"]), m["rms_nominal_err"],
@@ -750,8 +792,6 @@ _EXACT_CASES = (_claims.CASE_SLOW, _claims.CASE_FAST, "aopt_stable", _claims.CAS
 
 
 def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
-    from .exact import read_comparison
-
     series, rows = {}, []
     for key in _EXACT_CASES:
         if key not in views:
@@ -761,20 +801,13 @@ def _exact_section(root: Path, man: Mapping, views, draw: bool) -> list:
             continue
         label = man["cases"][key]["label"]
         series[label] = cmp
-        total = float(np.sum(np.abs(cmp["cost_exact"])))
-        gap = float(np.sum(np.abs(cmp["cost_plan"] - cmp["cost_exact"]))) / total \
-            if total > 0 else math.nan
-        gap_p = float(np.sum(cmp["cost_propagated"] - cmp["cost_exact"])) / total \
-            if total > 0 else math.nan
-        rows.append([label, str(cmp["horizon"].size),
-                     fmt(float(np.median(cmp["grad_plan"]))) + " / "
-                     + fmt(float(np.median(cmp["grad_exact"]))),
-                     fmt(float(np.max(cmp["residual_plan"]))) + " / "
-                     + fmt(float(np.max(cmp["residual_exact"]))),
-                     fmt(gap), fmt(gap_p),
-                     fmt(float(np.median(cmp["plan_distance"]))) + " / "
-                     + fmt(float(np.max(cmp["plan_distance"]))),
-                     _nlp_cell(cmp)])
+        c = comparison_metrics(cmp)
+        rows.append([label, str(c["horizons_compared"]),
+                     f"{fmt(c['grad_plan_median'])} / {fmt(c['grad_exact_median'])}",
+                     f"{fmt(c['residual_plan_max'])} / {fmt(c['residual_exact_max'])}",
+                     fmt(c["optimality_gap"]), fmt(c["optimality_gap_propagated"]),
+                     f"{fmt(c['plan_distance_median'])} / {fmt(c['plan_distance_max'])}",
+                     _nlp_cell(c)])
     if not series:
         return []
     out = [Heading("Plans against the exact solution of the same horizons"),
@@ -831,46 +864,37 @@ def _spread(n: int) -> list[int]:
     return sorted(set(np.linspace(0, n - 1, _PER_HORIZON_ROWS).round().astype(int).tolist()))
 
 
-def _nlp_cell(cmp) -> str:
-    ok = np.isfinite(cmp["cost_nlp"])
-    if not np.any(ok):
+def _nlp_cell(c: Mapping) -> str:
+    """The NLP column of the comparison table, from :func:`cosim.metrics.comparison_metrics`."""
+    if not c["nlp_horizons"]:
         return "not solved"
-    rel = np.abs(cmp["cost_nlp"][ok] - cmp["cost_exact"][ok]) / np.maximum(
-        np.abs(cmp["cost_exact"][ok]), 1e-300)
-    return (f"{int(ok.sum())} horizons: max rel. cost difference NLP - Newton {fmt(float(np.max(rel)))}, "
-            f"max |x_plan - x_nlp| {fmt(float(np.max(cmp['plan_distance_nlp'][ok])))}")
-
-
-def _paper_weights() -> dict[str, float]:
-    from ..scenario import PAPER_SCENARIO
-
-    return {k: float(_claims.scenario_setting(PAPER_SCENARIO, f"horizon.{k}"))
-            for k in _claims.COST_WEIGHTS}
+    return (f"{c['nlp_horizons']} horizons: max rel. cost difference NLP - Newton "
+            f"{fmt(c['nlp_cost_rel_diff_max'])}, max |x_plan - x_nlp| "
+            f"{fmt(c['nlp_plan_distance_max'])}")
 
 
 def _cost_section(root: Path, man: Mapping, views, metrics, labels) -> list:
-    w = _paper_weights()
+    w = paper_weights()
     rows = []
     keys = [k for k in views if man["cases"][k].get("role") != "tradeoff"]
     for k in keys:
         v, m = views[k], metrics[k]
-        rows.append([labels[k], v.status, fmt(_claims.closed_loop_cost(v, w)),
-                     fmt(m["rms_nominal_err"]), fmt(m["peak_force"]),
-                     fmt(rms(np.abs(column(v.steps, "u"))))])
+        rows.append([labels[k], v.status, fmt(closed_loop_cost(v.steps, w)),
+                     fmt(m["rms_nominal_err"]), fmt(m["peak_force"]), fmt(m["rms_force"])])
     for entry in man.get("tradeoff") or []:
-        v = _claims.open_run(root / entry["dir"])
+        v = open_run(root / entry["dir"])
         m = v.metrics
         rows.append([f"trade-off A_u = {fmt(float(entry['a_u']))} N, A_x = "
                      f"{fmt(float(entry['a_x']))} m", v.status,
-                     fmt(_claims.closed_loop_cost(v, w)), fmt(m["rms_nominal_err"]),
-                     fmt(m["peak_force"]), fmt(rms(np.abs(column(v.steps, "u"))))])
+                     fmt(closed_loop_cost(v.steps, w)), fmt(m["rms_nominal_err"]),
+                     fmt(m["peak_force"]), fmt(m["rms_force"])])
     return [Heading("Closed-loop cost"),
             Para("The closed-loop cost is the horizon cost of eq. (10a) summed along the "
                  "realised trajectory, sum_k |(x^N_k - x_k)/A_x|^alpha_x + B_u |u_k/A_u|^alpha_u "
                  f"over the steps of the run, always with the paper's weights (A_x = "
                  f"{fmt(w['a_x'])} m, alpha_x = {fmt(w['alpha_x'])}, A_u = {fmt(w['a_u'])} N, "
                  f"alpha_u = {fmt(w['alpha_u'])}, B_u = {fmt(w['b_u'])}), so that runs with other "
-                 "weights are measured on the same scale (`claims.closed_loop_cost`). A run that "
+                 "weights are measured on the same scale (`cosim.metrics.closed_loop_cost`). A run that "
                  "did not complete counts the steps it made."),
             Table(["run", "status", "closed-loop cost", "RMS |x - x^N| [m]", "peak |u| [N]",
                    "RMS |u| [N]"], rows)]
