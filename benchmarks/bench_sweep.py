@@ -292,7 +292,7 @@ def main() -> int:
         out = tmp / f"cli{workers}"
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "--out", str(out),
-                        "--workers", str(workers), "--quiet"]
+                        "--jobs", str(workers), "--quiet"]
                        + (["--summary-only"] if args.summary_only else []),
                        cwd=ROOT, check=False, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t

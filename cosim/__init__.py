@@ -17,7 +17,7 @@ _PUBLIC = {
     "Scenario": "cosim.scenario", "PAPER_SCENARIO": "cosim.scenario",
     "load_scenario": "cosim.scenario", "apply_overrides": "cosim.scenario",
     "scenario_to_toml": "cosim.scenario",
-    "run": "cosim.master", "RunResult": "cosim.master", "format_summary": "cosim.master",
+    "run": "cosim.master", "RunResult": "cosim.master", "format_summary": "cosim.summary",
     "Plant": "cosim.plants", "FMUPlant": "cosim.plants", "ModelPlant": "cosim.plants",
     "FMUError": "cosim.plants", "describe_fmu": "cosim.plants",
     "load_run": "cosim.results", "RunData": "cosim.results",

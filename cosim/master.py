@@ -59,6 +59,7 @@ from .scenario import (
     scenario_to_toml,
 )
 from .signals import plant_units
+from .summary import format_summary  # noqa: F401 - its home is cosim.summary
 
 __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_controller", "make_nominal",
            "EXIT_CODES", "ProgressBar", "Pacer"]
@@ -792,79 +793,3 @@ def _write_folder(result: RunResult, out_dir, rec: Recorder, meta: dict, toml: s
                              "incomplete": True})
     except (RunFolderError, KeyboardInterrupt):
         pass
-
-
-def _limits_lines(r: RunResult) -> list[str]:
-    """The summary's line on the force limits (none when there are none)."""
-    from fpt_controller import SOLVERS
-
-    lim, solver = r.scenario.limits, r.scenario.horizon.solver
-    if not any(math.isfinite(v) for v in (lim.u_min, lim.u_max, lim.du_max)):
-        return []
-    force = plant_units(r.fmu.get("units"))["u"]
-    rate = f", rate {lim.du_max:g} {force}/s" if math.isfinite(lim.du_max) else ""
-    planned = "" if getattr(SOLVERS.get(solver), "respects_limits", False) else \
-        f"; the {solver} plans do not know the limits, only the applied force is clipped"
-    return [f"force limits        [{lim.u_min:g}, {lim.u_max:g}] {force}{rate}: clipped in "
-            f"{r.summary['saturated_steps']} of {r.summary['n_steps']} steps{planned}"]
-
-
-def _pacing_lines(r: RunResult, us) -> list[str]:
-    """The summary's line on the pacing (none when ``master.realtime`` is off)."""
-    factor, m = r.scenario.master.realtime, r.summary
-    if not factor > 0:
-        return []
-    return [f"{f'pacing ({factor:g}x)':<20}lateness median {us(m['lateness_median'])}, p99 "
-            f"{us(m['lateness_p99'])}, max {us(m['lateness_max'])}; started after their slot "
-            f"{m['realtime_misses']} of {m['n_steps']} steps"]
-
-
-def _num(value, spec: str) -> str:
-    """``value`` formatted by ``spec``; "n/a" (right-aligned as wide) when it is NaN."""
-    if isinstance(value, float) and math.isnan(value):
-        width = "".join(c for c in spec.split(".")[0] if c.isdigit())
-        return "n/a".rjust(int(width) if width else 0)
-    return format(value, spec)
-
-
-def format_summary(r: RunResult) -> str:
-    """The one-screen summary ``fpt-cosim run`` prints ("n/a" where nothing was
-    recorded to compute a figure from)."""
-    m, s = r.summary, r.scenario
-    dt = s.timing.dt
-    units = plant_units(r.fmu.get("units"))
-    pos, force = units["x"], units["u"]
-    us = lambda v: f"{1e6 * v:8.1f} us" if math.isfinite(v) else "       n/a"  # noqa: E731
-    rtf = (f"{m['real_time_factor']:.1f}x" if m["n_steps"] and math.isfinite(m["real_time_factor"])
-           else "n/a (no step run)")
-    lines = [
-        f"status              {r.status}: {r.message}",
-        f"plant               {r.fmu.get('path') or 'in-process model'}"
-        + (f" (FMI {r.fmu.get('fmi_version')})" if r.fmu.get("fmi_version") else ""),
-        f"simulated           {m['simulated_time']:.3f} s in {m['n_steps']} steps of "
-        f"{1e3 * dt:g} ms, {m['n_horizons']} horizons (G = {s.horizon.G}, re-plan every "
-        f"{s.horizon.replan_every})",
-        f"{'tracking (' + pos + ')':<20}rms        max",
-        f"  x - x_opt     {_num(m['rms_track_err'], '10.3e')} {_num(m['max_track_err'], '10.3e')}",
-        f"  x_opt - x_nom {_num(m['rms_plan_err'], '10.3e')} {_num(m['max_plan_err'], '10.3e')}",
-        f"  x - x_nom     {_num(m['rms_nominal_err'], '10.3e')} "
-        f"{_num(m['max_nominal_err'], '10.3e')}",
-        f"force               peak |u| {_num(m['peak_force'], '.4g')} {force}, planned "
-        f"{_num(m['peak_planned_u'], '.4g')} {force}",
-        *_limits_lines(r),
-        f"{'optimiser (' + s.horizon.solver + ')':<20}||grad Psi|| horizon 1: "
-        f"{_num(m['grad_norm_first_h1'], '.4g')} -> {_num(m['grad_norm_last_h1'], '.4g')}; "
-        f"median {_num(m['grad_norm_first_median'], '.4g')} -> "
-        f"{_num(m['grad_norm_last_median'], '.4g')}",
-        f"                    max |c_j| {_num(m['residual_max'], '.3e')} {pos}; converged "
-        f"{m['horizons_converged']}, max_iter {m['horizons_max_iter']}, diverged "
-        f"{m['horizons_diverged']}",
-        f"controller time     median {us(m['controller_time_median'])}, p99 "
-        f"{us(m['controller_time_p99'])}, max {us(m['controller_time_max'])} (dt = "
-        f"{1e6 * dt:g} us); deadline misses {m['deadline_misses']}",
-        f"wall time           {m['wall_time']:.3f} s, real-time factor {rtf} ({r.loop} loop)",
-        *_pacing_lines(r, us),
-    ]
-    if r.out_dir is not None:
-        lines.append(f"results             {r.out_dir}")
-    return "\n".join(lines)

@@ -13,7 +13,10 @@ __all__ = ["register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``build-plant`` sub-command."""
+    """Add the ``build-plant`` sub-command. Its parser is the one ``fpt-cosim``'s
+    command table makes (``cosim.cli._common.CommandParser``), whose methods declare
+    the options every command spells the same way (this package imports nothing
+    of cosim's, so it uses them on the parser it is given)."""
     parser = subparsers.add_parser(
         "build-plant",
         help="build the van der Pol plant FMU (FMI 2.0 or 3.0)",
@@ -21,19 +24,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Model Exchange FMU. Builds are cached by a hash of the sources.",
     )
     parser.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2, help="FMI version (default 2)")
-    parser.add_argument(
-        "-o",
-        "--output",
-        metavar="PATH",
-        help="a .fmu file to write, or a folder to put it in "
-        "(default: the cache, $FPT_COSIM_CACHE or ~/.cache/fpt-cosim)",
-    )
-    parser.add_argument("--force", action="store_true", help="rebuild even if a cached build exists")
+    parser.add_out("PLANT.fmu", "a .fmu file to write, or a folder to put it in",
+                   default_text="the cache, $FPT_COSIM_CACHE or ~/.cache/fpt-cosim")
+    parser.add_deprecated("--output", "--out")
+    parser.add_force("rebuild even if a cached build exists")
+    parser.add_quiet("print only errors (not the path written)")
     parser.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    out = Path(args.output) if args.output else None
+    out = Path(args.out) if args.out else None
     try:
         if out is not None and out.suffix.lower() == ".fmu":
             built = build(args.fmi, force=args.force)  # into the cache, then copy
@@ -47,5 +47,6 @@ def _run(args: argparse.Namespace) -> int:
         # one message on stderr and a non-zero exit code.
         print(f"fpt-cosim: error: {exc}", file=sys.stderr)
         return 2
-    print(result)
+    if not args.quiet:
+        print(result)
     return 0

@@ -17,7 +17,7 @@ ALLOWED_PACKAGES = {"plant_fmu": set(), "fpt_controller": set(),
 COSIM_LAYERS = (
     {"cosim.errors", "cosim.signals", "cosim.metrics"},
     {"cosim.scenario", "cosim.plants", "cosim.results", "cosim.export.ssp"},
-    {"cosim.master", "cosim.compiled_loop", "cosim.plots"},
+    {"cosim.master", "cosim.compiled_loop", "cosim.plots", "cosim.summary"},
     {"cosim.sweep", "cosim.reproduction", "cosim.docs", "cosim.identify", "cosim.export"},
     {"cosim.cli", "cosim.__main__"},
 )

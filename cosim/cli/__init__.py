@@ -1,7 +1,10 @@
 """The ``fpt-cosim`` command line.
 
 Each sub-command lives in its own module, which provides
-``register(subparsers)``; the parser it adds sets ``func(args) -> int``.
+``register(subparsers)``; the parser it adds (a :class:`cosim.cli._common.CommandParser`,
+whose methods declare the options every command spells the same way) sets
+``func(args) -> int``. The top-level help lists the commands in the groups of
+:data:`COMMAND_GROUPS`.
 """
 
 from __future__ import annotations
@@ -13,19 +16,17 @@ import sys
 
 from ..errors import Interrupted, UserError
 
-#: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES: list[str] = [
-    "cosim.cli.run",
-    "cosim.cli.plot",
-    "cosim.cli.inspect",
-    "cosim.cli.export_ssp",
-    "cosim.cli.reproduce",
-    "plant_fmu.cli",
-    "cosim.cli.sweep",
-    "cosim.cli.identify",
-    "cosim.cli.warmup",
-    "cosim.cli.export_controller",
-]
+#: The sub-commands as the top-level help groups them: (group title, the modules
+#: that contribute its commands), in the order ``--help`` lists them.
+COMMAND_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("run and inspect", ("cosim.cli.run", "cosim.cli.plot", "cosim.cli.inspect",
+                         "cosim.cli.warmup")),
+    ("identify", ("cosim.cli.identify",)),
+    ("studies", ("cosim.cli.reproduce", "cosim.cli.sweep")),
+    ("exports", ("cosim.cli.export_controller", "cosim.cli.export_ssp", "plant_fmu.cli")),
+)
+#: Every module that contributes sub-commands.
+COMMAND_MODULES: list[str] = [m for _, modules in COMMAND_GROUPS for m in modules]
 
 
 def _version() -> str:
@@ -37,17 +38,64 @@ def _version() -> str:
         return "(not installed)"
 
 
+class _Commands:
+    """The sub-command table as a command module sees it: ``add_parser`` as
+    argparse's, with the one-line ``help`` kept for the grouped listing of the
+    top-level help instead of argparse's flat one."""
+
+    def __init__(self, subparsers) -> None:
+        self._subparsers = subparsers
+        self.listed: list[tuple[str, str]] = []
+
+    def add_parser(self, name: str, *, help: str = "", **kwargs):
+        self.listed.append((name, help))
+        kwargs.setdefault("description", help)
+        return self._subparsers.add_parser(name, **kwargs)
+
+
+def _listing(groups: list[tuple[str, list[tuple[str, str]]]]) -> str:
+    """The commands, group by group, each with its one-line help."""
+    import textwrap
+
+    width = max(len(name) for _, cmds in groups for name, _ in cmds) + 4
+    lines = []
+    for title, cmds in groups:
+        lines.append(f"{title}:")
+        for name, text in cmds:
+            wrapped = textwrap.wrap(text, 78 - width) or [""]
+            lines.append(f"  {name.ljust(width - 2)}{wrapped[0]}")
+            lines += [" " * width + more for more in wrapped[1:]]
+        lines.append("")
+    return "\n".join(lines) + "'fpt-cosim COMMAND -h' lists the options of a command."
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from ._common import CommandParser
+
     parser = argparse.ArgumentParser(
-        prog="fpt-cosim",
+        prog="fpt-cosim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Adaptive receding-horizon control by fixed point iteration, "
         "co-simulated against plant FMUs.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                       parser_class=CommandParser, title="commands",
+                                       help="one of the commands below")
+    groups = []
+    for title, modules in COMMAND_GROUPS:
+        table = _Commands(subparsers)
+        for name in modules:
+            importlib.import_module(name).register(table)
+        groups.append((title, table.listed))
+    parser.epilog = _listing(groups)
     return parser
+
+
+def command_parsers(parser: argparse.ArgumentParser | None = None) -> dict[str, argparse.ArgumentParser]:
+    """Every sub-command's parser, by command name."""
+    parser = parser or build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +108,18 @@ def main(argv: list[str] | None = None) -> int:
     return rc
 
 
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    """The command line parsed; an unknown argument is reported with the usage
+    of its command (``fpt-cosim run -x``), not the top-level one."""
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        command_parsers(parser)[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def _main(argv: list[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+    args = _parse(argv)
     try:
         return int(args.func(args) or 0)
     except UserError as exc:

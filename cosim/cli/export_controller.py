@@ -12,13 +12,11 @@ def register(subparsers) -> None:
         "adaptive tracker, with its model, settings and nominal trajectory) into an FMI 2.0 or 3.0 "
         "Co-Simulation FMU that runs in any master without Python: inputs x, v, a, x_ref, "
         "output the force u (docs/export.md).")
-    p.add_argument("--config", metavar="SCENARIO.toml", default=None,
-                   help="scenario file (default: the paper's scenario)")
-    p.add_argument("--out", metavar="FILE.fmu", default="controller.fmu",
-                   help="the FMU to write (default controller.fmu)")
+    p.add_config()
+    p.add_set()
+    p.add_out("CONTROLLER.fmu", "the FMU to write", default="controller.fmu")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
-    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                   dest="overrides", help="override a scenario field (repeatable)")
+    p.add_quiet("print only errors (not the path written)")
     p.set_defaults(func=cmd_export_controller)
 
 
@@ -26,7 +24,8 @@ def cmd_export_controller(args) -> int:
     from ..export.controller import export_controller
     from ..scenario import absolute_paths, load_scenario
 
-    s = absolute_paths(load_scenario(args.config, args.overrides))
+    s = absolute_paths(load_scenario(args.config, args.sets))
     path = export_controller(s, args.out, args.fmi)
-    print(f"controller FMU (FMI {args.fmi}.0)  {path}")
+    if not args.quiet:
+        print(f"controller FMU (FMI {args.fmi}.0)  {path}")
     return 0

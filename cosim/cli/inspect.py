@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ._common import PLACEHOLDERS
+
 __all__ = ["register"]
 
 
@@ -11,7 +13,9 @@ def register(subparsers) -> None:
                               "array shape and unit, its structural parameters, clocks and "
                               "units, to choose the --map of 'fpt-cosim run'. Only the model "
                               "description is read: the FMU's binary is not loaded.")
-    p.add_argument("fmu", metavar="FMU")
+    p.add_argument("fmu", metavar=PLACEHOLDERS["plant"],
+                   help="the FMU to describe (FMI 2.0 or 3.0; only its modelDescription.xml "
+                   "is read)")
     p.set_defaults(func=cmd_inspect)
 
 

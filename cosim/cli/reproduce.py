@@ -18,17 +18,16 @@ def register(subparsers) -> None:
         "well-posed variant (Newton, long horizon, measured start) and a trade-off study "
         "against the plant FMU, then write DIR/report.md and DIR/report.html with a verdict "
         "for every claim of the paper computed from the runs.")
-    p.add_argument("--out", metavar="DIR", default="reproduction",
-                   help="output folder (default: ./reproduction)")
+    p.add_out("DIR", "output folder", default="reproduction")
     p.add_argument("--quick", action="store_true",
                    help="shortened runs (0.4 s, fewer G and trade-off points), for a first look")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                   help="runs in parallel (default: min(2, cores))")
+    p.add_jobs(min(2, os.cpu_count() or 1), "runs in parallel (default: min(2, cores))")
     p.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2,
                    help="FMI version of the built-in plant FMU (default 2)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run the robustness sweeps on this Dask scheduler (tcp://HOST:8786) "
                         "instead of the local pool")
+    p.add_quiet("print only errors (no progress of the stages)")
     p.set_defaults(func=cmd_reproduce)
 
 
@@ -37,6 +36,7 @@ def cmd_reproduce(args) -> int:
         raise UserError("--jobs must be at least 1")
     from ..reproduction.cases import reproduce
 
+    log = (lambda message: None) if args.quiet else None
     reproduce(args.out, quick=args.quick, jobs=args.jobs,
-              common={"plant.fmi_version": args.fmi}, scheduler=args.scheduler)
+              common={"plant.fmi_version": args.fmi}, scheduler=args.scheduler, log=log)
     return 0

@@ -14,8 +14,6 @@ __all__ = ["register", "plant_overrides"]
 #: allowed values of a word-valued key come from the scenario.
 _KEY_FLAGS = (
     ("--fmi", "plant.fmi_version", {"type": int, "help": "FMI version of the built-in FMU"}),
-    ("--out", "output.dir", {"metavar": "DIR",
-                             "help": "run folder (default: output.dir = ./results)"}),
     ("--t-end", "timing.t_end", {"type": float, "metavar": "S", "help": "end time (s)"}),
     ("--solver", "horizon.solver", {}),
     ("--replan-every", "horizon.replan_every", {"type": int, "metavar": "R",
@@ -38,17 +36,13 @@ def register(subparsers) -> None:
         description="Run the adaptive receding-horizon controller against a plant FMU "
         "(default: the built-in van der Pol FMU, the paper's scenario) and write steps.csv, "
         "horizons.csv, run.json and Figs 2-7 to the output folder.")
-    p.add_argument("--config", metavar="FILE", help="scenario TOML file")
-    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="sets",
-                   help="override a scenario setting, e.g. --set fpt.a_opt=-1e-5 (repeatable)")
-    p.add_argument("--plant", metavar="FMU", help="plant FMU to control instead of the built-in one")
-    p.add_argument("--ssp", metavar="FILE",
+    p.add_out("DIR", "run folder", default_text="output.dir, ./results", dest="output.dir")
+    p.add_config()
+    p.add_set()
+    p.add_plant_options()
+    p.add_argument("--ssp", metavar="SYSTEM.ssp",
                    help="take the plant FMU, role mapping and plant parameters from this SSP "
                    "archive (written by export-ssp; sets plant.ssp)")
-    p.add_argument("--map", metavar="ROLES",
-                   help="roles to FMU variables: u=INPUT,x=POS[,v=VEL][,a=ACC]")
-    p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[],
-                   help="start value of an FMU variable (repeatable)")
     p.add_argument("--output-variables", metavar="NAMES",
                    help="FMU variables to record at every step into outputs.csv, e.g. "
                    "temp,current,pos[2] (sets output.variables)")
@@ -77,11 +71,11 @@ def register(subparsers) -> None:
                    "running FACTOR times as fast (default 1: real time; sets master.realtime)")
     p.add_argument("--no-adaptive", action="store_true", help="switch the adaptive deformation off")
     p.add_argument("--eigenvalues", action="store_true", help="record eigenvalues of J^T J (Fig. 6)")
-    p.add_argument("--no-plots", action="store_true", help="do not draw the figures")
+    p.add_no_plots()
     g = p.add_mutually_exclusive_group()
     g.add_argument("--progress", action="store_true", help="always show the progress bar")
     g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
-    p.add_argument("--quiet", action="store_true", help="print only errors")
+    p.add_quiet("print only errors (no summary, no progress bar)")
     p.set_defaults(func=cmd_run)
 
 
@@ -145,7 +139,8 @@ def _first_run(solver: str, quiet: bool) -> None:
 
 def cmd_run(args) -> int:
     from ..errors import sigterm_interrupts
-    from ..master import format_summary, run
+    from ..master import run
+    from ..summary import format_summary
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.config, _overrides(args))

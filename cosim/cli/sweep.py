@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from ..errors import UserError
+from ._common import PLACEHOLDERS
 
 __all__ = ["register"]
 
@@ -15,12 +16,15 @@ def register(subparsers) -> None:
         "sweep", help="run many scenarios (a sweep file) on a local pool or a Dask cluster",
         description="Run every scenario of a sweep file (a scenario file with a [sweep] "
         "table; see docs/sweep.md) and collect DIR/summary.csv.")
-    p.add_argument("file", nargs="?", help="sweep file (TOML); without it, the paper's "
-                   "scenario swept by --grid")
-    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--workers", "-j", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the number of cores)")
-    p.add_argument("--scheduler", metavar="ADDR",
+    p.add_argument("file", nargs="?", metavar=PLACEHOLDERS["sweep_file"],
+                   help="sweep file (a scenario file with a [sweep] table); without it, the "
+                   "paper's scenario swept by --grid")
+    p.add_out("DIR", "output folder (summary.csv, runs/)", default_text="results/<the sweep "
+              "file's name>, or results/sweep with --grid alone")
+    p.add_jobs(None, "local worker processes (default: the number of cores; 0: run in this "
+               "process)")
+    p.add_deprecated("--workers", "--jobs")
+    p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster: tcp://HOST:PORT or a scheduler file")
     p.add_argument("--resume", action="store_true",
                    help="continue a sweep in DIR: recorded runs are not run again")
@@ -28,37 +32,42 @@ def register(subparsers) -> None:
                    help="with --resume, run the failed runs again too")
     p.add_argument("--summary-only", action="store_true",
                    help="write summary.csv only, no run folders")
-    p.add_argument("--grid", action="append", default=[], metavar="FIELD=V1,V2,...",
-                   help="sweep FIELD over the values (adds to the file's [sweep.grid])")
-    p.add_argument("--set", action="append", default=[], dest="sets", metavar="FIELD=V",
-                   help="change the base scenario")
-    p.add_argument("--seed", type=int, default=None, help="seed of the random samples")
+    p.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
+                   help="sweep a scenario field over the values (adds to the file's "
+                   "[sweep.grid]; repeatable)")
+    p.add_set("override a field of the base scenario (repeatable)")
+    p.add_argument("--seed", type=int, default=None, metavar=PLACEHOLDERS["seed"],
+                   help="seed of the random samples (default: the file's)")
     p.add_argument("--dry-run", action="store_true",
                    help="list the runs and their ids, run nothing")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    p.add_quiet("no progress line")
     p.set_defaults(func=_cmd_sweep)
 
     q = subparsers.add_parser(
         "plot-sweep", help="plot a metric of a sweep against one or two swept fields",
         description="Plot a summary metric of a finished sweep against a swept field, "
         "one line per value of a second field (--by) or as a map over two (--y).")
-    q.add_argument("dir", help="sweep folder (holding summary.csv)")
-    q.add_argument("--metric", "-m", default="rms_track_err", help="summary column")
-    q.add_argument("--x", "-x", dest="x", help="swept field on the x axis "
-                   "(default: the first swept field)")
-    q.add_argument("--by", help="one line per value of this swept field")
-    q.add_argument("--y", dest="y", help="second field: a colour map over (x, y)")
+    q.add_argument("dir", metavar=PLACEHOLDERS["sweep_dir"],
+                   help="sweep folder written by 'fpt-cosim sweep' (holding summary.csv)")
+    q.add_argument("--metric", "-m", default="rms_track_err", metavar="COLUMN",
+                   help="summary column to plot (default rms_track_err)")
+    q.add_argument("--x", "-x", dest="x", metavar="SECTION.KEY",
+                   help="swept field on the x axis (default: the first swept field)")
+    q.add_argument("--by", metavar="SECTION.KEY", help="one line per value of this swept field")
+    q.add_argument("--y", dest="y", metavar="SECTION.KEY",
+                   help="second field: a colour map over (x, y)")
     q.add_argument("--logx", action="store_true", help="logarithmic x axis (|x|)")
     q.add_argument("--logy", action="store_true", help="logarithmic metric axis")
-    q.add_argument("--out", "-o", help="image file (default DIR/<metric>.png)")
+    q.add_out("IMAGE.png", "image file", default_text="SWEEP_DIR/<metric>.png")
+    q.add_quiet("do not print the path written")
     q.set_defaults(func=_cmd_plot_sweep)
 
 
 def _cmd_sweep(args) -> int:
     if args.file is None and not args.grid:
         raise UserError("sweep: give a sweep file or at least one --grid FIELD=V1,V2")
-    if args.workers is not None and args.workers < 0:
-        raise UserError("--workers must be >= 0")
+    if args.jobs is not None and args.jobs < 0:
+        raise UserError(f"--jobs must be >= 0, got {args.jobs}")
     if args.retry_failed and not args.resume:
         raise UserError("--retry-failed goes with --resume")
     from ..sweep.runner import load_sweep, run_sweep
@@ -68,13 +77,52 @@ def _cmd_sweep(args) -> int:
         for run in sweep.runs:
             print(run.index, run.run_id, run.overrides)
         return 0
-    outcome = run_sweep(sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+    out = args.out or _default_out(args.file)
+    outcome = run_sweep(sweep, out, workers=args.jobs, scheduler=args.scheduler,
                         resume=args.resume, retry_failed=args.retry_failed,
                         summary_only=args.summary_only, progress=not args.quiet)
     where = f"{outcome.out_dir / 'summary.csv'}"
     print(f"sweep: {outcome.ran} run(s) finished, {outcome.skipped} already done, "
           f"{outcome.failed} failed of {outcome.total}; {where}")
+    if outcome.failed:
+        print(_failures(outcome.out_dir))
     return 1 if outcome.failed else 0
+
+
+def _default_out(file: str | None) -> Path:
+    """A sweep's folder when ``--out`` is not given: named after its file."""
+    return Path("results") / (Path(file).stem if file else "sweep")
+
+
+def _failures(out_dir: Path) -> str:
+    """One line on the failed runs of the sweep in ``out_dir``: how many of each
+    status, and the swept values they have in common (``exactly the runs with
+    tracker.adaptive = false`` when no run with those values succeeded)."""
+    from collections import Counter
+
+    from ..sweep.store import read_summary
+
+    rows = read_summary(out_dir)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    counts = ", ".join(f"{status} {n}" for status, n in Counter(r.get("status") for r in failed)
+                       .most_common())
+    shared = {f: failed[0].get(f) for f in _swept_fields(out_dir)
+              if failed and all(r.get(f) == failed[0].get(f) for r in failed)}
+    text = f"sweep: failed runs: {len(failed)} ({counts})"
+    if shared:
+        values = ", ".join(f"{f} = {_toml_value(v)}" for f, v in shared.items())
+        exact = all(any(r.get(f) != v for f, v in shared.items()) for r in rows
+                    if r.get("status") == "ok")
+        text += f": {'exactly the runs' if exact else 'all'} with {values}"
+    return text + " (each run's status and message: summary.csv, runs/<run_id>/run.json)"
+
+
+def _toml_value(value) -> str:
+    """``value`` as a scenario file writes it (``false``, ``-0.01``, ``"fpt"``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, str) else f"{value:g}" if isinstance(value, float) \
+        else str(value)
 
 
 def _cmd_plot_sweep(args) -> int:

@@ -23,7 +23,7 @@ NOMINAL_TARGET = 0.05
 def _identify(tmp_path, fmu, mapping, u_range, *extra):
     out = tmp_path / "ident.toml"
     code = main(["identify", str(fmu), "--map", mapping, "--out", str(out),
-                 f"--u-range={u_range}", "--duration", "8", "--no-plot", *extra])
+                 f"--u-range={u_range}", "--duration", "8", "--no-plots", *extra])
     assert code == 0
     return out
 

@@ -129,7 +129,7 @@ def test_ctrl_c_under_isolate_stops_run_and_child(vdp_fmu, tmp_path):
 
 
 def test_a_sweep_with_isolate_records_the_crash_and_goes_on(build_fmu, tmp_path):
-    """In the driver's own process (--workers 0) a crashing FMU would end the
+    """In the driver's own process (--jobs 0) a crashing FMU would end the
     sweep; isolated, it is one run with status fmu_crashed."""
     from cosim.sweep.store import read_summary
 
@@ -144,7 +144,7 @@ plots = false
 [sweep.grid]
 "plant.parameters.crash_at" = [1e300, 0.02]
 """)
-    p = _cli("sweep", "sweep.toml", "--out", "out", "--workers", "0", "--quiet", cwd=tmp_path)
+    p = _cli("sweep", "sweep.toml", "--out", "out", "--jobs", "0", "--quiet", cwd=tmp_path)
     assert p.returncode == 1 and "1 failed of 2" in p.stdout, p.stderr  # 1: a run failed
     rows = {r["plant.parameters.crash_at"]: r for r in read_summary(tmp_path / "out")}
     assert rows[1e300]["status"] == "ok" and rows[1e300]["n_steps"] == 50

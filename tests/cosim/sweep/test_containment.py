@@ -48,7 +48,7 @@ plots = false
 "output.dir" = ["../escaped", "{outside}", "runs/../../../up"]
 """)
     before = _files(tmp_path)
-    p = _cli("sweep", "sweep.toml", "--out", "out", "--workers", "0", "--quiet", cwd=work)
+    p = _cli("sweep", "sweep.toml", "--out", "out", "--jobs", "0", "--quiet", cwd=work)
     assert p.returncode == 0, p.stderr
     rows = read_summary(work / "out")
     assert len(rows) == 3 and {r["status"] for r in rows} == {"ok"}
@@ -63,7 +63,7 @@ plots = false
                                    "timing..t_end"])
 def test_field_names_with_path_parts_are_refused_before_anything_is_written(field, tmp_path):
     (tmp_path / "sweep.toml").write_text(f'[sweep.grid]\n"{field}" = [1, 2]\n')
-    p = _cli("sweep", "sweep.toml", "--out", "out", "--workers", "0", cwd=tmp_path)
+    p = _cli("sweep", "sweep.toml", "--out", "out", "--jobs", "0", cwd=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.startswith("fpt-cosim: error:") and p.stderr.count("\n") == 1
     assert not (tmp_path / "out").exists()

@@ -184,7 +184,7 @@ t_end = 0.1
 
 def test_failing_runs_are_recorded_and_the_rest_complete(tmp_path, fmu_path):
     (tmp_path / "fail.toml").write_text(FAILING)
-    p = cli("sweep", tmp_path / "fail.toml", "--out", tmp_path / "out", "--workers", 2)
+    p = cli("sweep", tmp_path / "fail.toml", "--out", tmp_path / "out", "--jobs", 2)
     assert p.returncode == 1, p.stderr  # some runs failed
     rows = read_summary(tmp_path / "out")
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
@@ -214,7 +214,7 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
     journal = out / "results.jsonl"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
-         "--workers", "2"], cwd=ROOT, env=env(), start_new_session=True,
+         "--jobs", "2"], cwd=ROOT, env=env(), start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 90
@@ -231,7 +231,7 @@ def test_killed_sweep_resumes_with_every_run_once(tmp_path, fmu_path):
 
     again = cli("sweep", tmp_path / "resume.toml", "--out", out)
     assert again.returncode != 0 and "--resume" in again.stderr  # refuses to mix
-    resumed = cli("sweep", tmp_path / "resume.toml", "--out", out, "--workers", 2,
+    resumed = cli("sweep", tmp_path / "resume.toml", "--out", out, "--jobs", 2,
                   "--resume", timeout=120)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{len(before)} already done" in resumed.stdout
@@ -311,7 +311,7 @@ def test_sigterm_stops_workers_and_keeps_what_finished(tmp_path, fmu_path):
     journal = out / "results.jsonl"
     proc = subprocess.Popen(
         [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
-         "--workers", "2"], cwd=ROOT, env=env(), start_new_session=True,
+         "--jobs", "2"], cwd=ROOT, env=env(), start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 90
