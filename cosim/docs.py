@@ -107,6 +107,15 @@ def controller_fmu_table() -> str:
     return "\n".join(rows)
 
 
+def status_codes_table() -> str:
+    """The codes of horizons.csv's ``status`` column (run.json's legend)."""
+    from .results import status_codes
+
+    rows = ["| code | status |", "|---|---|"]
+    rows += [f"| {code} | `{name}` |" for name, code in status_codes().items()]
+    return "\n".join(rows)
+
+
 def _signals(which: str) -> Callable[[], str]:
     def table() -> str:
         from . import signals
@@ -124,6 +133,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "controller-fmu": controller_fmu_table,
     "step-columns": _signals("STEP_SIGNALS"),
     "horizon-columns": _signals("HORIZON_SIGNALS"),
+    "horizon-status-codes": status_codes_table,
 }
 
 _BLOCK = re.compile(r"(<!-- generated: ([a-z-]+) -->\n)(.*?)(<!-- end: \2 -->)", re.S)

@@ -7,7 +7,11 @@ A run folder holds:
     are :data:`cosim.signals.STEP_SIGNALS`. Plain comma-separated floats with one header line, so
     ``fmpy.util.read_csv`` and ``pandas.read_csv`` both read it.
 ``horizons.csv``
-    one row per planned horizon; the columns are :data:`cosim.signals.HORIZON_SIGNALS`.
+    one row per planned horizon; the columns are :data:`cosim.signals.HORIZON_SIGNALS`,
+    every cell a number (so ``fmpy.util.read_csv`` reads it too): the solver's
+    ``status`` as its code, the position of the status in
+    :data:`fpt_controller.STATUSES` (:func:`status_codes`), with the legend in
+    run.json's ``horizon_status_codes``.
 ``horizons_detail.npz``
     per horizon the planned ``u`` and ``lambda_`` (n_horizons x G-2), ``x_plan``
     (n_horizons x G), ``residuals`` (n_horizons x G-2, the plan's dynamics
@@ -92,6 +96,18 @@ CSV_FILES = ("steps.csv", "horizons.csv", "outputs.csv")
 
 #: run.json's status while the run that writes the folder has not finished.
 RUNNING = "running"
+#: run.json's key of the legend of horizons.csv's status codes ({"0": "converged", ...}).
+STATUS_LEGEND = "horizon_status_codes"
+
+
+def status_codes(statuses=()) -> dict[str, int]:
+    """The code horizons.csv gives each horizon status: its position in the
+    solver registry's :data:`fpt_controller.STATUSES`; a status a solver of one's
+    own returns besides those (among ``statuses``) takes the next free code."""
+    from fpt_controller import STATUSES
+
+    names = list(STATUSES) + [s for s in dict.fromkeys(statuses) if s not in STATUSES]
+    return {name: code for code, name in enumerate(names)}
 
 
 
@@ -259,8 +275,11 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
     hz = recorder.horizon_columns()
     if "steps.csv" in keep:
         _replace(out / "steps.csv", lambda f: _write_columns(f, steps), text=True)
+    codes = status_codes(hz["status"][:recorder.h].tolist())
+    meta = {**meta, STATUS_LEGEND: {str(code): name for name, code in codes.items()}}
     if "horizons.csv" in keep:
-        _replace(out / "horizons.csv", lambda f: _write_horizons(f, recorder.h, hz), text=True)
+        _replace(out / "horizons.csv", lambda f: _write_horizons(f, recorder.h, hz, codes),
+                 text=True)
     if "horizons_detail.npz" in keep:
         detail = recorder.detail()
         _replace(out / "horizons_detail.npz", lambda f: np.savez_compressed(f, **detail))
@@ -280,14 +299,15 @@ def write_run(out_dir: str | Path, recorder: Recorder, meta: Mapping[str, Any],
     return out
 
 
-def _write_horizons(f, n: int, hz: Mapping[str, np.ndarray]) -> None:
+def _write_horizons(f, n: int, hz: Mapping[str, np.ndarray], codes: Mapping[str, int]) -> None:
     """The first ``n`` rows of the horizon columns ``hz`` as horizons.csv: the
-    status as it is, ``index`` and ``iterations`` as integers ("nan" when not
-    finite), the others as ``repr`` of the float (formatted column by column)."""
+    status as its code in ``codes``, ``index`` and ``iterations`` as integers
+    ("nan" when not finite), the others as ``repr`` of the float (formatted column
+    by column)."""
     cells = []
     for c in HORIZON_COLUMNS:
         if c == "status":
-            cells.append([str(v) for v in hz[c][:n].tolist()])
+            cells.append([str(codes[v]) for v in hz[c][:n].tolist()])
         elif c in ("index", "iterations"):
             cells.append([str(int(v)) if math.isfinite(v) else "nan"
                           for v in np.asarray(hz[c][:n], dtype=float).tolist()])
@@ -509,7 +529,7 @@ def load_run(path: str | Path) -> RunData:
             steps = _read_numeric_csv(p / "steps.csv")
             horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
             if (p / "horizons.csv").is_file():
-                horizons = _read_horizons(p / "horizons.csv")
+                horizons = _read_horizons(p / "horizons.csv", meta.get(STATUS_LEGEND))
             outputs = _read_numeric_csv(p / "outputs.csv") if (p / "outputs.csv").is_file() \
                 else {}
         detail = {}
@@ -570,12 +590,18 @@ def _read_mat(path: Path) -> tuple[dict, dict, dict]:
     return steps, horizons, outputs
 
 
-def _read_horizons(path: Path) -> dict[str, np.ndarray]:
+def _read_horizons(path: Path, legend: Mapping[str, str] | None = None) -> dict[str, np.ndarray]:
+    """horizons.csv's columns, the status as its name again: a code through
+    ``legend`` (run.json's; :func:`status_codes` when absent), a name (a folder
+    written before the status was a code) as it is."""
     with open(path, encoding="ascii") as f:
         names = f.readline().strip().split(",")
         rows = [line.rstrip("\n").split(",") for line in f if line.strip()]
+    if legend is None:
+        legend = {str(code): name for name, code in status_codes().items()}
     out = {}
     for i, n in enumerate(names):
         col = [r[i] for r in rows]
-        out[n] = np.array(col, dtype=str) if n == "status" else np.array(col, dtype=float)
+        out[n] = np.array([legend.get(v, v) for v in col], dtype=str) if n == "status" \
+            else np.array(col, dtype=float)
     return out

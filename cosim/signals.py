@@ -85,8 +85,9 @@ STEP_SIGNALS: tuple[Signal, ...] = (
 HORIZON_SIGNALS: tuple[Signal, ...] = (
     Signal("index", "1", "horizon", "horizon number from 0"),
     Signal("t_start", "s", "horizon start time", "time of the horizon's first grid point"),
-    Signal("status", "", "status",
-           "solver status: `converged`, `max_iter`, `diverged`, `singular`"),
+    Signal("status", "1", "status",
+           "solver status as a number: its code in run.json's `horizon_status_codes` "
+           "(the table below)"),
     Signal("iterations", "1", "iterations", "iterations done"),
     Signal("grad_norm_first", "1", "first iteration", "`‖grad Psi‖` at the start"),
     Signal("grad_norm_last", "1", "last iteration", "`‖grad Psi‖` at the end"),

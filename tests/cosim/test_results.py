@@ -51,6 +51,50 @@ def test_steps_csv_round_trips_through_fmpy_and_pandas(model_run):
     assert df["time"].iloc[0] == 0.0 and df["time"].iloc[-1] == pytest.approx(0.099, abs=1e-15)
 
 
+def test_horizons_csv_is_read_by_fmpy_and_pandas_with_the_status_as_its_code(model_run):
+    from fpt_controller import STATUSES
+
+    result, out = model_run
+    traj = fmpy.util.read_csv(out / "horizons.csv")
+    df = pd.read_csv(out / "horizons.csv")
+    assert list(traj.dtype.names) == list(df.columns) == list(HORIZON_COLUMNS)
+    legend = json.loads((out / "run.json").read_text())["horizon_status_codes"]
+    assert legend == {str(i): name for i, name in enumerate(STATUSES)}
+    names = [legend[str(int(c))] for c in traj["status"]]
+    assert names == [legend[str(c)] for c in df["status"]] == list(result.horizons["status"])
+    for c in HORIZON_COLUMNS:
+        if c != "status":
+            np.testing.assert_array_equal(traj[c], result.horizons[c])
+            np.testing.assert_array_equal(df[c].to_numpy(), result.horizons[c])
+
+
+def test_a_status_outside_the_registry_takes_the_next_code(tmp_path):
+    from fpt_controller import STATUSES
+    from cosim.results import status_codes
+
+    codes = status_codes(["max_iter", "stalled", "converged", "stalled"])
+    assert codes == {**{name: i for i, name in enumerate(STATUSES)}, "stalled": len(STATUSES)}
+
+
+def test_a_folder_with_status_names_still_reads(model_run, tmp_path):
+    """horizons.csv as folders written before the status was a code hold it."""
+    import shutil
+
+    result, out = model_run
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    meta = json.loads((old / "run.json").read_text())
+    legend = meta.pop("horizon_status_codes")
+    (old / "run.json").write_text(json.dumps(meta))
+    header, *rows = (old / "horizons.csv").read_text().splitlines()
+    i = header.split(",").index("status")
+    rows = [",".join(legend[c] if j == i else c for j, c in enumerate(r.split(",")))
+            for r in rows]
+    (old / "horizons.csv").write_text("\n".join([header, *rows]) + "\n")
+    assert "max_iter" in (old / "horizons.csv").read_text()
+    assert list(load_run(old).horizons["status"]) == list(result.horizons["status"])
+
+
 def test_load_run_and_meta(model_run):
     result, out = model_run
     data = load_run(out)
@@ -185,10 +229,13 @@ def test_steps_csv_has_the_text_np_savetxt_writes(tmp_path):
 
 
 def test_horizons_csv_cells_are_repr_of_floats_and_integers(model_run):
-    """horizons.csv as the cell-by-cell rule says: status as is, index and
+    """horizons.csv as the cell-by-cell rule says: status as its code, index and
     iterations as integers, every other cell repr(float)."""
+    from cosim.results import status_codes
+
     result, out = model_run
     hz = result.horizons
+    codes = status_codes()
     lines = (out / "horizons.csv").read_text().splitlines()
     assert lines[0] == ",".join(HORIZON_COLUMNS) and len(lines) == len(hz["status"]) + 1
     for i, line in enumerate(lines[1:]):
@@ -196,7 +243,7 @@ def test_horizons_csv_cells_are_repr_of_floats_and_integers(model_run):
         for c in HORIZON_COLUMNS:
             v = hz[c][i]
             if c == "status":
-                expected.append(str(v))
+                expected.append(str(codes[v]))
             elif c in ("index", "iterations"):
                 expected.append(str(int(v)) if np.isfinite(v) else "nan")
             else:

@@ -14,4 +14,4 @@ def test_each_column_takes_the_unit_of_its_role():
     assert units["xd"] == units["xd_opt"] == "rad/s"
     assert units["xdd"] == units["xdd_des"] == "rad/s^2"   # no unit of its own: x per s^2
     assert units["u"] == units["u_max_abs"] == "N.m"
-    assert units["time"] == "s" and units["horizon"] == "1" and units["status"] == ""
+    assert units["time"] == "s" and units["horizon"] == "1" and units["status"] == "1"
