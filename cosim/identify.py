@@ -242,7 +242,8 @@ def identify(fmu: str | Path, mapping: Mapping[str, str], *, out: str | Path,
 
         fig_path = stem.parent / (stem.name + "_fit.png")
         plot_identification(ve.t, ve.a, val_pred, ve.x, x_free, fig_path,
-                            title=f"{info.get('model_name', 'plant')}: validation experiment")
+                            title=f"{info.get('model_name', 'plant')}: validation experiment",
+                            units=info["units"])
         files["figure"] = str(fig_path)
     return IdentifyResult(fit, exps, scenario, files, time.perf_counter() - t_start, nominal)
 

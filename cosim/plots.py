@@ -23,10 +23,11 @@ import numpy as np
 
 from .errors import UserError
 from .results import FIGURE_FILES, RunData, load_run
-from .signals import SIGNALS
+from .signals import SIGNALS, UNITS, plant_units
 
 __all__ = ["plot_run", "plot_tradeoff", "plot_exact_comparison", "plot_robustness", "plot_sweep",
-           "plot_identification", "FIGURES", "FigureProcess", "decimate"]
+           "sweep_figure", "plot_identification", "run_figure", "FIGURES", "FigureProcess",
+           "decimate"]
 
 FIGURES = FIGURE_FILES
 
@@ -34,6 +35,23 @@ FIGURES = FIGURE_FILES
 def _label(name: str) -> str:
     """The legend label of a recorded signal (:data:`cosim.signals.SIGNALS`)."""
     return SIGNALS[name].label
+
+
+def _units(run: RunData) -> dict[str, str]:
+    """The unit of every recorded signal in the run's plant units: run.json's
+    ``units`` (:func:`cosim.signals.plant_units` of the FMU's role units), the
+    table's SI units where a folder has none."""
+    units = run.meta.get("units")
+    if not isinstance(units, dict):
+        units = plant_units((run.meta.get("fmu") or {}).get("units"))
+    return {**UNITS, **units}
+
+
+def _no_data(ax, reason: str) -> None:
+    """An axes without data: no frame or ticks, the reason in its place."""
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, reason, ha="center", va="center", fontsize=10, wrap=True,
+            transform=ax.transAxes)
 
 
 def _pyplot():
@@ -302,19 +320,19 @@ def _legend(ax):
 
 def _fig2(data: RunData):
     """Fig. 2: trajectories."""
-    st = data.steps
+    st, units = data.steps, _units(data)
     t = st["time"]
     fig, (ax1, ax2) = _figure((8, 6), 2, 1, sharex=True)
     _line(ax1, t, st["x_nom"], "k--", lw=1.2, label=_label("x_nom"))
     _line(ax1, t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
     _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
-    ax1.set_ylabel("position (m)")
+    ax1.set_ylabel(f"position ({units['x']})")
     _legend(ax1)
     _axes_title(ax1, "Fig. 2/3: nominal, optimised and realised trajectories")
     _line(ax2, t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
     _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
     ax2.set_xlabel("time (s)")
-    ax2.set_ylabel("error (m)")
+    ax2.set_ylabel(f"error ({units['x']})")
     _legend(ax2)
     return fig
 
@@ -329,7 +347,7 @@ def _fig3(data: RunData):
     ax1.set_xlabel("horizon start time (s)")
     ax1.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
     _legend(ax1)
-    _axes_title(ax1, "per horizon")
+    _axes_title(ax1, r"Fig. 2/3: $\|\nabla\Psi\|$ per horizon")
     gn = det.get("grad_norm", np.empty((0, 0)))
     if gn.size:
         it = np.arange(gn.shape[1])
@@ -337,88 +355,106 @@ def _fig3(data: RunData):
         med = int(np.argsort(np.nan_to_num(hz["grad_norm_last"]))[len(hz["grad_norm_last"]) // 2])
         ax2.semilogy(it, np.abs(gn[med]), "b-", label=f"horizon {med + 1} (median final)")
         _legend(ax2)
+        ax2.set_xlabel("iteration (1)")
+        ax2.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
+        _axes_title(ax2, "iteration history")
+    else:
+        _no_data(ax2, "no iteration history:\nthe run folder has no\nhorizons_detail.npz")
     _no_minor_ticks(ax1, ax2)
-    ax2.set_xlabel("iteration (1)")
-    ax2.set_ylabel(r"$\|\nabla\Psi\|$ (1)")
-    _axes_title(ax2, "iteration history")
     return fig
 
 
 def _fig4(data: RunData):
     """Fig. 4: realised against optimised position."""
-    st = data.steps
+    st, units = data.steps, _units(data)
     t = st["time"]
     fig, (ax1, ax2) = _figure((8, 6), 2, 1, sharex=True)
     _line(ax1, t, st["x_opt"], "b-", lw=1.0, label=_label("x_opt"))
     _line(ax1, t, st["x"], "r:", lw=1.2, label=_label("x"))
-    ax1.set_ylabel("position (m)")
+    ax1.set_ylabel(f"position ({units['x']})")
     _legend(ax1)
     _axes_title(ax1, "Fig. 4: realised vs optimised trajectory")
     _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0)
     ax2.set_xlabel("time (s)")
-    ax2.set_ylabel("$x - x^{opt}$ (m)")
+    ax2.set_ylabel(f"$x - x^{{opt}}$ ({units['x']})")
     return fig
 
 
 def _fig5(data: RunData):
     """Fig. 5: accelerations."""
-    st = data.steps
+    st, units = data.steps, _units(data)
     t = st["time"]
     fig, (ax,) = _figure((8, 4.5))
     _line(ax, t, st["xdd_des"], "k-", lw=1.0, label=_label("xdd_des"))
     _line(ax, t, st["xdd"], "r:", lw=1.2, label=_label("xdd"))
     _line(ax, t, st["r"], "g-", lw=0.8, alpha=0.8, label=_label("r"))
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("acceleration (m/s$^2$)")
+    ax.set_ylabel(f"acceleration ({units['xdd']})")
     _legend(ax)
     _axes_title(ax, "Fig. 5: desired, realised and deformed second derivatives")
     return fig
 
 
 def _fig6(data: RunData):
-    """Fig. 6: eigenvalues of J^T J."""
+    """Fig. 6: eigenvalues of J^T J (a run that did not compute them says so in
+    place of the panel)."""
     hz = data.horizons
     ts = hz["t_start"]
     fig, (ax,) = _figure((8, 4.5))
     lo, hi = hz["eig_min"], hz["eig_max"]
-    if np.isfinite(lo).any() or np.isfinite(hi).any():
-        ax.plot(ts, lo, "b.", ms=3, label=_label("eig_min"))
-        ax.plot(ts, hi, "r.", ms=3, label=_label("eig_max"))
-        if np.nanmin(np.where(np.isfinite(lo), lo, np.nan)) > 0:
-            ax.set_yscale("log")
-            _no_minor_ticks(ax)
-        else:
-            ax.set_yscale("symlog", linthresh=1e-12)
-        _legend(ax)
+    _axes_title(ax, r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)")
+    if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+        _no_data(ax, "This run did not compute the eigenvalues of $J^TJ$ (they cost a dense\n"
+                 "eigen-decomposition per iteration). Run it again with --eigenvalues\n"
+                 "(horizon.eigenvalues = true) to draw this figure.")
+        return fig
+    ax.plot(ts, lo, "b.", ms=3, label=_label("eig_min"))
+    ax.plot(ts, hi, "r.", ms=3, label=_label("eig_max"))
+    if np.nanmin(np.where(np.isfinite(lo), lo, np.nan)) > 0:
+        ax.set_yscale("log")
+        _no_minor_ticks(ax)
     else:
-        ax.text(0.5, 0.5, "eigenvalues not computed\n(run with --eigenvalues)",
-                ha="center", va="center", transform=ax.transAxes)
+        ax.set_yscale("symlog", linthresh=1e-12)
+    _legend(ax)
     ax.set_xlabel("horizon start time (s)")
     ax.set_ylabel("eigenvalue (1)")
-    _axes_title(ax, r"Fig. 6: extreme eigenvalues of $J^TJ$ per horizon (over its iterations)")
     return fig
 
 
 def _fig7(data: RunData):
     """Fig. 7: multipliers and controls."""
-    st, det = data.steps, data.detail
+    st, det, units = data.steps, data.detail, _units(data)
     fig, (ax1, ax2, ax3) = _figure((8, 8), 3, 1, sharex=True)
     tp, u = _plan_times(data)
     lam = det.get("lambda_", np.empty((0, 0)))
+    _axes_title(ax1, "Fig. 7: Lagrange multipliers and control signals")
     if u.size:
         ax1.plot(tp.ravel(), lam.ravel(), "m.", ms=2)
         ax2.plot(tp.ravel(), u.ravel(), "b.", ms=2)
-    ax1.set_ylabel(r"$\lambda_j$ (1)")
-    _axes_title(ax1, "Fig. 7: Lagrange multipliers and control signals")
-    ax2.set_ylabel("planned $u_j$ (N)")
+        ax1.set_ylabel(r"$\lambda_j$ (1)")
+        ax2.set_ylabel(f"planned $u_j$ ({units['u']})")
+    else:
+        for ax in (ax1, ax2):
+            _no_data(ax, "no planned multipliers and controls: the run folder has no "
+                     "horizons_detail.npz")
     _line(ax3, st["time"], st["u"], "r-", lw=0.8)
-    ax3.set_ylabel(f"{_label('u')} ({SIGNALS['u'].unit})")
+    ax3.set_ylabel(f"{_label('u')} ({units['u']})")
     ax3.set_xlabel("time (s)")
     return fig
 
 
 #: The drawing function of each of :data:`FIGURES`, in order.
 _DRAW = (_fig2, _fig3, _fig4, _fig5, _fig6, _fig7)
+
+
+def run_figure(run: RunData, name: str):
+    """The figure ``name`` (one of :data:`FIGURES`) of ``run`` as a matplotlib
+    ``Figure``, titled as :func:`plot_run` saves it, not saved."""
+    if name not in FIGURES:
+        raise UserError(f"no run figure {name!r}; the figures are {', '.join(FIGURES)}")
+    fig = _DRAW[FIGURES.index(name)](run)
+    fig.suptitle(_title(run), fontsize=9)
+    return fig
 
 
 def _place_labels(fig, ax, labels, avoid=()) -> list:
@@ -578,13 +614,33 @@ def plot_robustness(rows, out_path) -> Path:
 
 
 # --- sweeps (fpt-cosim plot-sweep) ------------------------------------------------
+#: How a failed run is marked in a sweep's figure (matplotlib marker).
+FAILED_MARKER = "x"
+
+
 def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=False):
-    """A summary metric of a sweep against one or two swept fields (one PNG).
+    """A summary metric of a sweep against one or two swept fields (one PNG):
+    :func:`sweep_figure` written to ``out_path``; returns the path written."""
+    out_path = Path(out_path)
+    fig = sweep_figure(rows, metric=metric, x=x, by=by, y=y, logx=logx, logy=logy)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=120)
+    return out_path
+
+
+def _finite(v) -> bool:
+    import math
+
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def sweep_figure(rows, *, metric, x, by=None, y=None, logx=False, logy=False):
+    """The figure of a summary metric of a sweep against one or two swept fields.
 
     Parameters
     ----------
     rows : list of dict
-        Rows of a sweep's ``summary.csv`` (:func:`cosim.sweep_store.read_summary`).
+        Rows of a sweep's ``summary.csv`` (:func:`cosim.sweep.store.read_summary`).
     metric : str
         Column to plot (e.g. ``"rms_track_err"``).
     x : str
@@ -594,54 +650,38 @@ def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=F
     y : str, optional
         Second field: a colour map of the metric over the (x, y) grid instead
         of lines (median where several runs share a cell).
-    out_path : path
-        The image to write.
     logx, logy : bool
         Logarithmic axes; a field whose values are all negative is plotted as
         its magnitude.
 
-    Runs whose status is not ``ok`` or whose metric is not a finite number are
-    left out and counted in the title. Returns the path written.
+    With lines, the runs that completed are joined (the median where several
+    share an x) and a failed run (status not ``ok``) is marked by
+    :data:`FAILED_MARKER` at the value it recorded up to its failure, in its
+    group's colour; every group is in the legend, one whose runs all failed
+    too. The colour map shows completed runs only. Runs without a finite value
+    are counted in the title.
     """
-    import math
-
     from matplotlib.figure import Figure
 
-    out_path = Path(out_path)
-
-    def finite(v):
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-    good = [r for r in rows if r.get("status") == "ok" and finite(r.get(metric))]
-    left_out = len(rows) - len(good)
+    valued = [r for r in rows if _finite(r.get(metric))]
+    good = [r for r in valued if r.get("status") == "ok"]
+    failed = [r for r in valued if r.get("status") != "ok"]
+    shown = valued if y is None else good
 
     def axis(name):
         """Numbers for a field's values, tick labels when categorical, and the label."""
-        values = [r.get(name) for r in good]
-        numeric = all(finite(v) for v in values)
-        if numeric:
+        values = [r.get(name) for r in shown]
+        if all(_finite(v) for v in values):
             negative = bool(values) and all(v < 0 for v in values)
             return (lambda v: abs(v) if negative else v), None, (f"|{name}|" if negative else name)
         levels = sorted({str(v) for v in values})
         return (lambda v: levels.index(str(v))), levels, name
 
-    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
+    fig = Figure(figsize=(6.8, 4.6), layout="constrained")
     ax = fig.add_subplot()
     fx, xlevels, xlabel = axis(x)
     if y is None:
-        groups = {}
-        for r in good:
-            groups.setdefault(r.get(by) if by else None, []).append(r)
-        for key in sorted(groups, key=str):
-            pts = sorted(((fx(r[x]), float(r[metric])) for r in groups[key]))
-            xs = np.array([p[0] for p in pts], dtype=float)
-            ms = np.array([p[1] for p in pts])
-            ux = np.unique(xs)
-            med = np.array([np.median(ms[xs == u]) for u in ux])
-            label = f"{by} = {key}" if by else None
-            line, = ax.plot(ux, med, marker="o", label=label)
-            if len(ux) < len(xs):  # several runs per x: show them all
-                ax.scatter(xs, ms, s=10, alpha=0.4, color=line.get_color())
+        _sweep_lines(ax, good, failed, metric, x, by, fx)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(metric)
         if logx and xlevels is None:
@@ -650,57 +690,94 @@ def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=F
             ax.set_yscale("log")
         if xlevels is not None:
             ax.set_xticks(range(len(xlevels)), xlevels)
-        if by:
-            ax.legend()
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
         ax.grid(True, alpha=0.3)
     else:
-        fy, ylevels, ylabel = axis(y)
-        ux = sorted({fx(r[x]) for r in good})
-        uy = sorted({fy(r[y]) for r in good})
-        grid = np.full((len(uy), len(ux)), np.nan)
-        cells = {}
-        for r in good:
-            cells.setdefault((uy.index(fy(r[y])), ux.index(fx(r[x]))), []).append(float(r[metric]))
-        for (i, j), vals in cells.items():
-            grid[i, j] = np.median(vals)
-        data = np.log10(grid) if logy else grid
-        image = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
-        fig.colorbar(image, ax=ax, label=f"log10 {metric}" if logy else metric)
-        ax.set_xticks(range(len(ux)), xlevels if xlevels is not None else [f"{v:.3g}" for v in ux])
-        ax.set_yticks(range(len(uy)), ylevels if ylevels is not None else [f"{v:.3g}" for v in uy])
-        for (i, j), vals in cells.items():
-            ax.text(j, i, f"{np.median(vals):.3g}", ha="center", va="center",
-                    fontsize=8, color="w")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
-    title = f"{metric}: {len(good)} runs"
-    if left_out:
-        title += f" ({left_out} failed or without a value, not shown)"
+        _sweep_map(fig, ax, good, metric, x, y, fx, xlevels, xlabel, axis, logy)
+    title = f"{metric}: {len(good)} runs ok"
+    if failed:
+        title += f", {len(failed)} failed" + (f" (marked {FAILED_MARKER})" if y is None
+                                              else " (not shown)")
+    if len(rows) > len(valued):
+        title += f"; {len(rows) - len(valued)} without a value, not shown"
     ax.set_title(title, fontsize=10)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=120)
-    return out_path
+    return fig
 
 
-def plot_identification(t, a_measured, a_model, x_measured, x_free, out_path, title: str = "") -> Path:
+def _sweep_lines(ax, good, failed, metric, x, by, fx) -> None:
+    """One line per group of ``by`` through its completed runs, failed runs marked."""
+    groups: dict = {}
+    for r in good:
+        groups.setdefault(r.get(by) if by else None, ([], []))[0].append(r)
+    for r in failed:
+        groups.setdefault(r.get(by) if by else None, ([], []))[1].append(r)
+    for i, key in enumerate(sorted(groups, key=str)):
+        ok, bad = groups[key]
+        label = f"{by} = {str(key).lower() if isinstance(key, bool) else key}" if by else None
+        colour = f"C{i % 10}"
+        if ok:
+            pts = sorted((fx(r[x]), float(r[metric])) for r in ok)
+            xs = np.array([p[0] for p in pts], dtype=float)
+            ms = np.array([p[1] for p in pts])
+            ux = np.unique(xs)
+            med = np.array([np.median(ms[xs == u]) for u in ux])
+            ax.plot(ux, med, marker="o", color=colour, label=label)
+            if len(ux) < len(xs):  # several runs per x: show them all
+                ax.scatter(xs, ms, s=10, alpha=0.4, color=colour)
+        if bad:
+            ax.scatter([fx(r[x]) for r in bad], [float(r[metric]) for r in bad], s=40,
+                       marker=FAILED_MARKER, color=colour,
+                       label=f"{label}: failed" if ok and label else
+                       f"{label} (all failed)" if label else "failed")
+
+
+def _sweep_map(fig, ax, good, metric, x, y, fx, xlevels, xlabel, axis, logy) -> None:
+    """The metric of the completed runs as a colour map over (x, y)."""
+    fy, ylevels, ylabel = axis(y)
+    ux = sorted({fx(r[x]) for r in good})
+    uy = sorted({fy(r[y]) for r in good})
+    grid = np.full((len(uy), len(ux)), np.nan)
+    cells: dict = {}
+    for r in good:
+        cells.setdefault((uy.index(fy(r[y])), ux.index(fx(r[x]))), []).append(float(r[metric]))
+    for (i, j), vals in cells.items():
+        grid[i, j] = np.median(vals)
+    data = np.log10(grid) if logy else grid
+    image = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+    fig.colorbar(image, ax=ax, label=f"log10 {metric}" if logy else metric)
+    ax.set_xticks(range(len(ux)), xlevels if xlevels is not None else [f"{v:.3g}" for v in ux])
+    ax.set_yticks(range(len(uy)), ylevels if ylevels is not None else [f"{v:.3g}" for v in uy])
+    for (i, j), vals in cells.items():
+        ax.text(j, i, f"{np.median(vals):.3g}", ha="center", va="center", fontsize=8, color="w")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+
+
+def plot_identification(t, a_measured, a_model, x_measured, x_free, out_path, title: str = "",
+                        units=None) -> Path:
     """The fit of ``fpt-cosim identify`` (cosim.identify): measured against
     model acceleration, and measured position against a free run of the
-    model driven by the recorded force, over time (one experiment)."""
-    plt = _pyplot()
+    model driven by the recorded force, over time (one experiment). ``units``:
+    the plant's units by role (``x``, ``v``, ``a``; :func:`cosim.signals.plant_units`),
+    SI where it declares none. The legends sit to the right of the axes, off the data."""
+    from matplotlib.figure import Figure
+
+    u = plant_units(units)
     out_path = Path(out_path)
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig = Figure(figsize=(10, 6), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.plot(t, a_measured, lw=1.0, label="measured")
     ax1.plot(t, a_model, lw=0.8, ls="--", label="model")
-    ax1.set_ylabel("acceleration xdd")
-    ax1.legend(loc="upper right")
+    ax1.set_ylabel(f"acceleration xdd ({u['xdd']})")
     ax2.plot(t, x_measured, lw=1.0, label="measured")
-    ax2.plot(t, x_free, lw=0.8, ls="--", label="model, free run")
-    ax2.set_ylabel("position x")
-    ax2.set_xlabel("t (s)")
-    ax2.legend(loc="upper right")
+    ax2.plot(t, x_free, lw=0.8, ls="--", label="model, free run\n(the recorded force)")
+    ax2.set_ylabel(f"position x ({u['x']})")
+    ax2.set_xlabel("time (s)")
+    for ax in (ax1, ax2):
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=9)
+        ax.grid(True, alpha=0.3)
     if title:
         ax1.set_title(title)
-    fig.tight_layout()
     fig.savefig(out_path, dpi=110)
-    plt.close(fig)
     return out_path

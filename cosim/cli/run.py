@@ -187,7 +187,9 @@ def _run_data(result, out: Path):
     would read it back (the fields the figures use)."""
     from ..results import RunData
     from ..scenario import scenario_to_dict
+    from ..signals import plant_units
 
     meta = {"scenario": scenario_to_dict(result.scenario), "status": result.status,
-            "message": result.message, "summary": result.summary}
+            "message": result.message, "summary": result.summary, "fmu": result.fmu,
+            "units": plant_units(result.fmu.get("units"))}
     return RunData(out, result.steps, result.horizons, result.detail, meta)
