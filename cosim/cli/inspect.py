@@ -112,7 +112,9 @@ def cmd_inspect(args) -> int:
            if v.causality == "input" and any(n.split("[")[0] == v.name for n in ins)):
         print("a force on an integer input is rounded to the nearest integer and clipped "
               "to its range")
-    guess = suggest_map(ins, outs)
+    guess = suggest_map(variables, md.unitDefinitions)
     if guess:
         print(f"suggested mapping (check it): --map {guess}")
+        if "x=" not in guess:
+            print("no output looks like a position (by its name or unit): name it with x=")
     return 0

@@ -43,6 +43,9 @@ class VariableInfo:
     """FMI 3: the clocks this variable is updated by."""
     interval: str = ""
     """A clock's ``intervalVariability``."""
+    derivative: str = ""
+    """The variable this one is the time derivative of (its ``derivative``
+    attribute; ``""``: none)."""
 
     @property
     def size(self) -> int:
@@ -128,7 +131,8 @@ def _variable_info(v) -> VariableInfo:
         type=_var_type(v), unit=_unit(v), start="" if v.start is None else str(v.start),
         description=v.description or "", value_reference=int(v.valueReference),
         shape=tuple(int(n) for n in (getattr(v, "shape", None) or ())), dimensions=dims,
-        clocks=clocks, interval=str(getattr(v, "intervalVariability", None) or ""))
+        clocks=clocks, interval=str(getattr(v, "intervalVariability", None) or ""),
+        derivative=getattr(getattr(v, "derivative", None), "name", None) or "")
 
 
 def describe_fmu(fmu_path: str | Path) -> tuple[Any, list[VariableInfo]]:
@@ -395,17 +399,80 @@ _ROLE_NAMES = {
 }
 
 
-def suggest_map(inputs: list[str], outputs: list[str]) -> str:
-    """A --map guess from variable names (the first input; usual output names,
-    an array's first element)."""
+#: Units a position can have when an FMU defines none of them: lengths and angles.
+POSITION_UNITS = frozenset({"m", "mm", "cm", "km", "um", "rad", "mrad", "deg"})
+#: The base-unit exponents of a position (FMI's BaseUnit): a length or an angle.
+_POSITION_DIMS = ({"m": 1}, {"rad": 1})
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _dims(unit: str, definitions: Mapping[str, Any]) -> dict[str, float] | None:
+    """The exponents of ``unit``: from its FMI unit definition (its base unit), or
+    read from the symbol itself (``rad/s2``, ``m/s^2``, ``N.m``); None when empty."""
+    if not unit:
+        return None
+    base = getattr(definitions.get(unit), "baseUnit", None)
+    if base is not None:
+        dims = {b: float(getattr(base, b) or 0) for b in _BASE}
+        return {b: e for b, e in dims.items() if e}
+    dims: dict[str, float] = {}
+    numerator, _, denominator = unit.replace("*", ".").partition("/")
+    for sign, part in ((1, numerator), (-1, denominator)):
+        for token in filter(None, re.split(r"[./]", part)):
+            m = re.fullmatch(r"([A-Za-z]+)\^?(-?\d+)?", token)
+            if m is None:
+                return {unit: 1.0}
+            dims[m.group(1)] = dims.get(m.group(1), 0.0) + sign * float(m.group(2) or 1)
+    return {k: e for k, e in dims.items() if e}
+
+
+def _per_second(dims: dict[str, float], power: int) -> dict[str, float]:
+    out = dict(dims)
+    out["s"] = out.get("s", 0.0) - power
+    return {k: e for k, e in out.items() if e}
+
+
+def suggest_map(variables: list[VariableInfo], unit_definitions=()) -> str:
+    """A ``--map`` from the model description: the force on the first input; the
+    position an output named like one (``x``, ``pos``, ...) or else one whose
+    unit is a length or an angle, a state preferred; the velocity and the
+    acceleration an output named like one or whose unit is the position's per
+    second (squared), or which is declared the position's derivative. A role
+    no output fits is left out ("" when there is no input)."""
+    inputs, outputs = role_candidates(variables)
     if not inputs:
         return ""
-    parts = [f"u={inputs[0]}"]
-    for role, names in _ROLE_NAMES.items():
-        hit = next((o for o in outputs
-                    if re.sub(r"\[.*\]\Z", "", o).lower().split(".")[-1] in names), None)
-        if hit:
-            parts.append(f"{role}={hit}")
+    definitions = {u.name: u for u in unit_definitions}
+    info = {v.name: v for v in variables}
+    outs = [(o, info[re.sub(r"\[.*\]\Z", "", o)]) for o in outputs if o != "..."]
+    states = {v.derivative for v in variables if v.derivative}
+    dims = {o: _dims(v.unit, definitions) for o, v in outs}
+
+    def named(role):
+        return [o for o, _ in outs
+                if re.sub(r"\[.*\]\Z", "", o).lower().split(".")[-1] in _ROLE_NAMES[role]]
+
+    def first(candidates, prefer=()):
+        return next((o for o in candidates if o in prefer), candidates[0] if candidates else None)
+
+    x = first(named("x")) or first(
+        [o for o, v in outs if dims[o] in _POSITION_DIMS or (not definitions.get(v.unit)
+                                                             and v.unit in POSITION_UNITS)],
+        prefer={o for o, v in outs if v.name in states})
+    parts = [f"u={inputs[0]}"] + ([f"x={x}"] if x else [])
+    if x is not None:
+        taken, below = {x}, x
+        for role, power in (("v", 1), ("a", 2)):
+            want = _per_second(dims[x], power) if dims[x] is not None else None
+            derived = {o for o, v in outs
+                       if below and v.derivative == re.sub(r"\[.*\]\Z", "", below)}
+            fits = [o for o, _ in outs if o not in taken and want is not None and dims[o] == want]
+            hit = first([o for o in named(role) if o not in taken
+                         and (want is None or dims[o] in (None, want))]) or first(fits, derived)
+            if hit:
+                parts.append(f"{role}={hit}")
+                taken.add(hit)
+            below = hit
     return ",".join(parts)
 
 
