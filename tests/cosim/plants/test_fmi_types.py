@@ -279,7 +279,7 @@ def test_inspect_suggests_an_element_of_an_array_and_the_suggestion_runs(typed3_
     out = _inspect(typed3_fmu, capsys)
     line = next(x for x in out.splitlines() if x.startswith("suggested mapping"))
     suggestion = line.split("--map ")[1]
-    assert suggestion == "u=F,x=pos[1],a=acc"
+    assert suggestion == "u=F,x=pos[1],v=vel32,a=acc"   # vel32: m/s, the unit of pos per second
     mapping = dict(item.split("=") for item in suggestion.split(","))
     with FMUPlant(typed3_fmu, mapping) as p:
         traj = _trajectory(p, 50.0, 20)
