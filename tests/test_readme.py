@@ -283,7 +283,7 @@ def test_the_sweep_plot_and_the_cluster_sweep(followed):
 
 
 def test_the_quick_reproduction_writes_its_report(repro):
-    """``fpt-cosim reproduce --quick`` (the session's run of it, --jobs 2)."""
+    """``fpt-cosim reproduce --quick`` (the suite's one run of it, conftest.py's repro fixture, --jobs 2)."""
     md = (repro / "report.md").read_text()
     assert "QUICK RUN" in md
     assert (repro / "report.html").is_file() and (repro / "claims.json").is_file()
