@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from fpt_controller.layout import STATUSES as _STATUSES
 
 __all__ = [
     "Signal",
@@ -86,8 +85,9 @@ STEP_SIGNALS: tuple[Signal, ...] = (
 HORIZON_SIGNALS: tuple[Signal, ...] = (
     Signal("index", "1", "horizon", "horizon number from 0"),
     Signal("t_start", "s", "horizon start time", "time of the horizon's first grid point"),
-    Signal("status", "", "status",
-           "solver status: " + ", ".join(f"`{s}`" for s in _STATUSES)),
+    Signal("status", "1", "status",
+           "solver status as a number: its code in run.json's `horizon_status_codes` "
+           "(the table below)"),
     Signal("iterations", "1", "iterations", "iterations done"),
     Signal("grad_norm_first", "1", "first iteration", "`‖grad Psi‖` at the start"),
     Signal("grad_norm_last", "1", "last iteration", "`‖grad Psi‖` at the end"),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ._common import PLACEHOLDERS
+
 __all__ = ["register"]
 
 
@@ -11,7 +13,9 @@ def register(subparsers) -> None:
                               "array shape and unit, its structural parameters, clocks and "
                               "units, to choose the --map of 'fpt-cosim run'. Only the model "
                               "description is read: the FMU's binary is not loaded.")
-    p.add_argument("fmu", metavar="FMU")
+    p.add_argument("fmu", metavar=PLACEHOLDERS["plant"],
+                   help="the FMU to describe (FMI 2.0 or 3.0; only its modelDescription.xml "
+                   "is read)")
     p.set_defaults(func=cmd_inspect)
 
 
@@ -108,7 +112,9 @@ def cmd_inspect(args) -> int:
            if v.causality == "input" and any(n.split("[")[0] == v.name for n in ins)):
         print("a force on an integer input is rounded to the nearest integer and clipped "
               "to its range")
-    guess = suggest_map(ins, outs)
+    guess = suggest_map(variables, md.unitDefinitions)
     if guess:
         print(f"suggested mapping (check it): --map {guess}")
+        if "x=" not in guess:
+            print("no output looks like a position (by its name or unit): name it with x=")
     return 0
