@@ -250,7 +250,7 @@ class Layout:
                 decl = f"{f.c}{'' if f.c.endswith('*') else ' '}{f.name}{count};"
                 out.append(f"    {decl}" + (f"  /* {f.doc} */" if f.doc else ""))
             out.append(f"}} {name};")
-        out += ["", f"/* sizeof of each struct above, in order (checked against Python's). */",
+        out += ["", "/* sizeof of each struct above, in order (checked against Python's). */",
                 f"int64_t {p.lower()}_layout_size(int32_t which);", "",
                 f"#ifdef {p}_LAYOUT_SIZES",
                 f"int64_t {p.lower()}_layout_size(int32_t which)", "{",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from ._common import PLACEHOLDERS
 
 __all__ = ["register"]
 

@@ -17,7 +17,7 @@ def register(subparsers) -> None:
         "is cached by a hash of its sources: a few seconds after an install, well under a "
         "second afterwards. Any run builds what it needs itself otherwise.")
     p.add_argument("--no-fmu", action="store_true", help="do not build the plant FMUs")
-    p.add_argument("--quiet", action="store_true", help="print only errors")
+    p.add_quiet("print only errors")
     p.set_defaults(func=cmd_warmup)
 
 
