@@ -42,14 +42,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .models import MODEL_METHODS, _finite, model_derivatives
-
-if TYPE_CHECKING:
-    from .solvers.base import HorizonResult
 
 __all__ = ["HorizonProblem", "BANDWIDTH", "initial_guess", "warm_start"]
 
@@ -412,7 +409,7 @@ def _shifted(values: np.ndarray, shift: int, m: int) -> np.ndarray:
     return values[idx]
 
 
-def warm_start(problem: HorizonProblem, previous: HorizonResult, x1: float, x2: float,
+def warm_start(problem: HorizonProblem, previous: Any, x1: float, x2: float,
                shift: int = 0) -> np.ndarray:
     """Warm-start unknowns from the previous horizon's solution.
 
@@ -422,8 +419,9 @@ def warm_start(problem: HorizonProblem, previous: HorizonResult, x1: float, x2: 
     as they are, docs/method.md reading choice 3).  The free positions are propagated
     from ``(x1, x2)`` by the model's discrete dynamics with those ``u``, so all
     constraint residuals are zero at the start; with control bounds the ``u``
-    are clipped to them first.  ``previous`` may come from a horizon of a
-    different ``G``.
+    are clipped to them first.  ``previous`` (a
+    :class:`~fpt_controller.solvers.HorizonResult`, or anything with its ``u`` and
+    ``lambda_``) may come from a horizon of a different ``G``.
     """
     x1, x2 = _finite("x1", x1), _finite("x2", x2)
     if isinstance(shift, bool) or int(shift) != shift or shift < 0:

@@ -97,13 +97,11 @@ def _read_only_place(tmp_path: Path) -> Path:
     ("file", "it is a file, not a folder"),
     ("missing_parent", "does not exist"),
     ("read_only", "cannot write the reproduction into"),      # and the system's reason
-    ("empty", "the output folder is empty"),
 ])
 def test_an_output_folder_it_cannot_write_is_one_message(tmp_path, capsys, where, cause):
     target = {"file": lambda: tmp_path / "a_file",
               "missing_parent": lambda: tmp_path / "no" / "such" / "out",
-              "read_only": lambda: _read_only_place(tmp_path) / "out",
-              "empty": lambda: ""}[where]()
+              "read_only": lambda: _read_only_place(tmp_path) / "out"}[where]()
     if where == "file":
         target.write_text("keep me")
     assert main(["reproduce", "--quick", "--out", str(target)]) == 2
@@ -117,3 +115,16 @@ def test_an_output_folder_it_cannot_write_is_one_message(tmp_path, capsys, where
         assert target.read_text() == "keep me"
     if where == "missing_parent":
         assert not (tmp_path / "no").exists()
+
+
+def test_an_empty_output_folder_is_refused(tmp_path, capsys):
+    """By the command line (its usage, exit 2), and by the library for a caller that
+    passes one."""
+    from cosim.errors import UserError
+    from cosim.reproduction.cases import reproduce
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", "--quick", "--out", ""])
+    assert exit_info.value.code == 2 and "must not be empty" in capsys.readouterr().err
+    with pytest.raises(UserError, match="the output folder is empty"):
+        reproduce("", quick=True)
