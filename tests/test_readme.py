@@ -67,7 +67,6 @@ class Step:
 
 #: Run in this order (the later ones read what the earlier ones wrote).
 STEPS = (
-    Step("fpt-cosim warmup", says=("controller kernels", "compiled loop")),
     Step("fpt-cosim run --out results/paper", says=("status              ok: completed",
                                                     "figures             6 PNG files")),
     Step("fpt-cosim run --set fpt.a_opt=-1e-5 --out results/slow", ("--t-end", "1"),

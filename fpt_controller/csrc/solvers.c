@@ -62,68 +62,6 @@ static double spow(double x, double p)
 #define N_COEFFICIENTS 10
 #define CO(r, j) co[(r) * m + (j)]
 
-/* grad Psi into g and the coefficients of the Hessian into co; returns ||grad Psi||.
- * With whole_powers, whole exponents are raised by repeated multiplication. */
-FAMILY_INLINE double gradient_coefficients(const FptcProblem *p, int gvar, const double X[],
-                                           int n, double x1, double x2, const double xn[],
-                                           double g[], double co[], int whole_powers,
-                                           unsigned mask)
-{
-    const int m = n / 3;
-    const double dt = p->dt, ax = p->a_x, alx = p->alpha_x, au = p->a_u, alu = p->alpha_u,
-                 bu = p->b_u, wt = p->terminal_weight;
-    const double dt2 = dt * dt;
-    const double cx = (alx * (alx - 1.0)) / (ax * ax);
-    const double cu = ((bu * alu) * (alu - 1.0)) / (au * au);
-    const int kx = whole_powers ? whole(alx - 2.0) : -1;
-    const int ku = whole_powers ? whole(alu - 2.0) : -1;
-        double acc = 0.0, a = x1, b = x2;
-    int j, i;
-    for (j = 0; j < m; j++) {
-        const double c = X[j], u = X[m + j], lam = X[2 * m + j];
-        const double v = (b - a) / dt;
-        const Model md = family_model(&p->model, gvar, a, v, u, mask);
-        double s, ps, gu, gc, w, e, pe;
-        if (j >= 2) {
-            double r = g[j - 2] + lam * ((-dt2) * md.fx + dt * md.fxd);
-            const double l1 = X[2 * m + j - 1];
-            r += (lam - l1) - (l1 - X[2 * m + j - 2]);
-            g[j - 2] = r;
-            acc += r * r;
-        }
-        if (j >= 1) g[j - 1] += lam * ((-dt) * md.fxd);
-        s = u / au;
-        ps = apow2(s, alu, ku);
-        gu = ((bu * alu) / au) * (s * ps) - (lam * dt2) * md.fu;
-        gc = ((c - b) - (b - a)) - dt2 * md.f;
-        g[m + j] = gu;
-        g[2 * m + j] = gc;
-        acc += gu * gu + gc * gc;
-        a = b;
-        b = c;
-        w = j == m - 1 ? 1.0 + wt : 1.0;
-        e = (xn[j + 2] - c) / ax;
-        pe = apow2(e, alx, kx);
-        g[j] = (((-w) * alx) / ax) * (e * pe);
-        CO(0, j) = (w * cx) * pe;
-        CO(1, j) = cu * ps;
-        CO(2, j) = (1.0 - dt2 * md.fx) + dt * md.fxd;
-        CO(3, j) = -2.0 - dt * md.fxd;
-        CO(4, j) = lam * (((-dt2) * md.fxx + (2.0 * dt) * md.fxxd) - md.fxdxd);
-        CO(5, j) = lam * ((-dt) * md.fxxd + md.fxdxd);
-        CO(6, j) = (-dt2) * md.fu;
-        CO(7, j) = lam * (-md.fxdxd);
-        CO(8, j) = lam * ((-dt2) * md.fxu + dt * md.fxdu);
-        CO(9, j) = lam * ((-dt) * md.fxdu);
-    }
-    for (i = m - 2 > 0 ? m - 2 : 0; i < m; i++) {
-        const double l1 = i + 1 < m ? X[2 * m + i + 1] : 0.0;
-        const double r = g[i] + ((0.0 - l1) - (l1 - X[2 * m + i]));
-        g[i] = r;
-        acc += r * r;
-    }
-    return sqrt(acc);
-}
 
 /* out = H y from the coefficients; returns ||out|| */
 static double hess_vec(int m, const double co[], const double y[], double out[])
@@ -158,33 +96,6 @@ static double hess_vec(int m, const double co[], const double y[], double out[])
     return sqrt(acc);
 }
 
-/* The dynamics residuals c_j into res and the cost terms at X. */
-FAMILY_INLINE void finish(const FptcProblem *p, const double X[], int n, double x1, double x2,
-                          const double xn[], double res[], FptcSolve *out, unsigned mask)
-{
-    const int m = n / 3;
-    const double dt = p->dt, ax = p->a_x, alx = p->alpha_x, au = p->a_u, alu = p->alpha_u,
-                 wt = p->terminal_weight;
-    const int gvar = family_g_varies(&p->model);
-    double tr = 0.0, ct = 0.0, l = 0.0;
-    int j;
-    for (j = 0; j < m; j++) {
-        const double a = j == 0 ? x1 : (j == 1 ? x2 : X[j - 2]);
-        const double b = j == 0 ? x2 : X[j - 1];
-        const double c = X[j], u = X[m + j];
-        const double v = (b - a) / dt;
-        const double f = family_model(&p->model, gvar, a, v, u, mask).f;
-        double w;
-        res[j] = ((c - b) - (b - a)) - (dt * dt) * f;
-        w = j == m - 1 ? 1.0 + wt : 1.0;
-        tr += w * pow(fabs((xn[j + 2] - c) / ax), alx);
-        ct += pow(fabs(u / au), alu);
-        l += X[2 * m + j] * res[j];
-    }
-    out->tracking = tr;
-    out->control = p->b_u * ct;
-    out->lambda_c = l;
-}
 
 /* the iterate k into the recorded history (when one is kept) */
 static void record(double hist[], double xhist[], int k, double gn, const double X[], int n)
@@ -193,119 +104,6 @@ static void record(double hist[], double xhist[], int k, double gn, const double
     if (xhist) memcpy(xhist + (size_t)k * n, X, (size_t)n * sizeof(double));
 }
 
-/* ------------------------------------------------------------------ fpt */
-
-/* Eq. (8a) with a linear phi on h = J^T g (or g), in place on X. Work: 2 n + 10 m. */
-FAMILY_INLINE void fpt(const FptcProblem *p, const FptcFptOptions *o, double X[], int n,
-                       double x1, double x2, const double xn[], double work[], double hist[],
-                       double xhist[], FptcSolve *out, unsigned mask)
-{
-    const int m = n / 3, gvar = family_g_varies(&p->model);
-    const int jacobian = o->preconditioner == FPTC_PRECONDITIONER_JACOBIAN_T;
-    double *g = work, *h = jacobian ? work + n : work, *co = work + 2 * n;
-    double gn = gradient_coefficients(p, gvar, X, n, x1, x2, xn, g, co, 1, mask);
-    int k = 0, code = FPTC_STATUS_MAX_ITER, it, i;
-    out->grad_norm0 = gn;
-    record(hist, xhist, 0, gn, X, n);
-    if (!isfinite(gn)) {
-        code = FPTC_STATUS_DIVERGED;
-    } else if (o->tol >= 0.0 && gn <= o->tol) {
-        code = FPTC_STATUS_CONVERGED;
-    } else {
-        const double limit = o->divergence_factor * (gn >= 1e-300 ? gn : 1e-300);
-        for (it = 0; it < o->iterations; it++) {
-            const double hn = jacobian ? hess_vec(m, co, g, h) : gn;
-            if (hn > 0.0) {
-                const double s = ((o->slope * (o->a_opt * hn + o->xi_star) + o->offset)
-                                  - o->xi_star) / hn;
-                for (i = 0; i < n; i++) X[i] += s * h[i];
-            }
-            gn = gradient_coefficients(p, gvar, X, n, x1, x2, xn, g, co, 1, mask);
-            k = it + 1;
-            record(hist, xhist, k, gn, X, n);
-            if (!isfinite(gn) || gn > limit) {
-                code = FPTC_STATUS_DIVERGED;
-                break;
-            }
-            if (o->tol >= 0.0 && gn <= o->tol) {
-                code = FPTC_STATUS_CONVERGED;
-                break;
-            }
-        }
-    }
-    out->iterations = k;
-    out->status = code;
-    out->grad_norm = gn;
-}
-
-/* ------------------------------------------------------------------ newton */
-
-/* grad Psi into g (exact powers); returns its norm */
-FAMILY_INLINE double gradient(const FptcProblem *p, int gvar, const double X[], int n,
-                              double x1, double x2, const double xn[], double g[], unsigned mask)
-{
-    const int m = n / 3;
-    const double dt = p->dt, ax = p->a_x, alx = p->alpha_x, au = p->a_u, alu = p->alpha_u,
-                 bu = p->b_u, wt = p->terminal_weight;
-    const double dt2 = dt * dt;
-    double a = x1, b = x2, acc = 0.0;
-    int i, j;
-    for (i = 0; i < m; i++) g[i] = 0.0;
-    for (j = 0; j < m; j++) {
-        const double c = X[j], u = X[m + j], lam = X[2 * m + j];
-        const double v = (b - a) / dt;
-        const Model md = family_model(&p->model, gvar, a, v, u, mask);
-        const double s = u / au;
-        if (j >= 2) g[j - 2] += lam * ((-dt2) * md.fx + dt * md.fxd);
-        if (j >= 1) g[j - 1] += lam * ((-dt) * md.fxd);
-        g[m + j] = ((bu * alu) / au) * spow(s, alu - 1.0) - (lam * dt2) * md.fu;
-        g[2 * m + j] = ((c - b) - (b - a)) - dt2 * md.f;
-        a = b;
-        b = c;
-    }
-    for (i = 0; i < m; i++) {
-        const double e = (xn[i + 2] - X[i]) / ax;
-        const double w = i == m - 1 ? 1.0 + wt : 1.0;
-        const double l2 = i + 2 < m ? X[2 * m + i + 2] : 0.0;
-        const double l1 = i + 1 < m ? X[2 * m + i + 1] : 0.0;
-        const double l0 = X[2 * m + i];
-        g[i] += (((-w) * alx) / ax) * spow(e, alx - 1.0);
-        g[i] += (l2 - l1) - (l1 - l0);
-    }
-    for (i = 0; i < n; i++) acc += g[i] * g[i];
-    return sqrt(acc);
-}
-
-/* The round-off floor of ||grad Psi|| at X (HorizonProblem.gradient_floor); rx has m doubles. */
-FAMILY_INLINE double floor_into(const FptcProblem *p, int gvar, const double X[], int n,
-                                double x1, double x2, const double xn[], double rx[],
-                                unsigned mask)
-{
-    const int m = n / 3;
-    const double dt = p->dt, ax = p->a_x, alx = p->alpha_x, au = p->a_u, alu = p->alpha_u,
-                 bu = p->b_u, wt = p->terminal_weight;
-    const double dt2 = dt * dt;
-    double acc = 0.0;
-    int j;
-    for (j = 0; j < m; j++) rx[j] = 0.0;
-    for (j = 0; j < m; j++) {
-        const double a = j == 0 ? x1 : (j == 1 ? x2 : X[j - 2]);
-        const double b = j == 0 ? x2 : X[j - 1];
-        const double c = X[j], u = X[m + j], lam = X[2 * m + j];
-        const double v = (b - a) / dt;
-        const Model md = family_model(&p->model, gvar, a, v, u, mask);
-        const double w = j == m - 1 ? 1.0 + wt : 1.0;
-        double ru, rc;
-        if (j >= 2) rx[j - 2] += fabs(lam * ((1.0 - dt2 * md.fx) + dt * md.fxd));
-        if (j >= 1) rx[j - 1] += fabs(lam * (2.0 + dt * md.fxd));
-        rx[j] += fabs(lam) + ((w * alx) / ax) * pow(fabs((xn[j + 2] - c) / ax), alx - 1.0);
-        ru = ((bu * alu) / au) * pow(fabs(u / au), alu - 1.0) + fabs((lam * dt2) * md.fu);
-        rc = ((fabs(c) + 2.0 * fabs(b)) + fabs(a)) + dt2 * fabs(md.f);
-        acc += ru * ru + rc * rc;
-    }
-    for (j = 0; j < m; j++) acc += rx[j] * rx[j];
-    return 2.220446049250313e-16 * sqrt(acc);
-}
 
 static int bounded(const FptcProblem *p) { return p->u_min > -INFINITY || p->u_max < INFINITY; }
 
@@ -329,15 +127,6 @@ static double box(const FptcProblem *p, const double X[], int n, double g[], cha
     return sqrt(acc);
 }
 
-/* The residual Newton drives to zero: grad Psi, or with bounds the natural residual. */
-FAMILY_INLINE double residual(const FptcProblem *p, int gvar, const double X[], int n,
-                              double x1, double x2, const double xn[], double g[], char active[],
-                              unsigned mask)
-{
-    double gn = gradient(p, gvar, X, n, x1, x2, xn, g, mask);
-    if (bounded(p)) gn = box(p, X, n, g, active);
-    return gn;
-}
 
 /* the band storage: row r, column c of the matrix at B(r, c - r + kl) */
 #define KL FPTC_BANDWIDTH
@@ -432,191 +221,20 @@ static int band_solve(double Bm[], int n, double rhs[], double x[])
     return 1;
 }
 
-/* One Newton step on the position rows in the positions alone (a tridiagonal solve): taken
- * when it lowers the residual and leaves the dynamics residuals below max(before, cap). */
-FAMILY_INLINE double polish(const FptcProblem *p, int gvar, double X[], int n, double g[],
-                            double gn, double x1, double x2, const double xn[], const double co[],
-                            double Xp[], double gp[], double diag[], double off[], double rhs[],
-                            double cap, char active[], unsigned mask)
-{
-    const int m = n / 3;
-    double gpn, cmax_old = 0.0, cmax_new = 0.0;
-    int i, j;
-    for (i = 0; i < m; i++) {
-        diag[i] = (CO(0, i) + (i + 2 < m ? CO(4, i + 2) : 0.0)) + (i + 1 < m ? CO(7, i + 1) : 0.0);
-        off[i] = i + 2 < m ? CO(5, i + 2) : 0.0;
-        rhs[i] = -g[i];
-    }
-    for (i = 1; i < m; i++) {
-        double w;
-        if (diag[i - 1] == 0.0) return gn;
-        w = off[i - 1] / diag[i - 1];
-        diag[i] -= w * off[i - 1];
-        rhs[i] -= w * rhs[i - 1];
-    }
-    if (diag[m - 1] == 0.0) return gn;
-    rhs[m - 1] /= diag[m - 1];
-    for (i = m - 2; i >= 0; i--) rhs[i] = (rhs[i] - off[i] * rhs[i + 1]) / diag[i];
-    for (i = 0; i < n; i++) Xp[i] = X[i];
-    for (i = 0; i < m; i++) {
-        if (!isfinite(rhs[i])) return gn;
-        Xp[i] += rhs[i];
-    }
-    gpn = residual(p, gvar, Xp, n, x1, x2, xn, gp, active, mask);
-    for (j = 0; j < m; j++) {
-        const double o = fabs(g[2 * m + j]), w = fabs(gp[2 * m + j]);
-        cmax_old = o > cmax_old ? o : cmax_old;
-        cmax_new = w > cmax_new ? w : cmax_new;
-    }
-    if (isfinite(gpn) && gpn < gn && cmax_new <= (cap > cmax_old ? cap : cmax_old)) {
-        for (i = 0; i < n; i++) {
-            X[i] = Xp[i];
-            g[i] = gp[i];
-        }
-        return gpn;
-    }
-    return gn;
-}
 
-/* Damped Newton (semismooth with bounds) on grad Psi = 0, in place on X.
- * Work: 8 n + 10 m + n (3 KL + 1) + m (two flag rows of m chars). */
-FAMILY_INLINE void newton(const FptcProblem *p, const FptcNewtonOptions *o, double X[], int n,
-                          double x1, double x2, const double xn[], double work[], double hist[],
-                          double xhist[], FptcSolve *out, unsigned mask)
-{
-    const int m = n / 3, gvar = family_g_varies(&p->model);
-    const double tol = o->tol, armijo = o->armijo, min_step = o->min_step;
-    double *g = work, *gt = work + n, *Xt = work + 2 * n, *rhs = work + 3 * n,
-           *dp = work + 4 * n, *sign = work + 5 * n, *diag = work + 6 * n, *off = work + 7 * n;
-    double *co = work + 8 * n, *Bw = co + N_COEFFICIENTS * m;
-    char *active = (char *)(Bw + (size_t)n * BW), *act_t = active + m;
-    const int box_on = bounded(p);
-    const double lo = p->u_min, hi = p->u_max;
-    int max_iter = o->max_iter;
-    double gn, limit;
-    int it = 0, code = -1, i, j, r, q;
-    for (j = 0; j < m; j++) {
-        sign[3 * j] = 1.0;
-        sign[3 * j + 1] = -1.0;
-        sign[3 * j + 2] = 1.0;
-    }
-    gn = residual(p, gvar, X, n, x1, x2, xn, g, active, mask);
-    out->grad_norm0 = gn;
-    record(hist, xhist, 0, gn, X, n);
-    if (!isfinite(gn)) {
-        code = FPTC_STATUS_DIVERGED;
-        max_iter = 0;
-    }
-    limit = o->divergence_factor * (gn >= 1e-300 ? gn : 1e-300);
-    while (it < max_iter) { /* every pass accepts a step or ends with a status */
-        int accepted = 0;
-        double gtn = 0.0;
-        if (gn <= tol) {
-            code = FPTC_STATUS_CONVERGED;
-            break;
-        }
-        gradient_coefficients(p, gvar, X, n, x1, x2, xn, g, co, 0, mask);
-        if (box_on) box(p, X, n, g, active);
-        for (r = 0; r < o->n_shifts + 1; r++) {
-            const double delta = r == 0 ? 0.0 : o->shifts[r - 1];
-            int finite = 1;
-            double t;
-            /* assembled again for each shift (the factorisation overwrites it) */
-            assemble(co, m, Bw);
-            if (box_on) { /* held controls: identity rows, step -r */
-                for (j = 0; j < m; j++) {
-                    if (active[j]) {
-                        const int pr = 3 * j;
-                        const int q0 = pr - KL > 0 ? pr - KL : 0, q1 = n < pr + KL + 1 ? n : pr + KL + 1;
-                        for (q = q0; q < q1; q++) Bw[pr * BW + q - pr + KL] = 0.0;
-                        Bw[pr * BW + KL] = 1.0;
-                    }
-                }
-            }
-            if (delta != 0.0) {
-                for (i = 0; i < n; i++) Bw[i * BW + KL] += delta * sign[i];
-                if (box_on)
-                    for (j = 0; j < m; j++)
-                        if (active[j]) Bw[3 * j * BW + KL] = 1.0;
-            }
-            for (i = 0; i < m; i++) { /* rhs = -g in the banded order */
-                rhs[3 * i + 2] = -g[i];
-                rhs[3 * i] = -g[m + i];
-                rhs[3 * i + 1] = -g[2 * m + i];
-            }
-            if (!band_solve(Bw, n, rhs, dp)) continue;
-            for (i = 0; i < n; i++) {
-                if (!isfinite(dp[i])) {
-                    finite = 0;
-                    break;
-                }
-            }
-            if (!finite) continue;
-            t = 1.0;
-            while (t >= min_step) {
-                for (i = 0; i < m; i++) {
-                    Xt[i] = X[i] + t * dp[3 * i + 2];
-                    Xt[m + i] = X[m + i] + t * dp[3 * i];
-                    Xt[2 * m + i] = X[2 * m + i] + t * dp[3 * i + 1];
-                }
-                if (box_on) {
-                    for (i = 0; i < m; i++) {
-                        if (Xt[m + i] < lo) Xt[m + i] = lo;
-                        if (Xt[m + i] > hi) Xt[m + i] = hi;
-                    }
-                }
-                gtn = residual(p, gvar, Xt, n, x1, x2, xn, gt, act_t, mask);
-                if (isfinite(gtn) && gtn * gtn <= ((1.0 - (2.0 * armijo) * t) * gn) * gn) {
-                    accepted = 1;
-                    break;
-                }
-                t *= 0.5;
-            }
-            if (accepted) break;
-        }
-        if (accepted) {
-            const int slow = gtn > 0.5 * gn;
-            for (i = 0; i < n; i++) {
-                X[i] = Xt[i];
-                g[i] = gt[i];
-            }
-            gn = gtn;
-            it += 1;
-            record(hist, xhist, it, gn, X, n);
-            if (gn > limit) {
-                code = FPTC_STATUS_DIVERGED;
-                break;
-            }
-            if (!slow || gn <= tol || it >= max_iter) continue;
-        }
-        /* stalled: no step, or a step that gained less than half */
-        if (o->polish && gn <= floor_into(p, gvar, X, n, x1, x2, xn, diag, mask)) {
-            double gpn;
-            gradient_coefficients(p, gvar, X, n, x1, x2, xn, g, co, 0, mask);
-            if (box_on) box(p, X, n, g, active);
-            gpn = polish(p, gvar, X, n, g, gn, x1, x2, xn, co, Xt, gt, diag, off, rhs,
-                         o->polish_cap, act_t, mask);
-            if (gpn < 0.5 * gn) {
-                gn = gpn;
-                it += 1;
-                record(hist, xhist, it, gn, X, n);
-                continue;
-            }
-        }
-        if (o->roundoff_floor && gn <= floor_into(p, gvar, X, n, x1, x2, xn, diag, mask)) {
-            code = FPTC_STATUS_FLOOR;
-            break;
-        }
-        if (!accepted) {
-            code = FPTC_STATUS_SINGULAR;
-            break;
-        }
-    }
-    if (code < 0) code = gn <= tol ? FPTC_STATUS_CONVERGED : FPTC_STATUS_MAX_ITER;
-    out->iterations = it;
-    out->status = code;
-    out->grad_norm = gn;
-}
+/* ------------------------------------------------------------------ the solvers, per term mask */
+
+#define MASK FAMILY_EQ9
+#define NAMED(f) f##_eq9
+#include "solvers_masked.h"
+#undef MASK
+#undef NAMED
+
+#define MASK FAMILY_ALL
+#define NAMED(f) f##_all
+#include "solvers_masked.h"
+#undef MASK
+#undef NAMED
 
 /* ------------------------------------------------------------------ entry points */
 
@@ -635,54 +253,35 @@ void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1,
     /* the solvers compiled twice: for eq. (9)'s terms alone, and for every term */
     if (family_is_eq9(&p->model)) {
         if (s->kind == FPTC_SOLVER_FPT)
-            fpt(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_EQ9);
+            fpt_eq9(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out);
         else
-            newton(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_EQ9);
-        finish(p, X, n, x1, x2, xn, res, out, FAMILY_EQ9);
+            newton_eq9(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out);
+        finish_eq9(p, X, n, x1, x2, xn, res, out);
     } else {
         if (s->kind == FPTC_SOLVER_FPT)
-            fpt(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_ALL);
+            fpt_all(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out);
         else
-            newton(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_ALL);
-        finish(p, X, n, x1, x2, xn, res, out, FAMILY_ALL);
+            newton_all(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out);
+        finish_all(p, X, n, x1, x2, xn, res, out);
     }
 }
 
 double fptc_floor(const FptcProblem *p, int32_t G, double x1, double x2, const double xn[],
                   const double X[], double work[])
 {
-    return floor_into(p, family_g_varies(&p->model), X, 3 * (G - 2), x1, x2, xn, work,
-                      FAMILY_ALL);
+    return floor_into_all(p, family_g_varies(&p->model), X, 3 * (G - 2), x1, x2, xn, work);
 }
 
 /* ------------------------------------------------------------------ inspection */
 
 int32_t fptc_is_eq9(const FptcFamily *m) { return family_is_eq9(m); }
 
-FAMILY_INLINE double pieces(const FptcProblem *p, int G, double x1, double x2,
-                            const double xn[], const double X[], const double y[],
-                            double g_fpt[], double g[], double co[], double hy[], double band[],
-                            double res[], double *floor, FptcSolve *costs, unsigned mask)
-{
-    const int m = G - 2, n = 3 * m, gvar = family_g_varies(&p->model);
-    double gn;
-    gradient_coefficients(p, gvar, X, n, x1, x2, xn, g_fpt, co, 1, mask);
-    gn = gradient(p, gvar, X, n, x1, x2, xn, g, mask);
-    gradient_coefficients(p, gvar, X, n, x1, x2, xn, hy, co, 0, mask); /* exact powers */
-    hess_vec(m, co, y, hy);
-    assemble(co, m, band);
-    *floor = floor_into(p, gvar, X, n, x1, x2, xn, res, mask);
-    finish(p, X, n, x1, x2, xn, res, costs, mask);
-    return gn;
-}
 
 double fptc_pieces(const FptcProblem *p, int32_t G, double x1, double x2, const double xn[],
                    const double X[], const double y[], int32_t eq9, double g_fpt[], double g[],
                    double co[], double hy[], double band[], double res[], double *floor,
                    FptcSolve *costs)
 {
-    if (eq9)
-        return pieces(p, G, x1, x2, xn, X, y, g_fpt, g, co, hy, band, res, floor, costs,
-                      FAMILY_EQ9);
-    return pieces(p, G, x1, x2, xn, X, y, g_fpt, g, co, hy, band, res, floor, costs, FAMILY_ALL);
+    if (eq9) return pieces_eq9(p, G, x1, x2, xn, X, y, g_fpt, g, co, hy, band, res, floor, costs);
+    return pieces_all(p, G, x1, x2, xn, X, y, g_fpt, g, co, hy, band, res, floor, costs);
 }
