@@ -172,11 +172,18 @@ class HorizonSolver:
     def core_solver(self):
         """These options as the compiled core's ``FptcSolver`` struct
         (:mod:`fpt_controller.core`), or None where the core cannot run them
-        (then :meth:`core_refusal` says why); made once per options object."""
-        return None
+        (then :meth:`core_refusal` says why); made once per options object by the
+        subclass's ``_make_core()``."""
+        if self.core_refusal():
+            return None
+        cached = self.__dict__.get("_core")
+        if cached is None or cached[0] is not self.options:
+            cached = self.__dict__["_core"] = (self.options, self._make_core())
+        return cached[1]
 
     def core_refusal(self) -> str:
-        """Why :meth:`core_solver` is None ("" when it is not)."""
+        """Why :meth:`core_solver` is None ("" when it is not); a solver with a
+        compiled path overrides it and defines ``_make_core()``."""
         return f"the solver {self.name!r} has no compiled path"
 
     def core_message(self, code: int, k: int, hist: np.ndarray, problem: HorizonProblem,
@@ -184,13 +191,6 @@ class HorizonSolver:
         """The result's message for a core solve that ended with status ``code`` after
         ``k`` iterations (``hist``: its ``||grad Psi||`` history, ``X`` its final iterate)."""
         raise NotImplementedError
-
-    def _cached_core(self, make):
-        """``make()`` once per options object (the core's struct of these options)."""
-        cached = self.__dict__.get("_core")
-        if cached is None or cached[0] is not self.options:
-            cached = self.__dict__["_core"] = (self.options, make())
-        return cached[1]
 
 
 @dataclass(frozen=True, eq=False)

@@ -174,17 +174,11 @@ class FPTSolver(HorizonSolver):
             return "the fpt solver's preconditioner is not a named one"
         return ""
 
-    def core_solver(self):
-        if self.core_refusal():
-            return None
-        return self._cached_core(self._make_core)
-
     def _make_core(self):
         from .. import core
 
         o = self.options
-        s = core.Solver()
-        s.kind = core.code("solver", "fpt")
+        s = core.Solver(kind=core.code("solver", self.name))
         f = s.fpt
         f.a_opt, f.slope, f.offset, f.xi_star = (float(o.a_opt), o.phi.slope, o.phi.offset,
                                                  float(o.xi_star))

@@ -268,17 +268,11 @@ class NewtonSolver(HorizonSolver):
             return f"more than {most} regularization shifts"
         return ""
 
-    def core_solver(self):
-        if self.core_refusal():
-            return None
-        return self._cached_core(self._make_core)
-
     def _make_core(self):
         from .. import core
 
         o = self.options
-        s = core.Solver()
-        s.kind = core.code("solver", "newton")
+        s = core.Solver(kind=core.code("solver", self.name))
         nt = s.newton
         nt.tol, nt.armijo, nt.min_step = float(o.tol), float(o.armijo), float(o.min_step)
         nt.divergence_factor = float(o.divergence_factor)
