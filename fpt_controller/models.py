@@ -15,7 +15,7 @@ Optionally ``derivatives(x, xd, u)`` returns all ten values at once (faster);
 from its one copy, ``plant_fmu/models/vanderpol/table1.toml`` (found through
 the package's location, without importing :mod:`plant_fmu`).
 
-:class:`AffineModel` is the model family the compiled kernels run: plants
+:class:`AffineModel` is the model family the compiled core runs: plants
 affine in the force, ``xdd = f(x, v) + g(x, v) u`` (``v = xd``), with ``f``
 and ``g`` linear combinations of the terms :data:`TERMS` (monomials
 ``x^i v^j`` with ``i + j <= 3``, ``sin(x)``, ``cos(x)`` and a smooth Coulomb
@@ -134,7 +134,7 @@ class VanDerPol:
     @property
     def params(self) -> tuple[float, float, float, float, float, float]:
         """The parameters in the order of :data:`VANDERPOL_PARAMETERS`, as plain
-        floats (for the compiled kernels; spelt out, as this is on every solve)."""
+        floats (for the compiled core; spelt out, as this is on every solve)."""
         return (self.m, self.k, self.b, self.d, self.c, self.e)
 
     def f(self, x, xd, u):
@@ -307,7 +307,7 @@ def term_matrix(names, x, v, eps: float = 0.01) -> np.ndarray:
     """The terms ``names`` (each one of :data:`TERMS`) evaluated at the samples
     ``(x, v)``: an array of shape ``(len(x), len(names))``, column ``j`` holding
     ``term_j(x, v)``.  Built on :func:`_combination` with unit coefficients, so
-    the terms have the one definition the models and kernels use.
+    the terms have the one definition the models and the core use.
     """
     x, v = np.broadcast_arrays(np.asarray(x, dtype=float).ravel(), np.asarray(v, dtype=float).ravel())
     eps = _finite("eps", eps)
@@ -333,7 +333,7 @@ class AffineModel:
     ``u = (xdd - f(x, v))/g(x, v)``, so ``g`` must keep one sign; it is
     checked on construction over the declared operating range.  Eq. (9) is
     the member ``f = {x, v, x^2*v, x^3}``, ``g = {1}``
-    (:meth:`VanDerPol.as_affine`).  The compiled kernels of both solvers run
+    (:meth:`VanDerPol.as_affine`).  The compiled core runs both solvers on
     every member (docs/method.md, "The horizon problem").
 
     Attributes
@@ -583,7 +583,7 @@ def load_model(spec: str, kwargs: Mapping | None = None):
     ready model object (``kwargs`` must then be None).  The result is checked
     against :class:`SecondOrderModel`.  Such a model runs on the numpy
     reference path of the solvers (only :class:`VanDerPol` and
-    :class:`AffineModel` have compiled kernels).
+    :class:`AffineModel` run in the compiled core).
 
     Raises
     ------

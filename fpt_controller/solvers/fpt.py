@@ -2,7 +2,7 @@
 
 With ``P = J^T`` (the default) this is the paper's "modified problem"
 ``J^T grad Psi = 0``.  The numpy reference below runs any model, ``phi`` and
-preconditioner; the compiled kernel (:func:`._kernels.fpt_solve_kernel`) covers the
+preconditioner; the compiled core (``fptc_solve``, :mod:`fpt_controller.core`) covers the
 model family (:class:`~fpt_controller.models.AffineModel`, and
 :class:`~fpt_controller.models.VanDerPol`) with a
 :class:`~fpt_controller.fixed_point.LinearPhi` and a named preconditioner.
@@ -22,7 +22,7 @@ from .base import HorizonResult, HorizonSolver, _solve_in_core, _use_core, make_
 
 __all__ = ["FPTOptions", "FPTSolver"]
 
-#: The named preconditioners (the ones the compiled kernel runs).
+#: The named preconditioners (the ones the compiled core runs).
 PRECONDITIONERS = ("jacobian_t", "identity")
 
 

@@ -5,8 +5,8 @@ grid point (``u_j, lambda_j, x_{j+2}``) so that the Hessian is banded with
 :data:`~fpt_controller.problem.BANDWIDTH` sub- and super-diagonals, and solved
 by a banded LU with partial pivoting: the cost per iteration is linear in
 ``G``.  The numpy reference below runs any model (with
-:func:`scipy.linalg.solve_banded`); the compiled kernel
-(:func:`._kernels.newton_solve_kernel`) covers the model family
+:func:`scipy.linalg.solve_banded`); the compiled core
+(``fptc_solve``, :mod:`fpt_controller.core`) covers the model family
 (:class:`~fpt_controller.models.AffineModel`, and
 :class:`~fpt_controller.models.VanDerPol`).
 

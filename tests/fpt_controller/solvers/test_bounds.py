@@ -2,7 +2,7 @@
 
 The bounded newton is a semismooth Newton method on the natural residual
 (fpt_controller.solvers.newton); here it is checked against scipy's SLSQP on
-the same bounded NLP, the compiled kernel against the numpy reference, and the
+the same bounded NLP, the compiled core against the numpy reference, and the
 unbounded path against a solve without bounds.
 """
 
@@ -136,7 +136,7 @@ def test_bounded_newton_agrees_with_scipy_slsqp(G, bound, offset, nominal):
 
 @pytest.mark.parametrize("G, bound, offset", [(10, 5.0, 0.1), (20, 5.0, 0.3), (200, 20.0, 0.0),
                                               (200, 50.0, 0.0)])
-def test_bounded_kernel_agrees_with_the_reference(G, bound, offset, nominal):
+def test_the_bounded_core_agrees_with_the_reference(G, bound, offset, nominal):
     problem, x_nom = _case(nominal, G, bound, offset)
     a = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", backend="numpy")
     b = solve_horizon(problem, 0.0, 0.0, x_nom, solver="newton", backend="c")

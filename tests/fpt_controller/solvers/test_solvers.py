@@ -84,7 +84,7 @@ def test_nonlinear_phi_runs_eq_8a_literally():
 
 # ------------------------------------------------------------ fast path vs reference
 @pytest.mark.parametrize("solver", ["fpt", "newton"])
-def test_compiled_kernels_agree_with_the_numpy_reference(solver, fpt_chain, problem):
+def test_the_compiled_core_agrees_with_the_numpy_reference(solver, fpt_chain, problem):
     for h in fpt_chain[1::6]:
         fast = solve_horizon(problem, h.x1, h.x2, h.x_nom, X0=h.X0, solver=solver, eigenvalues=True)
         ref = solve_horizon(problem, h.x1, h.x2, h.x_nom, X0=h.X0, solver=solver, eigenvalues=True,
@@ -311,7 +311,7 @@ def test_solve_horizon_argument_checks(problem):
 
 @pytest.mark.parametrize("G", [3, 4, 5, 200])
 @pytest.mark.parametrize("solver", ["fpt", "newton"])
-def test_kernels_agree_with_the_reference_for_any_G(G, solver, nominal):
+def test_the_core_agrees_with_the_reference_for_any_G(G, solver, nominal):
     problem = HorizonProblem(APPROX, G=G)
     x_nom = nominal.window(40, G) + 0.1
     fast = solve_horizon(problem, 0.01, 0.02, x_nom, solver=solver)
