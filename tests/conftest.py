@@ -23,7 +23,8 @@ from fpt_controller import (
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 #: The test models under tests/models/ (see tests/models/README.md).
 TEST_MODELS = ("duffing", "msd_noacc", "faulty", "msd", "pendulum", "firstorder", "feedthrough",
-               "msd_int", "bouncing_ball", "accumulator", "pd_controller")
+               "msd_int", "bouncing_ball", "accumulator", "pd_controller", "stiff_spring", "swing",
+               "rotor", "moving_mass")
 FMI_VERSIONS = (2, 3)
 
 
