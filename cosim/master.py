@@ -226,6 +226,8 @@ def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
                                    harmonics=n.harmonics)
         except ValueError as exc:
             raise UserError(f"nominal settings: {exc}") from None
+        if n.hold or n.join:
+            pos = _from_plant_state(s, pos, x0, v0)
         return NominalTrajectory(pos, dt, s.timing.t0)
     gen = resolve_model(s.models.generator, "generator")
     if s.nominal.generator == "model":
@@ -247,6 +249,28 @@ def make_nominal(s: Scenario, n_points: int, x0: float | None = None,
         finally:
             g.close()
     return NominalTrajectory(pos, dt, s.timing.t0)
+
+
+def _from_plant_state(s: Scenario, pos, x0: float, v0: float):
+    """A shape moved to where the controller's model holds the plant
+    (``nominal.hold``) and joined from the plant's state (``nominal.join``),
+    fpt_controller.trajectory; a UserError with the limits that would do."""
+    from fpt_controller.trajectory import NominalError, hold_position, join_trajectory
+
+    n, lim = s.nominal, s.limits
+    model = resolve_model(s.models.approx, "approx")
+    try:
+        if n.hold:
+            centre = n.offset + (x0 if n.offset_from_plant else 0.0)
+            pos = pos + (hold_position(model, centre, lim.u_min, lim.u_max) - centre)
+        if n.join:
+            pos = join_trajectory(model, pos, s.timing.dt, x0, v0, lim.u_min, lim.u_max,
+                                  time_constant=n.join)
+    except NominalError as exc:
+        hint = "" if exc.u_range is None else \
+            f" (--set limits.u_min={exc.u_range[0]:.4g} --set limits.u_max={exc.u_range[1]:.4g})"
+        raise UserError(f"nominal: {exc}{hint}") from None
+    return pos
 
 
 def _generated_nominal(gen, force: float, dt: float, n_points: int, x0: float, v0: float,

@@ -30,6 +30,7 @@ from fpt_controller import (
     VanDerPol,
     shape_trajectory,
 )
+from fpt_controller.trajectory import FORCE_SHARE, HOLD_SHARE
 from plant_fmu import FMI_VERSIONS
 
 from .errors import UserError
@@ -199,6 +200,16 @@ class NominalSettings:
                                "low-pass 1/(T s + 1)^2 smoothing it (0 = none; refused for step "
                                "and ramp).")
     harmonics: int = setting(5, "Shape: number of sines of the multisine (Schroeder phases).")
+    hold: bool = setting(False, "Shape: move it (its offset) to the nearest position where the "
+                         "controller's model holds the plant at rest with a force within "
+                         f"{HOLD_SHARE:.0%} of the force range's half-width ([limits]) about "
+                         "its centre; refused, with the range that would, when there is none.")
+    join: float = setting(0.0, "Shape: time constant (s) with which the nominal leaves the "
+                          "plant's initial position and velocity and joins the shape: the "
+                          "controller's model driven by a tracking law within "
+                          f"{FORCE_SHARE:.0%} of the force range's half-width; refused, with "
+                          "the range that would, when it does not join within the run (0 = "
+                          "the shape itself, which starts at rest).")
 
 
 @dataclass(frozen=True)
@@ -659,6 +670,11 @@ def _validate(s: Scenario) -> Scenario:
         raise UserError(f"setting 'master.realtime' must be >= 0 (0: not paced), "
                         f"got {s.master.realtime}")
     n = s.nominal
+    if not n.join >= 0:
+        raise UserError(f"setting 'nominal.join' must be >= 0 (s; 0: no join), got {n.join}")
+    if (n.hold or n.join) and (n.file or not n.shape):
+        raise UserError("settings 'nominal.hold' and 'nominal.join' apply to a shape "
+                        "(nominal.shape, without nominal.file)")
     if n.shape:
         try:
             shape_trajectory(n.shape, 1, t.dt, amplitude=n.amplitude, offset=n.offset,

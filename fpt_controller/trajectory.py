@@ -4,6 +4,14 @@ Either the paper's construction (the ``generator`` model driven by a constant
 force, integrated on the control grid), a smoothed standard shape in the
 plant's own units (:func:`shape_trajectory`) or any user-supplied time series
 of positions, interpolated onto the grid.
+
+A shape starts at rest. A plant that starts elsewhere, or moving, gets a
+nominal that starts where it is: :func:`hold_position` centres the shape
+where the controller's model holds the plant at rest with at most
+:data:`HOLD_SHARE` of the force range, and :func:`join_trajectory` is the
+model's own motion from the plant's initial state onto the shape under a
+bounded force. Either refuses (:class:`NominalError`) with the force range
+that would do.
 """
 
 from __future__ import annotations
@@ -16,7 +24,8 @@ import numpy as np
 from .models import VanDerPol, rk4
 
 __all__ = ["generator_trajectory", "shape_trajectory", "SHAPES", "NominalTrajectory",
-           "required_force"]
+           "required_force", "hold_force", "hold_position", "join_trajectory", "NominalError",
+           "HOLD_SHARE", "FORCE_SHARE", "JOIN_TOLERANCE"]
 
 #: From this many steps on, a :class:`VanDerPol` generator is integrated by the compiled
 #: kernel (:mod:`._generator_kernel`; the same positions, bit for bit).
@@ -24,6 +33,26 @@ _COMPILED_FROM = 100
 
 #: The kinds of :func:`shape_trajectory`.
 SHAPES = ("step", "ramp", "sine", "multisine")
+
+#: A centre of the nominal is a position the model holds at rest with a force
+#: within this share of the force range's half-width about its centre (the
+#: middle half of the range).
+HOLD_SHARE = 0.5
+#: A generated nominal uses at most this share of the force range's half-width
+#: about its centre; the rest is left to the tracker's feedback.
+FORCE_SHARE = 0.55
+#: A joining nominal has joined its shape when, over its last tenth, it stays
+#: within this share of the shape's range (max - min) of it.
+JOIN_TOLERANCE = 0.01
+
+
+class NominalError(ValueError):
+    """A nominal that the force range cannot give; ``u_range`` is one that would
+    (None when none can be named)."""
+
+    def __init__(self, message: str, u_range: tuple[float, float] | None = None) -> None:
+        super().__init__(message)
+        self.u_range = u_range
 
 
 def _check_dt(dt: float) -> float:
@@ -347,3 +376,218 @@ def required_force(model, positions, dt: float) -> np.ndarray:
     a = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (dt * dt)
     return np.asarray(model.inverse(x[:-2], v, a), dtype=float)
 
+
+
+def _force_range(u_lo: float, u_hi: float) -> tuple[float, float]:
+    u_lo, u_hi = float(u_lo), float(u_hi)
+    if not u_lo < u_hi or math.isnan(u_lo) or math.isnan(u_hi):
+        raise ValueError(f"the force range must have lo < hi, got ({u_lo}, {u_hi})")
+    return u_lo, u_hi
+
+
+def hold_force(model, x) -> np.ndarray:
+    """The force that holds ``model`` at rest at the positions ``x``:
+    ``inverse(x, 0, 0)``, i.e. ``-f(x, 0)/g(x, 0)`` for an affine model."""
+    x = np.asarray(x, dtype=float)
+    return np.asarray(model.inverse(x, np.zeros_like(x), np.zeros_like(x)), dtype=float)
+
+
+def _hold_span(model, x_want: float) -> tuple[float, float]:
+    span = getattr(model, "x_range", None)
+    if span is not None:
+        return min(span[0], x_want), max(span[1], x_want)
+    reach = max(1.0, abs(x_want))
+    return x_want - reach, x_want + reach
+
+
+def hold_position(model, x_want: float, u_lo: float, u_hi: float,
+                  share: float = HOLD_SHARE, points: int = 4001) -> float:
+    """The position nearest ``x_want`` where ``model`` is held at rest by a force
+    within ``share`` of the range's half-width about its centre
+    (:func:`hold_force`), searched over the model's ``x_range`` (with
+    ``x_want``; ``x_want +- max(1, |x_want|)`` without one) on ``points``
+    positions and refined by bisection to the boundary of the holding set.
+
+    Raises :class:`NominalError`, with the range about the same centre that
+    would hold the model where it is easiest, when no position there can be held.
+    """
+    lo, hi = _force_range(u_lo, u_hi)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    if not math.isfinite(half):
+        return float(x_want)
+    allowed = share * half
+
+    def excess(x):
+        with np.errstate(all="ignore"):
+            return np.abs(hold_force(model, x) - centre) - allowed
+
+    if excess(np.array([x_want]))[0] <= 0.0:
+        return float(x_want)
+    grid = np.linspace(*_hold_span(model, x_want), points)
+    ex = excess(grid)
+    ex = np.where(np.isfinite(ex), ex, np.inf)
+    inside = grid[ex <= 0.0]
+    if inside.size == 0:        # the holding set may be narrower than the grid: refine its minima
+        inside = _refined_minima(excess, grid, ex)
+    if inside.size == 0:
+        k = int(np.argmin(ex))
+        if not math.isfinite(ex[k]):
+            raise NominalError(f"the model gives no finite holding force near x = {x_want:.6g}")
+        need = (ex[k] + allowed) / share * (1.0 + 1e-9)      # rounded up: the boundary holds
+        raise NominalError(
+            f"the force range [{lo:g}, {hi:g}] cannot hold the plant at rest with at most "
+            f"{share:.0%} of its half-width anywhere in [{grid[0]:.4g}, {grid[-1]:.4g}] (by the "
+            f"controller's model: holding it needs at least {ex[k] + allowed:.4g} from the "
+            f"centre {centre:g}, at x = {grid[k]:.4g})", (centre - need, centre + need))
+    inside, outside = float(inside[np.argmin(np.abs(inside - x_want))]), float(x_want)
+    for _ in range(60):
+        mid = 0.5 * (inside + outside)
+        if excess(np.array([mid]))[0] <= 0.0:
+            inside = mid
+        else:
+            outside = mid
+    return inside
+
+
+def _golden_minimum(fun, a: float, b: float, iterations: int = 80) -> float:
+    """The minimum of a unimodal ``fun`` on ``[a, b]`` by golden-section search."""
+    ratio = 0.5 * (math.sqrt(5.0) - 1.0)
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = fun(c), fun(d)
+    for _ in range(iterations):
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = fun(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = fun(d)
+    return c if fc <= fd else d
+
+
+#: Local minima of the holding force's excess that :func:`hold_position` refines.
+MAX_REFINED = 8
+
+
+def _refined_minima(excess, grid: np.ndarray, ex: np.ndarray) -> np.ndarray:
+    """Positions with ``excess <= 0`` found by minimising ``excess`` between the
+    neighbours of each of the :data:`MAX_REFINED` lowest strict local minima of
+    its grid values ``ex``."""
+    found = []
+    left = np.r_[np.inf, ex[:-1]]
+    right = np.r_[ex[1:], np.inf]
+    minima = np.nonzero((ex <= left) & (ex <= right) & ((ex < left) | (ex < right))
+                        & np.isfinite(ex))[0]
+    for k in minima[np.argsort(ex[minima])][:MAX_REFINED]:
+        z = _golden_minimum(lambda q: float(excess(np.array([q]))[0]),
+                            grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)])
+        if excess(np.array([z]))[0] <= 0.0:
+            found.append(z)
+    return np.array(found)
+    inside, outside = float(grid[k]), float(x_want)
+    for _ in range(60):
+        mid = 0.5 * (inside + outside)
+        if excess(np.array([mid]))[0] <= 0.0:
+            inside = mid
+        else:
+            outside = mid
+    return inside
+
+
+def _join(model, r: np.ndarray, dt: float, x0: float, v0: float, clip: tuple[float, float],
+          time_constant: float, substeps: int) -> np.ndarray:
+    """The model's positions from ``(x0, v0)`` under the law of
+    :func:`join_trajectory`, the force held over each step and clipped to ``clip``."""
+    w = 1.0 / time_constant
+    kp, kd = w * w, 2.0 * w
+    h = dt / substeps
+    rd = np.gradient(r, dt) if r.size > 1 else np.zeros_like(r)
+    rdd = np.gradient(rd, dt) if r.size > 1 else np.zeros_like(r)
+    # the reference at the middle of each step: the force that carries the model
+    # along it, held over the step, is second-order accurate there
+    mid_rdd = 0.5 * (rdd[1:] + rdd[:-1])
+    mid_r = 0.5 * (r[1:] + r[:-1]) - dt * dt / 8.0 * mid_rdd
+    feedforward = np.asarray(model.inverse(mid_r, np.diff(r) / dt, mid_rdd), dtype=float)
+    drift = np.asarray(model.f(r[:-1], rd[:-1], np.zeros(r.size - 1)), dtype=float)
+    out = np.empty(r.size)
+    x, v = float(x0), float(v0)
+    f, f_u = model.f, model.f_u
+    lo, hi = clip
+    for k in range(r.size):
+        out[k] = x
+        if k == r.size - 1:
+            break
+        correction = kp * (r[k] - x) + kd * (rd[k] - v) + drift[k] - float(f(x, v, 0.0))
+        u = float(feedforward[k]) + correction / float(f_u(x, v, 0.0))
+        u = min(max(u, lo), hi) if math.isfinite(u) else min(max(0.0, lo), hi)
+        x, v = rk4(f, x, v, u, h, substeps)
+        if not (math.isfinite(x) and math.isfinite(v)):
+            out[k + 1:] = np.nan
+            break
+    return out
+
+
+def _joined(positions: np.ndarray, r: np.ndarray, x0: float) -> bool:
+    tail = max(1, positions.size // 10)
+    scale = float(np.ptp(r)) or abs(x0 - float(r[0])) or 1.0
+    err = np.abs(positions[-tail:] - r[-tail:])
+    return bool(np.all(np.isfinite(err)) and np.max(err) <= JOIN_TOLERANCE * scale)
+
+
+def join_trajectory(model, reference, dt: float, x0: float, v0: float, u_lo: float, u_hi: float,
+                    *, time_constant: float, share: float = FORCE_SHARE,
+                    substeps: int = 4) -> np.ndarray:
+    """A nominal that starts at the plant's position ``x0`` and velocity ``v0``
+    and joins ``reference`` (positions ``r`` at ``t_i = i dt``): the motion of
+    ``model`` (RK4, ``substeps`` per step) under the tracking law
+
+        u_i = inverse(r, r', r'') at the middle of step i
+              + (f(r_i, r'_i, 0) - f(x_i, v_i, 0) + 2 (r'_i - v_i) / T + (r_i - x_i) / T^2) / g(x_i, v_i),
+
+    ``g = f_u``, ``T = time_constant`` (s): the force that carries the model
+    along the reference (at the step's middle, so that held over the step it
+    is right to second order, also on a stiff plant) plus a critically damped
+    approach of time constant ``T`` where the force allows, held over each
+    step and clipped to ``share`` of the range's half-width about its centre.
+    So the nominal is a motion the model can make within the force range; once
+    joined it is the reference, up to the law's discretisation. ``r'``,
+    ``r''``: central differences of ``reference``.
+
+    Raises :class:`NominalError` when it has not joined the reference (within
+    :data:`JOIN_TOLERANCE` of its range over the last tenth), with a range
+    about the same centre that would (the half-width doubled until it joins,
+    at most 4096 times), or none.
+    """
+    dt = _check_dt(dt)
+    T = _finite("time_constant", time_constant, 0.0, strict=True, unit=" (s)")
+    lo, hi = _force_range(u_lo, u_hi)
+    r = np.asarray(reference, dtype=float).ravel()
+    half = 0.5 * (hi - lo)
+    centre = 0.5 * (lo + hi) if math.isfinite(half) else 0.0
+
+    def attempt(scale: float) -> np.ndarray:
+        reach = share * half * scale
+        clip = (centre - reach, centre + reach) if math.isfinite(reach) else (-math.inf, math.inf)
+        return _join(model, r, dt, float(x0), float(v0), clip, T, substeps)
+
+    positions = attempt(1.0)
+    if _joined(positions, r, x0):
+        return positions
+    t_total = dt * (r.size - 1)
+    scale = 2.0
+    while math.isfinite(half) and scale <= 4096.0:
+        if _joined(attempt(scale), r, x0):
+            wider = (centre - scale * half, centre + scale * half)
+            raise NominalError(
+                f"from x = {x0:.6g}, v = {v0:.6g} the plant does not join the nominal's shape "
+                f"within {t_total:g} s with {share:.0%} of the force range [{lo:g}, {hi:g}] (by "
+                f"the controller's model); the range [{wider[0]:.4g}, {wider[1]:.4g}] would",
+                wider)
+        scale *= 2.0
+    wider = "even with a force range 4096 times wider" if math.isfinite(half) else \
+        "even without force limits"
+    raise NominalError(
+        f"from x = {x0:.6g}, v = {v0:.6g} the plant does not join the nominal's shape within "
+        f"{t_total:g} s (by the controller's model), {wider}: a longer run or a shorter join "
+        "time constant may")

@@ -3,6 +3,7 @@ time series, chosen by cosim.master.make_nominal (file, else shape, else the
 generator)."""
 
 import csv
+import math
 import json
 
 import numpy as np
@@ -153,3 +154,66 @@ def test_a_generated_nominal_is_made_once_per_process_for_the_same_inputs():
     moved = make_nominal(s, 310, 0.01, 0.0)
     assert np.array_equal(moved.positions,
                           generator_trajectory(preset("generator"), 300.0, 1e-3, 309, 0.01, 0.0))
+
+
+# --- a nominal that starts where the plant is (nominal.hold, nominal.join) ---------------
+
+#: A mass-spring-damper (50 N/m, 2 N.s/m, 1 kg) as plant and model, starting 0.1 m
+#: off its equilibrium (5 N hold it there) at 1 m/s.
+MOVING = '{f = {x = -50.0, v = -2.0}, g = {"1" = 1.0}}'
+MOVING_SETS = ["plant.kind=model", f"models.plant={MOVING}", f"models.approx={MOVING}",
+               "plant.x0=0.1", "plant.v0=1.0", "nominal.shape=sine", "nominal.amplitude=0.002",
+               "nominal.period=1", "nominal.start=0.1", "nominal.offset_from_plant=true",
+               "limits.u_min=-4", "limits.u_max=4", "timing.t_end=2", "output.progress=off"]
+
+
+def test_a_joined_nominal_starts_at_the_plants_state_and_is_held_where_the_force_allows():
+    s = load_scenario(None, MOVING_SETS + ["nominal.hold=true", "nominal.join=0.1"])
+    x = make_nominal(s, 2100, 0.1, 1.0).positions
+    assert x[0] == 0.1
+    assert (x[1] - x[0]) / 1e-3 == pytest.approx(1.0, abs=0.01)        # leaves at 1 m/s
+    # the shape about the nearest position 2 N (half the range) hold: 50 x = 2
+    shape = shape_trajectory("sine", 2100, 1e-3, amplitude=0.002, period=1.0, start=0.1,
+                             smoothing=0.05)
+    np.testing.assert_allclose(x[-200:], 0.04 + shape[-200:], atol=0.01 * np.ptp(shape))
+    held = load_scenario(None, MOVING_SETS + ["nominal.hold=true"])
+    np.testing.assert_allclose(make_nominal(held, 2100, 0.1, 1.0).positions, 0.04 + shape,
+                               rtol=0, atol=1e-12)
+
+
+def test_a_run_follows_the_joined_nominal():
+    """The plant leaves its moving start on the nominal instead of jumping to a
+    shape that starts at rest (RMS(x - x_nom) 38 times the shape's range without
+    the join, measured on the moving_mass FMU)."""
+    sets = MOVING_SETS + ["nominal.hold=true", "nominal.join=0.1", "horizon.solver=newton",
+                          "horizon.a_x=0.001", "horizon.a_u=4", "horizon.start=measured"]
+    r = run(load_scenario(None, sets))
+    x, x_nom = r.steps["x"], r.steps["x_nom"]
+    assert x_nom[0] == x[0] == 0.1
+    assert math.sqrt(np.mean((x - x_nom) ** 2)) <= 0.05 * np.ptp(x_nom)
+
+
+@pytest.mark.parametrize("sets, message", [
+    (["nominal.hold=true"], "apply to a shape"),
+    (["nominal.join=0.1"], "apply to a shape"),
+    (["nominal.shape=sine", "nominal.join=-1"], "'nominal.join' must be >= 0"),
+    (["nominal.shape=sine", "nominal.file=x.csv", "nominal.hold=true"], "apply to a shape"),
+])
+def test_hold_and_join_settings_are_checked(sets, message):
+    with pytest.raises(UserError, match=message):
+        load_scenario(None, sets)
+
+
+@pytest.mark.parametrize("model, limits, message", [
+    # a weight of 0.2 N on a damper: 0.2 N hold it anywhere
+    ('{f = {"1" = -0.2, v = -2.0}, g = {"1" = 1.0}}', ["limits.u_min=-0.1", "limits.u_max=0.1",
+     "nominal.hold=true"], r"cannot hold the plant.*--set limits.u_min=-0.4 --set limits.u_max=0.4"),
+    (MOVING, ["limits.u_min=-0.5", "limits.u_max=0.5", "nominal.join=0.1"],
+     r"does not join the nominal's shape within 2.099 s.*--set limits.u_min=-"),
+])
+def test_a_force_range_that_cannot_hold_or_join_is_refused_with_one_that_would(model, limits,
+                                                                               message):
+    sets = [s for s in MOVING_SETS if not s.startswith(("limits.", "models.approx"))]
+    s = load_scenario(None, sets + [f"models.approx={model}"] + limits)
+    with pytest.raises(UserError, match=message):
+        make_nominal(s, 2100, 0.1, 1.0)

@@ -1,5 +1,7 @@
 """The nominal trajectory."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -257,3 +259,104 @@ def test_compiled_generator_gives_the_python_integration_bit_for_bit(monkeypatch
     python = generator_trajectory(gen, force, 1e-3, 1500, x0, v0, substeps=substeps)
     assert np.array_equal(compiled, python)
     assert compiled.shape == (1501,)
+
+
+# --- nominals that start where the plant is (hold_position, join_trajectory) -------------
+
+from fpt_controller import AffineModel, required_force  # noqa: E402
+from fpt_controller.trajectory import (  # noqa: E402
+    FORCE_SHARE, HOLD_SHARE, JOIN_TOLERANCE, NominalError, hold_force, hold_position,
+    join_trajectory,
+)
+
+#: 16 Hz, damping ratio 0.05: 1 N holds it 1e-4 m off its rest position
+STIFF = AffineModel({"x": -1e4, "v": -10.0}, {"1": 1.0}, x_range=(-0.6, 0.6))
+#: rests at 0.04 m (a constant force of 2 N/kg on a 50 N/m spring)
+OFFSET = AffineModel({"1": 2.0, "x": -50.0, "v": -2.0}, {"1": 1.0}, x_range=(-1.0, 1.0))
+#: a weight: 9.81 N holds it anywhere
+WEIGHT = AffineModel({"1": -9.81, "v": -1.0}, {"1": 1.0})
+MOVING = AffineModel({"x": -50.0, "v": -2.0}, {"1": 1.0})
+PENDULUM = AffineModel({"sin(x)": -19.62, "v": -0.4}, {"1": 8.0})
+UNDAMPED = AffineModel({"x": -100.0}, {"1": 1.0})
+
+
+@pytest.mark.parametrize("model, want, lo, hi, expected", [
+    (STIFF, 0.5, -1.0, 1.0, 0.5e-4),      # the nearest x with |1e4 x| <= 0.5 N
+    (STIFF, -0.5, -1.0, 1.0, -0.5e-4),
+    (STIFF, 1e-5, -1.0, 1.0, 1e-5),       # held where it is: unchanged
+    (STIFF, 0.5, 0.0, 2.0, 1.5e-4),       # |1e4 x - 1| <= 0.5
+    (OFFSET, 0.3, -1.0, 1.0, 0.05),       # 50 x - 2 = 0.5
+    (OFFSET, -0.3, -1.0, 1.0, 0.03),      # 50 x - 2 = -0.5
+    (WEIGHT, 0.7, 0.0, 20.0, 0.7),
+])
+def test_hold_position_is_the_nearest_with_half_the_force_range(model, want, lo, hi, expected):
+    x = hold_position(model, want, lo, hi)
+    assert x == pytest.approx(expected, rel=1e-9, abs=1e-15)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    assert abs(float(hold_force(model, np.array([x]))[0]) - centre) <= HOLD_SHARE * half * (1 + 1e-9)
+
+
+def test_hold_position_refuses_with_the_range_that_would():
+    with pytest.raises(NominalError, match="cannot hold the plant") as caught:
+        hold_position(WEIGHT, 0.0, -1.0, 1.0)
+    lo, hi = caught.value.u_range
+    assert (lo, hi) == pytest.approx((-19.62, 19.62), rel=1e-6)
+    assert hold_position(WEIGHT, 0.0, lo, hi) == 0.0
+
+
+DT = 1e-3
+
+
+def _sine(centre, amplitude, n=3001):
+    return centre + shape_trajectory("sine", n, DT, amplitude=amplitude, period=1.0, start=0.1,
+                                     smoothing=0.05)
+
+
+@pytest.mark.parametrize("model, x0, v0, lo, hi, centre, amplitude, n", [
+    (MOVING, 0.1, 1.0, -4.0, 4.0, 0.02, 0.005, 3001),          # off equilibrium and moving
+    (PENDULUM, 0.3, -1.0, -0.5, 0.5, 0.0, 0.05, 3001),
+    (STIFF, 0.5, 0.0, -1.0, 1.0, 0.5e-4, 2e-6, 5001),          # 16 Hz, 0.5 m from rest, 1 N
+    (STIFF, 0.02, 3.0, -math.inf, math.inf, 0.0, 0.01, 2001),  # no limits
+])
+def test_a_joined_nominal_starts_at_the_plant_and_joins_the_shape(model, x0, v0, lo, hi, centre,
+                                                                   amplitude, n):
+    ref = _sine(centre, amplitude, n)
+    x = join_trajectory(model, ref, DT, x0, v0, lo, hi, time_constant=0.1)
+    assert x[0] == x0
+    # the first step starts with the plant's velocity: x_1 = x0 + v0 dt + O(dt^2)
+    reach = max(abs(float(model.f(x0, v0, u))) for u in (lo, hi) if math.isfinite(u)) \
+        if math.isfinite(hi) else 1e3
+    assert abs(x[1] - x0 - v0 * DT) <= reach * DT * DT
+    tail = x.size // 10
+    assert np.max(np.abs(x[-tail:] - ref[-tail:])) <= JOIN_TOLERANCE * np.ptp(ref)
+
+
+def test_a_joined_nominal_needs_no_more_than_its_share_of_the_force():
+    """The motion of a slow plant from a moving start, differentiated as the
+    horizon's constraints do: within FORCE_SHARE of the range (2 % for the
+    differences' error)."""
+    x = join_trajectory(MOVING, _sine(0.02, 0.005), DT, 0.1, 1.0, -4.0, 4.0, time_constant=0.1)
+    need = required_force(MOVING, x, DT)
+    assert np.max(np.abs(need)) <= FORCE_SHARE * 4.0 * 1.02
+    assert np.max(np.abs(need)) >= FORCE_SHARE * 4.0 * 0.98     # it does saturate at first
+
+
+def test_a_join_the_range_cannot_make_is_refused_with_one_that_would():
+    ref = _sine(0.0, 1e-3, n=2001)
+    with pytest.raises(NominalError, match="does not join") as caught:
+        join_trajectory(UNDAMPED, ref, DT, 0.5, 0.0, -1.0, 1.0, time_constant=0.1)
+    lo, hi = caught.value.u_range
+    assert hi > 1.0 and lo == -hi
+    x = join_trajectory(UNDAMPED, ref, DT, 0.5, 0.0, lo, hi, time_constant=0.1)
+    assert abs(x[-1] - ref[-1]) <= JOIN_TOLERANCE * np.ptp(ref)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"time_constant": 0.0}, "time_constant"),
+    ({"time_constant": 0.1, "u_lo": 1.0}, "force range"),
+])
+def test_join_bad_parameters(kwargs, name):
+    args = {"u_lo": -1.0, "u_hi": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=name):
+        join_trajectory(MOVING, _sine(0.0, 0.01, 100), DT, 0.0, 0.0, args["u_lo"], args["u_hi"],
+                        time_constant=args["time_constant"])
