@@ -1,7 +1,7 @@
 """Wall time of ``fpt-cosim identify`` on the built-in van der Pol FMU (FMI 2).
 
-One identify = 4 experiments over a 20 s excitation (20000 FMU steps), the
-STLSQ fit, the validation free run, and writing the model and scenario (no
+One identify = the probe and 4 experiments over a 20 s excitation (22000 FMU
+steps), the choice of terms, the validation free run, and writing the model and scenario (no
 figure). The median over ``--repeats`` runs is printed with the target.
 Usage::
 

@@ -27,6 +27,8 @@ def register(subparsers) -> None:
                    help="start value of an FMU variable (repeatable)")
     p.add_argument("--fmi-interface", choices=choices_of("plant.interface"), default="auto",
                    help="FMU interface (default auto: Co-Simulation if offered)")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMU in a child process (as run --isolate)")
     p.add_argument("--no-plot", action="store_true", help="do not draw the fit figure")
     p.set_defaults(func=cmd_identify)
 
@@ -38,6 +40,7 @@ def cmd_identify(args) -> int:
     params = dict(parse_override(p) for p in args.param)
     result = identify(args.fmu, parse_map(args.map), out=args.out,
                       u_range=parse_u_range(args.u_range), duration=args.duration, seed=args.seed,
-                      parameters=params, interface=args.fmi_interface, plot=not args.no_plot)
+                      parameters=params, interface=args.fmi_interface, plot=not args.no_plot,
+                      isolate=args.isolate)
     print(report(result))
     return 0

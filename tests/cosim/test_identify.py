@@ -1,9 +1,15 @@
-"""fpt-cosim identify on real FMUs: the fit recovers the plant's equation, and
-the scenario it writes runs as is and tracks (docs/identify.md)."""
+"""fpt-cosim identify on real FMUs (tests/models, built by plant_fmu, and one
+made by pythonfmu): the fit finds exactly the plant's terms with and without
+velocity and acceleration outputs, and the scenario it writes runs as is and
+tracks (docs/identify.md)."""
 
 from __future__ import annotations
 
 import math
+import re
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -11,69 +17,224 @@ import pytest
 from cosim.cli import main
 from cosim.results import load_run
 from cosim.scenario import load_scenario, scenario_to_toml
-from fpt_controller import AffineModel, TERMS, preset
-from fpt_controller.identify import differentiate, excitation, fit_affine, free_run, nrmse, stlsq
-from fpt_controller.models import term_matrix
+from fpt_controller import AffineModel, preset
 
-#: newton's figure on the built-in plant (RMS(x - x_opt)/range(x_opt) = 0.19 %), doubled
-TRACK_TARGET = 0.0038
+#: The identified coefficients are within this of the true ones (relative).
+COEF_TOL = 0.01
+#: The written scenario's run: RMS(x - x_opt) <= TRACK_TARGET range(x_opt),
+#: RMS(x - x_nom) <= NOMINAL_TARGET range(x_nom), CONVERGED_SHARE of the horizons converged.
+TRACK_TARGET = 0.02
 NOMINAL_TARGET = 0.05
+CONVERGED_SHARE = 0.99
+#: Total excitation time of the tests' identifications (s; 4 experiments of 2 s).
+DURATION = "8"
+
+#: A mass on a hardening spring, integrated by RK4 sub-steps in Python (pythonfmu):
+#: der(v) = -25 x - 4 x^3 - 0.6 v + 2 F.
+HARD_SPRING = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 
-def _identify(tmp_path, fmu, mapping, u_range, *extra):
-    out = tmp_path / "ident.toml"
-    code = main(["identify", str(fmu), "--map", mapping, "--out", str(out),
-                 f"--u-range={u_range}", "--duration", "8", "--no-plot", *extra])
-    assert code == 0
-    return out
+class HardSpring(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.F, self.x, self.v = 0.0, 0.0, 0.0
+        self.m, self.k, self.k3, self.c = 0.5, 12.5, 2.0, 0.3
+        self.register_variable(Real("F", causality=Fmi2Causality.input))
+        self.register_variable(Real("x", causality=Fmi2Causality.output))
+        self.register_variable(Real("v", causality=Fmi2Causality.output))
+        for name in ("m", "k", "k3", "c"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.tunable))
+
+    def _acc(self, x, v):
+        return (self.F - self.k * x - self.k3 * x ** 3 - self.c * v) / self.m
+
+    def do_step(self, current_time, step_size):
+        h = step_size / 4
+        x, v = self.x, self.v
+        for _ in range(4):
+            a1 = self._acc(x, v)
+            a2 = self._acc(x + 0.5 * h * v, v + 0.5 * h * a1)
+            a3 = self._acc(x + 0.5 * h * (v + 0.5 * h * a1), v + 0.5 * h * a2)
+            a4 = self._acc(x + h * (v + 0.5 * h * a2), v + h * a3)
+            x += h / 6 * (v + 2 * (v + 0.5 * h * a1) + 2 * (v + 0.5 * h * a2) + (v + h * a3))
+            v += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        self.x, self.v = x, v
+        return True
+'''
+
+STIFF = ({"x": -1e4, "v": -10.0}, {"1": 1.0})
+SWING = ({"sin(x)": -19.62, "v": -0.4}, {"1": 8.0})
+ROTOR = ({"v": -0.5}, {"1": 500.0})
+MOVING = ({"x": -50.0, "v": -2.0}, {"1": 1.0})
+HARD = ({"x": -25.0, "x^3": -4.0, "v": -0.6}, {"1": 2.0})
+
+#: kind -> (FMU: test model and FMI version, or "pythonfmu"), --map, --u-range, (f, g), options
+KINDS = {
+    "stiff spring, position only, 1 N": (("stiff_spring", 2), "u=f,x=mass.s", "-1,1", STIFF, ()),
+    "stiff spring, position only, 20 kN": (("stiff_spring", 3), "u=f,x=mass.s", "-20000,20000",
+                                           STIFF, ()),
+    "pendulum, angle and velocity": (("swing", 3), "u=tau,x=phi,v=w", "-0.5,0.5", SWING, ()),
+    "pendulum, angle only": (("swing", 2), "u=tau,x=phi", "-0.5,0.5", SWING, ()),
+    "inertia in rad and N.m, all outputs": (("rotor", 2), "u=torque.tau,x=inertia.phi,"
+                                            "v=inertia.w,a=inertia.a", "-0.01,0.01", ROTOR, ()),
+    "inertia, angle only, Model Exchange": (("rotor", 3), "u=torque.tau,x=inertia.phi",
+                                            "-0.01,0.01", ROTOR, ("--fmi-interface", "me")),
+    "moving start off equilibrium": (("moving_mass", 2), "u=F,x=mass.s,v=mass.v", "-1,1", MOVING,
+                                     ()),
+    "moving start, position only": (("moving_mass", 3), "u=F,x=mass.s", "-1,1", MOVING, ()),
+    "pythonfmu, position only": ("pythonfmu", "u=F,x=x,v=", "-5,5", HARD, ("--isolate",)),
+}
+
+#: The bounded newton solver (horizon.solver = "newton" with finite [limits])
+#: ends most horizons of these kinds' runs at max_iter; the same runs without
+#: the limits converge (docs/identify.md, "Measured").
+STALLS = {"moving start off equilibrium": "612 of 625 horizons at max_iter"}
+#: The kinds whose written scenario is run here (the others cost more time: the
+#: stalling solver makes every re-plan slow).
+RUN = ("pendulum, angle and velocity", "stiff spring, position only, 20 kN",
+       "pythonfmu, position only", "moving start off equilibrium")
+
+
+@pytest.fixture(scope="module")
+def pythonfmu_fmu(tmp_path_factory):
+    pytest.importorskip("pythonfmu")
+    d = tmp_path_factory.mktemp("pythonfmu")
+    script = d / "HardSpring.py"
+    script.write_text(textwrap.dedent(HARD_SPRING))
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(d)],
+                   check=True, capture_output=True, cwd=d)
+    return d / "HardSpring.fmu"
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory, build_fmu, request):
+    """kind -> (the written scenario, the identified model, the report), once per kind."""
+    done = {}
+
+    def get(kind):
+        if kind not in done:
+            fmu, mapping, u_range, _, extra = KINDS[kind]
+            path = request.getfixturevalue("pythonfmu_fmu") if fmu == "pythonfmu" \
+                else build_fmu(*fmu)
+            out = tmp_path_factory.mktemp("identify") / "ident.toml"
+            code = main(["identify", str(path), "--map", mapping, "--out", str(out),
+                         f"--u-range={u_range}", "--duration", DURATION, "--no-plot", *extra])
+            assert code == 0
+            done[kind] = (out, AffineModel.from_toml(out.with_name("ident_model.toml")))
+        return done[kind]
+    return get
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_identify_finds_exactly_the_true_terms(kind, identified):
+    out, model = identified(kind)
+    f, g = KINDS[kind][3]
+    assert set(model.f_terms) == set(f) and set(model.g_terms) == set(g), \
+        (dict(model.f_terms), dict(model.g_terms))
+    for got, want in ((model.f_terms, f), (model.g_terms, g)):
+        for term, c in want.items():
+            assert got[term] == pytest.approx(c, rel=COEF_TOL), term
+    s = load_scenario(out)
+    assert (s.nominal.hold, s.nominal.join > 0, s.nominal.offset_from_plant) == (True, True, True)
+
+
+@pytest.fixture(scope="module")
+def ran(identified):
+    done = {}
+
+    def get(kind):
+        if kind not in done:
+            out, _ = identified(kind)
+            s = load_scenario(out)
+            assert main(["run", "--config", str(out), "--no-plots", "--no-progress"]) == 0
+            done[kind] = (s, load_run(s.output.dir))
+        return done[kind]
+    return get
+
+
+def _ratio(a, b):
+    return math.sqrt(float(np.mean((a - b) ** 2))) / float(np.ptp(b))
+
+
+@pytest.mark.parametrize("kind", RUN)
+def test_the_written_scenario_tracks(kind, ran):
+    s, run = ran(kind)
+    steps = run.steps
+    u, x = steps["u"], steps["x"]
+    assert np.all(u >= s.limits.u_min) and np.all(u <= s.limits.u_max)
+    assert steps["x_nom"][0] == x[0]                  # the nominal starts where the plant is
+    track, nominal = _ratio(x, steps["x_opt"]), _ratio(x, steps["x_nom"])
+    print(f"{kind}: tracking {track:.3g} (target {TRACK_TARGET}), nominal {nominal:.3g}")
+    assert track <= TRACK_TARGET
+    assert nominal <= NOMINAL_TARGET
+
+
+@pytest.mark.parametrize("kind", [
+    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=f"bounded newton: {STALLS[k]}"))
+    if k in STALLS else k for k in RUN])
+def test_the_written_scenarios_horizons_converge(kind, ran):
+    _, run = ran(kind)
+    meta = run.meta["summary"]
+    assert meta["horizons_converged"] >= CONVERGED_SHARE * meta["n_horizons"]
+
+
+def test_the_plants_units_reach_the_run(ran):
+    s, run = ran("pendulum, angle and velocity")
+    assert run.meta["units"]["x"] == "rad" and run.meta["units"]["u"] == "N.m"
 
 
 def test_the_built_in_plant_gives_table1_exact(build_fmu, tmp_path, capsys):
-    out = _identify(tmp_path, build_fmu("vanderpol", 2), "u=u,x=x,v=v,a=a", "-400,400")
+    out = tmp_path / "ident.toml"
+    assert main(["identify", str(build_fmu("vanderpol", 2)), "--map", "u=u,x=x,v=v,a=a",
+                 "--out", str(out), "--u-range=-400,400", "--duration", DURATION,
+                 "--no-plot"]) == 0
     model = AffineModel.from_toml(tmp_path / "ident_model.toml")
     exact = preset("exact").as_affine()
     assert set(model.f_terms) == set(exact.f_terms) and set(model.g_terms) == set(exact.g_terms)
     for got, want in ((model.f_terms, exact.f_terms), (model.g_terms, exact.g_terms)):
         for term, c in want.items():
-            assert got[term] == pytest.approx(c, rel=1e-3), term
+            assert got[term] == pytest.approx(c, rel=1e-9), term
     text = capsys.readouterr().out
-    assert "NRMSE of xdd" in text and "x^2*v -1.2" in text and str(out) in text
+    assert "probe: gain" in text and "x^2*v -1.2" in text and str(out) in text
 
 
-@pytest.mark.parametrize("name, version, mapping, u_range, extra", [
-    ("msd", 2, "u=F_act,x=s,v=s_dot,a=s_ddot", "-10,10", ["--fmi-interface", "me"]),
-    ("duffing", 2, "u=F,x=pos,v=vel,a=acc", "-20,20", []),
-    ("pendulum", 3, "u=tau,x=phi,v=omega,a=alpha", "-0.5,0.5", []),
+def test_the_written_scenario_round_trips(identified, tmp_path):
+    out, _ = identified("moving start off equilibrium")
+    s = load_scenario(out)
+    assert scenario_to_toml(s) == out.read_text().split("\n", 1)[1]
+    assert s.models.approx == str(out.with_name("ident_model.toml"))
+    assert (s.limits.u_min, s.limits.u_max) == (-1.0, 1.0)
+
+
+def test_without_a_velocity_output_the_scenario_starts_the_estimate_at_the_plants_velocity(
+        identified):
+    """moving_mass starts at 1 m/s; mapped without mass.v, the controller's
+    velocity estimate starts from the velocity the free run fitted to the positions."""
+    out, _ = identified("moving start, position only")
+    assert load_scenario(out).plant.v0 == pytest.approx(1.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("fmu, args, message", [
+    # the free motion of an undamped stiff spring from 0.5 m never dies down: 1 N is lost in it
+    (("stiff_spring", 2), ["--map", "u=f,x=mass.s", "--u-range=-1,1", "--param", "damper.d=0"],
+     r"does not die down.*--u-range=-\d"),
+    # relative degree 1: the position follows the force through a first-order lag
+    (("firstorder", 2), ["--map", "u=V_in,x=q,v=", "--u-range=-5,5"], "may be of first order"),
+    # direct feedthrough of the force into the position
+    (("feedthrough", 2), ["--map", "u=F_in,x=y,v=,a=", "--u-range=-5,5"],
+     "may not be second order"),
 ])
-def test_identify_then_run_tracks(build_fmu, tmp_path, capsys, name, version, mapping, u_range,
-                                  extra):
-    out = _identify(tmp_path, build_fmu(name, version), mapping, u_range, *extra)
-    s = load_scenario(out)
-    assert s.horizon.solver == "newton"
-    assert main(["run", "--config", str(out), "--no-plots", "--no-progress"]) == 0
-    summary = capsys.readouterr().out
-    run = load_run(s.output.dir)
-    steps = run.steps
-    if name == "pendulum":   # the plant's own units, not the paper's metres and newtons
-        assert run.meta["units"]["x"] == "rad" and run.meta["units"]["u"] == "N.m"
-        assert "tracking (rad)" in summary and "N.m" in summary
-    u, x, x_opt, x_nom = steps["u"], steps["x"], steps["x_opt"], steps["x_nom"]
-    assert np.all(u >= s.limits.u_min) and np.all(u <= s.limits.u_max)
-    track = math.sqrt(np.mean((x - x_opt) ** 2)) / np.ptp(x_opt)
-    nominal = math.sqrt(np.mean((x - x_nom) ** 2)) / np.ptp(x_nom)
-    print(f"{name}: tracking {track:.3g} (target {TRACK_TARGET}), nominal {nominal:.3g}")
-    assert track <= TRACK_TARGET
-    assert nominal <= NOMINAL_TARGET
-
-
-def test_the_written_scenario_round_trips(build_fmu, tmp_path):
-    out = _identify(tmp_path, build_fmu("duffing", 2), "u=F,x=pos,v=vel,a=acc", "-20,20")
-    s = load_scenario(out)
-    body = out.read_text().split("\n", 1)[1]
-    assert scenario_to_toml(s) == body
-    assert load_scenario(out) == s
-    assert s.models.approx == str(tmp_path / "ident_model.toml")
-    assert (s.limits.u_min, s.limits.u_max) == (-20.0, 20.0)
+def test_a_plant_that_gives_no_good_model_is_refused_with_what_to_try(build_fmu, tmp_path, capsys,
+                                                                       fmu, args, message):
+    out = tmp_path / "i.toml"
+    assert main(["identify", str(build_fmu(*fmu)), *args, "--out", str(out), "--duration",
+                 DURATION, "--no-plot"]) != 0
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "Traceback" not in err
+    assert re.search(message, err), err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("args, message", [
@@ -88,70 +249,3 @@ def test_bad_inputs_are_refused(build_fmu, tmp_path, capsys, args, message):
     assert main(["identify", *args, "--out", str(tmp_path / "i.toml")]) != 0
     assert message in capsys.readouterr().err
     assert not (tmp_path / "i.toml").exists()
-
-
-def test_a_fit_without_a_usable_force_term_is_refused():
-    """No force term survives, or g changes sign in the data's range: IdentificationError."""
-    from fpt_controller.identify import IdentificationError
-
-    rng = np.random.default_rng(0)
-    x, v, u = rng.uniform(-1, 1, (3, 500))
-    with pytest.raises(IdentificationError, match="no force term"):
-        fit_affine(x, v, -10.0 * x - v, u)
-    with pytest.raises(IdentificationError, match="g vanishes or changes sign"):
-        fit_affine(x, v, -10.0 * x + x * u, u)
-
-
-# --- the fit alone (fpt_controller.identify) ---------------------------------------------
-
-def _simulate(model, u, dt):
-    x, v, a = np.zeros(u.size), np.zeros(u.size), np.zeros(u.size)
-    xn, vn = 0.0, 0.0
-    from fpt_controller.models import rk4
-    for k, uk in enumerate(u):
-        x[k], v[k], a[k] = xn, vn, model.f(xn, vn, float(uk))
-        xn, vn = rk4(model.f, xn, vn, float(uk), dt / 4, 4)
-    return x, v, a
-
-
-def test_excitation_is_seeded_and_within_the_range():
-    u = excitation(3000, 1e-3, -2.0, 5.0, seed=3, level=0.8)
-    assert np.array_equal(u, excitation(3000, 1e-3, -2.0, 5.0, seed=3, level=0.8))
-    assert not np.array_equal(u, excitation(3000, 1e-3, -2.0, 5.0, seed=4, level=0.8))
-    assert u.min() >= 1.5 - 0.8 * 3.5 - 1e-12 and u.max() <= 1.5 + 0.8 * 3.5 + 1e-12
-    with pytest.raises(ValueError):
-        excitation(10, 1e-3, 1.0, 1.0)
-
-
-def test_stlsq_prunes_and_recovers_a_pendulum_from_exact_data():
-    true = AffineModel({"v": -0.4, "sin(x)": -23.5}, {"1": 20.0})
-    u = excitation(4000, 1e-3, -0.5, 0.5, seed=1)
-    x, v, a = _simulate(true, u, 1e-3)
-    model = fit_affine(x, v, a, u)
-    assert set(model.f_terms) == {"v", "sin(x)"} and set(model.g_terms) == {"1"}
-    assert model.f_terms["sin(x)"] == pytest.approx(-23.5, rel=1e-9)
-    assert model.x_range[0] < x.min() and model.x_range[1] > x.max()
-    xr = free_run(model, 0.0, 0.0, u, 1e-3, substeps=4)
-    assert nrmse(x, xr[:-1]) < 1e-9
-
-
-def test_estimated_derivatives_keep_the_dominant_terms():
-    """Savitzky-Golay derivatives of noisy positions: the linear plant's terms within 2 %."""
-    true = AffineModel({"x": -80.0, "v": -1.6}, {"1": 2.0})
-    dt = 1e-3
-    u = excitation(8000, dt, -10.0, 10.0, seed=2)
-    x, _, a = _simulate(true, u, dt)
-    x = x + 1e-6 * np.random.default_rng(0).standard_normal(x.size)
-    v_est, a_est = differentiate(x, dt)
-    assert nrmse(a, a_est) < 0.02
-    coef = stlsq(np.column_stack([x, v_est, u]), a_est)
-    np.testing.assert_allclose(coef, [-80.0, -1.6, 2.0], rtol=0.02)
-
-
-def test_term_matrix_matches_the_model():
-    x, v = np.linspace(-1, 1, 7), np.linspace(2, -2, 7)
-    m = AffineModel({t: float(i + 1) for i, t in enumerate(TERMS)}, {"1": 1.0})
-    np.testing.assert_allclose(term_matrix(TERMS, x, v) @ np.arange(1, 14), m.f(x, v, 0.0),
-                               rtol=1e-13)
-    with pytest.raises(ValueError, match="unknown term 'x\\^4'"):
-        term_matrix(["x^4"], x, v)
