@@ -537,13 +537,14 @@ def _joined(positions: np.ndarray, r: np.ndarray, x0: float) -> bool:
 
 def join_trajectory(model, reference, dt: float, x0: float, v0: float, u_lo: float, u_hi: float,
                     *, time_constant: float, share: float = FORCE_SHARE,
-                    substeps: int = 4) -> np.ndarray:
+                    substeps: int = 2) -> np.ndarray:
     """A nominal that starts at the plant's position ``x0`` and velocity ``v0``
     and joins ``reference`` (positions ``r`` at ``t_i = i dt``): the motion of
     ``model`` (RK4, ``substeps`` per step) under the tracking law
 
         u_i = inverse(r, r', r'') at the middle of step i
-              + (f(r_i, r'_i, 0) - f(x_i, v_i, 0) + 2 (r'_i - v_i) / T + (r_i - x_i) / T^2) / g(x_i, v_i),
+              + (f(r_i, r'_i, 0) - f(x_i, v_i, 0) + 2 (r'_i - v_i) / T
+                 + (r_i - x_i) / T^2) / g(x_i, v_i),
 
     ``g = f_u``, ``T = time_constant`` (s): the force that carries the model
     along the reference (at the step's middle, so that held over the step it

@@ -207,7 +207,8 @@ def test_hold_and_join_settings_are_checked(sets, message):
 @pytest.mark.parametrize("model, limits, message", [
     # a weight of 0.2 N on a damper: 0.2 N hold it anywhere
     ('{f = {"1" = -0.2, v = -2.0}, g = {"1" = 1.0}}', ["limits.u_min=-0.1", "limits.u_max=0.1",
-     "nominal.hold=true"], r"cannot hold the plant.*--set limits.u_min=-0.4 --set limits.u_max=0.4"),
+     "nominal.hold=true"],
+     r"cannot hold the plant.*--set limits.u_min=-0.4 --set limits.u_max=0.4"),
     (MOVING, ["limits.u_min=-0.5", "limits.u_max=0.5", "nominal.join=0.1"],
      r"does not join the nominal's shape within 2.099 s.*--set limits.u_min=-"),
 ])
