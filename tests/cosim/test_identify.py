@@ -90,7 +90,7 @@ KINDS = {
 #: The bounded newton solver (horizon.solver = "newton" with finite [limits])
 #: ends most horizons of these kinds' runs at max_iter; the same runs without
 #: the limits converge (docs/identify.md, "Measured").
-STALLS = {"moving start off equilibrium": "612 of 625 horizons at max_iter"}
+STALLS = {"moving start off equilibrium": "616 of 625 horizons at max_iter"}
 #: The kinds whose written scenario is run here (the others cost more time: the
 #: stalling solver makes every re-plan slow).
 RUN = ("pendulum, angle and velocity", "stiff spring, position only, 20 kN",
