@@ -32,6 +32,8 @@ def register(subparsers) -> None:
     p.add_param()
     p.add_argument("--fmi-interface", choices=choices_of("plant.interface"), default="auto",
                    help="FMU interface (default auto: Co-Simulation if offered)")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMU in a child process (as run --isolate)")
     p.add_no_plots("do not draw the fit figure")
     p.add_deprecated("--no-plot", "--no-plots")
     p.add_quiet("print only errors (not the identified model)")
@@ -48,7 +50,8 @@ def cmd_identify(args) -> int:
     out = args.out or Path(args.fmu).with_suffix(".toml").name
     result = identify(args.fmu, parse_map(args.map), out=out,
                       u_range=parse_u_range(args.u_range), duration=args.duration, seed=args.seed,
-                      parameters=params, interface=args.fmi_interface, plot=not args.no_plots)
+                      parameters=params, interface=args.fmi_interface, plot=not args.no_plots,
+                      isolate=args.isolate)
     if not args.quiet:
         print(report(result))
     return 0
