@@ -82,7 +82,7 @@ def compiled_loop(s, plant, solver, problem, tracker) -> str:
         return "output.variables records FMU variables, which the compiled loop does not read"
     if set(STEP_COLUMNS) != set(_COLUMNS) | set(_UNPACED):
         return "the step record has other columns"
-    unavailable = core.available()
+    unavailable = core.unavailable()
     if unavailable:
         return f"the compiled core is not available ({unavailable})"
     return ""

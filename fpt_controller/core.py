@@ -29,7 +29,7 @@ import numpy as np
 from .layout import CSRC_DIR, LAYOUT, STATUS_NAMES, STATUSES, TERMS, code, reported_status
 
 __all__ = ["LAYOUT", "TERMS", "STATUS_NAMES", "STATUSES", "CSRC_DIR", "SOURCES", "library",
-           "available", "problem_struct", "family_struct", "CompiledController",
+           "ready", "unavailable", "problem_struct", "family_struct", "CompiledController",
            "compiled_controller_refusal", "vdp_positions", "reported_status", "code",
            "Family", "Problem", "Solver", "Solve", "Controller", "Memory", "Tick", "PlanLayout"]
 
@@ -83,9 +83,9 @@ def library() -> ctypes.CDLL:
 
 
 @lru_cache(maxsize=None)
-def available() -> str:
-    """"" when the core can be built and loaded here, else why not (then the numpy
-    reference runs, and a warning says so once)."""
+def unavailable() -> str:
+    """Why the core cannot be built or loaded here (then the numpy reference runs, and a
+    warning says so once), or "" where it can."""
     from plant_fmu.build import BuildError
 
     try:
@@ -95,6 +95,11 @@ def available() -> str:
                       "reference runs instead, far slower", RuntimeWarning, stacklevel=3)
         return str(exc)
     return ""
+
+
+def ready() -> bool:
+    """Whether the core can be built and loaded here (:func:`unavailable` says why not)."""
+    return not unavailable()
 
 
 def address(a: np.ndarray) -> int:

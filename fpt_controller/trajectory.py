@@ -108,7 +108,7 @@ def generator_trajectory(
     if type(model) is VanDerPol and n_steps >= _COMPILED_FROM:
         from . import core
 
-        if not core.available():
+        if core.ready():
             return core.vdp_positions(n_steps + 1, x, v, u, h, substeps, model.params)
     out = np.empty(n_steps + 1)
     out[0] = x

@@ -313,7 +313,7 @@ def _use_core(problem: HorizonProblem, backend: str, solver: "HorizonSolver") ->
     else:
         from .. import core
 
-        return backend == "c" or not core.available()
+        return backend == "c" or core.ready()
     if backend == "c":
         raise ValueError(f"backend='c' needs {why}")
     return False
