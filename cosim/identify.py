@@ -15,6 +15,7 @@ last, and writes the model TOML, a complete scenario and a figure of the fit.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +26,11 @@ import numpy as np
 from .errors import UserError
 
 __all__ = ["Experiment", "IdentifyResult", "record", "identify", "design_scenario",
-           "parse_u_range", "LEVELS", "PROBE_DURATION", "PROBE_BAND", "MAX_FREE_RUN_ERROR",
-           "JOIN_TIME"]
+           "parse_u_range", "RangeRefusal", "Trial", "Sizing", "run_trial", "size_realtime",
+           "budget_key", "Identified", "identified", "identification_key", "LEVELS",
+           "PROBE_DURATION", "PROBE_BAND", "MAX_FREE_RUN_ERROR", "JOIN_TIME", "DEFAULT_U_RANGE",
+           "STEP_SHARE", "HORIZONS", "REPLAN_EVERY", "CONVERGED_SHARE", "choose_trial",
+           "replan_interval"]
 
 #: Amplitude levels of the experiments' excitations (fractions of the force
 #: range's half-width); the last experiment is held back for validation.
@@ -43,6 +47,12 @@ JOIN_TIME = 0.1
 #: A model whose free run misses the held-back experiment's positions by more
 #: than this NRMSE is refused.
 MAX_FREE_RUN_ERROR = 0.05
+#: The horizon solver of the written scenario.
+SOLVER = "newton"
+#: The force range of the experiments and of the scenario's limits when none
+#: is given (``--u-range``; ``run --plant`` then widens it to the ranges its
+#: refusals name, docs/identify.md).
+DEFAULT_U_RANGE = (-1.0, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +92,8 @@ class IdentifyResult:
     """Seconds spent."""
     nominal: dict
     """The written nominal: amplitude, period, the force share it needs."""
+    sizing: Any = None
+    """How the horizon, re-planning and iteration budget were chosen (:class:`Sizing`)."""
 
 
 def parse_u_range(text: str) -> tuple[float, float]:
@@ -170,7 +182,7 @@ def record(fmu: str | Path, mapping: Mapping[str, str], *, u_range: tuple[float,
         try:
             design = design_excitation(probe, u_range, float(probe_rec.x[0]), v_start, dt)
         except IdentificationError as exc:
-            raise UserError(_with_flag(str(exc), exc.u_range)) from None
+            raise RangeRefusal(str(exc), exc.u_range) from None
         settle = int(math.ceil(design.settle / dt))
         out = []
         for i, level in enumerate(levels):
@@ -185,10 +197,14 @@ def record(fmu: str | Path, mapping: Mapping[str, str], *, u_range: tuple[float,
     return out, probe, design, info
 
 
-def _with_flag(message: str, u_range) -> str:
-    if u_range is None:
-        return message
-    return f"{message} ({_u_range_text(u_range)})"
+class RangeRefusal(UserError):
+    """A refusal that names the force range that would do (``u_range``; None:
+    none known), as ``--u-range=LO,HI`` at the end of its message."""
+
+    def __init__(self, message: str, u_range=None):
+        self.u_range = None if u_range is None else (float(u_range[0]), float(u_range[1]))
+        super().__init__(message if u_range is None else
+                         f"{message} ({_u_range_text(self.u_range)})")
 
 
 def design_scenario(model, fmu_info: dict, mapping: Mapping[str, str], *, u_range, start,
@@ -214,13 +230,13 @@ def design_scenario(model, fmu_info: dict, mapping: Mapping[str, str], *, u_rang
 
     lo, hi = u_range
     x0, v0 = start
-    G = 100
+    G = max(HORIZONS)
     n = int(round(t_end / dt)) + G
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     try:
         centre = hold_position(model, x0, lo, hi)
     except NominalError as exc:
-        raise UserError(_with_flag(f"no nominal for this plant: {exc}", exc.u_range)) from None
+        raise RangeRefusal(f"no nominal for this plant: {exc}", exc.u_range) from None
     held = abs(float(hold_force(model, np.array([centre]))[0]) - mid) / half
     amplitude = 0.25 * 0.5 * (x_span[1] - x_span[0])
     period, smoothing, begin = 2.0, 0.05, 0.1
@@ -239,7 +255,7 @@ def design_scenario(model, fmu_info: dict, mapping: Mapping[str, str], *, u_rang
     try:
         join_trajectory(model, reference, dt, x0, v0, lo, hi, time_constant=JOIN_TIME)
     except NominalError as exc:
-        raise UserError(_with_flag(f"no nominal for this plant: {exc}", exc.u_range)) from None
+        raise RangeRefusal(f"no nominal for this plant: {exc}", exc.u_range) from None
     sets = {
         "plant.fmu": str(Path(fmu_info["path"]).resolve()),
         "plant.map": dict(mapping),
@@ -251,7 +267,8 @@ def design_scenario(model, fmu_info: dict, mapping: Mapping[str, str], *, u_rang
         "nominal.offset": 0.0, "nominal.offset_from_plant": True, "nominal.hold": True,
         "nominal.join": JOIN_TIME,
         "nominal.period": period, "nominal.start": begin, "nominal.smoothing": smoothing,
-        "horizon.solver": "newton", "horizon.G": G, "horizon.start": "measured",
+        "horizon.solver": SOLVER, "horizon.G": G, "horizon.replan_every": REPLAN_EVERY,
+        "horizon.start": "measured",
         "horizon.a_x": float(0.02 * amplitude), "horizon.a_u": float(half),
         "timing.t_end": float(t_end), "timing.dt": float(dt),
         "output.dir": str(Path(out_dir).resolve()),
@@ -314,16 +331,19 @@ def _validate(model, details: dict, val, dt: float):
 
 
 def identify(fmu: str | Path, mapping: Mapping[str, str], *, out: str | Path,
-             u_range: tuple[float, float] = (-1.0, 1.0), duration: float = 20.0, seed: int = 0,
+             u_range: tuple[float, float] = DEFAULT_U_RANGE, duration: float = 20.0, seed: int = 0,
              parameters: Mapping[str, Any] | None = None, interface: str = "auto",
              model_out: str | Path | None = None, plot: bool = True, dt: float = 1e-3,
-             t_end: float = 5.0, isolate: bool = False) -> IdentifyResult:
+             t_end: float = 5.0, isolate: bool = False, size: bool = True) -> IdentifyResult:
     """Identify the plant FMU and write the model (``model_out``, default
     ``<out stem>_model.toml``), the scenario ``out`` and, with ``plot``, the
-    figure ``<out stem>_fit.png``."""
+    figure ``<out stem>_fit.png``. With ``size`` the scenario's horizon,
+    re-planning interval and iteration budget come from trials timed on the
+    identified model (:func:`size_realtime`); without, they are
+    ``max(HORIZONS)``, :data:`REPLAN_EVERY` and the solver's default."""
     from fpt_controller.identify import Fit
 
-    from .scenario import scenario_to_toml
+    from .scenario import apply_overrides, scenario_to_toml
 
     t_start = time.perf_counter()
     out = Path(out)
@@ -342,19 +362,32 @@ def identify(fmu: str | Path, mapping: Mapping[str, str], *, out: str | Path,
     model_out.write_text(model.to_toml(), encoding="utf-8")
     fitted_x = np.concatenate([e.record.x[e.settle:] for e in exps])
     first = exps[0]
+    start = (float(first.record.x[0]), v_start)
     scenario, nominal = design_scenario(
         model, info, mapping, u_range=u_range, parameters=parameters, interface=interface,
-        start=(float(first.record.x[0]), v_start),
+        start=start,
         x_span=(float(fitted_x.min()), float(fitted_x.max())), model_file=model_out,
         out_dir=stem.parent / (stem.name + "_run"), velocity_measured=first.record.v is not None,
         dt=dt, t_end=t_end)
-    out.write_text("# written by fpt-cosim identify: run it with fpt-cosim run --config "
-                   f"{out.name}\n" + scenario_to_toml(scenario), encoding="utf-8")
+    sizing = size_realtime(scenario, start) if size else \
+        Sizing({}, None, (), "fixed settings, not sized", STEP_SHARE * dt)
+    if sizing.settings:
+        scenario = apply_overrides(scenario, sizing.settings)
+    _write_atomic(out, "# written by fpt-cosim identify: run it with fpt-cosim run --config "
+                  f"{out.name}\n" + scenario_to_toml(scenario))
     files = {"model": str(model_out), "scenario": str(out)}
     if plot:
         files["figure"] = str(_plot(exps[-1], model, x_free, stem, info, dt))
     return IdentifyResult(fit, exps, probe, design, scenario, files,
-                          time.perf_counter() - t_start, nominal)
+                          time.perf_counter() - t_start, nominal, sizing)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it, so that a
+    reader finds the whole file or none (the cache of ``run --plant``)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def _poor_fit_message(fit, design, u_range) -> str:
@@ -384,6 +417,21 @@ def _plot(val, model, x_free, stem: Path, info: dict, dt: float) -> Path:
     return fig_path
 
 
+def _sizing_line(sizing, s) -> str:
+    h = s.horizon
+    key = budget_key(h.solver)
+    budget = f", {key} = {_budget_of(s)}" if key else ""
+    head = f"real time: {h.solver}, G = {h.G}, re-plan every {h.replan_every} steps{budget}"
+    c = sizing.chosen if sizing is not None else None
+    if c is None:
+        return f"{head} ({sizing.note if sizing is not None else 'not sized'})"
+    tried = "; ".join(f"G {t.G}: budget {t.budget}, p99 {t.cpu_p99 * 1e3:.3g} ms, nominal "
+                      f"{t.nominal_error:.2g}, converged {t.converged:.0%}" for t in sizing.trials)
+    return (f"{head}: {sizing.note} ({c.replans} horizons of a {TRIAL_TIME:g} s trial on the "
+            f"model, {c.converged:.0%} converged, RMS(x - x_nom) {c.nominal_error:.2g} of its "
+            f"range; tried {tried})")
+
+
 def report(result: IdentifyResult) -> str:
     """A short text report of :func:`identify`'s result."""
     m = result.fit.model
@@ -406,7 +454,408 @@ def report(result: IdentifyResult) -> str:
                  f"about x = {nom['centre']:.4g} (held with {nom['hold_share']:.0%} of the force "
                  f"range, {nom['force_share']:.0%} with the sine, by the model), joined from the "
                  "plant's initial state")
+    lines.append(_sizing_line(result.sizing, result.scenario))
     for k, path in result.files.items():
         lines.append(f"wrote {k}: {path}")
     lines.append(f"({len(result.experiments)} experiments, {result.wall_time:.2f} s)")
     return "\n".join(lines)
+
+
+# --- real time by construction ----------------------------------------------------------
+
+#: Share of the step that a re-plan step (the horizon solve and the tracker) may
+#: take: the 99th percentile of its CPU time in a trial is sized to it.
+STEP_SHARE = 0.5
+#: Horizon lengths tried (grid points), the longest first; the longest is also
+#: the scenario's without sizing.
+HORIZONS = (100, 50, 25)
+#: Steps per plan, unless the trial's re-plans exceed the step so often that
+#: more than :data:`MISS_SHARE` of the steps would miss their deadline.
+REPLAN_EVERY = 8
+MISS_SHARE = 1e-3
+#: Simulated time (s) of a trial, and of the calibration that gives a horizon's
+#: CPU time per iteration (with :data:`CALIBRATION_BUDGET` iterations at most).
+TRIAL_TIME = 1.0
+CALIBRATION_TIME = 0.2
+CALIBRATION_BUDGET = 10
+#: The iteration budgets tried (a factor of about 1.4 apart; one trial each at
+#: most per horizon length).
+BUDGETS = (1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64, 90, 128)
+#: The search starts at this many times the budget the calibration allows.
+BUDGET_START = 2.0
+#: Horizon lengths whose trials follow the nominal within this factor of the
+#: best count as equally good (then the one whose horizons converge most often).
+ERROR_TIE = 1.1
+#: Trials whose horizons converge at least this often are preferred (the plan
+#: is then the optimum, not an iterate continued at the next re-plan).
+CONVERGED_SHARE = 0.99
+
+
+@dataclass(frozen=True)
+class Trial:
+    """The controller of a scenario closed around the identified model (as the
+    plant, RK4 at the step) over a part of the run, each step timed."""
+
+    G: int
+    """Grid points per horizon."""
+    R: int
+    """Steps per plan."""
+    budget: int
+    """The solver's iteration budget (``max_iter``, ``iterations``)."""
+    replans: int
+    """Horizons planned."""
+    cpu_p99: float
+    """99th percentile of the re-plan steps' CPU time (s)."""
+    wall_p99: float
+    """... of their wall time (s; on a busy machine above the CPU time)."""
+    per_iteration: float
+    """Median over the re-plan steps of CPU time per iteration (s)."""
+    over_step: float
+    """Share of the re-plan steps whose CPU time exceeded the step dt."""
+    converged: float
+    """Share of the horizons that converged."""
+    iterations_max: int
+    """The most iterations a horizon took."""
+    nominal_error: float
+    """RMS(x - x_nom) / range(x_nom) of the model over the trial (inf: the
+    trial failed: a horizon not planned, a force or state not finite)."""
+
+
+@dataclass(frozen=True)
+class Sizing:
+    """The horizon, re-planning and iteration budget :func:`size_realtime` chose."""
+
+    settings: dict
+    """Scenario key -> value (``horizon.G``, ``horizon.replan_every``, the budget)."""
+    chosen: Trial | None
+    """The trial of the chosen settings (None: not sized)."""
+    trials: tuple
+    """The trial of every horizon length tried."""
+    note: str
+    """Why the settings are what they are (one sentence)."""
+    limit: float
+    """The CPU time a re-plan step may take (s): :data:`STEP_SHARE` of the step."""
+
+
+def budget_key(solver: str) -> str:
+    """The scenario key of solver ``solver``'s iteration budget (its ``max_iter``
+    or ``iterations`` setting); "" for a solver without either."""
+    from .scenario import solver_settings
+
+    keys = {st.name: st.key for st in solver_settings(solver)}
+    return next((keys[n] for n in ("max_iter", "iterations") if n in keys), "")
+
+
+def trial_refusal(scenario) -> str:
+    """Why the controller of ``scenario`` cannot be timed by :func:`run_trial`
+    (no compiled core, a solver without a compiled path), or ""."""
+    from fpt_controller import SOLVERS, core
+
+    from .master import make_controller
+
+    why = core.unavailable()
+    if why:
+        return f"the compiled core is not available ({why})"
+    _, problem, tracker = make_controller(scenario)
+    return core.compiled_controller_refusal(problem, SOLVERS[scenario.horizon.solver](
+        scenario.solver_options()), tracker)
+
+
+def run_trial(scenario, start, nominal: np.ndarray, seconds: float) -> Trial:
+    """The controller of ``scenario`` (its compiled step,
+    :class:`fpt_controller.core.CompiledController`, the step the compiled
+    master loop calls) closed around its own model, started at ``start = (x0,
+    v0)`` on the positions ``nominal`` (at least ``seconds / dt + G`` of them),
+    for ``seconds`` of simulated time; each step's CPU and wall time measured."""
+    from fpt_controller import SOLVERS
+    from fpt_controller.core import CompiledController
+    from fpt_controller.layout import code
+
+    from .master import make_controller
+    from .plants import ModelPlant
+
+    s, h, dt = scenario, scenario.horizon, scenario.timing.dt
+    model, problem, tracker = make_controller(s)
+    solver = SOLVERS[h.solver](s.solver_options())
+    ctl = CompiledController(problem, solver, tracker, R=h.replan_every,
+                             chained=h.start == "chained", warm_shift=h.warm_shift, dt=dt,
+                             t0=s.timing.t0)
+    plant = ModelPlant(model, *start, max_substep=dt)
+    n = int(round(seconds / dt))
+    window = np.ascontiguousarray(nominal, dtype=float)
+    cpu, wall, iterations, converged = [], [], [], 0
+    xs = np.full(n, np.nan)
+    wins = {code("status", "converged"), code("status", "floor")}
+    x, xd, _ = plant.outputs()
+    clock, cpu_clock, out = time.perf_counter, time.thread_time, ctl.out
+    failed = False
+    for k in range(n):
+        w0, c0 = clock(), cpu_clock()
+        failed = ctl.tick(k, x, xd, window[k:]) != 0
+        c1, w1 = cpu_clock(), clock()
+        if failed:
+            break
+        if out.replanned:
+            cpu.append(c1 - c0)
+            wall.append(w1 - w0)
+            iterations.append(out.solve.iterations)
+            converged += out.solve.status in wins
+        xs[k] = x
+        if not math.isfinite(out.u):
+            failed = True
+            break
+        plant.set_input(out.u)
+        plant.step(k * dt, dt)
+        x, xd, xdd = plant.outputs()
+        if not (math.isfinite(x) and math.isfinite(xd)):
+            failed = True
+            break
+        ctl.commit(xdd)
+    cpu_a, its = np.array(cpu), np.maximum(np.array(iterations), 1)
+    span = float(np.ptp(window[:n]))
+    error = math.inf if failed or not span > 0 else \
+        math.sqrt(float(np.mean((xs - window[:n]) ** 2))) / span
+    return Trial(G=h.G, R=h.replan_every, budget=_budget_of(s), replans=len(cpu),
+                 cpu_p99=_p(cpu_a, 99), wall_p99=_p(np.array(wall), 99),
+                 per_iteration=_p(cpu_a / its, 50),
+                 over_step=float(np.mean(cpu_a > dt)) if cpu else 0.0,
+                 converged=converged / len(cpu) if cpu else 0.0,
+                 iterations_max=int(max(iterations, default=0)), nominal_error=error)
+
+
+def _p(a: np.ndarray, q: float) -> float:
+    return float(np.percentile(a, q)) if a.size else 0.0
+
+
+def _budget_of(s) -> int:
+    key = budget_key(s.horizon.solver)
+    return int(s.solvers[s.horizon.solver][key.split(".", 1)[1]]) if key else 0
+
+
+def _fit_budget(scenario, G: int, start, nominal, limit: float) -> Trial:
+    """The trial of horizon length ``G`` with the largest iteration budget of
+    :data:`BUDGETS` found whose re-plan steps' CPU time stays within ``limit``
+    at the 99th percentile, one trial per budget at most: from
+    :data:`BUDGET_START` times the budget a calibration's CPU time per
+    iteration allows, down the ladder while the budget does not fit, then up
+    while it fits and the horizons use it up. (An iteration costs more when its
+    line search works harder, and the budget changes which horizons do, so the
+    time is neither proportional to the budget nor always growing with it: a
+    search from above finds the larger budgets that fit.) Without a budget
+    that fits, the trial of the smallest tried."""
+    from .scenario import apply_overrides
+
+    key = budget_key(scenario.horizon.solver)
+    base = {"horizon.G": G, "horizon.replan_every": min(REPLAN_EVERY, G - 2)}
+
+    def trial(budget: int, seconds: float = TRIAL_TIME) -> Trial:
+        return run_trial(apply_overrides(scenario, {**base, key: budget}), start, nominal, seconds)
+
+    per_iteration = trial(CALIBRATION_BUDGET, CALIBRATION_TIME).per_iteration
+    allowed = BUDGET_START * limit / per_iteration if per_iteration > 0 else CALIBRATION_BUDGET
+    i = max([0] + [j for j, b in enumerate(BUDGETS) if b <= allowed])
+    fits, failed = None, len(BUDGETS)
+    for _ in BUDGETS:
+        last = trial(BUDGETS[i])
+        if last.cpu_p99 <= limit:
+            fits = last if fits is None or last.budget > fits.budget else fits
+            if last.iterations_max < last.budget or i + 1 >= failed:
+                break                   # the horizons do not use it up, or the next failed
+            i += 1
+        else:
+            failed = i
+            if fits is not None or i == 0:
+                break
+            i -= 1
+    return fits if fits is not None else last
+
+
+def choose_trial(trials, limit: float) -> tuple[Trial, str]:
+    """Of the ``trials`` whose re-plan steps' CPU time stays within ``limit`` (s)
+    at the 99th percentile and that ran to their end, those that converged on
+    at least :data:`CONVERGED_SHARE` of their horizons if any do, of those
+    that follow the nominal within :data:`ERROR_TIE` of the best the one
+    whose horizons converge most often (then the longest); without one that
+    fits, the fastest. With a sentence saying which it is."""
+    fit = [t for t in trials if t.cpu_p99 <= limit and math.isfinite(t.nominal_error)]
+    if not fit:
+        fastest = min(trials, key=lambda t: t.cpu_p99)
+        return fastest, (f"no horizon length fits {limit * 1e3:.3g} ms on this machine: the "
+                         f"fastest, p99 {fastest.cpu_p99 * 1e3:.3g} ms with a budget of "
+                         f"{fastest.budget}")
+    fit = [t for t in fit if t.converged >= CONVERGED_SHARE] or fit
+    best = min(t.nominal_error for t in fit)
+    chosen = max((t for t in fit if t.nominal_error <= ERROR_TIE * best),
+                 key=lambda t: (t.converged, t.G))
+    return chosen, (f"the re-plan steps' CPU time p99 {chosen.cpu_p99 * 1e3:.3g} ms within "
+                    f"{limit * 1e3:.3g} ms")
+
+
+def replan_interval(trial: Trial) -> int:
+    """:data:`REPLAN_EVERY`, or more where the trial's share of re-plan steps
+    beyond the step would make more than :data:`MISS_SHARE` of the steps miss
+    (at most ``G - 2``)."""
+    return min(max(REPLAN_EVERY, math.ceil(trial.over_step / MISS_SHARE)), trial.G - 2)
+
+
+def size_realtime(scenario, start, *, share: float = STEP_SHARE,
+                  horizons=HORIZONS) -> Sizing:
+    """The horizon length, re-planning interval and iteration budget that keep
+    the controller of ``scenario`` within ``share`` of the step, from the CPU
+    times measured in trials on its own model started at ``start = (x0, v0)``
+    (:func:`run_trial`): per horizon length the largest budget that fits
+    (:func:`_fit_budget`); of those that fit, the one whose trial follows the
+    nominal best (:func:`choose_trial`); the
+    re-planning interval :data:`REPLAN_EVERY`, or longer where the trial's
+    re-plans exceed the step so often that more than :data:`MISS_SHARE` of the
+    steps would. The scenario's own settings stay where there is no trial
+    (:func:`trial_refusal`)."""
+    from .master import make_nominal
+
+    dt = scenario.timing.dt
+    limit = share * dt
+    key = budget_key(scenario.horizon.solver)
+    why = trial_refusal(scenario) or ("" if key else f"the solver {scenario.horizon.solver!r} "
+                                      "has no iteration budget")
+    if why:
+        return Sizing({}, None, (), f"not sized: {why}", limit)
+    n_points = int(round(TRIAL_TIME / dt)) + max(horizons)
+    nominal = make_nominal(scenario, max(n_points, scenario.n_steps + max(horizons)),
+                           *start).positions
+    trials = tuple(_fit_budget(scenario, G, start, nominal, limit) for G in horizons)
+    chosen, note = choose_trial(trials, limit)
+    settings = {"horizon.G": chosen.G, "horizon.replan_every": replan_interval(chosen), key:
+                chosen.budget}
+    return Sizing(settings, chosen, trials, note, limit)
+
+
+# --- run --plant: an identification for the run, cached -----------------------------------
+
+#: The folder of the build cache (:func:`plant_fmu.default_cache_dir`) that keeps
+#: the identifications of ``run --plant``, one sub-folder per key.
+CACHE_FOLDER = "identified"
+#: Identifications at most per run --plant without a force range: the default
+#: range, then each time the range the refusal names.
+RANGE_TRIES = 4
+#: The files of one cached identification.
+CACHE_SCENARIO = "ident.toml"
+CACHE_KEY = "key.json"
+
+
+@dataclass(frozen=True)
+class Identified:
+    """The identified scenario of a plant FMU, from the cache or made now."""
+
+    scenario: Path
+    """The scenario file :func:`identify` wrote."""
+    cached: bool
+    """Found in the cache (else identified now)."""
+    u_range: tuple
+    """The force range it was identified with (and the scenario's limits)."""
+    wall_time: float
+    """Seconds spent (reading the cache, or identifying)."""
+    note: str = ""
+    """How the force range was chosen when none was given ("" when it was)."""
+
+
+def _outward(u_range, digits: int = 4) -> tuple[float, float]:
+    """``u_range`` widened to ``digits`` significant figures (the range a
+    refusal names, as the scenario's limits)."""
+    def up(v: float) -> float:
+        if v == 0.0:
+            return 0.0
+        scale = 10.0 ** (math.floor(math.log10(abs(v))) - digits + 1)
+        return math.ceil(v / scale) * scale
+    lo, hi = u_range
+    return (0.0 - float(f"{up(-lo):.{digits}g}"), float(f"{up(hi):.{digits}g}") + 0.0)
+
+
+def _interval(u_range) -> str:
+    return f"[{u_range[0]:.4g}, {u_range[1]:.4g}]"
+
+
+def _refused(exc: RangeRefusal, tried: list, default: bool) -> UserError:
+    """The refusal of the last of the force ranges ``tried``, saying which were
+    and how to give the one it names to ``run``."""
+    ranges = " and ".join(_interval(r) for r in tried)
+    which = f"the force range{'s' if len(tried) > 1 else ''} {ranges}" + \
+        (" (the default, then the ranges the refusals named)" if default and len(tried) > 1
+         else " (the default)" if default else "")
+    hint = "" if exc.u_range is None else (
+        f"; give it the range named with --set limits.u_min={exc.u_range[0]:.4g} --set "
+        f"limits.u_max={exc.u_range[1]:.4g}")
+    return UserError(f"no model of the plant identified with {which}: {exc}{hint}")
+
+
+def identification_key(fmu: str | Path, mapping: Mapping[str, str],
+                       parameters: Mapping[str, Any] | None, u_range, *, interface: str = "auto",
+                       dt: float = 1e-3) -> dict:
+    """What an identification for ``run --plant`` depends on: the FMU's sha256,
+    the map, the parameters, the force range asked for (None: the default
+    resolution), the interface, the step and the package's version."""
+    import hashlib
+    from importlib import metadata
+
+    digest = hashlib.sha256()
+    with open(fmu, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    try:
+        version = metadata.version("fpt-cosim")
+    except metadata.PackageNotFoundError:      # pragma: no cover - a source tree
+        version = ""
+    return {"fmu_sha256": digest.hexdigest(), "map": dict(sorted(mapping.items())),
+            "parameters": {k: parameters[k] for k in sorted(parameters or {})},
+            "u_range": None if u_range is None else [float(u_range[0]), float(u_range[1])],
+            "interface": interface, "dt": float(dt), "version": version}
+
+
+def identified(fmu: str | Path, mapping: Mapping[str, str], *,
+               parameters: Mapping[str, Any] | None = None, u_range=None,
+               interface: str = "auto", dt: float = 1e-3, isolate: bool = False,
+               cache_dir: str | Path | None = None) -> Identified:
+    """The scenario :func:`identify` writes for the FMU, from the cache
+    (``<cache_dir>/identified/<key>/``, ``cache_dir`` default
+    :func:`plant_fmu.default_cache_dir`) when it holds one for the same
+    :func:`identification_key`, else identified now and cached. Without a
+    force range, :data:`DEFAULT_U_RANGE`, then (up to :data:`RANGE_TRIES`
+    identifications in all) each time the range a refusal names
+    (:class:`RangeRefusal`: the probe's, the hold's or the join's), widened to
+    4 significant figures; a UserError naming the ranges tried when the last
+    is refused too, or when the range given is."""
+    import hashlib
+    import json
+
+    from plant_fmu import default_cache_dir
+
+    t0 = time.perf_counter()
+    key = identification_key(fmu, mapping, parameters, u_range, interface=interface, dt=dt)
+    text = json.dumps(key, sort_keys=True)
+    folder = Path(cache_dir or default_cache_dir()) / CACHE_FOLDER / \
+        hashlib.sha256(text.encode()).hexdigest()[:24]
+    scenario = folder / CACHE_SCENARIO
+    if scenario.is_file():
+        from .scenario import load_scenario
+
+        lim = load_scenario(scenario).limits
+        return Identified(scenario, True, (lim.u_min, lim.u_max), time.perf_counter() - t0)
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_atomic(folder / CACHE_KEY, json.dumps(key, indent=1, sort_keys=True) + "\n")
+    asked = DEFAULT_U_RANGE if u_range is None else tuple(u_range)
+    common = dict(out=scenario, parameters=parameters, interface=interface, plot=False, dt=dt,
+                  isolate=isolate)
+    tried = []
+    while True:
+        try:
+            identify(fmu, mapping, u_range=asked, **common)
+            break
+        except RangeRefusal as exc:
+            tried.append(asked)
+            if u_range is not None or exc.u_range is None or len(tried) >= RANGE_TRIES \
+                    or _outward(exc.u_range) in tried:
+                raise _refused(exc, tried, u_range is None) from None
+            asked = _outward(exc.u_range)
+    note = "" if not tried else (
+        "refused with the default force range " + ", then ".join(_interval(r) for r in tried)
+        + f"; identified with {_interval(asked)}, the range the last refusal named")
+    return Identified(scenario, False, asked, time.perf_counter() - t0, note)

@@ -475,6 +475,35 @@ def _builtin_plant(fmu_info: dict) -> bool:
         and fmu_info.get("generation_tool") == GENERATION_TOOL
 
 
+def unidentified_plant(s: Scenario, fmu_info: dict) -> str:
+    """Why the controller cannot drive the scenario's plant FMU, with the command
+    that identifies a model of it, or "": the paper's van der Pol set
+    (``models.approx`` as the paper's) is no model of a user FMU that is not a
+    build of the built-in plant (``run --plant`` identifies one, docs/identify.md)."""
+    import shlex
+
+    import tomli_w
+
+    user_fmu = s.plant.fmu or s.plant.ssp
+    if s.plant.kind != "fmu" or not user_fmu or s.models.approx != PAPER_SCENARIO.models.approx \
+            or _builtin_plant(fmu_info):
+        return ""
+    mapping, params, _ = plant_arguments(s)
+    fmu = Path(fmu_info.get("path") or user_fmu)
+    out = f"{fmu.stem}.toml"
+    words = ["fpt-cosim", "identify", str(fmu), "--map", ",".join(f"{r}={v}" for r, v in
+                                                                mapping.items())]
+    words += [f"--param={k}={tomli_w.dumps({'v': v})[4:].strip()}" for k, v in params.items()]
+    if math.isfinite(s.limits.u_min) and math.isfinite(s.limits.u_max):
+        words.append(f"--u-range={float(s.limits.u_min)!r},{float(s.limits.u_max)!r}")
+    if s.plant.interface != "auto":
+        words += ["--fmi-interface", s.plant.interface]
+    words += ["--isolate"] * s.plant.isolate + ["--out", out]
+    return (f"the controller's model is the paper's van der Pol set '{s.models.approx}' (eq. 9), "
+            f"not a model of {fmu.name}: identify one first, {shlex.join(words)}, then run "
+            f"fpt-cosim run --config {out} (fpt-cosim run --plant {fmu.name} --map ... does both)")
+
+
 def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
     """``(compiled loop or None, note)``: the compiled loop (:mod:`cosim.compiled_loop`,
     compiled or loaded here, before the clock starts) when ``master.loop`` is
@@ -578,13 +607,9 @@ def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResu
                     and _probe(s, approx, plant, x_start, xd_start, fmu_info):
                 plant.reset(t0)
             notes += _step_notes(fmu_info, dt)
-            user_fmu = s.plant.fmu or s.plant.ssp
-            if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx \
-                    and not _builtin_plant(fmu_info):
-                notes.append(f"the controller's model is the paper's van der Pol set "
-                             f"'{s.models.approx}' (eq. 9), not a model of "
-                             f"{Path(user_fmu).name}: 'fpt-cosim identify' fits one and "
-                             "writes a scenario to run with --config")
+            refusal = unidentified_plant(s, fmu_info) if own_plant else ""
+            if refusal:
+                raise UserError(refusal)
             nominal = make_nominal(s, n_steps + G, x_start, xd_start)
             notes += check_feasibility(s, approx, nominal.positions[:n_steps + 2])
             # one re-plan before the clock starts, on the run's own first nominal window:

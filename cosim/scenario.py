@@ -874,7 +874,7 @@ def apply_overrides(scenario: Scenario,
                             f"{', '.join(sorted(data[section]))})")
         if len(parts) == 2:
             data[section][name] = value
-        elif len(parts) == 3:
+        else:   # an entry of a table field; its name may hold dots (damper.d)
             current = data[section][name]
             if isinstance(current, str) and section == "models":
                 current = {"preset": current}
@@ -882,10 +882,8 @@ def apply_overrides(scenario: Scenario,
                 raise UserError(f"setting '{section}.{name}' is not a table; "
                                 f"'{key}' cannot be set")
             current = dict(current)
-            current[parts[2]] = value
+            current[".".join(parts[2:])] = value
             data[section][name] = current
-        else:
-            raise UserError(f"unknown setting '{key}'")
     return scenario_from_dict(data)
 
 

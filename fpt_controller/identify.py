@@ -802,8 +802,8 @@ def design_excitation(probe: Probe, u_range, x0: float, v0: float, dt: float) ->
             "period): the plant may be of first order (its position following the force through "
             "its velocity, or directly), or faster than the master's step; check --map x=")
     if f_n >= 0.05:
-        hi = min(3.0 * f_n, fastest)
-        band = (min(max(0.02, 0.25 * f_n), hi), hi)
+        top = min(3.0 * f_n, fastest)
+        band = (min(max(0.02, 0.25 * f_n), top), top)
         hold = min(max(1.0 / f_n, 0.1), 1.0)
     else:
         band, hold = DEFAULT_BAND, DEFAULT_HOLD

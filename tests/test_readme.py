@@ -83,7 +83,7 @@ STEPS = (
     Step("fpt-cosim inspect my.fmu",
          says=("suggested mapping (check it): --map u=F,x=pos,v=vel,a=acc",)),
     Step("fpt-cosim run --plant my.fmu --map u=F,x=pos,v=vel,a=acc --out results/my",
-         says=("status              ok", "not a model of my.fmu")),
+         says=("status              ok", "model of my.fmu")),
     Step("fpt-cosim identify my.fmu --map u=F,x=pos,v=vel,a=acc --u-range=-20,20 --out ident.toml",
          says=("wrote scenario: ident.toml", "wrote figure: ident_fit.png")),
     Step("fpt-cosim run --config ident.toml", ("--t-end", "1"), says=("status              ok",)),

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     p.add_out("SCENARIO.toml", "the scenario to write; the model and the fit figure go "
               "beside it (<stem>_model.toml, <stem>_fit.png)", default_text="PLANT.toml, "
               "named after the FMU, in the current folder")
-    p.add_argument("--u-range", metavar="LO,HI", default="-1,1",
+    p.add_argument("--u-range", metavar="LO,HI", default=None,
                    help="force range of the experiments and limits of the scenario "
                    "(plant units; default -1,1; a negative LO needs the = form, --u-range=-5,5)")
     p.add_argument("--duration", type=float, default=20.0, metavar="S",
@@ -34,6 +34,10 @@ def register(subparsers) -> None:
                    help="FMU interface (default auto: Co-Simulation if offered)")
     p.add_argument("--isolate", action="store_true",
                    help="run the FMU in a child process (as run --isolate)")
+    p.add_argument("--no-sizing", action="store_true",
+                   help="write fixed horizon settings (the longest horizon tried, the default "
+                   "re-planning interval and iteration budget) instead of sizing them from solve "
+                   "times measured on the identified model (docs/identify.md)")
     p.add_no_plots("do not draw the fit figure")
     p.add_deprecated("--no-plot", "--no-plots")
     p.add_quiet("print only errors (not the identified model)")
@@ -43,15 +47,16 @@ def register(subparsers) -> None:
 def cmd_identify(args) -> int:
     from pathlib import Path
 
-    from ..identify import identify, parse_u_range, report
+    from ..identify import DEFAULT_U_RANGE, identify, parse_u_range, report
     from ..scenario import parse_map, parse_override
 
     params = dict(parse_override(p) for p in args.param)
     out = args.out or Path(args.fmu).with_suffix(".toml").name
     result = identify(args.fmu, parse_map(args.map), out=out,
-                      u_range=parse_u_range(args.u_range), duration=args.duration, seed=args.seed,
+                      u_range=parse_u_range(args.u_range) if args.u_range else DEFAULT_U_RANGE,
+                      duration=args.duration, seed=args.seed,
                       parameters=params, interface=args.fmi_interface, plot=not args.no_plots,
-                      isolate=args.isolate)
+                      isolate=args.isolate, size=not args.no_sizing)
     if not args.quiet:
         print(report(result))
     return 0

@@ -131,7 +131,8 @@ def cmd_run(args) -> int:
     from ..summary import format_summary
     from ..scenario import load_scenario
 
-    scenario = load_scenario(args.config, _overrides(args))
+    overrides = _overrides(args)
+    scenario = _with_identified_plant(load_scenario(args.config, overrides), args, overrides)
     out = Path(scenario.output.dir)
     figures = None
     if scenario.output.plots:
@@ -167,6 +168,72 @@ def cmd_run(args) -> int:
         print(f"fpt-cosim: error: {result.message} (status {result.status}; {kept} in {out})",
               file=sys.stderr)
     return result.exit_code
+
+
+def _with_identified_plant(scenario, args, overrides: list):
+    """The scenario of a run whose controller has no model of its plant FMU
+    (``plant.fmu`` driven by the paper's van der Pol set,
+    :func:`cosim.master.unidentified_plant`): the scenario ``identify`` writes
+    for that FMU (:func:`cosim.identify.identified`, cached), without its
+    output folder, and the user's own settings on top (the entries of
+    ``--config``, then ``--set`` and the flags); the one line saying so goes to
+    stderr. Any other scenario as it is."""
+    import math
+
+    from ..errors import UserError
+    from ..master import make_plant, unidentified_plant
+
+    p, lim = scenario.plant, scenario.limits
+    if p.kind != "fmu" or not p.fmu or p.ssp:
+        return scenario
+    try:
+        plant = make_plant(scenario)
+    except UserError:       # a plant the run cannot make: the run reports it
+        return scenario
+    info = dict(plant.fmu_info)
+    plant.close()
+    if not unidentified_plant(scenario, info):
+        return scenario
+    from ..identify import identified
+    from ..scenario import PAPER_SCENARIO, apply_overrides, load_scenario
+
+    given = math.isfinite(lim.u_min) and math.isfinite(lim.u_max)
+    found = identified(p.fmu, p.map, parameters=p.parameters,
+                       u_range=(lim.u_min, lim.u_max) if given else None, interface=p.interface,
+                       dt=scenario.timing.dt, isolate=p.isolate)
+    base = load_scenario(found.scenario, {"output.dir": PAPER_SCENARIO.output.dir})
+    if not args.quiet:
+        print(f"fpt-cosim: {_identified_line(found, Path(p.fmu).name)}", file=sys.stderr)
+    return apply_overrides(base, _user_settings(args.config, overrides))
+
+
+def _identified_line(found, name: str) -> str:
+    """The one line saying where the run's model of the FMU ``name`` came from."""
+    how = (f"using the model of {name} identified before" if found.cached else
+           f"identified a model of {name} for this run in {found.wall_time:.1f} s")
+    lo, hi = found.u_range
+    note = f"; {found.note}" if found.note else ""
+    return (f"{how} (force range [{lo:g}, {hi:g}]{note}): its scenario {found.scenario} is the "
+            "base, your settings on top")
+
+
+def _user_settings(config, overrides: list) -> list:
+    """The settings the user gave: the entries of the scenario file ``config``
+    (its relative paths made absolute against its folder) and ``overrides``, as
+    ``(key, value)``; ``models.approx`` left out (the identified model replaces
+    the paper's)."""
+    import tomllib
+
+    from ..scenario import parse_override, resolve_paths
+
+    items: list = []
+    if config:
+        data = tomllib.loads(Path(config).read_text(encoding="utf-8"))
+        resolve_paths(data, Path(config).parent)
+        items += [(f"{section}.{key}", value) for section, table in data.items()
+                  if isinstance(table, dict) for key, value in table.items()]
+    items += [parse_override(o) if isinstance(o, str) else tuple(o) for o in overrides]
+    return [(k, v) for k, v in items if k != "models.approx" and not k.startswith("models.approx.")]
 
 
 def _run_data(result, out: Path):

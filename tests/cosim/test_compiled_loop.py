@@ -96,7 +96,8 @@ def test_an_affine_model_of_the_family(tmp_path, build_fmu, fmi_version):
                                            ("fatal_at", "fmu_fatal")])
 def test_a_failing_fmu_fails_the_same_way(param, status, build_fmu, fmi_version, tmp_path):
     f = build_fmu("faulty", fmi_version)
-    a, b = both(tmp_path, f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}")
+    a, b = both(tmp_path, f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}",
+                "models.approx=exact")      # faulty is eq. (9) with Table 1's exact parameters
     assert a.status == b.status == status and a.message == b.message
     assert "at t = 0.05 s" in b.message and b.summary["n_steps"] == 50
     assert_same_folder(tmp_path)
@@ -209,6 +210,7 @@ def test_an_integer_force_runs_in_the_python_loop(build_fmu, fmi_version, tmp_pa
     typed accessors, in the Python loop."""
     f = build_fmu("msd_int", fmi_version)
     base = SHORT + ["timing.t_end=0.02", f"plant.fmu={f}", "plant.probe=false",
+                    "models.approx=exact",  # a model named: the paper's default is refused
                     'plant.map={u="F_act",x="s",v="s_dot",a="s_ddot"}']
     r = run(load_scenario(None, base))
     assert r.ok and r.loop == "python" and "scalar Float64" in r.loop_note

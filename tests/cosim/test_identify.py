@@ -1,7 +1,8 @@
 """fpt-cosim identify on real FMUs (tests/models, built by plant_fmu, and one
 made by pythonfmu): the fit finds exactly the plant's terms with and without
-velocity and acceleration outputs, and the scenario it writes runs as is and
-tracks (docs/identify.md)."""
+velocity and acceleration outputs, the scenario it writes runs as is and
+tracks, and its horizon settings are those of the trials it timed
+(docs/identify.md)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.identify import (CONVERGED_SHARE, ERROR_TIE, HORIZONS, MISS_SHARE, REPLAN_EVERY,
+                            TRIAL_TIME, Trial, budget_key, choose_trial, identify,
+                            replan_interval)
 from cosim.results import load_run
 from cosim.scenario import load_scenario, scenario_to_toml
 from fpt_controller import AffineModel, preset
@@ -22,10 +26,10 @@ from fpt_controller import AffineModel, preset
 #: The identified coefficients are within this of the true ones (relative).
 COEF_TOL = 0.01
 #: The written scenario's run: RMS(x - x_opt) <= TRACK_TARGET range(x_opt),
-#: RMS(x - x_nom) <= NOMINAL_TARGET range(x_nom), CONVERGED_SHARE of the horizons converged.
+#: RMS(x - x_nom) <= NOMINAL_TARGET range(x_nom), CONVERGED_SHARE of the horizons
+#: converged (the share the sizing prefers in its trials).
 TRACK_TARGET = 0.02
 NOMINAL_TARGET = 0.05
-CONVERGED_SHARE = 0.99
 #: Total excitation time of the tests' identifications (s; 4 experiments of 2 s).
 DURATION = "8"
 
@@ -90,9 +94,9 @@ KINDS = {
 #: The bounded newton solver (horizon.solver = "newton" with finite [limits])
 #: ends most horizons of these kinds' runs at max_iter; the same runs without
 #: the limits converge (docs/identify.md, "Measured").
-STALLS = {"moving start off equilibrium": "616 of 625 horizons at max_iter"}
-#: The kinds whose written scenario is run here (the others cost more time: the
-#: stalling solver makes every re-plan slow).
+STALLS = {"moving start off equilibrium": "about 190 of 625 horizons at max_iter"}
+#: The kinds whose written scenario is run here (identified with the horizon
+#: sized to the step; the others with the fixed settings, --no-sizing).
 RUN = ("pendulum, angle and velocity", "stiff spring, position only, 20 kN",
        "pythonfmu, position only", "moving start off equilibrium")
 
@@ -119,8 +123,10 @@ def identified(tmp_path_factory, build_fmu, request):
             path = request.getfixturevalue("pythonfmu_fmu") if fmu == "pythonfmu" \
                 else build_fmu(*fmu)
             out = tmp_path_factory.mktemp("identify") / "ident.toml"
+            sizing = () if kind in RUN else ("--no-sizing",)     # only the runs need it
             code = main(["identify", str(path), "--map", mapping, "--out", str(out),
-                         f"--u-range={u_range}", "--duration", DURATION, "--no-plots", *extra])
+                         f"--u-range={u_range}", "--duration", DURATION, "--no-plots", *extra,
+                         *sizing])
             assert code == 0
             done[kind] = (out, AffineModel.from_toml(out.with_name("ident_model.toml")))
         return done[kind]
@@ -219,7 +225,7 @@ def test_without_a_velocity_output_the_scenario_starts_the_estimate_at_the_plant
 @pytest.mark.parametrize("fmu, args, message", [
     # the free motion of an undamped stiff spring from 0.5 m never dies down: 1 N is lost in it
     (("stiff_spring", 2), ["--map", "u=f,x=mass.s", "--u-range=-1,1", "--param", "damper.d=0"],
-     r"does not die down.*--u-range=-\d"),
+     r"the force range \[-1, 1\] reaches .*does not die down.*--u-range=-\d"),
     # relative degree 1: the position follows the force through a first-order lag
     (("firstorder", 2), ["--map", "u=V_in,x=q,v=", "--u-range=-5,5"], "may be of first order"),
     # direct feedthrough of the force into the position
@@ -249,3 +255,78 @@ def test_bad_inputs_are_refused(build_fmu, tmp_path, capsys, args, message):
     assert main(["identify", *args, "--out", str(tmp_path / "i.toml")]) != 0
     assert message in capsys.readouterr().err
     assert not (tmp_path / "i.toml").exists()
+
+
+# --- real time by construction --------------------------------------------------------------
+
+def _trial(G, cpu_p99, error, budget=10, over_step=0.0, converged=1.0):
+    return Trial(G, REPLAN_EVERY, budget, 125, cpu_p99, cpu_p99, cpu_p99 / budget, over_step,
+                 converged, budget, error)
+
+
+LIMIT = 5e-4
+
+
+@pytest.mark.parametrize("trials, chosen, says", [
+    # the longest of those within ERROR_TIE of the best nominal error that fit
+    ([_trial(100, 4e-4, 1e-3), _trial(50, 3e-4, 1.05e-3), _trial(25, 2e-4, 2e-3)], 100,
+     "within 0.5 ms"),
+    ([_trial(100, 4e-4, 1e-2), _trial(50, 3e-4, 1e-3), _trial(25, 2e-4, 0.99e-3 / ERROR_TIE)],
+     25, "within"),
+    # one that does not fit, or whose trial failed, is not chosen however good
+    ([_trial(100, 6e-4, 1e-4), _trial(50, 3e-4, math.inf), _trial(25, 2e-4, 1e-2)], 25,
+     "within"),
+    # one whose horizons converge is preferred to a better one whose do not
+    ([_trial(100, 4e-4, 1e-3, converged=0.9), _trial(50, 3e-4, 2e-3)], 50, "within"),
+    ([_trial(100, 4e-4, 1e-3, converged=0.9), _trial(50, 3e-4, 2e-3, converged=0.5)], 100,
+     "within"),
+    # of those that follow the nominal alike, the one that converges most often
+    ([_trial(100, 4e-4, 1e-3, converged=0.5), _trial(25, 2e-4, 1.05e-3, converged=0.8)], 25,
+     "within"),
+    # none fits: the fastest, and the sentence says so
+    ([_trial(100, 9e-4, 1e-4, budget=1), _trial(50, 7e-4, 1e-4, budget=1)], 50,
+     "no horizon length fits"),
+])
+def test_the_horizon_is_chosen_among_the_trials_that_fit(trials, chosen, says):
+    trial, note = choose_trial(trials, LIMIT)
+    assert trial.G == chosen and says in note
+
+
+@pytest.mark.parametrize("over_step, G, R", [
+    (0.0, 100, REPLAN_EVERY),
+    (0.5 * REPLAN_EVERY * MISS_SHARE, 100, REPLAN_EVERY),
+    (20 * MISS_SHARE, 100, 20),              # 2 % of the re-plans too slow: re-plan less often
+    (1.0, 25, 23),                           # at most G - 2
+])
+def test_the_replanning_interval_keeps_the_misses_within_their_share(over_step, G, R):
+    assert replan_interval(_trial(G, 1e-4, 1e-3, over_step=over_step)) == R
+
+
+def test_the_written_horizon_settings_are_those_of_the_trial_chosen(build_fmu, tmp_path):
+    """The inertia (rad, N.m) with all outputs: the trials timed on its model, one
+    per horizon length, and the scenario written with the chosen one's."""
+    out = tmp_path / "ident.toml"
+    result = identify(build_fmu("rotor", 2), {"u": "torque.tau", "x": "inertia.phi",
+                                              "v": "inertia.w", "a": "inertia.a"},
+                      out=out, u_range=(-0.01, 0.01), duration=float(DURATION), plot=False)
+    sizing, s = result.sizing, load_scenario(out)
+    assert [t.G for t in sizing.trials] == list(HORIZONS) and sizing.chosen in sizing.trials
+    assert (s.horizon.G, s.horizon.replan_every) == (sizing.chosen.G,
+                                                     replan_interval(sizing.chosen))
+    key = budget_key(s.horizon.solver)
+    assert sizing.settings == {"horizon.G": s.horizon.G,
+                               "horizon.replan_every": s.horizon.replan_every,
+                               key: s.solvers[s.horizon.solver][key.split(".")[1]]}
+    assert (sizing.chosen, sizing.note) == choose_trial(sizing.trials, sizing.limit)
+    for t in sizing.trials:
+        assert t.budget >= 1 and t.iterations_max <= t.budget
+        assert t.replans == math.ceil(round(TRIAL_TIME / s.timing.dt) / t.R)
+        assert 0.0 <= t.converged <= 1.0 and t.nominal_error > 0.0
+
+
+def test_without_sizing_the_settings_are_the_fixed_ones(identified):
+    out, _ = identified("inertia in rad and N.m, all outputs")
+    s = load_scenario(out)
+    key = budget_key(s.horizon.solver).split(".")[1]
+    assert (s.horizon.G, s.horizon.replan_every) == (max(HORIZONS), REPLAN_EVERY)
+    assert s.solvers[s.horizon.solver][key] == load_scenario(None).solvers[s.horizon.solver][key]

@@ -21,6 +21,12 @@ from cosim.scenario import load_scenario
 SHORT = ["timing.t_end=0.2", "output.progress=off"]
 
 
+#: A van der Pol model named for a user FMU (the paper's default model is refused for
+#: one, docs/identify.md): faulty's own, a stand-in for the others, whose control is not
+#: what these tests check.
+NAMED = "models.approx=exact"
+
+
 def scenario(*overrides):
     return load_scenario(None, SHORT + list(overrides))
 
@@ -104,7 +110,7 @@ def test_model_exchange_with_the_event_locating_integrator(vdp_fmu, model_runs):
 
 def test_swap_in_duffing_by_map_only(build_fmu, fmi_version, tmp_path):
     f = build_fmu("duffing", fmi_version)
-    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="F",x="pos",v="vel",a="acc"}'),
+    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="F",x="pos",v="vel",a="acc"}', NAMED),
             out_dir=tmp_path)
     assert r.status == "ok" and r.summary["n_steps"] == 200
     assert r.fmu["mapping"] == {"u": "F", "x": "pos", "v": "vel", "a": "acc"}
@@ -114,7 +120,7 @@ def test_swap_in_duffing_by_map_only(build_fmu, fmi_version, tmp_path):
 
 def test_no_acceleration_output_uses_the_estimate(build_fmu, fmi_version):
     f = build_fmu("msd_noacc", fmi_version)
-    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="force_in",x="y",v="ydot"}'))
+    r = run(scenario(f"plant.fmu={f}", 'plant.map={u="force_in",x="y",v="ydot"}', NAMED))
     assert r.status == "ok" and "a" not in r.fmu["mapping"]
     xd, xdd = r.steps["xd"], r.steps["xdd"]
     # xdd at step k is the mean acceleration of that step: (v_{k+1} - v_k) / dt
@@ -151,7 +157,8 @@ def test_fmu_fails_to_initialise(build_fmu, fmi_version, tmp_path):
                                                   ("discard_at", "fmu_discard", "Discard")])
 def test_fmu_error_or_discard_mid_run(build_fmu, fmi_version, tmp_path, param, status, word):
     f = build_fmu("faulty", fmi_version)
-    r = run(scenario(f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}"), out_dir=tmp_path)
+    r = run(scenario(f"plant.fmu={f}", f"plant.parameters={{{param}=0.05}}", NAMED),
+            out_dir=tmp_path)
     assert r.status == status and f"returned {word} at t = 0.05 s" in r.message
     m = _meta(tmp_path)
     assert m["status"] == status and m["summary"]["n_steps"] == 50

@@ -127,6 +127,7 @@ def test_a_mass_spring_damper_follows_a_step_in_metres(build_fmu, tmp_path):
     f = build_fmu("msd", 2)
     s = load_scenario(None, [f"plant.fmu={f}", 'plant.map={u="F_act",x="s",v="s_dot",a="s_ddot"}',
                              "horizon.solver=newton", "horizon.a_x=0.01", "timing.t_end=0.5",
+                             "models.approx=exact",  # named: the paper's default is refused
                              "nominal.shape=step", "nominal.amplitude=0.05", "nominal.start=0.1",
                              "nominal.smoothing=0.05", "output.progress=off"])
     r = run(s, out_dir=tmp_path)

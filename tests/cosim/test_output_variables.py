@@ -222,6 +222,7 @@ def test_a_run_that_fails_keeps_the_rows_recorded_so_far(build_fmu, tmp_path, ca
     every row of steps.csv, as far as the run got."""
     out = tmp_path / "run"
     rc = main(["run", "--plant", str(build_fmu("faulty", 2)), "--param", "error_at=0.02",
+               "--set", "models.approx=exact",      # faulty is eq. (9), Table 1 exact
                "--t-end", "0.05", "--no-plots", "--output-variables", "a,der(x)",
                "--format", "mat", "--out", str(out), "--quiet"])
     assert rc == 3 and "Traceback" not in capsys.readouterr().err

@@ -95,10 +95,15 @@ def _errors(stderr: str) -> str:
                    if not line.startswith("fpt-cosim: warning:"))
 
 
+#: The faulty test model is eq. (9) with Table 1's exact parameters: its model, named
+#: (a user FMU run with the paper's default model is refused, docs/identify.md).
+FAULTY_MODEL = "models.approx=exact"
+
+
 def test_fault_mid_run_exit_code_and_message(build_fmu, tmp_path, capsys):
     out = tmp_path / "o"
     rc = main(["run", "--plant", str(build_fmu("faulty", 2)), "--param", "discard_at=0.03",
-               "--t-end", "0.1", "--out", str(out), "--quiet"])
+               "--set", FAULTY_MODEL, "--t-end", "0.1", "--out", str(out), "--quiet"])
     err = _errors(capsys.readouterr().err)
     assert rc == 3 and "returned Discard at t = 0.03 s" in err and "Traceback" not in err
     assert err.count("\n") == 1
@@ -146,7 +151,7 @@ def test_failed_rerun_leaves_no_stale_figures(build_fmu, tmp_path):
     assert main(["run", "--model-plant", "--t-end", "0.02", "--out", str(out), "--quiet"]) == 0
     assert all((out / f).is_file() for f in FIGURES)
     rc = main(["run", "--plant", str(build_fmu("faulty", 2)), "--param", "error_at=0.01",
-               "--t-end", "0.02", "--out", str(out), "--quiet"])
+               "--set", FAULTY_MODEL, "--t-end", "0.02", "--out", str(out), "--quiet"])
     assert rc == 3 and not any((out / f).exists() for f in FIGURES)
     assert json.loads((out / "run.json").read_text())["status"] == "fmu_error"
 
@@ -167,9 +172,9 @@ def _case_fmu(case, build_fmu, tmp_path):
         "no_binary": (without_binaries(vdp, tmp_path / "d.fmu"), []),
         "missing_variable": (vdp, ["--map", "u=force,x=x"]),
         "no_real_input": (without_inputs(vdp, tmp_path / "e.fmu"), []),
-        "fail_init": (faulty, ["--param", "fail_init=true"]),
-        "error_mid_run": (faulty, ["--param", "error_at=0.02"]),
-        "discard_mid_run": (faulty, ["--param", "discard_at=0.02"]),
+        "fail_init": (faulty, ["--param", "fail_init=true", "--set", FAULTY_MODEL]),
+        "error_mid_run": (faulty, ["--param", "error_at=0.02", "--set", FAULTY_MODEL]),
+        "discard_mid_run": (faulty, ["--param", "discard_at=0.02", "--set", FAULTY_MODEL]),
         "controller_nan": (vdp, ["--a-opt=-1e3"]),
     }[case]
 

@@ -457,7 +457,8 @@ def test_run_ssp_of_a_user_plant_is_run_with_its_plant_and_mapping(tmp_path, bui
     flags = ["--map", "u=force_in,x=y,v=ydot", "--param", "k=150"]
     ssp = _export(tmp_path, controller_fmu, "--plant", str(plant), *flags)
     common = ["--t-end", T_END, "--no-plots", "--quiet", "--set", "nominal.shape=step",
-              "--set", "nominal.amplitude=0.01"]
+              "--set", "nominal.amplitude=0.01",
+              "--set", "models.approx=exact"]   # named: the paper's default is refused for it
     rc = main(["run", "--plant", str(plant), *flags, "--out", str(tmp_path / "run"), *common])
     assert main(["run", "--ssp", str(ssp), "--out", str(tmp_path / "ssp"), *common]) == rc
     a, b = _steps(tmp_path / "run"), _steps(tmp_path / "ssp")

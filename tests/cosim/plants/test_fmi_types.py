@@ -214,6 +214,7 @@ def test_parameters_on_the_command_line(typed3_fmu, tmp_path):
                "--param", "gains=[1.0, 1.0, 1.0]", "--param", "k=150", "--param", "steps=5",
                "--param", "frozen=false", "--param", 'label="run"',
                "--set", "nominal.shape=sine", "--set", "nominal.amplitude=0.05",
+               "--set", "models.approx=exact",      # a model named: no identification first
                "--t-end", "0.1", "--no-plots", "--out", str(out), "--quiet"])
     assert rc == 0
 

@@ -38,11 +38,17 @@ def _cli(*args, cwd, **kw):
                           capture_output=True, text=True, timeout=300, **kw)
 
 
+#: The faulty test model is eq. (9) with Table 1's exact parameters: its model, named
+#: (a user FMU run with the paper's default model is refused, docs/identify.md).
+FAULTY_MODEL = "models.approx=exact"
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_a_crashing_fmu_under_isolate_ends_the_run_with_fmu_crashed(build_fmu, fmi, tmp_path):
     out = tmp_path / "o"
     p = _cli("run", "--plant", build_fmu("faulty", fmi), "--param", "crash_at=0.05", "--t-end",
-             "0.1", "--isolate", "--no-plots", "--quiet", "--out", out, cwd=tmp_path)
+             "0.1", "--set", FAULTY_MODEL, "--isolate", "--no-plots", "--quiet", "--out", out,
+             cwd=tmp_path)
     assert p.returncode == 3, p.stderr
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("fpt-cosim: error:")]
     assert len(errors) == 1 and "Traceback" not in p.stderr
@@ -55,7 +61,7 @@ def test_a_crashing_fmu_under_isolate_ends_the_run_with_fmu_crashed(build_fmu, f
 def test_without_isolate_the_same_fmu_takes_the_process_down(build_fmu, tmp_path):
     out = tmp_path / "o"
     p = _cli("run", "--plant", build_fmu("faulty", 2), "--param", "crash_at=0.05", "--t-end",
-             "0.1", "--no-plots", "--quiet", "--out", out, cwd=tmp_path)
+             "0.1", "--set", FAULTY_MODEL, "--no-plots", "--quiet", "--out", out, cwd=tmp_path)
     assert p.returncode == -signal.SIGSEGV
     assert json.loads((out / "run.json").read_text())["status"] == "running"
 

@@ -33,6 +33,11 @@ def test_what_is_refused(response, needle):
     assert DEGREE_2_RATIO < 4.0
 
 
+#: A model named for the user FMUs here (the paper's default model is refused for
+#: one, and run --plant would identify one first): the probe runs before either.
+NAMED = ("--set", "models.approx=exact")
+
+
 def _run(fmu, mapping, tmp_path, *extra):
     out = tmp_path / "run"
     code = main(["run", "--plant", str(fmu), "--map", mapping, "--t-end", "0.05", "--no-plots",
@@ -48,7 +53,7 @@ def _run(fmu, mapping, tmp_path, *extra):
 ])
 def test_undrivable_fmus_are_refused_before_the_first_step(model, mapping, needle, build_fmu,
                                                            fmi_version, tmp_path, capsys):
-    code, out = _run(build_fmu(model, fmi_version), mapping, tmp_path)
+    code, out = _run(build_fmu(model, fmi_version), mapping, tmp_path, *NAMED)
     err = capsys.readouterr().err
     assert code == 2 and needle in err and "Traceback" not in err
     meta = json.loads((out / "run.json").read_text())
@@ -56,12 +61,10 @@ def test_undrivable_fmus_are_refused_before_the_first_step(model, mapping, needl
     assert (out / "steps.csv").read_text().count("\n") == 1        # header only: no step made
 
 
-def test_drivable_fmus_pass_and_the_paper_model_is_named(build_fmu, tmp_path, capsys):
-    code, out = _run(build_fmu("feedthrough", 2), "u=F_in,x=z,v=z_dot,a=z_ddot", tmp_path)
-    err = capsys.readouterr().err
-    assert code == 0 and "the controller's model is the paper's van der Pol set 'approx'" in err
-    assert json.loads((out / "run.json").read_text())["warnings"]
-    code, _ = _run(build_fmu("msd", 3), "u=F_act,x=s,v=s_dot,a=s_ddot", tmp_path)
+def test_drivable_fmus_pass(build_fmu, tmp_path):
+    code, out = _run(build_fmu("feedthrough", 2), "u=F_in,x=z,v=z_dot,a=z_ddot", tmp_path, *NAMED)
+    assert code == 0 and json.loads((out / "run.json").read_text())["status"] == "ok"
+    code, _ = _run(build_fmu("msd", 3), "u=F_act,x=s,v=s_dot,a=s_ddot", tmp_path, *NAMED)
     assert code == 0
 
 
