@@ -166,9 +166,13 @@ class _Scheduler:
             [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
              "--scheduler-file", str(sched_file), "--no-dashboard"], **common))
         deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        address = json.loads(sched_file.read_text())["address"]
+        address = None
+        while address is None and time.monotonic() < deadline:
+            try:        # the file appears before the scheduler has written it whole
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.05)
+        assert address, "the dask scheduler did not start within 60 s"
         self.procs.append(subprocess.Popen(
             [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
              "--no-dashboard", "--local-directory", str(self.folder)], **common))
