@@ -14,6 +14,10 @@ target, so a reader sees at once whether it passes::
 ``on="ratio"`` (the default) compares ``value / baseline`` with the target;
 ``on="value"`` compares the value itself. ``goal`` says which side passes.
 A row without a target is information only (its ``passed`` is None).
+``before`` is the same figure as recorded for an earlier version of the code
+(text, as it was measured; not measured in this run, so never the baseline).
+``cpu`` is the figure by CPU time where the wall time is noisy (the same unit;
+the target is read on the wall-time value).
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ class Row:
     goal: str = "<="          # "<=" or ">=": the side of the target that passes
     on: str = "ratio"         # "ratio" (value / baseline) or "value"
     note: str = ""
+    before: str = ""          # the figure recorded for an earlier version (text)
+    cpu: float | None = None  # the same figure by CPU time (same unit), where measured
     group: str = field(default="", compare=False)   # the module; set by the collector
 
     def __post_init__(self) -> None:
@@ -75,19 +81,22 @@ def verdict(row: Row) -> str:
 
 
 def format_table(rows: list[Row]) -> str:
-    """One fixed-width table: figure, value, target, ratio to the baseline, pass/short."""
-    head = ("group", "figure", "value", "unit", "target", "ratio", "baseline", "result")
+    """One fixed-width table: figure, value, target, ratio to the baseline, pass/short,
+    and the figure before (where a row records one)."""
+    head = ("group", "figure", "value", "cpu", "unit", "target", "ratio", "baseline", "result",
+            "before")
     body = []
     for r in rows:
         ratio = "-" if r.ratio is None else f"{r.ratio:.2f}x"
         base = "-" if r.baseline is None else f"{_num(r.baseline)} {r.unit}"
         if r.baseline_name:
             base += f" ({r.baseline_name})"
-        body.append((r.group, r.figure, _num(r.value), r.unit, r.target_text, ratio, base,
-                     verdict(r)))
+        cpu = "-" if r.cpu is None else _num(r.cpu)
+        body.append((r.group, r.figure, _num(r.value), cpu, r.unit, r.target_text, ratio, base,
+                     verdict(r), r.before))
     widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h)
               for i, h in enumerate(head)]
-    right = {2, 5}
+    right = {2, 3, 6}
 
     def line(cells):
         return "  ".join(c.rjust(w) if i in right else c.ljust(w)

@@ -1,29 +1,29 @@
-"""Benchmark of fpt_controller on the paper's scenario.
+"""Benchmark of fpt_controller's horizon solvers and tracker on the paper's scenario.
 
-Prints medians over many chained horizons (G = 10, dt = 1 ms, Table 1 presets,
-nominal from the generator under 300 N, re-planned every 8 steps with u and
-lambda reused) of the per-horizon wall time of
+Medians over chained horizons (G = 10, dt = 1 ms, Table 1 presets, nominal
+from the generator under 300 N, re-planned every 8 steps with u and lambda
+reused, as a run does) of the per-horizon time of
 
 * ``fpt``    G = 10, 100 iterations, A_opt = -1e-2       (target <= 20 us)
 * ``newton`` G = 10 to ||grad Psi|| < 1e-9               (target <= 30 us)
 * ``newton`` G = 200 to ||grad Psi|| < 1e-9              (target <= 300 us)
-* the adaptive tracker, per step                          (target <= 5 us)
 
-each through ``HorizonSolver.solve`` (one solver object, as the master uses it)
-next to the pure-numpy reference implementation on the same horizons; then
+each two ways: through ``HorizonSolver.solve`` on the C core (one solver
+object, as the Python master loop calls it; best of 3 per horizon), next to
+the numpy reference (``backend="numpy"``) on a subset of the same horizons;
+and the core alone, ``fptc_solve`` called from C on the same horizons
+(``benchmarks/_solves.c``: no Python, no foreign-function call; wall and CPU
+time per horizon, best of 3). Then
 
-* the kernels alone (``fpt_solve_kernel``, ``newton_solve_kernel``, called
-  directly with their work arrays) against the kernels as they were before
-  them (``benchmarks/_kernels_baseline.py``), interleaved in one process, with
-  the floor of the fpt iteration: its non-integer powers alone (8 per
+* the floor of the fpt iteration: its non-integer powers alone (8 per
   iteration at G = 10, the tracking term's ``|e|^(alpha_x - 2)``, alpha_x = 6.1);
+* the adaptive tracker per step (``AdaptiveTracker.step``, plain Python
+  floats; the compiled loop runs its C twin inside ``fptc_tick``)  (target <= 5 us);
 * a G-scan of ``newton`` (G = 10, 25, 50, 100, 200, 400): us per horizon and
-  per grid point, through ``solve`` and for the kernels before and after;
-* generic over the model family, against the kernels as they were when
-  specific to eq. (9) (``benchmarks/_vdp_kernels_baseline.py``):
-  van der Pol on the generic kernels, fpt and newton G = 10   (target <= 1.2x),
-  an 8-term member, f = {x, v, x^3, x^2*v, sin(x), tanh(v/eps)},
-  g = {1, x^2}, fpt and newton G = 10                         (target <= 1.5x).
+  per grid point, through ``solve`` and the core alone;
+* the model family on the core: an 8-term member, f = {x, v, x^3, x^2*v,
+  sin(x), tanh(v/eps)}, g = {1, x^2}, against van der Pol (which the core runs
+  by eq. (9)'s shorter evaluation), fpt and newton G = 10, the core alone.
 
 Run:  python benchmarks/bench_controller.py [--quick]
 """
@@ -40,84 +40,115 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import numba as nb  # noqa: E402
-
 from fpt_controller import (  # noqa: E402
     SOLVERS, AdaptiveTracker, AffineModel, FPTOptions, HorizonProblem, NewtonOptions,
-    NominalTrajectory, initial_guess, preset, solve_horizon, warm_start,
+    NominalTrajectory, preset,
 )
-from fpt_controller.problem import BANDWIDTH  # noqa: E402
-from fpt_controller.solvers import _kernels  # noqa: E402
-from fpt_controller.solvers.base import _kernel_config  # noqa: E402
 
-import _kernels_baseline as before  # noqa: E402
-import _vdp_kernels_baseline as baseline  # noqa: E402
+import _native  # noqa: E402
 
 REPLAN = 8
+#: Repeats per horizon; each horizon's fastest is kept (the machine is shared).
+REPEAT = 3
+
+#: The solves: label, G, solver, options, target (s per horizon).
+SOLVES = (("fpt G=10 x 100", 10, "fpt", FPTOptions(a_opt=-1e-2), 20e-6),
+          ("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), 30e-6),
+          ("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), 300e-6))
+
+GSCAN = (10, 25, 50, 100, 200, 400)
+
+#: The 8-term member: approx van der Pol plus a sine, a Coulomb term and a gain growing with x^2.
+EIGHT_TERMS = AffineModel(
+    {"x": -65.0, "v": 0.975, "x^3": -0.4, "x^2*v": -0.75, "sin(x)": 0.5, "tanh(v/eps)": -0.2},
+    {"1": 0.75, "x^2": 0.05}, x_range=(-5.0, 5.0), v_range=(-100.0, 100.0), name="eight-term")
 
 
-def chained_horizons(problem, nominal, solver, options, n):
-    """Inputs (x1, x2, x_nom, X0) of n chained horizons and the solutions."""
+def _nominal(n: int) -> NominalTrajectory:
+    """The generator's nominal, long enough for n horizons of the longest G."""
+    return NominalTrajectory.from_model(preset("generator"), 300.0, 1e-3,
+                                        (n * REPLAN + max(GSCAN)) * 1e-3 + 0.1)
+
+
+def _chain(model, G, solver, options, nominal, n):
+    problem = HorizonProblem(model, G=G)
+    solver = SOLVERS[solver](options)
+    return problem, solver, _native.chained_horizons(problem, solver, nominal.positions, REPLAN, n)
+
+
+def time_solve(problem, solver, horizons, backend, repeat=REPEAT):
+    """Per horizon, the fastest of ``repeat`` calls of ``solver.solve`` (wall, CPU s),
+    and the results."""
+    wall = np.full(len(horizons), math.inf)
+    cpu = np.full(len(horizons), math.inf)
+    results = []
+    solve, clock, cpu_clock = solver.solve, time.perf_counter, time.thread_time
+    for i, (x1, x2, xn, X0) in enumerate(horizons):
+        for _ in range(repeat):
+            c0, t0 = cpu_clock(), clock()
+            r = solve(problem, x1, x2, xn, X0, False, backend)
+            t1, c1 = clock(), cpu_clock()
+            wall[i], cpu[i] = min(wall[i], t1 - t0), min(cpu[i], c1 - c0)
+        results.append(r)
+    return wall, cpu, results
+
+
+def time_core(problem, solver, horizons, repeat=REPEAT):
+    """Per horizon, the fastest of ``repeat`` core solves timed in C (wall, CPU s), and
+    the iterations."""
+    runs = [_native.solve_times(solver, problem, horizons) for _ in range(repeat)]
+    wall = np.min([r["wall"] for r in runs], axis=0)
+    cpu = np.min([r["cpu"] for r in runs], axis=0)
+    return wall, cpu, runs[0]["iterations"]
+
+
+def _describe(solver, results) -> str:
+    statuses = sorted(set(r.status for r in results))
+    if solver.name != "newton":
+        ratio = np.array([r.grad_norm[-1] / max(r.grad_norm[0], 1e-300) for r in results])
+        return f"||grad Psi|| last/first median {np.median(ratio):.3f}; statuses {statuses}"
+    g = np.array([r.grad_norm[-1] for r in results])
+    its = np.array([r.iterations for r in results])
+    floor = sum("round-off floor" in r.message for r in results)
+    return (f"iterations median {np.median(its):.0f} max {its.max()}; ||grad Psi|| < 1e-9 on "
+            f"{np.mean(g < 1e-9) * 100:.0f}% ({floor} stopped at the float64 floor, max "
+            f"{g.max():.1e}); max |c_j| {max(r.residual_max for r in results):.1e} m; "
+            f"statuses {statuses}")
+
+
+def bench_solves(nominal, n10, n200, n_ref) -> list[dict]:
+    """Each of SOLVES through solve, in the numpy reference and in the core alone."""
     out = []
-    x1 = x2 = 0.0
-    prev = None
-    for k in range(n):
-        x_nom = nominal.window(k * REPLAN, problem.G)
-        X0 = initial_guess(problem, x1, x2) if prev is None else warm_start(problem, prev, x1, x2, 0)
-        r = solve_horizon(problem, x1, x2, x_nom, X0=X0, solver=solver, options=options)
-        out.append(((x1, x2, x_nom, X0), r))
-        x1, x2 = float(r.x[REPLAN]), float(r.x[REPLAN + 1])
-        prev = r
+    for label, G, name, options, target in SOLVES:
+        problem, solver, horizons = _chain(preset("approx"), G, name, options, nominal,
+                                           n10 if G == 10 else n200)
+        wall, cpu, results = time_solve(problem, solver, horizons, "c")
+        ref, _, _ = time_solve(problem, solver, horizons[::max(1, len(horizons) // n_ref)],
+                               "numpy", repeat=1)
+        core_wall, core_cpu, _ = time_core(problem, solver, horizons)
+        out.append({"label": label, "G": G, "target": target, "n": len(horizons),
+                    "solve": float(np.median(wall)), "solve_cpu": float(np.median(cpu)),
+                    "numpy": float(np.median(ref)), "core": float(np.median(core_wall)),
+                    "core_cpu": float(np.median(core_cpu)),
+                    "about": _describe(solver, results)})
     return out
 
 
-def time_solves(problem, cases, solver, options, backend, repeat=1):
-    """Best-of-``repeat`` wall time of ``solve`` on each case, one solver object for all."""
-    times = []
-    results = []
-    solve = SOLVERS[solver](options).solve
-    for (x1, x2, x_nom, X0), _ in cases:
-        best = math.inf
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            r = solve(problem, x1, x2, x_nom, X0, False, backend)
-            best = min(best, time.perf_counter() - t0)
-        times.append(best)
-        results.append(r)
-    return np.array(times), results
+def bench_powers(nominal) -> tuple[float, float, int, float]:
+    """The floor of fpt G = 10 x 100: its 8 x 100 powers alone (best of 200; wall, CPU s),
+    their number and exponent."""
+    problem = HorizonProblem(preset("approx"), G=10)
+    _, _, horizons = _chain(preset("approx"), 10, "fpt", FPTOptions(a_opt=-1e-2), nominal, 1)
+    _x1, _x2, xn, X0 = horizons[0]
+    e = (xn[2:] - X0[:problem.m]) / problem.a_x
+    best = [_native.powers(e, problem.alpha_x, 100) for _ in range(200)]
+    return (min(b[0] for b in best), min(b[1] for b in best), problem.m * 100,
+            problem.alpha_x - 2.0)
 
 
-def row(label, fast, ref, target, extra=""):
-    fm, rm = np.median(fast), np.median(ref)
-    ok = "yes" if fm <= target else "NO"
-    print(f"{label:<28} {fm * 1e6:>10.1f} {rm * 1e6:>12.1f} {rm / fm:>8.1f}x {target * 1e6:>9.0f}  {ok:<4} {extra}")
-
-
-def bench_solver(label, G, solver, options, n, n_ref, target, nominal):
-    problem = HorizonProblem(preset("approx"), G=G)
-    cases = chained_horizons(problem, nominal, solver, options, n)      # also compiles the kernel
-    fast, res = time_solves(problem, cases, solver, options, "auto", repeat=3)
-    step = max(1, n // n_ref)
-    ref, _ = time_solves(problem, cases[::step], solver, options, "numpy")
-    extra = ""
-    if solver == "newton":
-        g = np.array([r.grad_norm[-1] for r in res])
-        its = np.array([r.iterations for r in res])
-        floor = sum("round-off floor" in r.message for r in res)
-        extra = (f"iters median {np.median(its):.0f} max {its.max()}; ||grad Psi|| < 1e-9 on "
-                 f"{np.mean(g < 1e-9) * 100:.0f}% ({floor} stopped at the float64 floor, "
-                 f"max {g.max():.1e}); max |c_j| {max(r.residual_max for r in res):.1e} m; "
-                 f"statuses {sorted(set(r.status for r in res))}")
-    else:
-        ratio = np.array([r.grad_norm[-1] / max(r.grad_norm[0], 1e-300) for r in res])
-        extra = (f"||grad Psi|| last/first median {np.median(ratio):.3f}; "
-                 f"statuses {sorted(set(r.status for r in res))}")
-    row(label, fast, ref, target, extra)
-    return float(np.median(fast)), float(np.median(ref))
-
-
-def bench_tracker(n_steps):
-    """Replays the inputs of a closed loop (exact plant, approx model) through step()."""
+def bench_tracker(n_steps: int) -> tuple[float, float]:
+    """Replays the inputs of a closed loop (exact plant, approx model) through step();
+    the fastest of 5 passes, seconds per step (wall, CPU)."""
     exact = preset("exact")
     tracker = AdaptiveTracker(preset("approx"))
     dt = 1e-3
@@ -132,285 +163,88 @@ def bench_tracker(n_steps):
         f_prev = exact.f(x, v, u)
         v += dt * f_prev          # semi-implicit Euler is enough to produce realistic inputs
         x += dt * v
-    best = math.inf
+    wall = cpu = math.inf
     for _ in range(5):
         tracker.reset()
         step = tracker.step
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         for args in inputs:
             step(*args)
-        best = min(best, (time.perf_counter() - t0) / len(inputs))
-    ok = "yes" if best <= 5e-6 else "NO"
-    print(f"{'tracker step':<28} {best * 1e6:>10.2f} {'-':>12} {'-':>9} {5:>9.0f}  {ok:<4} "
-          f"(plain floats and math; no separate numpy path)")
+        wall = min(wall, (time.perf_counter() - t0) / len(inputs))
+        cpu = min(cpu, (time.thread_time() - c0) / len(inputs))
+    return wall, cpu
 
 
-#: The 8-term member: approx van der Pol plus a sine, a Coulomb term and a gain growing with x^2.
-EIGHT_TERMS = AffineModel(
-    {"x": -65.0, "v": 0.975, "x^3": -0.4, "x^2*v": -0.75, "sin(x)": 0.5, "tanh(v/eps)": -0.2},
-    {"1": 0.75, "x^2": 0.05}, x_range=(-5.0, 5.0), v_range=(-100.0, 100.0), name="eight-term")
-
-
-def _fpt_kernel(module, cfg, options):
-    """A run of the fpt kernel of ``module``: the entry point of _kernels, or the ``_fpt`` of a
-    baseline (which allocates its work arrays on every call)."""
-    phi = options.phi
-    hist = np.empty(options.iterations + 1)
-    none = np.empty((1, 1))
-    if module is _kernels:
-        opt = _kernels.fpt_options(options.a_opt, phi.slope, phi.offset, options.xi_star,
-                                   options.iterations, -1.0, 0, options.divergence_factor)
-        spaces = {}
-
-        def run(X, x1, x2, xn):
-            if X.size not in spaces:
-                spaces[X.size] = _kernels.fpt_workspace(X.size) + (np.empty(X.size // 3),)
-            vec, co, res = spaces[X.size]
-            return _kernels.fpt_solve_kernel(X, x1, x2, xn, cfg, opt, vec, co, hist, none,
-                                             False, res)[:2]
-        return run
-
-    def run(X, x1, x2, xn):
-        return module._fpt(X, x1, x2, xn, cfg, options.a_opt, phi.slope, phi.offset,
-                           options.xi_star, options.iterations, -1.0, 0,
-                           options.divergence_factor, hist, none, False)
-    return run
-
-
-def _newton_kernel(module, cfg, options):
-    """A run of the newton kernel of ``module`` (see :func:`_fpt_kernel`)."""
-    regs = np.asarray(options.regularization, dtype=float)
-    hist = np.empty(options.max_iter + 1)
-    none = np.empty((1, 1))
-    if module is _kernels:
-        opt = _kernels.newton_options(options.tol, options.max_iter, options.armijo,
-                                      options.min_step, options.divergence_factor,
-                                      options.polish, options.polish_residual_cap,
-                                      options.roundoff_floor)
-        spaces = {}
-
-        def run(X, x1, x2, xn):
-            if X.size not in spaces:
-                spaces[X.size] = (_kernels.newton_workspace(X.size, BANDWIDTH)
-                                  + (np.empty(X.size // 3),))
-            vec, co, band, flags, res = spaces[X.size]
-            return _kernels.newton_solve_kernel(X, x1, x2, xn, cfg, opt, regs, vec, co, band,
-                                                flags, hist, none, False, res)[:2]
-        return run
-
-    def run(X, x1, x2, xn):
-        band = np.empty((X.size, 3 * BANDWIDTH + 1))
-        return module._newton(X, x1, x2, xn, cfg, options.tol, options.max_iter, options.armijo,
-                              options.min_step, regs, options.divergence_factor, options.polish,
-                              options.polish_residual_cap, options.roundoff_floor, band, hist,
-                              none, False)
-    return run
-
-
-def _before_config(problem):
-    """``cfg`` of benchmarks/_kernels_baseline.py (its layout of the model block)."""
-    model = problem.model
-    affine = model.as_affine() if hasattr(model, "as_affine") else model
-    return np.array((problem.dt, problem.a_x, problem.alpha_x, problem.a_u, problem.alpha_u,
-                     problem.b_u, problem.terminal_weight)
-                    + before.model_block(affine.eps, affine.f_terms, affine.g_terms)
-                    + (problem.u_min, problem.u_max))
-
-
-def _time_kernels(runs, cases, repeat=5):
-    """Per-case best-of-``repeat`` wall time of each run, interleaved, and its iterations;
-    ``cases[r]`` are the inputs of run ``r`` (all of the same length)."""
-    times = np.full((len(runs), len(cases[0])), math.inf)
-    iters = np.zeros((len(runs), len(cases[0])), dtype=int)
-    for c in range(len(cases[0])):
-        for _ in range(repeat):
-            for r, run in enumerate(runs):
-                x1, x2, x_nom, X0 = cases[r][c]
-                X = X0.copy()
-                t0 = time.perf_counter()
-                k, _code = run(X, x1, x2, x_nom)
-                times[r, c] = min(times[r, c], time.perf_counter() - t0)
-                iters[r, c] = k
-    return times, iters
-
-
-def bench_generic_kernels(nominal, n):
-    """The kernels alone: generic (van der Pol and the 8-term member) against the baseline."""
-    vdp = HorizonProblem(preset("approx"))
-    eight = HorizonProblem(EIGHT_TERMS)
-    old_cfg = np.array((vdp.dt, vdp.a_x, vdp.alpha_x, vdp.a_u, vdp.alpha_u, vdp.b_u,
-                        vdp.terminal_weight) + vdp.model.params)
-    fpt, newton = FPTOptions(a_opt=-1e-2), NewtonOptions(tol=1e-9)
-    rows = []
-    # fpt: a fixed 100 iterations, so all three run on the same (van der Pol) horizons
-    cases = [inputs for inputs, _ in chained_horizons(vdp, nominal, "fpt", fpt, n)]
-    runs = [_fpt_kernel(m, cfg, fpt) for m, cfg in
-            ((baseline, old_cfg), (_kernels, _kernel_config(vdp)), (_kernels, _kernel_config(eight)))]
-    times, iters = _time_kernels(runs, [cases] * 3)
-    rows += [("fpt G=10 x 100, vdp specialised (baseline)", times[0], iters[0], None),
-             ("fpt G=10 x 100, vdp generic", times[1], iters[1], 1.2),
-             ("fpt G=10 x 100, 8-term generic", times[2], iters[2], 1.5)]
-    # newton: iterations depend on the horizon, so each model runs on its own chained horizons
-    cases = [inputs for inputs, _ in chained_horizons(vdp, nominal, "newton", newton, n)]
-    cases8 = [inputs for inputs, _ in chained_horizons(eight, nominal, "newton", newton, n)]
-    runs = [_newton_kernel(m, cfg, newton) for m, cfg in
-            ((baseline, old_cfg), (_kernels, _kernel_config(vdp)), (_kernels, _kernel_config(eight)))]
-    times, iters = _time_kernels(runs, [cases, cases, cases8])
-    rows += [("newton G=10, vdp specialised (baseline)", times[0], iters[0], None),
-             ("newton G=10, vdp generic", times[1], iters[1], 1.2),
-             ("newton G=10, 8-term generic", times[2], iters[2], 1.5)]
-    print()
-    print(f"kernels alone, medians over {n} chained horizons (best of 5 each, interleaved); "
-          "the 8-term target is read against the baseline, its ratio to vdp generic is also given")
-    print(f"{'case':<44} {'median [us]':>11} {'vs baseline':>11} {'target':>7}  {'':<5} "
-          f"{'vs vdp generic':>14}  iterations median")
-    base = generic = None
-    for label, t, its, target in rows:
-        med = float(np.median(t))
-        if target is None:
-            base = med
-        elif target == 1.2:
-            generic = med
-        ratio = med / base
-        verdict = "" if target is None else ("pass" if ratio <= target else "short")
-        versus = f"{med / generic:.2f}x" if target == 1.5 else ""
-        print(f"{label:<44} {med * 1e6:>11.1f} {ratio:>10.2f}x "
-              f"{'-' if target is None else f'{target:.1f}x':>7}  {verdict:<5} {versus:>14}  "
-              f"{np.median(its):.0f}")
-
-
-@nb.njit(cache=True)
-def _power_floor(e, alpha, iterations):
-    """The non-integer powers of ``iterations`` fpt iterations alone: one ``|e_j|^(alpha - 2)``
-    per grid point per iteration, as the tracking term needs (e varied so nothing is hoisted)."""
-    acc = 0.0
-    for k in range(iterations):
-        d = k * 1e-12
-        for j in range(e.shape[0]):
-            acc += abs(e[j] + d) ** (alpha - 2.0)
-    return acc
-
-
-@nb.njit(cache=True)
-def _pass_floor(X, x1, x2, xn, cfg, g, co, iterations):
-    """The gradient and coefficients pass of the fpt kernel alone, ``iterations`` times."""
-    acc = 0.0
-    for _ in range(iterations):
-        acc += _kernels._gradient_coefficients(X, x1, x2, xn, cfg, g, co, True)
-    return acc
-
-
-def _best(fn, repeat):
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def bench_before_after(nominal, n):
-    """The kernels alone against benchmarks/_kernels_baseline.py, and the fpt floor."""
-    fpt, newton = FPTOptions(a_opt=-1e-2), NewtonOptions(tol=1e-9)
-    print()
-    print(f"kernels alone against the kernels before the entry points (_kernels_baseline.py), "
-          f"medians over chained horizons (best of 5 each, interleaved)")
-    print(f"{'case':<34} {'before [us]':>11} {'after [us]':>11} {'ratio':>7} {'target':>7}  met  "
-          f"iterations median")
-    out = []
-    for label, G, solver, options, count, target in (
-            ("fpt G=10 x 100", 10, "fpt", fpt, n, 20e-6),
-            ("newton G=10", 10, "newton", newton, n, 30e-6),
-            ("newton G=200", 200, "newton", newton, max(10, n // 2), 300e-6)):
-        problem = HorizonProblem(preset("approx"), G=G)
-        cases = [inputs for inputs, _ in chained_horizons(problem, nominal, solver, options, count)]
-        make = _fpt_kernel if solver == "fpt" else _newton_kernel
-        runs = [make(before, _before_config(problem), options),
-                make(_kernels, _kernel_config(problem), options)]
-        times, iters = _time_kernels(runs, [cases] * 2)
-        old, new = np.median(times[0]), np.median(times[1])
-        print(f"{label:<34} {old * 1e6:>11.1f} {new * 1e6:>11.1f} {old / new:>6.2f}x "
-              f"{target * 1e6:>7.0f}  {'yes' if new <= target else 'NO ':<4} "
-              f"{np.median(iters[1]):.0f} (before {np.median(iters[0]):.0f})")
-        out.append((label, float(old), float(new), target))
-    # the floor of fpt G = 10 x 100: its powers alone, and its gradient pass alone
-    problem = HorizonProblem(preset("approx"), G=10)
-    (x1, x2, x_nom, X0), _ = chained_horizons(problem, nominal, "fpt", fpt, 1)[0]
-    e = (x_nom[2:] - X0[:problem.m]) / problem.a_x
-    cfg = _kernel_config(problem)
-    g, co = _kernels.fpt_workspace(problem.n_unknowns)
-    g = g[0]
-    _power_floor(e, problem.alpha_x, 100)
-    _pass_floor(X0, x1, x2, x_nom, cfg, g, co, 100)
-    powers = _best(lambda: _power_floor(e, problem.alpha_x, 100), 200)
-    passes = _best(lambda: _pass_floor(X0, x1, x2, x_nom, cfg, g, co, 100), 200)
-    print(f"{'floor: fpt G=10 x 100 powers':<34} {'':>11} {powers * 1e6:>11.1f}   "
-          f"({problem.m * 100} powers |e|^{problem.alpha_x - 2:g}, "
-          f"{powers / (problem.m * 100) * 1e9:.1f} ns each)")
-    print(f"{'floor: fpt G=10 x 100 grad passes':<34} {'':>11} {passes * 1e6:>11.1f}   "
-          f"(the gradient and Hessian coefficients pass alone, 100 times)")
-    return out, powers, passes
-
-
-GSCAN = (10, 25, 50, 100, 200, 400)
-
-
-def bench_gscan(nominal, n):
-    """newton to 1e-9 for G = 10 .. 400: us per horizon and per grid point, through solve
-    (one solver object) and for the kernels alone before and after."""
+def bench_gscan(nominal, n) -> list[dict]:
+    """newton to 1e-9 for each G of GSCAN: through solve and the core alone."""
     options = NewtonOptions(tol=1e-9)
-    print()
-    print(f"newton G-scan, medians over chained horizons ({n} per G, best of 3)")
-    print(f"{'G':>5} {'solve [us]':>11} {'per G [us]':>11} {'kernel [us]':>12} "
-          f"{'before [us]':>12} {'ratio':>7} {'per G after':>12}  iterations median")
+    out = []
     for G in GSCAN:
-        problem = HorizonProblem(preset("approx"), G=G)
-        chain = chained_horizons(problem, nominal, "newton", options, n)
-        fast, res = time_solves(problem, chain, "newton", options, "auto", repeat=3)
-        cases = [inputs for inputs, _ in chain]
-        runs = [_newton_kernel(before, _before_config(problem), options),
-                _newton_kernel(_kernels, _kernel_config(problem), options)]
-        times, iters = _time_kernels(runs, [cases] * 2, repeat=3)
-        med, old, new = np.median(fast), np.median(times[0]), np.median(times[1])
-        print(f"{G:>5} {med * 1e6:>11.1f} {med / G * 1e6:>11.2f} {new * 1e6:>12.1f} "
-              f"{old * 1e6:>12.1f} {old / new:>6.2f}x {new / G * 1e6:>12.2f}  "
-              f"{np.median([r.iterations for r in res]):.0f}")
+        problem, solver, horizons = _chain(preset("approx"), G, "newton", options, nominal, n)
+        wall, _, results = time_solve(problem, solver, horizons, "c")
+        core_wall, core_cpu, its = time_core(problem, solver, horizons)
+        out.append({"G": G, "solve": float(np.median(wall)), "core": float(np.median(core_wall)),
+                    "core_cpu": float(np.median(core_cpu)),
+                    "iterations": float(np.median(its))})
+    return out
 
 
-#: The solves timed through ``HorizonSolver.solve``: label, G, solver, options, target (s).
-SOLVES = (("fpt  G=10, 100 iterations", 10, "fpt", FPTOptions(a_opt=-1e-2), 20e-6),
-          ("newton G=10", 10, "newton", NewtonOptions(tol=1e-9), 30e-6),
-          ("newton G=200", 200, "newton", NewtonOptions(tol=1e-9), 300e-6))
+def bench_family(nominal, n) -> list[dict]:
+    """The core alone on van der Pol and on the 8-term member, fpt and newton G = 10
+    (each model on its own chained horizons)."""
+    out = []
+    for name, options in (("fpt", FPTOptions(a_opt=-1e-2)), ("newton", NewtonOptions(tol=1e-9))):
+        row = {"solver": name}
+        for key, model in (("vdp", preset("approx")), ("eight", EIGHT_TERMS)):
+            problem, solver, horizons = _chain(model, 10, name, options, nominal, n)
+            wall, cpu, its = time_core(problem, solver, horizons)
+            row[key] = float(np.median(wall))
+            row[key + "_cpu"] = float(np.median(cpu))
+            row[key + "_iterations"] = float(np.median(its))
+        out.append(row)
+    return out
 
 
-def _nominal(n10):
-    return NominalTrajectory.from_model(preset("generator"), 300.0, 1e-3, n10 * REPLAN * 1e-3 + 1.0)
-
-
-def _solves(nominal, n10, n200):
-    print(f"{'':<28} {'fast [us]':>10} {'numpy [us]':>12} {'ratio':>9} {'target':>9}  met")
-    return [bench_solver(label, G, solver, options, n10 if G == 10 else n200,
-                         60 if G == 10 else 30, target, nominal)
-            for label, G, solver, options, target in SOLVES]
+def _sizes(quick: bool) -> dict:
+    """Horizons per measurement: G = 10, G = 200, the numpy subset, the G-scan and the
+    family comparison."""
+    if quick:
+        return {"n10": 60, "n200": 30, "n_ref": 20, "gscan": 20, "family": 60}
+    return {"n10": 600, "n200": 300, "n_ref": 60, "gscan": 100, "family": 600}
 
 
 def rows(quick: bool = False) -> list:
     """The figures of ``python -m benchmarks``: each solve through ``solve`` against the
-    numpy reference, each kernel alone against the kernels before, the fpt floors."""
+    numpy reference and in the core alone, the fpt floor, the tracker, the G-scan, the
+    8-term member against van der Pol."""
     from _table import Row
 
-    n10, n200 = (60, 30) if quick else (600, 300)
-    nominal = _nominal(n10)
-    out = [Row(f"{label.split()[0]} G={G} per horizon, solve", fast * 1e6, "us",
-               target=target * 1e6, baseline=ref * 1e6, baseline_name="numpy reference",
-               on="value")
-           for (label, G, *_, target), (fast, ref) in zip(SOLVES, _solves(nominal, n10, n200))]
-    kernels, powers, passes = bench_before_after(nominal, n10)
-    out += [Row(f"{label} kernel alone", new * 1e6, "us", target=target * 1e6,
-                baseline=old * 1e6, baseline_name="kernels before", on="value")
-            for label, old, new, target in kernels]
-    out += [Row("fpt G=10 x 100 floor: its powers alone", powers * 1e6, "us"),
-            Row("fpt G=10 x 100 floor: its gradient passes alone", passes * 1e6, "us")]
+    n = _sizes(quick)
+    nominal = _nominal(max(n["n10"], n["family"]))
+    out = []
+    for s in bench_solves(nominal, n["n10"], n["n200"], n["n_ref"]):
+        out.append(Row(f"{s['label']} per horizon, solve() on the core", s["solve"] * 1e6, "us",
+                       target=s["target"] * 1e6, baseline=s["numpy"] * 1e6,
+                       baseline_name="numpy reference", on="value", cpu=s["solve_cpu"] * 1e6,
+                       note=s["about"]))
+        out.append(Row(f"{s['label']} per horizon, the core alone", s["core"] * 1e6, "us",
+                       target=s["target"] * 1e6, baseline=s["solve"] * 1e6,
+                       baseline_name="solve()", on="value", cpu=s["core_cpu"] * 1e6))
+    wall, cpu, count, power = bench_powers(nominal)
+    out.append(Row("fpt G=10 x 100 floor: its powers alone", wall * 1e6, "us", cpu=cpu * 1e6,
+                   note=f"{count} powers |e|^{power:g}"))
+    wall, cpu = bench_tracker(2000 if quick else 5000)
+    out.append(Row("tracker step (Python)", wall * 1e6, "us", target=5.0, on="value",
+                   cpu=cpu * 1e6))
+    for g in bench_gscan(nominal, n["gscan"]):
+        out.append(Row(f"newton G={g['G']} per grid point, the core alone", g["core"] / g["G"] * 1e6,
+                       "us", baseline=g["solve"] / g["G"] * 1e6, baseline_name="solve()",
+                       cpu=g["core_cpu"] / g["G"] * 1e6,
+                       note=f"iterations median {g['iterations']:.0f}"))
+    for f in bench_family(nominal, n["family"]):
+        out.append(Row(f"{f['solver']} G=10, 8-term member, the core alone", f["eight"] * 1e6,
+                       "us", baseline=f["vdp"] * 1e6, baseline_name="van der Pol",
+                       cpu=f["eight_cpu"] * 1e6))
     return out
 
 
@@ -418,15 +252,40 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer horizons")
     args = parser.parse_args(argv)
-    n10, n200 = (60, 30) if args.quick else (600, 300)
-    nominal = _nominal(n10)
+    n = _sizes(args.quick)
+    nominal = _nominal(max(n["n10"], n["family"]))
     print(f"fpt_controller benchmark, paper scenario; medians over chained horizons "
-          f"({n10} for G=10, {n200} for G=200); numpy reference on a subset")
-    _solves(nominal, n10, n200)
-    bench_tracker(5000)
-    bench_before_after(nominal, n10)
-    bench_gscan(nominal, 20 if args.quick else 100)
-    bench_generic_kernels(nominal, n10)
+          f"({n['n10']} for G=10, {n['n200']} for G=200; best of {REPEAT} each; numpy "
+          f"reference on {n['n_ref']}); load average {os.getloadavg()[0]:.2f}")
+    print(f"{'':<16} {'solve [us]':>10} {'cpu':>7} {'core [us]':>10} {'cpu':>7} "
+          f"{'numpy [us]':>11} {'numpy/solve':>11} {'target':>7}  met  ")
+    for s in bench_solves(nominal, n["n10"], n["n200"], n["n_ref"]):
+        met = "yes" if s["solve"] <= s["target"] else "NO"
+        core_met = "yes" if s["core"] <= s["target"] else "NO"
+        print(f"{s['label']:<16} {s['solve'] * 1e6:>10.1f} {s['solve_cpu'] * 1e6:>7.1f} "
+              f"{s['core'] * 1e6:>10.1f} {s['core_cpu'] * 1e6:>7.1f} {s['numpy'] * 1e6:>11.1f} "
+              f"{s['numpy'] / s['solve']:>10.0f}x {s['target'] * 1e6:>7.0f}  "
+              f"{met}/{core_met}  {s['about']}")
+    wall, cpu, count, power = bench_powers(nominal)
+    print(f"floor of fpt G=10 x 100: its {count} powers |e|^{power:g} alone {wall * 1e6:.1f} us "
+          f"(CPU {cpu * 1e6:.1f} us, {wall / count * 1e9:.1f} ns each)")
+    wall, cpu = bench_tracker(5000)
+    print(f"tracker step (Python floats and math): {wall * 1e6:.2f} us (CPU {cpu * 1e6:.2f} us; "
+          f"target 5 us: {'met' if wall <= 5e-6 else 'MISSED'})")
+    print(f"\nnewton G-scan, medians over {n['gscan']} chained horizons per G (best of {REPEAT})")
+    print(f"{'G':>5} {'solve [us]':>11} {'per G':>7} {'core [us]':>10} {'per G':>7} "
+          f"{'core cpu':>9}  iterations median")
+    for g in bench_gscan(nominal, n["gscan"]):
+        print(f"{g['G']:>5} {g['solve'] * 1e6:>11.1f} {g['solve'] / g['G'] * 1e6:>7.2f} "
+              f"{g['core'] * 1e6:>10.1f} {g['core'] / g['G'] * 1e6:>7.2f} "
+              f"{g['core_cpu'] * 1e6:>9.1f}  {g['iterations']:.0f}")
+    print(f"\nthe model family on the core alone, G = 10, medians over {n['family']} chained "
+          "horizons (each model its own)")
+    for f in bench_family(nominal, n["family"]):
+        print(f"  {f['solver']:<7} van der Pol {f['vdp'] * 1e6:7.1f} us (CPU "
+              f"{f['vdp_cpu'] * 1e6:.1f}, {f['vdp_iterations']:.0f} iterations), 8-term "
+              f"{f['eight'] * 1e6:7.1f} us (CPU {f['eight_cpu'] * 1e6:.1f}, "
+              f"{f['eight_iterations']:.0f} iterations): {f['eight'] / f['vdp']:.2f}x")
     return 0
 
 

@@ -1,51 +1,123 @@
 """Benchmark of the co-simulation master (not a test; prints figures against targets).
 
-    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH] [--repeats 3]
+    python benchmarks/bench_master.py [--t-end 10] [--fmi 2] [--fmu PATH] [--repeats 5]
 
-Each configuration runs ``--repeats`` times and the fastest run is reported
-(the machine may be shared; all repeats' real-time factors are printed too).
-The two loops of the master (``master.loop`` "python" and "compiled") run
-alternately, so that both see the same load.
+Each configuration runs ``--repeats`` times in each loop of the master
+(``master.loop`` "python" and "compiled"), the two alternating so that both see
+the same load; medians are reported, with the range of the repeats. The
+machine may be shared, so each run's real-time factor is also given by the CPU
+time of its loop (the thread's CPU time from the loop's start to its end; the
+master marks both by pausing and resuming the garbage collector, which this
+benchmark reads).
 
 For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
 (G = 10; FPT with 100 iterations per horizon, and Newton):
 
-1. whole-run wall time and real-time factor of both loops: FPT re-planning
-   every 8 steps (targets: Python loop >= 50x real time, compiled loop >= 150x)
-   and every step (>= 10x, >= 30x), Newton every 8 steps (compiled >= 100x);
+1. the real-time factor of both loops: FPT re-planning every 8 steps (targets:
+   Python loop >= 50x real time, compiled loop >= 150x) and every step (>= 10x,
+   >= 30x), Newton every 8 steps (compiled >= 100x); next to the figures of the
+   numba loops these replaced (:data:`BEFORE`);
 2. the master's per-step overhead excluding the controller: loop wall time minus
-   the controller's own measured compute time, per step;
+   the controller's own measured time, per step;
 3. the same FMU stepped in a bare FMPy loop in this process (FMU2Slave /
-   FMU3Slave's setReal/getReal/doStep, the same four calls per step the master
-   makes), FMUPlant alone, and the raw ctypes cost of those four calls with
-   preallocated arrays; the ratio Python-loop overhead / bare loop (target <= 1.5);
-4. the floor of a compiled loop on this machine: the four FMI calls made from
-   compiled code (the FMU alone, per step) plus the solver's kernel alone per
-   horizon (over the horizons of the run, their inputs prepared beforehand) divided
-   by the re-planning interval; and how close the compiled loop gets to it.
+   FMU3Slave's setReal/getReal/doStep, the four calls per step the master
+   makes), FMUPlant alone, the raw ctypes cost of those four calls with
+   preallocated arrays, and the four calls made from C
+   (``benchmarks/_fmu_calls.c``); the ratio Python-loop overhead / bare FMPy
+   loop (target <= 1.5);
+4. the floor of a compiled loop on this machine: the four FMI calls made from C
+   (the FMU alone, per step) plus the solver alone per horizon (``fptc_solve``
+   timed in C on the run's own horizons, each horizon's fastest of the repeats,
+   ``benchmarks/_solves.c``) divided by the re-planning interval; and how close
+   the compiled loop comes to it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import _native  # noqa: E402
 from cosim.master import run  # noqa: E402
 from cosim.plants import FMUPlant  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402
 
-#: (label, scenario overrides, re-planning interval, target of the Python loop, of the compiled loop)
+#: (label, scenario overrides, target of the Python loop, of the compiled loop)
 CONFIGS = (
-    ("fpt, re-plan every 8", ["horizon.replan_every=8"], 8, 50.0, 150.0),
-    ("fpt, re-plan every step", ["horizon.replan_every=1"], 1, 10.0, 30.0),
-    ("newton, re-plan every 8", ["horizon.solver=newton", "horizon.replan_every=8"], 8, None, 100.0),
+    ("fpt, re-plan every 8", ["horizon.replan_every=8"], 50.0, 150.0),
+    ("fpt, re-plan every step", ["horizon.replan_every=1"], 10.0, 30.0),
+    ("newton, re-plan every 8", ["horizon.solver=newton", "horizon.replan_every=8"], None, 100.0),
 )
+
+#: The real-time factors of the loops before the compiled core was C (numba), per
+#: configuration: (Python loop, compiled loop), measured on the 2-core development
+#: machine, quiet, 10 s simulated, at commit BEFORE_COMMIT.
+BEFORE = {"fpt, re-plan every 8": ("37-41x", "145.9x"),
+          "fpt, re-plan every step": ("6.5x", "21.6x"),
+          "newton, re-plan every 8": ("41.7x", "355.1x")}
+BEFORE_COMMIT = "f85246a"
+
+#: The ratio Python-loop overhead / bare FMPy loop that passes.
+OVERHEAD_TARGET = 1.5
+
+
+@contextlib.contextmanager
+def loop_cpu_clock():
+    """Yield a dict that gets, for each run made inside, the thread CPU time of its
+    loop (key "cpu", s; NaN if the master did not mark its loop). cosim.master
+    pauses the garbage collector right before its loop's clock starts and resumes it
+    right after the loop; a stand-in for its ``gc`` reads the CPU clock at both."""
+    import cosim.master as master
+
+    real = master.gc
+    seen: dict = {"cpu": float("nan")}
+
+    class Marks:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def disable(self):
+            seen["start"] = time.thread_time()
+            real.disable()
+
+        def enable(self):
+            real.enable()
+            if "start" in seen:
+                seen["cpu"] = time.thread_time() - seen.pop("start")
+
+    master.gc = Marks()
+    try:
+        yield seen
+    finally:
+        master.gc = real
+
+
+def timed_run(overrides: list[str]) -> dict:
+    """One run: its status, real-time factors (by the loop's wall and CPU time) and
+    per-step overhead excluding the controller (s)."""
+    with loop_cpu_clock() as clock:
+        r = run(load_scenario(None, overrides))
+    m = r.summary
+    n = m["n_steps"]
+    return {"status": r.status, "rtf": m["real_time_factor"],
+            "rtf_cpu": n * r.scenario.timing.dt / clock["cpu"] if clock["cpu"] > 0 else
+            float("nan"),
+            "per_step": m["wall_time"] / n,
+            "overhead": (m["wall_time"] - float(r.steps["controller_time"].sum())) / n,
+            "controller_median": m["controller_time_median"],
+            "controller_p99": m["controller_time_p99"], "misses": m["deadline_misses"],
+            "n_steps": n, "psi": np.asarray(r.horizons["psi"], dtype=float)}
 
 
 def bare_fmpy_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
@@ -129,84 +201,136 @@ def plant_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
     return per
 
 
-def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> float:
-    """Seconds per step of the same four FMI calls made from compiled code, through
-    the function pointers the compiled loop uses: the FMU alone."""
-    import numba
-    import numpy as np
-
-    from cosim.compiled_loop import _function_pointers
-
-    @numba.njit
-    def loop(set2, get2, step2, set3, get3, step3, fmi3, comp, vrs, bufs, flags, n, dt):
-        vr = np.int64(vrs.ctypes.data)
-        b = np.int64(bufs.ctypes.data)
-        f = np.int64(flags.ctypes.data)
-        bad = 0
-        for k in range(n):
-            bufs[0] = 1.0
-            if fmi3:
-                bad += set3(comp, vr, 1, b, 1) + get3(comp, vr + 4, 1, b + 8, 1)
-                bad += step3(comp, k * dt, dt, True, f, f + 1, f + 2, b + 32)
-                bad += get3(comp, vr + 8, 2, b + 16, 2)
-            else:
-                bad += set2(comp, vr, 1, b) + get2(comp, vr + 4, 1, b + 8)
-                bad += step2(comp, k * dt, dt, 1) + get2(comp, vr + 8, 2, b + 16)
-        return bad
-
+def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds per step of the same four FMI calls made from C, through
+    the addresses the compiled loop uses (``FMUPlant.step_calls``): the FMU alone."""
     p = FMUPlant(fmu_path)
-    p.reset(0.0)
-    c = p.step_calls()
-    args = (*_function_pointers(c), c.fmi3, c.component,
-            np.array([c.u_vr, c.a_vr, *c.out_vrs], dtype=np.uint32), np.zeros(5),
-            np.zeros(3, dtype=np.bool_))
-    loop(*args, 0, dt)          # compile (no step)
-    t0 = time.perf_counter()
-    bad = loop(*args, n_steps, dt)
-    per = (time.perf_counter() - t0) / n_steps
-    p.close()
-    return per if bad == 0 else float("nan")
+    try:
+        p.reset(0.0)
+        return _native.fmu_calls(p, n_steps, dt)
+    finally:
+        p.close()
 
 
-def solver_alone(base: list[str], overrides: list[str], repeats: int) -> float:
-    """Median seconds per horizon of the solver's kernel alone (and the plan's
-    residuals and Psi), called through the compiled loop's adapter on the horizons of the run (inputs from the Python loop's
-    own chain of horizons, prepared before the clock)."""
-    import numpy as np
+def solver_alone(overrides: list[str], repeats: int, psi=None) -> dict:
+    """The solver alone on the horizons of the run: ``fptc_solve`` timed in C on each
+    (inputs from the run's chain of horizons, prepared before the clock), each horizon's
+    fastest of ``repeats``. ``total`` is their sum (s), ``median`` per horizon (s),
+    ``horizons`` their number; ``same`` whether the chain's Psi equals ``psi`` (the
+    run's horizons, bit for bit) where given."""
+    from cosim.master import make_controller, make_nominal
+    from fpt_controller import SOLVERS
 
-    from cosim.compiled_loop import _solve, kernel_arguments
-    from cosim.master import make_nominal
-    from cosim.scenario import resolve_model
-    from fpt_controller import SOLVERS, HorizonProblem, initial_guess, warm_start
-
-    s = load_scenario(None, base + overrides)
-    h = s.horizon
-    problem = HorizonProblem(resolve_model(s.models.approx, "approx"), G=h.G, dt=s.timing.dt,
-                             a_x=h.a_x, alpha_x=h.alpha_x, a_u=h.a_u, alpha_u=h.alpha_u,
-                             b_u=h.b_u, terminal_weight=h.terminal_weight)
+    s = load_scenario(None, overrides)
+    h, dt = s.horizon, s.timing.dt
+    _model, problem, _tracker = make_controller(s)
     solver = SOLVERS[h.solver](s.solver_options())
-    nominal = make_nominal(s, s.n_steps + h.G).positions
-    R, G = h.replan_every, h.G
-    inputs, prev, x1, x2 = [], None, 0.0, 0.0
-    for k in range(0, min(s.n_steps, 400 * R), R):        # up to 400 horizons
-        X0 = initial_guess(problem, x1, x2) if prev is None else warm_start(problem, prev, x1, x2)
-        inputs.append((x1, x2, np.ascontiguousarray(nominal[k:k + G]), X0))
-        prev = solver.solve(problem, x1, x2, nominal[k:k + G], X0)
-        x1, x2 = float(prev.x[R]), float(prev.x[R + 1])
-    args = kernel_arguments(solver, problem, X0.size)
-    hist, xhist = np.empty(solver.history_length), np.empty((1, 1))
-    res = np.empty(problem.m)
-    X = np.empty(X0.size)
-    best = []
-    for _ in range(repeats):
-        times = []
-        for x1, x2, xn, X0 in inputs:
-            X[:] = X0
-            t0 = time.perf_counter()
-            _solve(args[0], X, x1, x2, xn, args[3], *args[1:3], *args[4:], hist, xhist, res)
-            times.append(time.perf_counter() - t0)
-        best.append(float(np.median(times)))
-    return min(best)
+    positions = make_nominal(s, s.n_steps + h.G).positions
+    R = h.replan_every
+    n = -(-s.n_steps // R)
+    results: list = []
+    horizons = _native.chained_horizons(problem, solver, positions, R, n, s.plant.x0,
+                                        s.plant.x0 + dt * s.plant.v0, h.warm_shift, results)
+    runs = [_native.solve_times(solver, problem, horizons) for _ in range(repeats)]
+    cpu = np.min([r["cpu"] for r in runs], axis=0)
+    wall = np.min([r["wall"] for r in runs], axis=0)
+    chain_psi = np.array([r.psi for r in results])
+    return {"total": float(wall.sum()), "total_cpu": float(cpu.sum()),
+            "median": float(np.median(wall)), "horizons": n,
+            "same": None if psi is None else bool(np.array_equal(chain_psi, psi))}
+
+
+def measure(fmu: Path, t_end: float, repeats: int, log=print) -> dict:
+    """Every figure of the benchmark (see the module's docstring)."""
+    base = ["plant.fmu=" + str(fmu), f"timing.t_end={t_end}", "output.progress=off"]
+    for loop in ("python", "compiled"):   # first: the core and the FMU built or loaded
+        for solver in ("fpt", "newton"):
+            run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}",
+                                            f"horizon.solver={solver}"]))
+    configs = []
+    for label, overrides, target_py, target_c in CONFIGS:
+        runs: dict[str, list[dict]] = {"python": [], "compiled": []}
+        for _ in range(repeats):
+            for loop in runs:                      # alternately: the same load for both
+                runs[loop].append(timed_run(base + overrides + [f"master.loop={loop}"]))
+        solve = solver_alone(base + overrides, repeats, runs["compiled"][0]["psi"])
+        configs.append({"label": label, "overrides": overrides, "runs": runs, "solve": solve,
+                        "target": {"python": target_py, "compiled": target_c},
+                        "R": int(load_scenario(None, base + overrides).horizon.replan_every)})
+        log(f"  {label}: done")
+    n = int(round(t_end / 1e-3))
+    fmu_c = [compiled_fmu_loop(fmu, n) for _ in range(repeats)]
+    return {"configs": configs, "t_end": t_end, "repeats": repeats,
+            "bare": statistics.median(bare_fmpy_loop(fmu, n) for _ in range(repeats)),
+            "plant": statistics.median(plant_loop(fmu, n) for _ in range(repeats)),
+            "raw": statistics.median(raw_ctypes_loop(fmu, n) for _ in range(repeats)),
+            "fmu_c": statistics.median(w for w, _ in fmu_c),
+            "fmu_c_cpu": statistics.median(c for _, c in fmu_c)}
+
+
+def summarise(m: dict) -> list[dict]:
+    """Per configuration: the medians of both loops, the floor and the overhead ratio."""
+    out = []
+    for c in m["configs"]:
+        loops = {}
+        for loop, rs in c["runs"].items():
+            loops[loop] = {key: statistics.median(r[key] for r in rs)
+                           for key in ("rtf", "rtf_cpu", "per_step", "overhead",
+                                       "controller_median", "controller_p99", "misses")}
+            loops[loop]["all"] = sorted(r["rtf"] for r in rs)
+            loops[loop]["statuses"] = sorted({r["status"] for r in rs})
+        n = c["runs"]["compiled"][0]["n_steps"]
+        solve = c["solve"]
+        floor = m["fmu_c"] + solve["total"] / n
+        floor_cpu = m["fmu_c_cpu"] + solve["total_cpu"] / n
+        out.append({"label": c["label"], "target": c["target"], "loops": loops, "R": c["R"],
+                    "solve": solve, "floor": floor, "floor_cpu": floor_cpu,
+                    "floor_rtf": 1e-3 / floor, "floor_rtf_cpu": 1e-3 / floor_cpu,
+                    "of_floor": loops["compiled"]["per_step"] / floor,
+                    "overhead_ratio": loops["python"]["overhead"] / m["bare"]})
+    return out
+
+
+def report(m: dict, log=print) -> list[dict]:
+    """Print the whole benchmark; return :func:`summarise`'s figures."""
+    table = summarise(m)
+    log(f"{m['t_end']:g} s simulated at dt = 1 ms; medians of {m['repeats']} repeats per loop; "
+        f"load average {os.getloadavg()[0]:.2f}")
+    for c in table:
+        log(f"\n{c['label']}:")
+        for loop in ("python", "compiled"):
+            x, target = c["loops"][loop], c["target"][loop]
+            verdict = "" if target is None else \
+                f" (target >= {target:g}x: {'met' if x['rtf'] >= target else 'MISSED'})"
+            log(f"  {loop:8s} loop: real-time factor {x['rtf']:.1f}x{verdict}, by CPU time "
+                f"{x['rtf_cpu']:.1f}x; repeats {', '.join(f'{v:.1f}x' for v in x['all'])}; "
+                f"statuses {x['statuses']}; before ({BEFORE_COMMIT}, numba) "
+                f"{BEFORE[c['label']][loop == 'compiled']}")
+            log(f"    controller per step: median {1e6 * x['controller_median']:.2f} us, p99 "
+                f"{1e6 * x['controller_p99']:.1f} us; deadline misses {x['misses']:.0f}; "
+                f"overhead excluding the controller {1e6 * x['overhead']:.2f} us/step")
+        ratio = c["loops"]["compiled"]["rtf"] / c["loops"]["python"]["rtf"]
+        log(f"  compiled / python real-time factor: {ratio:.1f}x")
+    log(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * m['bare']:.2f} us/step")
+    log(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * m['plant']:.2f} "
+        "us/step")
+    log(f"raw ctypes, the four calls only (FMI 2): {1e6 * m['raw']:.2f} us/step")
+    log(f"the four calls from C (the FMU alone): {1e6 * m['fmu_c']:.2f} us/step (CPU "
+        f"{1e6 * m['fmu_c_cpu']:.2f})")
+    for c in table:
+        log(f"Python-loop overhead / bare FMPy loop, {c['label']}: {c['overhead_ratio']:.2f} "
+            f"(target <= {OVERHEAD_TARGET:g}: "
+            f"{'met' if c['overhead_ratio'] <= OVERHEAD_TARGET else 'MISSED'})")
+    log("\nfloor of a compiled loop (FMU alone + solver alone / R) and the compiled loop:")
+    for c in table:
+        s = c["solve"]
+        same = {True: "the run's own", False: "NOT the run's (Psi differs)", None: "?"}[s["same"]]
+        log(f"  {c['label']}: solver alone median {1e6 * s['median']:.1f} us/horizon over "
+            f"{s['horizons']} horizons ({same}); floor {1e6 * c['floor']:.2f} us/step = "
+            f"{c['floor_rtf']:.0f}x real time (by CPU time {c['floor_rtf_cpu']:.0f}x); compiled "
+            f"loop {1e6 * c['loops']['compiled']['per_step']:.2f} us/step, {c['of_floor']:.2f} "
+            "x the floor")
+    return table
 
 
 def main() -> int:
@@ -214,8 +338,8 @@ def main() -> int:
     ap.add_argument("--t-end", type=float, default=10.0)
     ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
     ap.add_argument("--fmu", help="plant FMU (default: build the van der Pol FMU)")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="runs per configuration; the fastest is reported (default 3)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="runs per configuration and loop; medians are reported (default 5)")
     args = ap.parse_args()
     if args.fmu:
         fmu = Path(args.fmu)
@@ -223,99 +347,41 @@ def main() -> int:
         import plant_fmu
 
         fmu = Path(plant_fmu.build(args.fmi))
-    bench(fmu, args.t_end, args.repeats)
+    print(f"FMU {fmu}")
+    report(measure(fmu, args.t_end, args.repeats))
     return 0
 
 
 def rows(quick: bool = False) -> list:
     """The figures of ``python -m benchmarks``: each configuration's real-time factor in
-    the compiled loop against the Python loop (same process, alternating), and the floor."""
+    both loops (the compiled loop against the Python loop, same process, alternating),
+    the Python loop's overhead against a bare FMPy loop, and the floor."""
     import plant_fmu
     from _table import Row
 
+    m = measure(Path(plant_fmu.build(2)), 2.0 if quick else 10.0, 3 if quick else 5)
     out = []
-    for r in bench(Path(plant_fmu.build(2)), 2.0 if quick else 10.0, 2 if quick else 3):
-        out.append(Row(f"{r['label']}: compiled loop", r["compiled"], "x real time",
-                       target=r["target"], goal=">=", baseline=r["python"],
-                       baseline_name="Python loop", on="value"))
-        out.append(Row(f"{r['label']}: floor (FMU alone + solver kernel / R)", r["floor"],
-                       "x real time", note=f"compiled loop at {r['of_floor']:.2f} x the floor's "
-                       "time per step"))
+    for c in report(m):
+        py, comp = c["loops"]["python"], c["loops"]["compiled"]
+        before_py, before_c = BEFORE[c["label"]]
+        out.append(Row(f"{c['label']}: compiled loop", comp["rtf"], "x real time",
+                       target=c["target"]["compiled"], goal=">=", baseline=py["rtf"],
+                       baseline_name="Python loop", on="value", cpu=comp["rtf_cpu"],
+                       before=f"{before_c} ({BEFORE_COMMIT}, 10 s)"))
+        if c["target"]["python"] is not None:
+            out.append(Row(f"{c['label']}: Python loop", py["rtf"], "x real time",
+                           target=c["target"]["python"], goal=">=", on="value",
+                           cpu=py["rtf_cpu"], before=f"{before_py} ({BEFORE_COMMIT}, 10 s)"))
+        out.append(Row(f"{c['label']}: Python-loop overhead excl. controller",
+                       py["overhead"] * 1e6, "us/step", target=OVERHEAD_TARGET,
+                       baseline=m["bare"] * 1e6, baseline_name="bare FMPy loop"))
+        out.append(Row(f"{c['label']}: floor (FMU from C + solver alone / R)", c["floor_rtf"],
+                       "x real time", cpu=c["floor_rtf_cpu"],
+                       note=f"compiled loop at {c['of_floor']:.2f} x the floor's time per step"))
+    out.append(Row("the FMU's four calls per step from C", m["fmu_c"] * 1e6, "us/step",
+                   cpu=m["fmu_c_cpu"] * 1e6, baseline=m["bare"] * 1e6,
+                   baseline_name="bare FMPy loop"))
     return out
-
-
-def bench(fmu: Path, t_end: float, repeats: int) -> list[dict]:
-    """Print the whole benchmark; return per configuration the real-time factors of both
-    loops, the compiled loop's target and the floor."""
-    print(f"FMU {fmu} ; {t_end:g} s simulated at dt = 1 ms")
-    base = ["plant.fmu=" + str(fmu), f"timing.t_end={t_end}", "output.progress=off"]
-
-    # warm-up (JIT compilation of the controller's kernels and of the compiled loop)
-    for loop in ("python", "compiled"):
-        run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}"]))
-        run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}",
-                                        "horizon.solver=newton"]))
-
-    rows = []
-    for label, overrides, R, target_py, target_c in CONFIGS:
-        runs = {"python": [], "compiled": []}
-        for _ in range(repeats):
-            for loop in runs:                      # alternately: the same load for both
-                runs[loop].append(run(load_scenario(None, base + overrides
-                                                    + [f"master.loop={loop}"])))
-        print(f"\n{label}:")
-        best = {}
-        for loop, target in (("python", target_py), ("compiled", target_c)):
-            rs = sorted(runs[loop], key=lambda r: r.summary["wall_time"])
-            r = best[loop] = rs[0]  # the least disturbed of the repeats
-            m = r.summary
-            n = m["n_steps"]
-            overhead = (m["wall_time"] - float(r.steps["controller_time"].sum())) / n
-            rtfs = ", ".join(f"{x.summary['real_time_factor']:.1f}x" for x in rs)
-            verdict = "" if target is None else \
-                f" (target >= {target:g}x: {'met' if m['real_time_factor'] >= target else 'MISSED'})"
-            print(f"  {loop:8s} loop: status {r.status}, wall {m['wall_time']:.3f} s, real-time "
-                  f"factor {m['real_time_factor']:.1f}x{verdict}; all repeats: {rtfs}")
-            print(f"    controller per step: median {1e6 * m['controller_time_median']:.2f} us, "
-                  f"p99 {1e6 * m['controller_time_p99']:.1f} us, max "
-                  f"{1e6 * m['controller_time_max']:.1f} us; deadline misses "
-                  f"{m['deadline_misses']} of {n}; solve median {1e6 * m['solve_time_median']:.1f} "
-                  f"us; overhead excluding the controller {1e6 * overhead:.2f} us/step")
-            if loop == "python":
-                python_overhead = overhead
-        ratio = best["compiled"].summary["real_time_factor"] / \
-            best["python"].summary["real_time_factor"]
-        print(f"  compiled / python real-time factor: {ratio:.1f}x")
-        rows.append((label, python_overhead, R, overrides, best, target_c))
-
-    n = int(round(t_end / 1e-3))
-    bare = min(bare_fmpy_loop(fmu, n) for _ in range(repeats))
-    plant = min(plant_loop(fmu, n) for _ in range(repeats))
-    raw = min(raw_ctypes_loop(fmu, n) for _ in range(repeats))
-    fmu_alone = min(compiled_fmu_loop(fmu, n) for _ in range(repeats))
-
-    print(f"\nbare FMPy loop (setReal, getReal, doStep, getReal): {1e6 * bare:.2f} us/step")
-    print(f"FMUPlant alone (same four calls, preallocated, bound ctypes): {1e6 * plant:.2f} us/step")
-    print(f"raw ctypes, the four calls only (FMI 2): {1e6 * raw:.2f} us/step")
-    print(f"the four calls from compiled code (the FMU alone): {1e6 * fmu_alone:.2f} us/step")
-    for label, overhead, *_ in rows:
-        ratio = overhead / bare
-        print(f"Python-loop overhead / bare FMPy loop, {label}: {ratio:.2f} "
-              f"(target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
-    print("\nfloor of a compiled loop (FMU alone + solver kernel alone / R) and the compiled loop:")
-    results = []
-    for label, _, R, overrides, best, target in rows:
-        r = best["compiled"]
-        solve = solver_alone(base, overrides, repeats)
-        floor = fmu_alone + solve / R
-        per = r.summary["wall_time"] / r.summary["n_steps"]
-        print(f"  {label}: solver alone {1e6 * solve:.1f} us/horizon, floor {1e6 * floor:.2f} "
-              f"us/step = {1e-3 / floor:.0f}x real time; compiled loop {1e6 * per:.2f} us/step = "
-              f"{r.summary['real_time_factor']:.0f}x, {per / floor:.2f} x the floor")
-        results.append({"label": label, "python": best["python"].summary["real_time_factor"],
-                        "compiled": r.summary["real_time_factor"], "target": target,
-                        "floor": 1e-3 / floor, "of_floor": per / floor})
-    return results
 
 
 if __name__ == "__main__":

@@ -254,7 +254,8 @@ def measure_plant(version: int, steps: int, repeats: int) -> dict[str, float]:
     plants = {name: FMUPlant(path, **kw) for name, kw in PLANT_PATHS.items()}
     samples: dict[str, list[float]] = {k: [] for k in plants}
     try:
-        for name, p in plants.items():  # outside the timing: numba's first call loads its cache
+        for name, p in plants.items():  # outside the timing: the first step builds or loads
+            # the Model Exchange integrator
             p.reset(0.0)
             p.set_input(300.0)
             p.step(0.0, DT)

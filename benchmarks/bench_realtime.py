@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--fmi", type=int, default=2)
     a = ap.parse_args()
-    paced_run(0.01, a.factor, a.fmi, Pacer.SPIN)  # builds the FMU, compiles the kernels
+    paced_run(0.01, a.factor, a.fmi, Pacer.SPIN)  # builds or loads the FMU and the core
     schedule = a.t_end / a.factor
     print(f"paper scenario, {a.t_end:g} s simulated at {a.factor:g}x real time: schedule "
           f"{schedule:.3f} s; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")

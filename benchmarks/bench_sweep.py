@@ -164,7 +164,7 @@ def measure_all(runs: int, t_end: float, repeat: int, *, summary_only: bool = Fa
             f"{repeat} [best]; load average before: "
             f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
-        # first: builds the FMU, fills the controller's compile cache, starts the
+        # first: builds or loads the FMU and the compiled core, starts the
         # local pool's fork server (which a sweep command does once)
         (tmp / "w").mkdir()
         t = time.perf_counter()
