@@ -27,9 +27,11 @@ For the paper scenario over ``--t-end`` simulated seconds against the plant FMU
    loop (target <= 1.5);
 4. the floor of a compiled loop on this machine: the four FMI calls made from C
    (the FMU alone, per step) plus the solver alone per horizon (``fptc_solve``
-   timed in C on the run's own horizons, each horizon's fastest of the repeats,
-   ``benchmarks/_solves.c``) divided by the re-planning interval; and how close
-   the compiled loop comes to it.
+   timed in C on the run's own horizons, ``benchmarks/_solves.c``; checked to be
+   the run's by their Psi, bit for bit; each horizon's fastest of the repeats)
+   divided by the re-planning interval, by wall and by CPU time; and how close
+   the compiled loop comes to it. Each repeat runs both loops, the solver alone
+   and the FMU's calls in turn.
 """
 
 from __future__ import annotations
@@ -113,7 +115,7 @@ def timed_run(overrides: list[str]) -> dict:
     return {"status": r.status, "rtf": m["real_time_factor"],
             "rtf_cpu": n * r.scenario.timing.dt / clock["cpu"] if clock["cpu"] > 0 else
             float("nan"),
-            "per_step": m["wall_time"] / n,
+            "per_step": m["wall_time"] / n, "per_step_cpu": clock["cpu"] / n,
             "overhead": (m["wall_time"] - float(r.steps["controller_time"].sum())) / n,
             "controller_median": m["controller_time_median"],
             "controller_p99": m["controller_time_p99"], "misses": m["deadline_misses"],
@@ -212,81 +214,89 @@ def compiled_fmu_loop(fmu_path: Path, n_steps: int, dt: float = 1e-3) -> tuple[f
         p.close()
 
 
-def solver_alone(overrides: list[str], repeats: int, psi=None) -> dict:
-    """The solver alone on the horizons of the run: ``fptc_solve`` timed in C on each
-    (inputs from the run's chain of horizons, prepared before the clock), each horizon's
-    fastest of ``repeats``. ``total`` is their sum (s), ``median`` per horizon (s),
-    ``horizons`` their number; ``same`` whether the chain's Psi equals ``psi`` (the
-    run's horizons, bit for bit) where given."""
-    from cosim.master import make_controller, make_nominal
-    from fpt_controller import SOLVERS
+class SolverAlone:
+    """The solver alone on the horizons of a run: the run's chain of horizons (inputs
+    prepared before any clock, through ``solver.solve``), then :meth:`time` solves each
+    once with ``fptc_solve`` timed in C."""
 
-    s = load_scenario(None, overrides)
-    h, dt = s.horizon, s.timing.dt
-    _model, problem, _tracker = make_controller(s)
-    solver = SOLVERS[h.solver](s.solver_options())
-    positions = make_nominal(s, s.n_steps + h.G).positions
-    R = h.replan_every
-    n = -(-s.n_steps // R)
-    results: list = []
-    horizons = _native.chained_horizons(problem, solver, positions, R, n, s.plant.x0,
-                                        s.plant.x0 + dt * s.plant.v0, h.warm_shift, results)
-    runs = [_native.solve_times(solver, problem, horizons) for _ in range(repeats)]
-    cpu = np.min([r["cpu"] for r in runs], axis=0)
-    wall = np.min([r["wall"] for r in runs], axis=0)
-    chain_psi = np.array([r.psi for r in results])
-    return {"total": float(wall.sum()), "total_cpu": float(cpu.sum()),
-            "median": float(np.median(wall)), "horizons": n,
-            "same": None if psi is None else bool(np.array_equal(chain_psi, psi))}
+    def __init__(self, overrides: list[str]) -> None:
+        from cosim.master import make_controller, make_nominal
+        from fpt_controller import SOLVERS
+
+        s = load_scenario(None, overrides)
+        h, dt = s.horizon, s.timing.dt
+        _model, self.problem, _tracker = make_controller(s)
+        self.solver = SOLVERS[h.solver](s.solver_options())
+        positions = make_nominal(s, s.n_steps + h.G).positions
+        self.n_steps, R = s.n_steps, h.replan_every
+        results: list = []
+        self.horizons = _native.chained_horizons(
+            self.problem, self.solver, positions, R, -(-s.n_steps // R), s.plant.x0,
+            s.plant.x0 + dt * s.plant.v0, h.warm_shift, results)
+        self.psi = np.array([r.psi for r in results])
+
+    def time(self) -> dict:
+        """One pass: per horizon ``wall`` and ``cpu`` (s)."""
+        return _native.solve_times(self.solver, self.problem, self.horizons)
 
 
 def measure(fmu: Path, t_end: float, repeats: int, log=print) -> dict:
-    """Every figure of the benchmark (see the module's docstring)."""
+    """Every figure of the benchmark (see the module's docstring). Each repeat of a
+    configuration runs the Python loop, the compiled loop, the solver alone and the
+    FMU's calls from C in turn."""
     base = ["plant.fmu=" + str(fmu), f"timing.t_end={t_end}", "output.progress=off"]
     for loop in ("python", "compiled"):   # first: the core and the FMU built or loaded
         for solver in ("fpt", "newton"):
             run(load_scenario(None, base + ["timing.t_end=0.05", f"master.loop={loop}",
                                             f"horizon.solver={solver}"]))
+    n = int(round(t_end / 1e-3))
     configs = []
     for label, overrides, target_py, target_c in CONFIGS:
+        alone = SolverAlone(base + overrides)
         runs: dict[str, list[dict]] = {"python": [], "compiled": []}
+        solves, fmu_c = [], []
         for _ in range(repeats):
-            for loop in runs:                      # alternately: the same load for both
+            for loop in runs:
                 runs[loop].append(timed_run(base + overrides + [f"master.loop={loop}"]))
-        solve = solver_alone(base + overrides, repeats, runs["compiled"][0]["psi"])
-        configs.append({"label": label, "overrides": overrides, "runs": runs, "solve": solve,
+            solves.append(alone.time())
+            fmu_c.append(compiled_fmu_loop(fmu, n))
+        configs.append({"label": label, "runs": runs, "solves": solves, "fmu_c": fmu_c,
                         "target": {"python": target_py, "compiled": target_c},
-                        "R": int(load_scenario(None, base + overrides).horizon.replan_every)})
+                        "same": bool(np.array_equal(alone.psi, runs["compiled"][0]["psi"]))})
         log(f"  {label}: done")
-    n = int(round(t_end / 1e-3))
-    fmu_c = [compiled_fmu_loop(fmu, n) for _ in range(repeats)]
     return {"configs": configs, "t_end": t_end, "repeats": repeats,
             "bare": statistics.median(bare_fmpy_loop(fmu, n) for _ in range(repeats)),
             "plant": statistics.median(plant_loop(fmu, n) for _ in range(repeats)),
             "raw": statistics.median(raw_ctypes_loop(fmu, n) for _ in range(repeats)),
-            "fmu_c": statistics.median(w for w, _ in fmu_c),
-            "fmu_c_cpu": statistics.median(c for _, c in fmu_c)}
+            "fmu_c": statistics.median(w for c in configs for w, _ in c["fmu_c"]),
+            "fmu_c_cpu": statistics.median(u for c in configs for _, u in c["fmu_c"])}
 
 
 def summarise(m: dict) -> list[dict]:
-    """Per configuration: the medians of both loops, the floor and the overhead ratio."""
+    """Per configuration: the medians of both loops; the floor, the FMU's calls from C
+    per step (median of the repeats) + the solver alone summed over the run's horizons
+    (each horizon's fastest of the repeats) / the steps, by wall and by CPU time; the
+    compiled loop against it; the overhead ratio."""
     out = []
     for c in m["configs"]:
         loops = {}
         for loop, rs in c["runs"].items():
             loops[loop] = {key: statistics.median(r[key] for r in rs)
-                           for key in ("rtf", "rtf_cpu", "per_step", "overhead",
+                           for key in ("rtf", "rtf_cpu", "per_step", "per_step_cpu", "overhead",
                                        "controller_median", "controller_p99", "misses")}
             loops[loop]["all"] = sorted(r["rtf"] for r in rs)
             loops[loop]["statuses"] = sorted({r["status"] for r in rs})
         n = c["runs"]["compiled"][0]["n_steps"]
-        solve = c["solve"]
-        floor = m["fmu_c"] + solve["total"] / n
-        floor_cpu = m["fmu_c_cpu"] + solve["total_cpu"] / n
-        out.append({"label": c["label"], "target": c["target"], "loops": loops, "R": c["R"],
-                    "solve": solve, "floor": floor, "floor_cpu": floor_cpu,
+        wall = np.min([s["wall"] for s in c["solves"]], axis=0)    # each horizon's fastest
+        cpu = np.min([s["cpu"] for s in c["solves"]], axis=0)
+        floor = statistics.median(w for w, _ in c["fmu_c"]) + wall.sum() / n
+        floor_cpu = statistics.median(u for _, u in c["fmu_c"]) + cpu.sum() / n
+        out.append({"label": c["label"], "target": c["target"], "loops": loops,
+                    "solve_median": float(np.median(wall)), "horizons": wall.size,
+                    "same": c["same"], "floor": floor, "floor_cpu": floor_cpu,
                     "floor_rtf": 1e-3 / floor, "floor_rtf_cpu": 1e-3 / floor_cpu,
                     "of_floor": loops["compiled"]["per_step"] / floor,
+                    "of_floor_cpu": loops["compiled"]["per_step_cpu"] / floor_cpu,
                     "overhead_ratio": loops["python"]["overhead"] / m["bare"]})
     return out
 
@@ -323,13 +333,12 @@ def report(m: dict, log=print) -> list[dict]:
             f"{'met' if c['overhead_ratio'] <= OVERHEAD_TARGET else 'MISSED'})")
     log("\nfloor of a compiled loop (FMU alone + solver alone / R) and the compiled loop:")
     for c in table:
-        s = c["solve"]
-        same = {True: "the run's own", False: "NOT the run's (Psi differs)", None: "?"}[s["same"]]
-        log(f"  {c['label']}: solver alone median {1e6 * s['median']:.1f} us/horizon over "
-            f"{s['horizons']} horizons ({same}); floor {1e6 * c['floor']:.2f} us/step = "
+        same = "the run's own" if c["same"] else "NOT the run's (Psi differs)"
+        log(f"  {c['label']}: solver alone median {1e6 * c['solve_median']:.1f} us/horizon over "
+            f"{c['horizons']} horizons ({same}); floor {1e6 * c['floor']:.2f} us/step = "
             f"{c['floor_rtf']:.0f}x real time (by CPU time {c['floor_rtf_cpu']:.0f}x); compiled "
             f"loop {1e6 * c['loops']['compiled']['per_step']:.2f} us/step, {c['of_floor']:.2f} "
-            "x the floor")
+            f"x the floor (by CPU time {c['of_floor_cpu']:.2f} x)")
     return table
 
 
@@ -377,7 +386,8 @@ def rows(quick: bool = False) -> list:
                        baseline=m["bare"] * 1e6, baseline_name="bare FMPy loop"))
         out.append(Row(f"{c['label']}: floor (FMU from C + solver alone / R)", c["floor_rtf"],
                        "x real time", cpu=c["floor_rtf_cpu"],
-                       note=f"compiled loop at {c['of_floor']:.2f} x the floor's time per step"))
+                       note=f"compiled loop at {c['of_floor']:.2f} x the floor's time per step "
+                       f"(by CPU time {c['of_floor_cpu']:.2f} x)"))
     out.append(Row("the FMU's four calls per step from C", m["fmu_c"] * 1e6, "us/step",
                    cpu=m["fmu_c_cpu"] * 1e6, baseline=m["bare"] * 1e6,
                    baseline_name="bare FMPy loop"))
