@@ -377,17 +377,16 @@ def rows(quick: bool = False) -> list:
                        target=c["target"]["compiled"], goal=">=", baseline=py["rtf"],
                        baseline_name="Python loop", on="value", cpu=comp["rtf_cpu"],
                        before=f"{before_c} ({BEFORE_COMMIT}, 10 s)"))
-        if c["target"]["python"] is not None:
-            out.append(Row(f"{c['label']}: Python loop", py["rtf"], "x real time",
-                           target=c["target"]["python"], goal=">=", on="value",
-                           cpu=py["rtf_cpu"], before=f"{before_py} ({BEFORE_COMMIT}, 10 s)"))
+        out.append(Row(f"{c['label']}: Python loop", py["rtf"], "x real time",
+                       target=c["target"]["python"], goal=">=", on="value",
+                       cpu=py["rtf_cpu"], before=f"{before_py} ({BEFORE_COMMIT}, 10 s)"))
         out.append(Row(f"{c['label']}: Python-loop overhead excl. controller",
                        py["overhead"] * 1e6, "us/step", target=OVERHEAD_TARGET,
                        baseline=m["bare"] * 1e6, baseline_name="bare FMPy loop"))
         out.append(Row(f"{c['label']}: floor (FMU from C + solver alone / R)", c["floor_rtf"],
-                       "x real time", cpu=c["floor_rtf_cpu"],
-                       note=f"compiled loop at {c['of_floor']:.2f} x the floor's time per step "
-                       f"(by CPU time {c['of_floor_cpu']:.2f} x)"))
+                       "x real time", cpu=c["floor_rtf_cpu"]))
+        out.append(Row(f"{c['label']}: compiled loop's time per step / the floor's",
+                       c["of_floor"], "x", cpu=c["of_floor_cpu"]))
     out.append(Row("the FMU's four calls per step from C", m["fmu_c"] * 1e6, "us/step",
                    cpu=m["fmu_c_cpu"] * 1e6, baseline=m["bare"] * 1e6,
                    baseline_name="bare FMPy loop"))
