@@ -42,6 +42,7 @@ FptOptions = LAYOUT.struct("FptcFptOptions")
 NewtonOptions = LAYOUT.struct("FptcNewtonOptions")
 Solver = LAYOUT.struct("FptcSolver")
 Solve = LAYOUT.struct("FptcSolve")
+SolveCall = LAYOUT.struct("FptcSolveCall")
 Controller = LAYOUT.struct("FptcController")
 Memory = LAYOUT.struct("FptcMemory")
 Tick = LAYOUT.struct("FptcTick")
@@ -68,6 +69,7 @@ def library() -> ctypes.CDLL:
     for name, res, args in (
             ("fptc_work_size", i64, [i32]),
             ("fptc_solve", None, [_P, _P, i32, dbl, dbl, _P, _P, _P, _P, _P, _P, _P]),
+            ("fptc_solve_call", None, [_P, dbl, dbl]),
             ("fptc_floor", dbl, [_P, i32, dbl, dbl, _P, _P, _P]),
             ("fptc_plan_layout", None, [i32, _P]),
             ("fptc_reset", None, [_P]),

@@ -31,6 +31,9 @@ void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1,
                 const double xn[], double X[], double work[], double hist[], double xhist[],
                 double res[], FptcSolve *out);
 
+/* fptc_solve with the arguments of a call struct (Python's entry: one pointer, x1, x2). */
+void fptc_solve_call(const FptcSolveCall *c, double x1, double x2);
+
 /* The round-off floor of ||grad Psi|| at X (work: G - 2 doubles). */
 double fptc_floor(const FptcProblem *p, int32_t G, double x1, double x2, const double xn[],
                   const double X[], double work[]);

@@ -266,6 +266,12 @@ void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1,
     }
 }
 
+void fptc_solve_call(const FptcSolveCall *c, double x1, double x2)
+{
+    fptc_solve(c->problem, c->solver, c->G, x1, x2, c->xn, c->X, c->work, c->hist, c->xhist,
+               c->res, c->out);
+}
+
 double fptc_floor(const FptcProblem *p, int32_t G, double x1, double x2, const double xn[],
                   const double X[], double work[])
 {

@@ -26,6 +26,7 @@ from typing import ClassVar, Mapping
 
 import numpy as np
 
+from .. import core
 from ..layout import STATUSES as _CORE_STATUSES
 from ..models import AffineModel, VanDerPol
 from ..problem import HorizonProblem, initial_guess
@@ -174,12 +175,13 @@ class HorizonSolver:
         (:mod:`fpt_controller.core`), or None where the core cannot run them
         (then :meth:`core_refusal` says why); made once per options object by the
         subclass's ``_make_core()``."""
+        cached = self.__dict__.get("_core")
+        if cached is not None and cached[0] is self.options:
+            return cached[1]
         if self.core_refusal():
             return None
-        cached = self.__dict__.get("_core")
-        if cached is None or cached[0] is not self.options:
-            cached = self.__dict__["_core"] = (self.options, self._make_core())
-        return cached[1]
+        self.__dict__["_core"] = (self.options, self._make_core())
+        return self.__dict__["_core"][1]
 
     def core_refusal(self) -> str:
         """Why :meth:`core_solver` is None ("" when it is not); a solver with a
@@ -311,8 +313,6 @@ def _use_core(problem: HorizonProblem, backend: str, solver: "HorizonSolver") ->
     elif solver.core_solver() is None:
         why = f"options the core runs ({solver.core_refusal()})"
     else:
-        from .. import core
-
         return backend == "c" or core.ready()
     if backend == "c":
         raise ValueError(f"backend='c' needs {why}")
@@ -327,31 +327,23 @@ def _solve_in_core(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x_nom
                    eigenvalues: bool) -> HorizonResult:
     """Solve on the compiled core and turn its output into a :class:`HorizonResult`.
 
-    ``X0`` (a fresh float copy) is iterated on in place; the arrays a result keeps
-    are new for every solve, the work space is the solver's (:func:`_workspace`).
+    The solve runs in the solver's :class:`_Frame` for this horizon length (the core's
+    arguments set once); the arrays a result keeps are copies, new for every solve.
     With ``eigenvalues`` the core records every iterate and the eigenvalues of
     ``J^T J`` are those of the numpy Hessian at each (a dense symmetric eigenvalue
     problem per iterate, as on the numpy path)."""
-    from .. import core
-
-    lib = core.library()
-    G, m = problem.G, problem.m
-    X = X0
-    hist = np.empty(solver.history_length)
-    xhist = np.empty((hist.size, X.size)) if eigenvalues else None
-    res = np.empty(m)
-    xn = np.ascontiguousarray(x_nom, dtype=float)
-    work = _workspace(solver, G, lambda: np.empty(lib.fptc_work_size(G)))
-    out = core.Solve()
-    lib.fptc_solve(ctypes.addressof(_problem_struct(solver, problem)),
-                   ctypes.addressof(solver.core_solver()), G, x1, x2, core.address(xn),
-                   core.address(X), core.address(work), core.address(hist),
-                   None if xhist is None else core.address(xhist), core.address(res),
-                   ctypes.addressof(out))
+    frame = _workspace(solver, problem.G, lambda: _Frame(solver, problem.G))
+    frame.set_problem(problem)
+    frame.X[:] = X0
+    frame.xn[:] = x_nom
+    xhist = frame.record(eigenvalues)
+    frame.solve(x1, x2)
+    out, m, G = frame.out, problem.m, problem.G
     k = out.iterations
-    message = solver.core_message(out.status, k, hist, problem, X, x1, x2, xn)
+    X, hist = frame.X.copy(), frame.hist[:k + 1].copy()
+    message = solver.core_message(out.status, k, hist, problem, X, x1, x2, frame.xn)
     emin = emax = None
-    if eigenvalues:
+    if xhist is not None:
         ext = [_jtj_extremes(problem.hessian(Xi, x1, x2, x_nom)) for Xi in xhist[:k + 1]]
         emin = np.array([e[0] for e in ext], dtype=float)
         emax = np.array([e[1] for e in ext], dtype=float)
@@ -362,28 +354,59 @@ def _solve_in_core(solver: HorizonSolver, problem: HorizonProblem, x1, x2, x_nom
     return HorizonResult(
         x=x, u=X[m:2 * m].copy(), lambda_=X[2 * m:].copy(), X=X,
         psi=(out.tracking + out.control) + out.lambda_c, cost_tracking=out.tracking,
-        cost_control=out.control, residuals=res, iterations=k, grad_norm=hist[:k + 1],
+        cost_control=out.control, residuals=frame.res.copy(), iterations=k, grad_norm=hist,
         eig_min=emin, eig_max=emax, status=core.reported_status(out.status), message=message,
         solver=solver.name, backend="c",
     )
 
 
-def _problem_struct(solver: HorizonSolver, problem: HorizonProblem):
-    """:func:`fpt_controller.core.problem_struct` of ``problem``, kept by ``solver`` for
-    the last problem it solved (a master solves one problem over and over)."""
-    last = solver.__dict__.get("_last_problem")
-    if last is not None and last[0] is problem:
-        return last[1]
-    from .. import core
+class _Frame:
+    """A solver's solves on one horizon length in the core: one block of memory (the
+    unknowns, the nominal window, the history, the residuals, the work space) and the
+    ``FptcSolveCall`` struct pointing into it, so a solve passes the core one address
+    and ``x1, x2``. The problem's struct is made when the problem changes (a master
+    solves one problem over and over), the solver's comes from its options."""
 
-    struct = core.problem_struct(problem)
-    solver.__dict__["_last_problem"] = (problem, struct)
-    return struct
+    def __init__(self, solver: HorizonSolver, G: int) -> None:
+        lib = core.library()
+        m = G - 2
+        sizes = {"X": 3 * m, "xn": G, "hist": solver.history_length, "res": m,
+                 "work": lib.fptc_work_size(G)}
+        block = np.empty(sum(sizes.values()))
+        views, start = {}, 0
+        for name, size in sizes.items():
+            views[name] = block[start:start + size]
+            start += size
+        self.X, self.xn, self.hist, self.res = (views[k] for k in ("X", "xn", "hist", "res"))
+        self.out = core.Solve()
+        self.call = core.SolveCall(G=G, out=ctypes.addressof(self.out),
+                                   **{k: core.address(v) for k, v in views.items()})
+        self._solver, self._block, self._problem, self._struct = solver, block, None, None
+        self._options = self._xhist = None
+        self._fn, self._address = lib.fptc_solve_call, ctypes.addressof(self.call)
+
+    def set_problem(self, problem: HorizonProblem) -> None:
+        """Point the call at ``problem``'s struct and at the solver's current options."""
+        if problem is not self._problem:
+            self._problem, self._struct = problem, core.problem_struct(problem)
+            self.call.problem = ctypes.addressof(self._struct)
+        if self._solver.options is not self._options:
+            self._options = self._solver.options
+            self.call.solver = ctypes.addressof(self._solver.core_solver())
+
+    def record(self, iterates: bool):
+        """Room for every iterate when ``iterates`` (returned), else none."""
+        self._xhist = np.empty((self.hist.size, self.X.size)) if iterates else None
+        self.call.xhist = None if self._xhist is None else core.address(self._xhist)
+        return self._xhist
+
+    def solve(self, x1: float, x2: float) -> None:
+        self._fn(self._address, x1, x2)
 
 
 def _workspace(solver: HorizonSolver, key, make):
-    """The solver's work space for ``key`` (a horizon length), made by ``make()`` the
-    first time.  It is reused by every later solve of that length, so one solver
+    """The solver's :class:`_Frame` for ``key`` (a horizon length), made by ``make()``
+    the first time.  It is reused by every later solve of that length, so one solver
     object serves one thread at a time."""
     spaces = solver.__dict__.setdefault("_workspaces", {})
     space = spaces.get(key)
