@@ -2,8 +2,8 @@
  * Benchmark only: a plant FMU's calls of one communication step made from C, as
  * the compiled master loop (cosim/csrc/loop.c) makes them: set the force u, get
  * the acceleration a, doStep, get the position and velocity. The functions come
- * as the addresses FMUPlant.step_calls() gives; FMI 2.0 and 3.0 prototypes as
- * the standards (and loop.c) have them. Nothing else runs between the calls, so
+ * as the addresses FMUPlant.step_calls() gives, called with the prototypes loop.c
+ * uses (cosim/csrc/fmi_calls.h). Nothing else runs between the calls, so
  * the time per step is the FMU's own plus the calls' indirection: the FMU's part
  * of the compiled loop's floor.
  */
@@ -16,14 +16,7 @@
 #include <stdint.h>
 #include <time.h>
 
-typedef int (*Set2)(void *, const uint32_t[], size_t, const double[]);
-typedef int (*Get2)(void *, const uint32_t[], size_t, double[]);
-typedef int (*Step2)(void *, double, double, int);
-typedef int (*Set3)(void *, const uint32_t[], size_t, const double[], size_t);
-typedef int (*Get3)(void *, const uint32_t[], size_t, double[], size_t);
-typedef int (*Step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
-
-enum { WARNING = 1 };
+#include "fmi_calls.h" /* cosim/csrc: the prototypes loop.c calls through */
 
 static double seconds(clockid_t clock)
 {
@@ -38,10 +31,10 @@ static int step_fmi2(void *c, void *set_real, void *get_real, void *do_step, uin
                      double t, double dt, double out[])
 {
     double a;
-    int bad = ((Set2)set_real)(c, &vr_u, 1, &u) > WARNING;
-    if (has_a) bad += ((Get2)get_real)(c, &vr_a, 1, &a) > WARNING;
-    bad += ((Step2)do_step)(c, t, dt, 1) > WARNING;
-    bad += ((Get2)get_real)(c, vr_out, n_out, out) > WARNING;
+    int bad = ((FmiSet2)set_real)(c, &vr_u, 1, &u) > FMI_WARNING;
+    if (has_a) bad += ((FmiGet2)get_real)(c, &vr_a, 1, &a) > FMI_WARNING;
+    bad += ((FmiDoStep2)do_step)(c, t, dt, 1) > FMI_WARNING;
+    bad += ((FmiGet2)get_real)(c, vr_out, n_out, out) > FMI_WARNING;
     return bad;
 }
 
@@ -51,10 +44,10 @@ static int step_fmi3(void *c, void *set_real, void *get_real, void *do_step, uin
 {
     bool event = false, terminate = false, early = false;
     double a, last_t = 0.0;
-    int bad = ((Set3)set_real)(c, &vr_u, 1, &u, 1) > WARNING;
-    if (has_a) bad += ((Get3)get_real)(c, &vr_a, 1, &a, 1) > WARNING;
-    bad += ((Step3)do_step)(c, t, dt, true, &event, &terminate, &early, &last_t) > WARNING;
-    bad += ((Get3)get_real)(c, vr_out, n_out, out, n_out) > WARNING;
+    int bad = ((FmiSet3)set_real)(c, &vr_u, 1, &u, 1) > FMI_WARNING;
+    if (has_a) bad += ((FmiGet3)get_real)(c, &vr_a, 1, &a, 1) > FMI_WARNING;
+    bad += ((FmiDoStep3)do_step)(c, t, dt, true, &event, &terminate, &early, &last_t) > FMI_WARNING;
+    bad += ((FmiGet3)get_real)(c, vr_out, n_out, out, n_out) > FMI_WARNING;
     return bad + (terminate ? 1 : 0);
 }
 

@@ -40,7 +40,10 @@ def fmu_calls_library() -> ctypes.CDLL:
     """``_fmu_calls.c`` built and loaded."""
     from plant_fmu.build import build_library
 
-    lib = ctypes.CDLL(str(build_library("bench_fmu_calls", [HERE / "_fmu_calls.c"], _out_dir())))
+    from cosim.core import CSRC_DIR
+
+    lib = ctypes.CDLL(str(build_library("bench_fmu_calls", [HERE / "_fmu_calls.c"], _out_dir(),
+                                        include_dirs=[CSRC_DIR])))
     lib.bench_fmu_calls.restype = ctypes.c_int
     lib.bench_fmu_calls.argtypes = [ctypes.c_int, _P, _P, _P, _P, _U32, _U32, ctypes.c_int, _P,
                                     _I32, _I64, _D, _D, _D, _P]

@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "cosim_layout.h"
+#include "fmi_calls.h"
 #include "fptc.h"
 
 #ifdef _WIN32
@@ -46,38 +47,30 @@ static double now(void)
 }
 #endif
 
-/* the FMI functions of a step, with the standards' prototypes */
-typedef int (*Set2)(void *, const uint32_t[], size_t, const double[]);
-typedef int (*Get2)(void *, const uint32_t[], size_t, double[]);
-typedef int (*Step2)(void *, double, double, int);
-typedef int (*Set3)(void *, const uint32_t[], size_t, const double[], size_t);
-typedef int (*Get3)(void *, const uint32_t[], size_t, double[], size_t);
-typedef int (*Step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
+/* the controller's functions (fptc.h), as the loop is given their addresses */
 typedef int (*Tick)(const FptcController *, FptcMemory *, double[], double[], const double[],
                     int64_t, double, double, double[], FptcTick *);
 typedef void (*Commit)(FptcMemory *, double);
 
-enum { OK = 0, WARNING = 1 };
-
 static int set_force(CosimLoop *L, double u)
 {
-    return L->fmi3 ? ((Set3)L->set_real)(L->component, &L->vr_u, 1, &u, 1)
-                   : ((Set2)L->set_real)(L->component, &L->vr_u, 1, &u);
+    return L->fmi3 ? ((FmiSet3)L->set_real)(L->component, &L->vr_u, 1, &u, 1)
+                   : ((FmiSet2)L->set_real)(L->component, &L->vr_u, 1, &u);
 }
 
 static int get(CosimLoop *L, const uint32_t vr[], size_t n, double out[])
 {
-    return L->fmi3 ? ((Get3)L->get_real)(L->component, vr, n, out, n)
-                   : ((Get2)L->get_real)(L->component, vr, n, out);
+    return L->fmi3 ? ((FmiGet3)L->get_real)(L->component, vr, n, out, n)
+                   : ((FmiGet2)L->get_real)(L->component, vr, n, out);
 }
 
 /* status OK or Warning: go on */
-static int ok(int status) { return status == OK || status == WARNING; }
+static int ok(int status) { return status == FMI_OK || status == FMI_WARNING; }
 
 /* a Warning is counted (the plant reports them after the run) */
 static void count(CosimLoop *L, int status)
 {
-    if (status == WARNING) L->warnings += 1;
+    if (status == FMI_WARNING) L->warnings += 1;
 }
 
 /* The end of a chunk: the next step to run is k, from the measured state x, xd. */
@@ -176,7 +169,7 @@ int cosim_chunk(CosimLoop *L, int64_t k_end)
             if (L->fmi3) {
                 bool event = false, terminate = false, early = false;
                 double last_t = 0.0;
-                status = ((Step3)L->do_step)(L->component, t, dt, true, &event, &terminate,
+                status = ((FmiDoStep3)L->do_step)(L->component, t, dt, true, &event, &terminate,
                                              &early, &last_t);
                 count(L, status);
                 if (ok(status) && terminate) {
@@ -184,7 +177,7 @@ int cosim_chunk(CosimLoop *L, int64_t k_end)
                     return stop(L, k, x, xd, COSIM_END_FMU_TERMINATED);
                 }
             } else {
-                status = ((Step2)L->do_step)(L->component, t, dt, 1);
+                status = ((FmiDoStep2)L->do_step)(L->component, t, dt, 1);
                 count(L, status);
             }
         }

@@ -26,13 +26,7 @@
 #include <stdint.h>
 
 #include "cosim_layout.h"
-
-/* the FMI 2.0 / 3.0 prototypes of the functions called */
-typedef int (*SetTime)(void *, double);
-typedef int (*SetStates)(void *, const double[], size_t);
-typedef int (*GetArray)(void *, double[], size_t);
-typedef int (*Completed2)(void *, int, int *, int *);
-typedef int (*Completed3)(void *, bool, bool *, bool *);
+#include "fmi_calls.h"
 
 /* Dormand-Prince 5(4) */
 static const double C[7] = {0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0};
@@ -52,8 +46,8 @@ static const double E[7] = {71.0 / 57600.0, 0, -71.0 / 16695.0, 71.0 / 1920.0,
 /* 0 to go on, 1 to stop (status Discard or worse, recorded) */
 static int check(CosimMe *W, int status, int fn)
 {
-    if (status == 0) return 0;
-    if (status == 1) {
+    if (status == FMI_OK) return 0;
+    if (status == FMI_WARNING) {
         W->warnings += 1;
         return 0;
     }
@@ -66,21 +60,21 @@ static int check(CosimMe *W, int status, int fn)
 static int derivatives(CosimMe *W, double t, const double y[], double k[])
 {
     const size_t n = (size_t)W->n;
-    if (check(W, ((SetTime)W->fn[COSIM_ME_FUNCTION_SET_TIME])(W->component, t),
+    if (check(W, ((FmiSetTime)W->fn[COSIM_ME_FUNCTION_SET_TIME])(W->component, t),
               COSIM_ME_FUNCTION_SET_TIME))
         return 1;
-    if (check(W, ((SetStates)W->fn[COSIM_ME_FUNCTION_SET_STATES])(W->component, y, n),
+    if (check(W, ((FmiSetStates)W->fn[COSIM_ME_FUNCTION_SET_STATES])(W->component, y, n),
               COSIM_ME_FUNCTION_SET_STATES))
         return 1;
     W->evaluations += 1;
-    return check(W, ((GetArray)W->fn[COSIM_ME_FUNCTION_GET_DERIVATIVES])(W->component, k, n),
+    return check(W, ((FmiGetArray)W->fn[COSIM_ME_FUNCTION_GET_DERIVATIVES])(W->component, k, n),
                  COSIM_ME_FUNCTION_GET_DERIVATIVES);
 }
 
 static int indicators(CosimMe *W, double z[])
 {
     if (W->nz == 0) return 0;
-    return check(W, ((GetArray)W->fn[COSIM_ME_FUNCTION_GET_INDICATORS])(W->component, z,
+    return check(W, ((FmiGetArray)W->fn[COSIM_ME_FUNCTION_GET_INDICATORS])(W->component, z,
                                                                       (size_t)W->nz),
                  COSIM_ME_FUNCTION_GET_INDICATORS);
 }
@@ -136,12 +130,12 @@ static int completed(CosimMe *W, int *event, int *terminate)
     int status;
     if (W->fmi3) {
         bool e = false, s = false;
-        status = ((Completed3)W->fn[COSIM_ME_FUNCTION_COMPLETED])(W->component, true, &e, &s);
+        status = ((FmiCompleted3)W->fn[COSIM_ME_FUNCTION_COMPLETED])(W->component, true, &e, &s);
         *event = e;
         *terminate = s;
     } else {
         int e = 0, s = 0;
-        status = ((Completed2)W->fn[COSIM_ME_FUNCTION_COMPLETED])(W->component, 1, &e, &s);
+        status = ((FmiCompleted2)W->fn[COSIM_ME_FUNCTION_COMPLETED])(W->component, 1, &e, &s);
         *event = e != 0;
         *terminate = s != 0;
     }
