@@ -107,25 +107,107 @@ static void record_horizon(CosimLoop *L, double t, const FptcTick *tk, double so
     L->h += 1;
 }
 
+/* The step's row (all but the realised acceleration, which the plant gives next). */
+static double *record_step(CosimLoop *L, int64_t k, double t, double x, double xd,
+                           const FptcTick *tk, double ctime)
+{
+    const int32_t *col = L->cols;
+    double *row = L->steps + (k - L->steps_k0) * L->n_cols;
+    row[col[COSIM_COLUMN_TIME]] = t;
+    row[col[COSIM_COLUMN_X_NOM]] = L->nominal[k];
+    row[col[COSIM_COLUMN_X_OPT]] = tk->x_opt;
+    row[col[COSIM_COLUMN_XD_OPT]] = tk->xd_opt;
+    row[col[COSIM_COLUMN_XDD_OPT]] = tk->xdd_opt;
+    row[col[COSIM_COLUMN_X]] = x;
+    row[col[COSIM_COLUMN_XD]] = xd;
+    row[col[COSIM_COLUMN_XDD_DES]] = tk->xdd_des;
+    row[col[COSIM_COLUMN_R]] = tk->r;
+    row[col[COSIM_COLUMN_U]] = tk->u;
+    row[col[COSIM_COLUMN_CONTROLLER_TIME]] = ctime;
+    row[col[COSIM_COLUMN_HORIZON]] = (double)L->mem->horizon;
+    row[col[COSIM_COLUMN_SATURATED]] = tk->saturated ? 1.0 : 0.0;
+    return row;
+}
+
+/* The plant's step at t under the force u (FMUPlant.set_input, step, outputs): its new
+ * position and velocity into out; COSIM_END_GO, or why the run ends (the failed call in L). */
+static int step_plant(CosimLoop *L, double t, double u, double out[2])
+{
+    const double dt = L->dt;
+    double a, fail_t;
+    int status, call = COSIM_CALL_SET;
+    status = set_force(L, u);
+    count(L, status);
+    if (ok(status) && L->has_a) {
+        call = COSIM_CALL_GET_A;
+        status = get(L, &L->vr_a, 1, &a);
+        count(L, status);
+        if (ok(status)) L->plant_a = a;
+    }
+    fail_t = L->plant_t;
+    if (ok(status)) {
+        call = COSIM_CALL_STEP;
+        fail_t = t;
+        if (L->fmi3) {
+            bool event = false, terminate = false, early = false;
+            double last_t = 0.0;
+            status = ((FmiDoStep3)L->do_step)(L->component, t, dt, true, &event, &terminate,
+                                              &early, &last_t);
+            count(L, status);
+            if (ok(status) && terminate) {
+                L->fail_t = t;
+                return COSIM_END_FMU_TERMINATED;
+            }
+        } else {
+            status = ((FmiDoStep2)L->do_step)(L->component, t, dt, 1);
+            count(L, status);
+        }
+    }
+    if (ok(status)) {
+        L->plant_t = t + dt;
+        call = COSIM_CALL_GET;
+        fail_t = t + dt;
+        status = get(L, L->vr_out, (size_t)L->n_out, out);
+        count(L, status);
+    }
+    if (!ok(status)) {
+        L->fail_status = status;
+        L->fail_call = call;
+        L->fail_t = fail_t;
+        return COSIM_END_FMU_STATUS;
+    }
+    return COSIM_END_GO;
+}
+
+/* The plant's measured state after its step (velocity and acceleration estimated where the
+ * FMU has no such output, as FMUPlant does); 0 where it is not finite. */
+static int measure(CosimLoop *L, const double out[2], double *x, double *xd, double *xdd)
+{
+    const double v_old = L->plant_v;
+    *x = out[0];
+    *xd = L->has_v ? out[1] : (*x - L->plant_x) / L->dt;
+    if (!L->has_a) L->plant_a = (*xd - v_old) / L->dt;
+    L->plant_x = *x;
+    L->plant_v = *xd;
+    *xdd = L->plant_a;
+    return isfinite(*x) && isfinite(*xd);
+}
+
 /* Run steps L->k .. up to k_end (not past the run's end, nor the records' rows); returns
- * one of COSIM_END_*. */
+ * one of COSIM_END_*. Each step: the controller, its records, the plant, its response. */
 int cosim_chunk(CosimLoop *L, int64_t k_end)
 {
     const FptcController *c = L->ctrl;
     const Tick tick = (Tick)L->tick;
     const Commit commit = (Commit)L->commit;
-    const double dt = L->dt;
-    const int32_t *col = L->cols;
     double x = L->x, xd = L->xd;
     int64_t k, last = k_end < L->n_steps ? k_end : L->n_steps;
     FptcTick tk;
     if (last > L->steps_k0 + L->steps_rows) last = L->steps_k0 + L->steps_rows;
     for (k = L->k; k < last; k++) {
-        const double t = L->t0 + (double)k * dt;
-        double *row, ctime, u, x_next, xd_next, xdd, v_old, a, b[2], fail_t;
-        int status, call;
-        double c0;
-        int failed;
+        const double t = L->t0 + (double)k * L->dt;
+        double *row, c0, ctime, out[2], x_next, xd_next, xdd;
+        int failed, end;
         if (k % c->R == 0 && L->h - L->h0 >= L->h_rows) /* no room for its horizon */
             return stop(L, k, x, xd, COSIM_END_GO);
         c0 = now();
@@ -133,76 +215,16 @@ int cosim_chunk(CosimLoop *L, int64_t k_end)
         ctime = now() - c0;
         if (failed) return stop(L, k, x, xd, COSIM_END_PLAN_FAILED);
         if (tk.replanned) record_horizon(L, t, &tk, ctime);
-        row = L->steps + (k - L->steps_k0) * L->n_cols;
-        u = tk.u;
-        row[col[COSIM_COLUMN_TIME]] = t;
-        row[col[COSIM_COLUMN_X_NOM]] = L->nominal[k];
-        row[col[COSIM_COLUMN_X_OPT]] = tk.x_opt;
-        row[col[COSIM_COLUMN_XD_OPT]] = tk.xd_opt;
-        row[col[COSIM_COLUMN_XDD_OPT]] = tk.xdd_opt;
-        row[col[COSIM_COLUMN_X]] = x;
-        row[col[COSIM_COLUMN_XD]] = xd;
-        row[col[COSIM_COLUMN_XDD_DES]] = tk.xdd_des;
-        row[col[COSIM_COLUMN_R]] = tk.r;
-        row[col[COSIM_COLUMN_U]] = u;
-        row[col[COSIM_COLUMN_CONTROLLER_TIME]] = ctime;
-        row[col[COSIM_COLUMN_HORIZON]] = (double)L->mem->horizon;
-        row[col[COSIM_COLUMN_SATURATED]] = tk.saturated ? 1.0 : 0.0;
-        if (!isfinite(u)) {
-            row[col[COSIM_COLUMN_XDD]] = NAN;
+        row = record_step(L, k, t, x, xd, &tk, ctime);
+        if (!isfinite(tk.u)) {
+            row[L->cols[COSIM_COLUMN_XDD]] = NAN;
             return stop(L, k + 1, x, xd, COSIM_END_FORCE_NAN);
         }
-        /* the plant: FMUPlant.set_input, step, outputs */
-        call = COSIM_CALL_SET;
-        status = set_force(L, u);
-        count(L, status);
-        if (ok(status) && L->has_a) {
-            call = COSIM_CALL_GET_A;
-            status = get(L, &L->vr_a, 1, &a);
-            count(L, status);
-            if (ok(status)) L->plant_a = a;
-        }
-        fail_t = L->plant_t;
-        if (ok(status)) {
-            call = COSIM_CALL_STEP;
-            fail_t = t;
-            if (L->fmi3) {
-                bool event = false, terminate = false, early = false;
-                double last_t = 0.0;
-                status = ((FmiDoStep3)L->do_step)(L->component, t, dt, true, &event, &terminate,
-                                             &early, &last_t);
-                count(L, status);
-                if (ok(status) && terminate) {
-                    L->fail_t = t;
-                    return stop(L, k, x, xd, COSIM_END_FMU_TERMINATED);
-                }
-            } else {
-                status = ((FmiDoStep2)L->do_step)(L->component, t, dt, 1);
-                count(L, status);
-            }
-        }
-        if (ok(status)) {
-            L->plant_t = t + dt;
-            call = COSIM_CALL_GET;
-            fail_t = t + dt;
-            status = get(L, L->vr_out, (size_t)L->n_out, b);
-            count(L, status);
-        }
-        if (!ok(status)) {
-            L->fail_status = status;
-            L->fail_call = call;
-            L->fail_t = fail_t;
-            return stop(L, k, x, xd, COSIM_END_FMU_STATUS);
-        }
-        x_next = b[0];
-        v_old = L->plant_v;
-        xd_next = L->has_v ? b[1] : (x_next - L->plant_x) / dt;
-        if (!L->has_a) L->plant_a = (xd_next - v_old) / dt;
-        L->plant_x = x_next;
-        L->plant_v = xd_next;
-        xdd = L->plant_a;
-        row[col[COSIM_COLUMN_XDD]] = xdd;
-        if (!(isfinite(x_next) && isfinite(xd_next))) {
+        end = step_plant(L, t, tk.u, out);
+        if (end != COSIM_END_GO) return stop(L, k, x, xd, end);
+        failed = !measure(L, out, &x_next, &xd_next, &xdd);
+        row[L->cols[COSIM_COLUMN_XDD]] = xdd;
+        if (failed) {
             L->x_next = x_next;
             L->xd_next = xd_next;
             return stop(L, k + 1, x, xd, COSIM_END_PLANT_NAN);
