@@ -281,6 +281,70 @@ class HorizonProblem:
         r[m:2 * m] = np.where(low, u - self.u_min, np.where(high, u - self.u_max, gu))
         return r, low | high
 
+    def held_controls(self, X, g) -> np.ndarray:
+        """Which controls a bound holds: ``u_j`` on ``u_min`` with ``g_uj > 0``, or on
+        ``u_max`` with ``g_uj < 0`` (``g`` is ``grad Psi`` at ``X``), so that lowering
+        Psi would take it out of the box.  All False without bounds."""
+        X = self._check_X(X)
+        m = self.m
+        u, gu = X[m:2 * m], np.asarray(g, dtype=float)[m:2 * m]
+        if not self.bounded:
+            return np.zeros(m, dtype=bool)
+        return ((u <= self.u_min) & (gu > 0.0)) | ((u >= self.u_max) & (gu < 0.0))
+
+    def projected_gradient(self, X, x1: float, x2: float, x_nom, g=None) -> np.ndarray:
+        """``grad Psi`` (``g`` if given) with the rows of the held controls
+        (:meth:`held_controls`) set to 0: the KKT residual with the control bounds for a
+        point whose controls lie in the box, in the units of ``grad Psi`` (without
+        bounds, ``grad Psi`` itself).  Unlike :meth:`natural_residual` it compares no
+        control with a gradient."""
+        X = self._check_X(X)
+        r = np.array(self.gradient(X, x1, x2, x_nom) if g is None else g, dtype=float)
+        m = self.m
+        r[m:2 * m][self.held_controls(X, r)] = 0.0
+        return r
+
+    def multipliers(self, X, x1: float, x2: float, x_nom) -> np.ndarray:
+        """The multipliers that make the position rows of ``grad Psi`` vanish at the
+        positions and controls of ``X`` (eq. 3 solved for ``lambda``, the adjoint of the
+        dynamics): row ``x_{k+2}`` holds ``lambda_k`` with coefficient 1, so
+
+            lambda_k = -(t_k + lambda_{k+1} dc_{k+1}/dx_{k+2} + lambda_{k+2} dc_{k+2}/dx_{k+2})
+
+        from ``k = G - 2`` down, ``t_k`` the tracking term of the row (1/m)."""
+        x1, x2, x_nom = self._check_inputs(x1, x2, x_nom)
+        X = self._check_X(X)
+        m, dt = self.m, self.dt
+        xs, u, _lam, (f, fx, fxd, *_rest) = self._local(X, x1, x2)
+        e = (x_nom[2:] - xs[2:]) / self.a_x
+        t = (-self._weights() * self.alpha_x / self.a_x * np.sign(e)
+             * np.abs(e) ** (self.alpha_x - 1.0)).tolist()
+        ca = ((1.0 - dt * dt * fx) + dt * fxd).tolist()      # dc_j/dx_j
+        cb = (-2.0 - dt * fxd).tolist()                       # dc_j/dx_{j+1}
+        lam = [0.0] * (m + 2)
+        for k in range(m - 1, -1, -1):
+            acc = t[k]
+            if k + 1 < m:
+                acc += lam[k + 1] * cb[k + 1]
+            if k + 2 < m:
+                acc += lam[k + 2] * ca[k + 2]
+            lam[k] = -acc
+        return np.array(lam[:m])
+
+    def linearised_positions(self, X, x1: float, x2: float, du) -> np.ndarray:
+        """The change of the free positions ``x_3..x_G`` (m) the dynamics, linearised at
+        ``X``, give a change ``du`` (N) of the controls: ``dc_j = 0`` forward in ``j``."""
+        X = self._check_X(X)
+        m, dt = self.m, self.dt
+        _xs, _u, _lam, (f, fx, fxd, fu, *_rest) = self._local(X, float(x1), float(x2))
+        ca = ((1.0 - dt * dt * fx) + dt * fxd).tolist()
+        cb = (-2.0 - dt * fxd).tolist()
+        cu = (-dt * dt * fu).tolist()
+        d = [0.0, 0.0]
+        for j, s in enumerate(np.asarray(du, dtype=float).tolist()):
+            d.append(-((ca[j] * d[j] + cb[j] * d[j + 1]) + cu[j] * s))
+        return np.array(d[2:])
+
     def gradient_floor(self, X, x1: float, x2: float, x_nom) -> float:
         """Estimate of the round-off floor of ``||grad Psi||`` at ``X``.
 

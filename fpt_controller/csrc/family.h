@@ -174,6 +174,13 @@ FAMILY_INLINE Model family_model(const FptcFamily *m, int gvar, double x, double
     return r;
 }
 
+/* f(x, v, u) alone over the terms in mask (FAMILY_ALL: as AffineModel.f). */
+FAMILY_INLINE double family_value(const FptcFamily *m, double x, double v, double u,
+                                  unsigned mask)
+{
+    return family_sum(m->f, m->eps, x, v, 0, mask).v + family_sum(m->g, m->eps, x, v, 0, mask).v * u;
+}
+
 /* f(x, v, u) alone (every term: the tracker's model, as AffineModel.f). */
 static inline double family_f(const FptcFamily *m, double x, double v, double u)
 {

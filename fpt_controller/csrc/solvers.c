@@ -1,11 +1,12 @@
 /*
  * The horizon solvers of the core: eq. (10a) on one horizon solved by the
- * paper's fixed point iteration (eq. (8a) on h = J^T grad Psi) or by damped
+ * paper's fixed point iteration (eq. (8a) on h = J^T grad Psi), by damped
  * Newton on grad Psi = 0 (semismooth, on the natural residual, with control
- * bounds). The readable specification and the tests' oracle is the numpy
- * code: fpt_controller.problem.HorizonProblem and the _solve_impl of
- * fpt_controller.solvers.fpt / .newton; the operations here follow it in
- * the same order, so both agree to round-off.
+ * bounds) or by projected Newton on the controls with the dynamics eliminated
+ * (a trust region in units of A_x and A_u). The readable specification and the
+ * tests' oracle is the numpy code: fpt_controller.problem.HorizonProblem and
+ * the _solve_impl of fpt_controller.solvers.fpt / .newton / .projected; the
+ * operations here follow it in the same order, so both agree to round-off.
  *
  * The unknowns X use the block layout (x_3..x_G, u_1..u_{G-2},
  * lambda_1..lambda_{G-2}), n = 3 m, m = G - 2. Newton's KKT matrix is banded
@@ -618,13 +619,364 @@ FAMILY_INLINE void newton(const FptcProblem *p, const FptcNewtonOptions *o, doub
     out->grad_norm = gn;
 }
 
+/* ------------------------------------------------------------------ projected */
+
+/* The free positions of X from its controls by the discrete model (HorizonProblem.propagate)
+ * and the cost J = tracking + control at them (HorizonProblem.cost_terms). */
+FAMILY_INLINE double propagate_cost(const FptcProblem *p, double X[], int m, double x1,
+                                    double x2, const double xn[], unsigned mask)
+{
+    const double dt = p->dt, dt2 = dt * dt, ax = p->a_x, au = p->a_u;
+    double a = x1, b = x2, tr = 0.0, ct = 0.0;
+    int j;
+    for (j = 0; j < m; j++) {
+        const double u = X[m + j];
+        const double next = (b + (b - a)) + dt2 * family_value(&p->model, a, (b - a) / dt, u, mask);
+        const double w = j == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        X[j] = next;
+        a = b;
+        b = next;
+        tr += w * pow(fabs((xn[j + 2] - next) / ax), p->alpha_x);
+        ct += pow(fabs(u / au), p->alpha_u);
+    }
+    return tr + p->b_u * ct;
+}
+
+/* dc_j/dx_j and dc_j/dx_{j+1} of the constraints at X into ca, cb (m each). */
+FAMILY_INLINE void constraint_slopes(const FptcProblem *p, int gvar, const double X[], int m,
+                                     double x1, double x2, double ca[], double cb[],
+                                     unsigned mask)
+{
+    const double dt = p->dt, dt2 = dt * dt;
+    double a = x1, b = x2;
+    int j;
+    for (j = 0; j < m; j++) {
+        const Model md = family_model(&p->model, gvar, a, (b - a) / dt, X[m + j], mask);
+        ca[j] = (1.0 - dt2 * md.fx) + dt * md.fxd;
+        cb[j] = -2.0 - dt * md.fxd;
+        a = b;
+        b = X[j];
+    }
+}
+
+/* The multipliers that zero the position rows of grad Psi at X's positions and controls
+ * into X (HorizonProblem.multipliers); ca, cb: m doubles of work each. */
+FAMILY_INLINE void multipliers(const FptcProblem *p, int gvar, double X[], int m, double x1,
+                               double x2, const double xn[], double ca[], double cb[],
+                               unsigned mask)
+{
+    const double ax = p->a_x, alx = p->alpha_x;
+    double *lam = X + 2 * m;
+    int k;
+    constraint_slopes(p, gvar, X, m, x1, x2, ca, cb, mask);
+    for (k = m - 1; k >= 0; k--) {
+        const double w = k == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        double acc = (((-w) * alx) / ax) * spow((xn[k + 2] - X[k]) / ax, alx - 1.0);
+        if (k + 1 < m) acc += lam[k + 1] * cb[k + 1];
+        if (k + 2 < m) acc += lam[k + 2] * ca[k + 2];
+        lam[k] = -acc;
+    }
+}
+
+/* What a computed cost cannot resolve near X (the reference's _Run.cost_floor). */
+static double cost_floor(const FptcProblem *p, const double X[], int m, const double xn[],
+                         double cost)
+{
+    const double ax = p->a_x, au = p->a_u, alx = p->alpha_x, alu = p->alpha_u;
+    double dx = 0.0, du = 0.0;
+    int j;
+    for (j = 0; j < m; j++) {
+        const double w = j == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        const double e = (xn[j + 2] - X[j]) / ax, s = X[m + j] / au;
+        dx += (((w * alx) / ax) * pow(fabs(e), alx - 1.0)) * (fabs(X[j]) + fabs(xn[j + 2]));
+        du += (((p->b_u * alu) / au) * pow(fabs(s), alu - 1.0)) * fabs(X[m + j]);
+    }
+    return (2.220446049250313e-16 * (m + 2)) * ((fabs(cost) + dx) + du);
+}
+
+/* The projected solver's iterate: its point's gradient g (held control rows 0), the
+ * Hessian's coefficients co, the held controls; returns the gradient's norm. */
+FAMILY_INLINE double projected_point(const FptcProblem *p, int gvar, double X[], int n,
+                                     double x1, double x2, const double xn[], double g[],
+                                     double scratch[], double co[], char held[], unsigned mask)
+{
+    const int m = n / 3;
+    double acc = 0.0;
+    int i, j;
+    multipliers(p, gvar, X, m, x1, x2, xn, scratch, scratch + m, mask);
+    gradient_coefficients(p, gvar, X, n, x1, x2, xn, scratch, co, 0, mask);
+    gradient(p, gvar, X, n, x1, x2, xn, g, mask);
+    for (j = 0; j < m; j++) {
+        const double u = X[m + j], gu = g[m + j];
+        held[j] = (char)((u <= p->u_min && gu > 0.0) || (u >= p->u_max && gu < 0.0));
+        if (held[j]) g[m + j] = 0.0;
+    }
+    for (i = 0; i < n; i++) acc += g[i] * g[i];
+    return sqrt(acc);
+}
+
+/* The projected solver's KKT matrix into Bw: the Hessian with the held rows identity rows
+ * and the trust-region shift mu on the free positions' and controls' diagonal. With
+ * scale, returns the largest diagonal entry in units of A_x and A_u (before the shift). */
+static double projected_system(const FptcProblem *p, const double co[], int m,
+                               const char held[], double mu, double Bw[])
+{
+    const int n = 3 * m;
+    const double ax = p->a_x, au = p->a_u;
+    const double mx = 1.0 / (ax * ax), mv = 1.0 / (au * au);
+    double scale = 0.0;
+    int j, q;
+    assemble(co, m, Bw);
+    for (j = 0; j < m; j++) {
+        const int pu = 3 * j, pc = 3 * j + 2;
+        double su, sx;
+        if (held[j]) {
+            const int q0 = pu - KL > 0 ? pu - KL : 0, q1 = n < pu + KL + 1 ? n : pu + KL + 1;
+            for (q = q0; q < q1; q++) Bw[pu * BW + q - pu + KL] = 0.0;
+            Bw[pu * BW + KL] = 1.0;
+        } else {
+            su = fabs(Bw[pu * BW + KL]) * au * au;
+            scale = su > scale ? su : scale;
+            Bw[pu * BW + KL] += mu * mv;
+        }
+        sx = fabs(Bw[pc * BW + KL]) * ax * ax;
+        scale = sx > scale ? sx : scale;
+        Bw[pc * BW + KL] += mu * mx;
+    }
+    return scale > 0.0 ? scale : 1.0;
+}
+
+/* One trial of the projected solver (the reference's _Run.trial and judge). */
+typedef struct {
+    double cost, predicted, rho;
+    int clipped, small;
+} Trial;
+
+enum { TRIAL_REJECTED, TRIAL_TAKEN, TRIAL_CONVERGED, TRIAL_FLOOR };
+
+/* The control step du clipped to the box from X into Xt (positions propagated), its cost,
+ * predicted fall and size; y and hy: n doubles of work each. */
+FAMILY_INLINE Trial projected_trial(const FptcProblem *p, const FptcProjectedOptions *o,
+                                    const double X[], const double g[], const double co[],
+                                    const double du[], double slope, double dmd, double mu,
+                                    int m, double x1, double x2, const double xn[], double Xt[],
+                                    double y[], double hy[], unsigned mask)
+{
+    const int n = 3 * m;
+    const double lo = p->u_min, hi = p->u_max;
+    Trial t;
+    int j;
+    t.clipped = 0;
+    for (j = 0; j < m; j++) {
+        const double free = X[m + j] + du[j];
+        double c = free >= lo ? free : lo;
+        c = c <= hi ? c : hi;
+        if (c != free) t.clipped = 1;
+        Xt[m + j] = c;
+        Xt[2 * m + j] = 0.0;
+    }
+    t.cost = propagate_cost(p, Xt, m, x1, x2, xn, mask);
+    t.small = 1;
+    for (j = 0; j < m; j++) {
+        if (!(fabs(Xt[m + j] - X[m + j]) <= o->tol * p->a_u)) t.small = 0;
+        if (!(fabs(Xt[j] - X[j]) <= o->tol * p->a_x)) t.small = 0;
+    }
+    if (t.clipped) { /* the model along the clipped step: the linearised positions */
+        double gs = 0.0, q = 0.0, d0 = 0.0, d1 = 0.0;
+        for (j = 0; j < m; j++) {
+            const double s = Xt[m + j] - X[m + j];
+            const double d2 = -((CO(2, j) * d0 + CO(3, j) * d1) + CO(6, j) * s);
+            y[j] = d2;
+            y[m + j] = s;
+            y[2 * m + j] = 0.0;
+            gs += g[m + j] * s;
+            d0 = d1;
+            d1 = d2;
+        }
+        hess_vec(m, co, y, hy);
+        for (j = 0; j < n; j++) q += y[j] * hy[j];
+        t.predicted = -(gs + 0.5 * q);
+    } else {
+        t.predicted = -0.5 * slope + 0.5 * mu * dmd;
+    }
+    t.rho = 0.0;
+    return t;
+}
+
+/* What to do with a trial (the reference's _Run.judge); sets t->rho. */
+static int projected_judge(const FptcProjectedOptions *o, Trial *t, double cost, int full,
+                           double floor)
+{
+    const double pr = t->predicted;
+    if (full && (t->small || (!t->clipped && pr <= o->tol * fabs(cost)))) {
+        t->rho = 1.0;
+        return TRIAL_CONVERGED;
+    }
+    if (fabs(pr) <= floor) {
+        t->rho = 1.0;
+        if (t->small) return TRIAL_FLOOR;
+        return t->cost <= cost + floor ? TRIAL_TAKEN : TRIAL_REJECTED;
+    }
+    t->rho = (cost - t->cost) / pr;
+    if (isfinite(t->cost) && pr > 0.0 && t->rho > o->accept) return TRIAL_TAKEN;
+    t->rho = 0.0;
+    return TRIAL_REJECTED;
+}
+
+/* The relative shift after a taken step (the reference's _shrunk). */
+static double shrunk(double rel, double rho, double smallest)
+{
+    double f, r;
+    if (rel == 0.0) return 0.0;
+    f = 1.0 - ((2.0 * rho - 1.0) * (2.0 * rho - 1.0)) * (2.0 * rho - 1.0);
+    r = rel * (f > 1.0 / 3.0 ? f : 1.0 / 3.0);
+    return r > smallest ? r : smallest;
+}
+
+/* The trial Xt (cost *cost) doubled while the cost falls (the reference's
+ * _Run.extrapolated); Xc: n doubles of work. */
+FAMILY_INLINE void extrapolate(const FptcProblem *p, const FptcProjectedOptions *o,
+                               const double X[], const double du[], int m, double x1, double x2,
+                               const double xn[], double Xt[], double *cost, double Xc[],
+                               unsigned mask)
+{
+    const double lo = p->u_min, hi = p->u_max;
+    double t = 1.0;
+    int d, j;
+    for (d = 0; d < o->max_doublings; d++) {
+        int clipped = 0;
+        double c;
+        t *= 2.0;
+        for (j = 0; j < m; j++) {
+            const double free = X[m + j] + t * du[j];
+            double v = free >= lo ? free : lo;
+            v = v <= hi ? v : hi;
+            if (v != free) clipped = 1;
+            Xc[m + j] = v;
+            Xc[2 * m + j] = 0.0;
+        }
+        c = propagate_cost(p, Xc, m, x1, x2, xn, mask);
+        if (!(c < *cost)) break;
+        memcpy(Xt, Xc, (size_t)(3 * m) * sizeof(double));
+        *cost = c;
+        if (clipped) break;
+    }
+}
+
+/* Projected Newton on the controls, the dynamics eliminated, in place on X (the reference:
+ * fpt_controller.solvers.projected). Work: 10 n + 10 m + n (3 KL + 1) + m chars. */
+FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o, double X[],
+                             int n, double x1, double x2, const double xn[], double work[],
+                             double hist[], double xhist[], FptcSolve *out, unsigned mask)
+{
+    const int m = n / 3, gvar = family_g_varies(&p->model);
+    const double lo = p->u_min, hi = p->u_max, ax = p->a_x, au = p->a_u;
+    double *g = work, *scratch = work + n, *rhs = work + 2 * n, *dp = work + 3 * n,
+           *Xt = work + 4 * n, *Xc = work + 5 * n, *y = work + 6 * n, *hy = work + 7 * n,
+           *du = work + 8 * n, *co = work + 9 * n, *Bw = co + N_COEFFICIENTS * m;
+    char *held = (char *)(Bw + (size_t)n * BW);
+    double cost, gn, rel = 0.0, nu = 2.0;
+    int k = 0, code = FPTC_STATUS_MAX_ITER, i, j;
+    for (j = 0; j < m; j++) {
+        double c = X[m + j] >= lo ? X[m + j] : lo;
+        X[m + j] = c <= hi ? c : hi;
+    }
+    cost = propagate_cost(p, X, m, x1, x2, xn, mask);
+    gn = projected_point(p, gvar, X, n, x1, x2, xn, g, scratch, co, held, mask);
+    out->grad_norm0 = gn;
+    record(hist, xhist, 0, gn, X, n);
+    if (!(isfinite(cost) && isfinite(gn))) {
+        code = FPTC_STATUS_DIVERGED;
+    } else {
+        while (k < o->max_iter) {
+            int any = 0, outcome = TRIAL_REJECTED;
+            double floor, scale;
+            for (j = 0; j < m; j++)
+                if (g[m + j] != 0.0) any = 1;
+            if (!any) {
+                code = FPTC_STATUS_CONVERGED;
+                break;
+            }
+            floor = cost_floor(p, X, m, xn, cost);
+            scale = projected_system(p, co, m, held, 0.0, Bw);
+            while (k < o->max_iter) { /* solves until a step is taken or the solve ends */
+                const double mu = rel * scale;
+                const int full = rel <= o->shift;
+                int found = 1;
+                double slope = 0.0, dmd = 0.0;
+                Trial t = {0.0, 0.0, 0.0, 0, 0};
+                k += 1;
+                projected_system(p, co, m, held, mu, Bw);
+                for (i = 0; i < m; i++) {
+                    rhs[3 * i] = -g[m + i];
+                    rhs[3 * i + 1] = 0.0;
+                    rhs[3 * i + 2] = 0.0;
+                }
+                if (!band_solve(Bw, n, rhs, dp)) found = 0;
+                for (i = 0; found && i < n; i++)
+                    if (!isfinite(dp[i])) found = 0;
+                if (found) {
+                    for (j = 0; j < m; j++) {
+                        const double dxj = dp[3 * j + 2] / ax, duj = dp[3 * j] / au;
+                        du[j] = dp[3 * j];
+                        slope += g[m + j] * dp[3 * j];
+                        dmd += dxj * dxj + duj * duj;
+                    }
+                    if (!(slope < 0.0)) found = 0;
+                }
+                if (found) {
+                    t = projected_trial(p, o, X, g, co, du, slope, dmd, mu, m, x1, x2, xn, Xt, y,
+                                        hy, mask);
+                    outcome = projected_judge(o, &t, cost, full, floor);
+                } else {
+                    outcome = TRIAL_REJECTED;
+                }
+                if (outcome == TRIAL_REJECTED) {
+                    rel = rel * nu > o->shift ? rel * nu : o->shift;
+                    nu *= 2.0;
+                    record(hist, xhist, k, gn, X, n);
+                    if (!(rel <= FPTC_PROJECTED_MAX_SHIFT)) {
+                        code = FPTC_STATUS_SINGULAR;
+                        goto done;
+                    }
+                    continue;
+                }
+                if (outcome == TRIAL_CONVERGED || outcome == TRIAL_FLOOR) {
+                    if (t.cost <= cost + floor) {
+                        memcpy(X, Xt, (size_t)n * sizeof(double));
+                        cost = t.cost;
+                        gn = projected_point(p, gvar, X, n, x1, x2, xn, g, scratch, co, held, mask);
+                    }
+                    record(hist, xhist, k, gn, X, n);
+                    code = outcome == TRIAL_CONVERGED ? FPTC_STATUS_CONVERGED : FPTC_STATUS_FLOOR;
+                    goto done;
+                }
+                if (t.rho > FPTC_PROJECTED_EXTRAPOLATE && o->extrapolate && !t.clipped && full)
+                    extrapolate(p, o, X, du, m, x1, x2, xn, Xt, &t.cost, Xc, mask);
+                rel = shrunk(rel, t.rho, o->shift);
+                nu = 2.0;
+                memcpy(X, Xt, (size_t)n * sizeof(double));
+                cost = t.cost;
+                gn = projected_point(p, gvar, X, n, x1, x2, xn, g, scratch, co, held, mask);
+                record(hist, xhist, k, gn, X, n);
+                break;
+            }
+        }
+    }
+done:
+    out->iterations = k;
+    out->status = code;
+    out->grad_norm = gn;
+}
+
 /* ------------------------------------------------------------------ entry points */
 
 int64_t fptc_work_size(int32_t G)
 {
     const int64_t m = G - 2, n = 3 * m;
-    /* the tick's working copy of X, then the larger solver's work (newton's) */
-    return n + 8 * n + N_COEFFICIENTS * m + n * BW + m;
+    /* the tick's working copy of X, then the largest solver's work (projected's; newton's
+     * is 8 n + 10 m + n BW + m) */
+    return n + 10 * n + N_COEFFICIENTS * m + n * BW + m;
 }
 
 void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1, double x2,
@@ -636,12 +988,16 @@ void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1,
     if (family_is_eq9(&p->model)) {
         if (s->kind == FPTC_SOLVER_FPT)
             fpt(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_EQ9);
+        else if (s->kind == FPTC_SOLVER_PROJECTED)
+            projected(p, &s->projected, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_EQ9);
         else
             newton(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_EQ9);
         finish(p, X, n, x1, x2, xn, res, out, FAMILY_EQ9);
     } else {
         if (s->kind == FPTC_SOLVER_FPT)
             fpt(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_ALL);
+        else if (s->kind == FPTC_SOLVER_PROJECTED)
+            projected(p, &s->projected, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_ALL);
         else
             newton(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out, FAMILY_ALL);
         finish(p, X, n, x1, x2, xn, res, out, FAMILY_ALL);

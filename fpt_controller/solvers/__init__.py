@@ -9,12 +9,15 @@ in a module of its own, registered here by :func:`register_solver`:
 ``"newton"`` (:mod:`.newton`)
     Damped Newton on the KKT system ``grad Psi = 0``, banded, O(G) per
     iteration.
+``"projected"`` (:mod:`.projected`)
+    Projected Newton on the controls with the dynamics eliminated, in a trust
+    region measured in units of ``A_x`` and ``A_u``; keeps the control bounds.
 
 A new solver is one new module with its subclass, imported and registered
 below with one ``register_solver(...)`` line (code outside the package may
 instead put ``@register_solver`` on its class).
 
-Both solvers here run on the compiled core (:mod:`fpt_controller.core`, C) for
+The solvers here run on the compiled core (:mod:`fpt_controller.core`, C) for
 the model family :class:`~fpt_controller.models.AffineModel` (which includes
 :class:`~fpt_controller.models.VanDerPol`, eq. 9), with ``backend="auto"``
 when it applies; any other model runs the numpy reference implementation,
@@ -29,10 +32,12 @@ from typing import Iterator, Mapping
 from .base import STATUSES, HorizonResult, HorizonSolver, check_backend
 from .fpt import FPTOptions, FPTSolver
 from .newton import NewtonOptions, NewtonSolver
+from .projected import ProjectedOptions, ProjectedSolver
 
 __all__ = [
     "SOLVERS", "OPTIONS", "STATUSES", "register_solver", "solve_horizon",
     "HorizonSolver", "HorizonResult", "FPTOptions", "FPTSolver", "NewtonOptions", "NewtonSolver",
+    "ProjectedOptions", "ProjectedSolver",
 ]
 
 #: Solvers by name: :class:`HorizonSolver` subclasses, ``SOLVERS[name](options).solve(...)``.
@@ -99,13 +104,14 @@ def register_solver(cls: type[HorizonSolver]) -> type[HorizonSolver]:
 
 register_solver(FPTSolver)
 register_solver(NewtonSolver)
+register_solver(ProjectedSolver)
 
 
 def solve_horizon(problem, x1: float, x2: float, x_nom, X0=None, solver: str = "fpt",
                   options=None, eigenvalues: bool = False, backend: str = "auto") -> HorizonResult:
     """Solve eq. (10a) on one horizon: ``SOLVERS[solver](options).solve(...)``.
 
-    ``solver`` is a key of :data:`SOLVERS` ("fpt" or "newton", and any
+    ``solver`` is a key of :data:`SOLVERS` ("fpt", "newton", "projected", and any
     registered since); ``options`` its options (an instance of its options
     class, a mapping of keywords for it, or None for the defaults).  The other
     arguments are those of :meth:`HorizonSolver.solve`.

@@ -16,6 +16,14 @@ from cosim.scenario import PAPER_SCENARIO, parse_override, scenario_to_dict
 
 NEWTON = ("horizon.solver=newton",)
 LONG_NEWTON = ("horizon.solver=newton", "horizon.G=200", "timing.t_end=0.3")
+PROJECTED = ("horizon.solver=projected",)
+#: An inertia xdd = -0.5 v + 500 u tracking a small sine, whose first plan the projected
+#: solver's extrapolation shortens.
+PROJECTED_INERTIA = (*PROJECTED, "plant.kind=model",
+                     'models.approx={f = {v = -0.5}, g = {"1" = 500.0}}',
+                     'models.plant={f = {v = -0.5}, g = {"1" = 500.0}}', "nominal.shape=sine",
+                     "nominal.amplitude=0.0713", "nominal.period=2.0", "horizon.G=100",
+                     "horizon.a_x=0.00143", "horizon.a_u=0.01")
 NOMINAL_CSV = "time,x,pos\n0,0,0\n1,1,2\n"
 
 #: key -> (value, other settings of both runs, what differs: "steps", "horizons",
@@ -79,6 +87,9 @@ CASES = {
     "newton.polish": ("false", LONG_NEWTON, "horizons"),
     "newton.polish_residual_cap": ("0.0", LONG_NEWTON, "horizons"),
     "newton.roundoff_floor": ("false", LONG_NEWTON, "horizons"),
+    "projected.tol": ("1e-3", PROJECTED, "horizons"),
+    "projected.max_iter": ("1", PROJECTED, "horizons"),
+    "projected.extrapolate": ("false", PROJECTED_INERTIA, "horizons"),
     "tracker.adaptive": ("false", (), "steps"),
     "tracker.lambda_": ("5.0", (), "steps"),
     "tracker.a_dc": ("-0.3", (), "steps"),

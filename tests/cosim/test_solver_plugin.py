@@ -44,6 +44,6 @@ def test_a_registered_solver_is_offered_by_the_cli_and_documented(toy):
 
 def test_unknown_solver_and_unknown_option_are_clear_errors(toy, capsys):
     assert main(["run", "--model-plant", "--set", "horizon.solver=nope", "--quiet"]) == 2
-    assert "'horizon.solver' must be one of 'fpt', 'newton', 'toy'" in capsys.readouterr().err
+    assert "'horizon.solver' must be one of 'fpt', 'newton', 'projected', 'toy'" in capsys.readouterr().err
     assert main(["run", "--model-plant", "--set", "toy.speed=1", "--quiet"]) == 2
     assert "unknown setting 'toy.speed' (known in toy: iterations, step)" in capsys.readouterr().err

@@ -13,22 +13,25 @@ from fpt_controller import (
     OPTIONS, SOLVERS, FPTOptions, HorizonResult, HorizonSolver, NewtonOptions, register_solver,
     solve_horizon,
 )
+from fpt_controller.solvers import ProjectedOptions
 from _toy_solver import ToyOptions, ToySolver
 
 
 def test_builtin_solvers_and_their_options():
-    assert list(SOLVERS) == ["fpt", "newton"]
+    assert list(SOLVERS) == ["fpt", "newton", "projected"]
     assert all(issubclass(cls, HorizonSolver) for cls in SOLVERS.values())
-    assert dict(OPTIONS) == {"fpt": FPTOptions, "newton": NewtonOptions}
+    assert dict(OPTIONS) == {"fpt": FPTOptions, "newton": NewtonOptions,
+                             "projected": ProjectedOptions}
     assert SOLVERS["fpt"].title_options == ("a_opt",) and SOLVERS["newton"].title_options == ()
     assert SOLVERS["fpt"]().history_length == 101
     assert SOLVERS["newton"]({"max_iter": 7}).history_length == 8
+    assert SOLVERS["projected"]({"max_iter": 7}).history_length == 8
     with pytest.raises(TypeError):
         OPTIONS["fpt"] = NewtonOptions      # a read-only view
 
 
 def test_a_registered_solver_is_solved_and_listed(toy, problem):
-    assert OPTIONS["toy"] is ToyOptions and "toy" in OPTIONS and len(OPTIONS) == 3
+    assert OPTIONS["toy"] is ToyOptions and "toy" in OPTIONS and len(OPTIONS) == 4
     x_nom = np.full(problem.G, 0.05)
     r = solve_horizon(problem, 0.0, 0.0, x_nom, solver="toy", options={"iterations": 4})
     assert isinstance(r, HorizonResult)
@@ -76,7 +79,7 @@ def test_registration_is_refused_for_a_duplicate_or_incomplete_solver(toy):
             "history_length": property(lambda self: 1)}))
     with pytest.raises(ValueError, match="HorizonSolver"):
         register_solver(object)
-    assert "bad" not in SOLVERS and list(SOLVERS) == ["fpt", "newton", "toy"]
+    assert "bad" not in SOLVERS and list(SOLVERS) == ["fpt", "newton", "projected", "toy"]
 
 
 def test_register_solver_works_as_a_decorator():
@@ -90,7 +93,7 @@ def test_register_solver_works_as_a_decorator():
         SOLVERS.pop("decorated", None)
 
 
-@pytest.mark.parametrize("name", ["fpt", "newton"])
+@pytest.mark.parametrize("name", ["fpt", "newton", "projected"])
 def test_every_option_is_documented(name):
     for fld in dataclasses.fields(OPTIONS[name]):
         doc = fld.metadata["doc"]

@@ -290,7 +290,7 @@ def test_phi_is_derived_from_xi_star(problem, nominal):
 
 def test_solve_horizon_argument_checks(problem):
     x_nom = np.zeros(10)
-    assert set(SOLVERS) == {"fpt", "newton"}
+    assert set(SOLVERS) == {"fpt", "newton", "projected"}
     with pytest.raises(ValueError, match="solver"):
         solve_horizon(problem, 0.0, 0.0, x_nom, solver="lagrange")
     with pytest.raises(ValueError, match="options"):
