@@ -71,6 +71,9 @@ CASES = {
                                      "horizon.start=measured", "horizon.replan_every=3",
                                      "horizon.warm_shift=2"),
     "estimated-velocity-and-acceleration": ('plant.map={u="u",x="x",v="",a=""}',),
+    "projected-limits-measured": ("horizon.solver=projected", "limits.u_min=-15",
+                                  "limits.u_max=15", "limits.du_max=200",
+                                  "horizon.start=measured"),
 }
 
 

@@ -46,6 +46,9 @@ void model_initialize(ModelVariables *mv)
     c->solver.fpt.a_opt = mv->a_opt;
     c->solver.fpt.iterations = mv->iterations;
     c->solver.fpt.tol = mv->tol < 0.0 ? -1.0 : mv->tol;
+#elif CTRL_SOLVER_PROJECTED
+    c->solver.projected.max_iter = mv->max_iter;
+    c->solver.projected.tol = mv->tol;
 #else
     c->solver.newton.max_iter = mv->max_iter;
     c->solver.newton.tol = mv->tol;

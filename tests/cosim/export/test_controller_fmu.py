@@ -135,21 +135,25 @@ def test_closed_loop_of_a_family_model_with_limits(tmp_path, build_fmu):
     assert np.min(u) >= -150.0 and np.max(u) <= 250.0
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_closed_loop_with_the_newton_solver(tmp_path, version, build_fmu):
-    """horizon.solver = newton, with force limits (its plans inside them), re-planned
-    from the measured state: the same closed loop as fpt-cosim run."""
+@pytest.mark.parametrize("solver, version", [("newton", 2), ("newton", 3), ("projected", 2)])
+def test_closed_loop_with_a_newton_solver(tmp_path, solver, version, build_fmu):
+    """horizon.solver = newton or projected, with force limits (their plans inside them),
+    re-planned from the measured state: the same closed loop as fpt-cosim run; the FMU's
+    tol parameter reaches the solver."""
     plant = build_fmu("vanderpol", version)
-    overrides = [f"plant.fmu={plant}", "horizon.solver=newton", "horizon.start=measured",
+    overrides = [f"plant.fmu={plant}", f"horizon.solver={solver}", "horizon.start=measured",
                  "limits.u_min=-15", "limits.u_max=15", "limits.du_max=200"]
     ref = run(load_scenario(None, [*SHORT, *overrides]))
     assert ref.ok and ref.loop == "compiled" and np.sum(ref.steps["saturated"]) > 0
-    x, u = closed_loop(_export(tmp_path, version, *overrides), plant, 500)
+    fmu = _export(tmp_path, version, *overrides)
+    x, u = closed_loop(fmu, plant, 500)
     dx = np.max(np.abs(x[:500] - ref.steps["x"]))
-    print(f"newton, FMI {version}: max |x_fmu - x_run| = {dx:.3g} m, "
+    print(f"{solver}, FMI {version}: max |x_fmu - x_run| = {dx:.3g} m, "
           f"max |u_fmu - u_run| = {np.max(np.abs(u - ref.steps['u'])):.3g} N")
     assert dx <= 1e-9
     np.testing.assert_allclose(u, ref.steps["u"], rtol=1e-9, atol=1e-9)
+    _x, loose = closed_loop(fmu, plant, 50, parameters={"tol": 1e10})   # one step a plan
+    assert not np.allclose(loose, u[:50], rtol=1e-6, atol=1e-6)
 
 
 def test_a_solver_without_c_is_refused(tmp_path, capsys, toy):
