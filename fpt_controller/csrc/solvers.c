@@ -715,33 +715,44 @@ FAMILY_INLINE double projected_point(const FptcProblem *p, int gvar, double X[],
     return sqrt(acc);
 }
 
-/* The projected solver's KKT matrix into Bw: the Hessian with the held rows identity rows
- * and the trust-region shift mu on the free positions' and controls' diagonal. With
- * scale, returns the largest diagonal entry in units of A_x and A_u (before the shift). */
+/* The unit of unknown i of the per-grid-point order: A_u (u_j), 1 / A_x (lambda_j), A_x
+ * (x_{j+2}). */
+static double unit_of(const FptcProblem *p, int i)
+{
+    const int r = i % 3;
+    return r == 0 ? p->a_u : (r == 1 ? 1.0 / p->a_x : p->a_x);
+}
+
+/* The projected solver's KKT matrix into Bw, in units of A_x and A_u (D H D, D the units):
+ * the held rows identity rows and the trust-region shift mu on the free positions' and
+ * controls' diagonal. Returns the largest diagonal entry there (before the shift). */
 static double projected_system(const FptcProblem *p, const double co[], int m,
                                const char held[], double mu, double Bw[])
 {
     const int n = 3 * m;
-    const double ax = p->a_x, au = p->a_u;
-    const double mx = 1.0 / (ax * ax), mv = 1.0 / (au * au);
     double scale = 0.0;
-    int j, q;
+    int j, q, r;
     assemble(co, m, Bw);
+    for (r = 0; r < n; r++) {
+        const double dr = unit_of(p, r);
+        const int q0 = r - KL > 0 ? r - KL : 0, q1 = n - 1 < r + KL ? n - 1 : r + KL;
+        for (q = q0; q <= q1; q++) Bw[r * BW + q - r + KL] *= dr * unit_of(p, q);
+    }
     for (j = 0; j < m; j++) {
         const int pu = 3 * j, pc = 3 * j + 2;
-        double su, sx;
+        double d;
         if (held[j]) {
             const int q0 = pu - KL > 0 ? pu - KL : 0, q1 = n < pu + KL + 1 ? n : pu + KL + 1;
             for (q = q0; q < q1; q++) Bw[pu * BW + q - pu + KL] = 0.0;
             Bw[pu * BW + KL] = 1.0;
         } else {
-            su = fabs(Bw[pu * BW + KL]) * au * au;
-            scale = su > scale ? su : scale;
-            Bw[pu * BW + KL] += mu * mv;
+            d = fabs(Bw[pu * BW + KL]);
+            scale = d > scale ? d : scale;
+            Bw[pu * BW + KL] += mu;
         }
-        sx = fabs(Bw[pc * BW + KL]) * ax * ax;
-        scale = sx > scale ? sx : scale;
-        Bw[pc * BW + KL] += mu * mx;
+        d = fabs(Bw[pc * BW + KL]);
+        scale = d > scale ? d : scale;
+        Bw[pc * BW + KL] += mu;
     }
     return scale > 0.0 ? scale : 1.0;
 }
@@ -907,14 +918,32 @@ FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o
                 Trial t = {0.0, 0.0, 0.0, 0, 0};
                 k += 1;
                 projected_system(p, co, m, held, mu, Bw);
-                for (i = 0; i < m; i++) {
-                    rhs[3 * i] = -g[m + i];
+                for (i = 0; i < m; i++) { /* -g in units of A_x and A_u */
+                    rhs[3 * i] = unit_of(p, 3 * i) * -g[m + i];
                     rhs[3 * i + 1] = 0.0;
                     rhs[3 * i + 2] = 0.0;
                 }
                 if (!band_solve(Bw, n, rhs, dp)) found = 0;
-                for (i = 0; found && i < n; i++)
+                for (i = 0; found && i < n; i++) {
+                    dp[i] = unit_of(p, i) * dp[i];
                     if (!isfinite(dp[i])) found = 0;
+                }
+                if (found) { /* controls on a bound the step pushes out: held, solved again */
+                    int out = 0;
+                    for (j = 0; j < m; j++) {
+                        const double u = X[m + j], d = dp[3 * j];
+                        if (!held[j] && ((u <= lo && d < 0.0) || (u >= hi && d > 0.0))) {
+                            held[j] = 1;
+                            g[m + j] = 0.0;
+                            out = 1;
+                        }
+                    }
+                    if (out) {
+                        scale = projected_system(p, co, m, held, 0.0, Bw);
+                        record(hist, xhist, k, gn, X, n);
+                        continue;
+                    }
+                }
                 if (found) {
                     for (j = 0; j < m; j++) {
                         const double dxj = dp[3 * j + 2] / ax, duj = dp[3 * j] / au;

@@ -235,13 +235,13 @@ class _Run:
         m = problem.m
         self.perm = problem.band_permutation()
         self.u_rows = self.perm[m:2 * m]
-        # the trust region's metric diag(1/A_x^2 | 1/A_u^2 | 0) in the banded order, and
-        # the units A_x, A_u, 1 of the rows
-        metric, units = np.empty(3 * m), np.empty(3 * m)
-        metric[self.perm] = np.r_[np.full(m, 1.0 / (problem.a_x * problem.a_x)),
-                                  np.full(m, 1.0 / (problem.a_u * problem.a_u)), np.zeros(m)]
-        units[self.perm] = np.r_[np.full(m, problem.a_x), np.full(m, problem.a_u), np.ones(m)]
-        self.metric, self.units = metric, units
+        # the units of the unknowns in the banded order: A_x, A_u and 1 / A_x (the
+        # multipliers), and the rows the trust region shifts (the primal ones)
+        units, primal = np.empty(3 * m), np.empty(3 * m)
+        units[self.perm] = np.r_[np.full(m, problem.a_x), np.full(m, problem.a_u),
+                                 np.full(m, 1.0 / problem.a_x)]
+        primal[self.perm] = np.r_[np.ones(2 * m), np.zeros(m)]
+        self.units, self.primal = units, primal
         self.history: list[float] = []
         self.iterates: list[np.ndarray] = []
         self.point: _Point | None = None
@@ -283,50 +283,59 @@ class _Run:
                 + float(np.dot(du, np.abs(X[m:2 * m]))))
         return COST_ROUNDOFF * p.G * size
 
-    def system(self, point: _Point) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(band, shift_diagonal, scale)``: the KKT matrix at ``point`` in band storage
-        with the held rows made identity rows, the trust region's diagonal (0 on the
-        held rows) and the largest diagonal entry in units of A_x and A_u."""
+    def system(self, point: _Point, held) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(band, shift_diagonal, scale)``: the KKT matrix at ``point`` in units of A_x
+        and A_u (``D H D``, ``D`` = :attr:`units`) in band storage, the rows of the
+        ``held`` controls made identity rows; the diagonal the trust region shifts (1 on
+        the free positions and controls) and the largest entry of the diagonal there."""
         p = self.p
         ab = p.hessian_banded(point.X, self.x1, self.x2, self.x_nom)
         n = ab.shape[1]
-        held = self.u_rows[point.held]
+        D = self.units
+        for o in range(-BANDWIDTH, BANDWIDTH + 1):      # row i = column j + o
+            j = np.arange(max(0, -o), min(n, n - o))
+            ab[BANDWIDTH + o, j] *= D[j + o] * D[j]
+        held = self.u_rows[held]
         for q in held.tolist():
             cols = np.arange(max(0, q - BANDWIDTH), min(n, q + BANDWIDTH + 1))
             ab[BANDWIDTH + q - cols, cols] = 0.0
             ab[BANDWIDTH, q] = 1.0
-        diag = self.metric.copy()
+        diag = self.primal.copy()
         diag[held] = 0.0
-        scaled = np.abs(ab[BANDWIDTH]) * self.units * self.units
-        scale = float(np.max(np.where(diag > 0.0, scaled, 0.0), initial=0.0))
+        scale = float(np.max(np.where(diag > 0.0, np.abs(ab[BANDWIDTH]), 0.0), initial=0.0))
         return ab, diag, scale if scale > 0.0 else 1.0
 
-    def newton_step(self, point: _Point, ab, diag, mu: float):
-        """``(du, dx, slope, dMd)`` of the system shifted by ``mu``, or None where it
-        has no finite solution or gives no descent (``slope = g_u . du >= 0``)."""
+    def newton_step(self, gu, ab, diag, mu: float):
+        """``(du, dx)`` of the system shifted by ``mu`` for the control gradient ``gu``
+        (0 on the held controls), or None where it has no finite solution."""
         from scipy.linalg import solve_banded
 
         m = self.p.m
         abr = ab.copy()
         abr[BANDWIDTH] += mu * diag
         rhs = np.zeros(3 * m)
-        rhs[self.u_rows] = -point.gradient[m:2 * m]
+        rhs[self.u_rows] = -gu
         try:
             with np.errstate(all="ignore"):
-                dp = solve_banded((BANDWIDTH, BANDWIDTH), abr, rhs, check_finite=False)
+                dp = self.units * solve_banded((BANDWIDTH, BANDWIDTH), abr, self.units * rhs,
+                                               check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return None
         if not np.all(np.isfinite(dp)):
             return None
         d = dp[self.perm]
-        du, dx = d[m:2 * m], d[:m]
-        slope = float(np.dot(point.gradient[m:2 * m], du))
-        if not slope < 0.0:
-            return None
-        dmd = float(np.sum((dx / self.p.a_x) ** 2) + np.sum((du / self.p.a_u) ** 2))
-        return du, dx, slope, dmd
+        return d[m:2 * m], d[:m]
 
-    def trial(self, point: _Point, du, slope: float, dmd: float, mu: float) -> _Step:
+    def pushed_out(self, point: _Point, held, du) -> np.ndarray:
+        """The controls on a bound, not held, that the step ``du`` would push out of the
+        box (they are held too, and the step solved again)."""
+        p = self.p
+        u = point.X[p.m:2 * p.m]
+        if not p.bounded:
+            return np.zeros(p.m, dtype=bool)
+        return ~held & (((u <= p.u_min) & (du < 0.0)) | ((u >= p.u_max) & (du > 0.0)))
+
+    def trial(self, point: _Point, gu, du, slope: float, dmd: float, mu: float) -> _Step:
         """The step ``du`` clipped to the box from ``point``, its cost and its predicted
         fall (for a clipped step, that of the quadratic model along the clipped step)."""
         p, o = self.p, self.o
@@ -342,7 +351,7 @@ class _Run:
             sx = p.linearised_positions(point.X, self.x1, self.x2, s)
             y = np.concatenate((sx, s, np.zeros(m)))
             r, c, v = p.hessian_entries(point.X, self.x1, self.x2, self.x_nom)
-            predicted = -(float(np.dot(point.gradient[m:2 * m], s))
+            predicted = -(float(np.dot(gu, s))
                           + 0.5 * float(np.sum((v * y[r]) * y[c])))
         else:
             predicted = -0.5 * slope + 0.5 * mu * dmd
@@ -395,17 +404,30 @@ class _Run:
             if not np.any(point.gradient[m:2 * m]):
                 status = "converged"
                 break
-            ab, diag, scale = self.system(point)
+            held = point.held.copy()
+            gu = point.gradient[m:2 * m].copy()
+            ab, diag, scale = self.system(point, held)
             floor = self.cost_floor(point)
             while k < o.max_iter:            # solves until a step is taken or the solve ends
                 k += 1
                 mu = rel * scale
-                found = self.newton_step(point, ab, diag, mu)
+                found = self.newton_step(gu, ab, diag, mu)
                 outcome, rho = "rejected", 0.0
                 full = rel <= o.shift          # a Newton step, or the least shifted one
                 if found is not None:
-                    step = self.trial(point, found[0], found[2], found[3], mu)
-                    outcome, rho = self.judge(point, step, full, floor)
+                    du, dx = found
+                    out = self.pushed_out(point, held, du)
+                    if out.any():
+                        held |= out
+                        gu[out] = 0.0
+                        ab, diag, scale = self.system(point, held)
+                        self.record(point)
+                        continue
+                    slope = float(np.dot(gu, du))
+                    if slope < 0.0:
+                        dmd = float(np.sum((dx / p.a_x) ** 2) + np.sum((du / p.a_u) ** 2))
+                        step = self.trial(point, gu, du, slope, dmd, mu)
+                        outcome, rho = self.judge(point, step, full, floor)
                 if outcome == "rejected":
                     rel, nu = max(rel * nu, o.shift), 2.0 * nu
                     self.record(point)

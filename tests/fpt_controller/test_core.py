@@ -12,6 +12,7 @@ import pytest
 
 from conftest import RK4Plant, family_members
 from fpt_controller import FPTOptions, HorizonProblem, NewtonOptions, core, preset, solve_horizon
+from fpt_controller.solvers import ProjectedOptions
 
 MEMBERS = {**family_members(), "vanderpol_eq9": preset("approx")}
 
@@ -89,6 +90,26 @@ def test_the_newton_solver_agrees_with_the_reference(name):
     assert statuses & {"converged", "max_iter"}
 
 
+@pytest.mark.parametrize("name", sorted(MEMBERS))
+def test_the_projected_solver_agrees_with_the_reference(name):
+    """Bounded and not, from random starts, with and without extrapolation: the same
+    statuses, iterations and iterates; the statuses reached are those of the reference."""
+    rng = np.random.default_rng(zlib.crc32(b"projected-" + name.encode()))
+    statuses = set()
+    for trial in range(10):
+        problem = _random_problem(rng, MEMBERS[name], (-20.0, 30.0) if trial % 3 == 1 else None)
+        options = ProjectedOptions(max_iter=int(rng.choice([1, 5, 50])),
+                                   tol=float(rng.choice([1e-7, 1e-10])),
+                                   extrapolate=trial % 4 < 2)
+        x1, x2, xn, X0 = _random_horizon(rng, problem.G)
+        c, ref = (solve_horizon(problem, x1, x2, xn, X0=X0, solver="projected", options=options,
+                                backend=b) for b in ("c", "numpy"))
+        _agree(c, ref, (name, trial))
+        assert c.message.split("(")[0] == ref.message.split("(")[0]
+        statuses.add(c.status)
+    assert statuses & {"converged", "max_iter"}
+
+
 AFFINE = ('models.approx={f = {x = -266.6666666666667, v = 0.08, "x^2*v" = -1.3333333333333333, '
           '"x^3" = -0.6666666666666666, "tanh(v/eps)" = -0.5}, g = {"1" = 1.3333333333333333, '
           'x = 0.01}, x_range = [-3.0, 3.0]}')
@@ -104,6 +125,9 @@ TICKS = {
                       "limits.du_max=200"),
     "newton-affine-not-adaptive-measured": ("horizon.solver=newton", AFFINE,
                                             "tracker.adaptive=false", "horizon.start=measured"),
+    "projected-affine-limits-measured": ("horizon.solver=projected", AFFINE, "limits.u_min=-15",
+                                         "limits.u_max=15", "limits.du_max=200",
+                                         "horizon.start=measured"),
 }
 
 

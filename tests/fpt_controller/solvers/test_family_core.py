@@ -11,7 +11,7 @@ from fpt_controller import (
 )
 from fpt_controller import core
 from fpt_controller.problem import BANDWIDTH
-from fpt_controller.solvers import FPTSolver
+from fpt_controller.solvers import FPTSolver, ProjectedOptions
 from fpt_controller.solvers.base import _use_core
 
 MEMBERS = {**family_members(), "vanderpol_eq9": preset("approx")}
@@ -86,6 +86,7 @@ def test_the_family_uses_every_hessian_entry():
     ("fpt", FPTOptions(a_opt=-3e-4, iterations=30)),
     ("fpt", FPTOptions(a_opt=-1e-3, iterations=5, preconditioner="identity")),
     ("newton", NewtonOptions()),
+    ("projected", ProjectedOptions(tol=1e-12)),
 ])
 def test_compiled_solves_agree_with_the_reference(name, solver, options, nominal):
     problem = HorizonProblem(MEMBERS[name], G=10)
@@ -107,15 +108,18 @@ def test_compiled_solves_agree_with_the_reference(name, solver, options, nominal
     if solver == "fpt":
         close(fast.X, ref.X)
         close(fast.grad_norm, ref.grad_norm)
-    else:
+    elif solver == "newton":
         assert fast.status == "converged" and fast.grad_norm[-1] < 1e-9
+    else:
+        assert fast.status == "converged"
+        close(fast.u, ref.u)
 
 
 @pytest.mark.parametrize("name", sorted(set(MEMBERS) - {"vanderpol", "vanderpol_eq9"}))
 def test_a_member_other_than_van_der_pol_is_really_compiled(name, nominal):
     problem = HorizonProblem(MEMBERS[name])
     x_nom = nominal.window(0, 10)
-    for solver in ("fpt", "newton"):
+    for solver in ("fpt", "newton", "projected"):
         assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver).backend == "c"
         assert solve_horizon(problem, 0.0, 0.0, x_nom, solver=solver, backend="c").backend == "c"
 
