@@ -715,18 +715,23 @@ FAMILY_INLINE double projected_point(const FptcProblem *p, int gvar, double X[],
     return sqrt(acc);
 }
 
-/* The unit of unknown i of the per-grid-point order: A_u (u_j), 1 / A_x (lambda_j), A_x
- * (x_{j+2}). */
-static double unit_of(const FptcProblem *p, int i)
+/* The units of the unknowns in the per-grid-point order into units (n doubles): A_u
+ * (u_j), 1 / A_x (lambda_j), A_x (x_{j+2}). */
+static void unknown_units(const FptcProblem *p, int m, double units[])
 {
-    const int r = i % 3;
-    return r == 0 ? p->a_u : (r == 1 ? 1.0 / p->a_x : p->a_x);
+    const double ax = p->a_x, au = p->a_u, inv = 1.0 / ax;
+    int j;
+    for (j = 0; j < m; j++) {
+        units[3 * j] = au;
+        units[3 * j + 1] = inv;
+        units[3 * j + 2] = ax;
+    }
 }
 
-/* The projected solver's KKT matrix into Bw, in units of A_x and A_u (D H D, D the units):
+/* The projected solver's KKT matrix into Bw, in units of A_x and A_u (D H D, D = units):
  * the held rows identity rows and the trust-region shift mu on the free positions' and
  * controls' diagonal. Returns the largest diagonal entry there (before the shift). */
-static double projected_system(const FptcProblem *p, const double co[], int m,
+static double projected_system(const double co[], int m, const double units[],
                                const char held[], double mu, double Bw[])
 {
     const int n = 3 * m;
@@ -734,9 +739,9 @@ static double projected_system(const FptcProblem *p, const double co[], int m,
     int j, q, r;
     assemble(co, m, Bw);
     for (r = 0; r < n; r++) {
-        const double dr = unit_of(p, r);
+        const double dr = units[r];
         const int q0 = r - KL > 0 ? r - KL : 0, q1 = n - 1 < r + KL ? n - 1 : r + KL;
-        for (q = q0; q <= q1; q++) Bw[r * BW + q - r + KL] *= dr * unit_of(p, q);
+        for (q = q0; q <= q1; q++) Bw[r * BW + q - r + KL] *= dr * units[q];
     }
     for (j = 0; j < m; j++) {
         const int pu = 3 * j, pc = 3 * j + 2;
@@ -875,7 +880,7 @@ FAMILY_INLINE void extrapolate(const FptcProblem *p, const FptcProjectedOptions 
 }
 
 /* Projected Newton on the controls, the dynamics eliminated, in place on X (the reference:
- * fpt_controller.solvers.projected). Work: 10 n + 10 m + n (3 KL + 1) + m chars. */
+ * fpt_controller.solvers.projected). Work: 11 n + 10 m + n (3 KL + 1) + m chars. */
 FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o, double X[],
                              int n, double x1, double x2, const double xn[], double work[],
                              double hist[], double xhist[], FptcSolve *out, unsigned mask)
@@ -884,10 +889,12 @@ FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o
     const double lo = p->u_min, hi = p->u_max, ax = p->a_x, au = p->a_u;
     double *g = work, *scratch = work + n, *rhs = work + 2 * n, *dp = work + 3 * n,
            *Xt = work + 4 * n, *Xc = work + 5 * n, *y = work + 6 * n, *hy = work + 7 * n,
-           *du = work + 8 * n, *co = work + 9 * n, *Bw = co + N_COEFFICIENTS * m;
+           *du = work + 8 * n, *units = work + 9 * n, *co = work + 10 * n,
+           *Bw = co + N_COEFFICIENTS * m;
     char *held = (char *)(Bw + (size_t)n * BW);
     double cost, gn, rel = 0.0, nu = 2.0;
     int k = 0, code = FPTC_STATUS_MAX_ITER, i, j;
+    unknown_units(p, m, units);
     for (j = 0; j < m; j++) {
         double c = X[m + j] >= lo ? X[m + j] : lo;
         X[m + j] = c <= hi ? c : hi;
@@ -909,7 +916,7 @@ FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o
                 break;
             }
             floor = cost_floor(p, X, m, xn, cost);
-            scale = projected_system(p, co, m, held, 0.0, Bw);
+            scale = projected_system(co, m, units, held, 0.0, Bw);
             while (k < o->max_iter) { /* solves until a step is taken or the solve ends */
                 const double mu = rel * scale;
                 const int full = rel <= o->shift;
@@ -917,15 +924,15 @@ FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o
                 double slope = 0.0, dmd = 0.0;
                 Trial t = {0.0, 0.0, 0.0, 0, 0};
                 k += 1;
-                projected_system(p, co, m, held, mu, Bw);
+                projected_system(co, m, units, held, mu, Bw);
                 for (i = 0; i < m; i++) { /* -g in units of A_x and A_u */
-                    rhs[3 * i] = unit_of(p, 3 * i) * -g[m + i];
+                    rhs[3 * i] = units[3 * i] * -g[m + i];
                     rhs[3 * i + 1] = 0.0;
                     rhs[3 * i + 2] = 0.0;
                 }
                 if (!band_solve(Bw, n, rhs, dp)) found = 0;
                 for (i = 0; found && i < n; i++) {
-                    dp[i] = unit_of(p, i) * dp[i];
+                    dp[i] = units[i] * dp[i];
                     if (!isfinite(dp[i])) found = 0;
                 }
                 if (found) { /* controls on a bound the step pushes out: held, solved again */
@@ -939,7 +946,7 @@ FAMILY_INLINE void projected(const FptcProblem *p, const FptcProjectedOptions *o
                         }
                     }
                     if (out) {
-                        scale = projected_system(p, co, m, held, 0.0, Bw);
+                        scale = projected_system(co, m, units, held, 0.0, Bw);
                         record(hist, xhist, k, gn, X, n);
                         continue;
                     }
@@ -1005,7 +1012,7 @@ int64_t fptc_work_size(int32_t G)
     const int64_t m = G - 2, n = 3 * m;
     /* the tick's working copy of X, then the largest solver's work (projected's; newton's
      * is 8 n + 10 m + n BW + m) */
-    return n + 10 * n + N_COEFFICIENTS * m + n * BW + m;
+    return n + 11 * n + N_COEFFICIENTS * m + n * BW + m;
 }
 
 void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1, double x2,

@@ -213,12 +213,14 @@ class HorizonResult:
         Dynamics residuals ``c_j`` (m) at ``X``.
     iterations : int
         Iterations performed (accepted steps; for ``newton`` also the
-        position-polishing steps).
+        position-polishing steps; for ``projected`` every KKT system solved,
+        its step taken or not).
     grad_norm : ndarray, shape (iterations + 1,)
-        ``||grad Psi||`` history, ``[0]`` initial, ``[-1]`` final.  For a solver
-        that respects control bounds (``newton``) on a problem with finite
-        bounds, the norm of the natural residual
-        (:meth:`~fpt_controller.problem.HorizonProblem.natural_residual`).
+        ``||grad Psi||`` history, ``[0]`` initial, ``[-1]`` final.  For
+        ``newton`` on a problem with finite bounds, the norm of the natural
+        residual (:meth:`~fpt_controller.problem.HorizonProblem.natural_residual`);
+        for ``projected``, that of the projected gradient
+        (:meth:`~fpt_controller.problem.HorizonProblem.projected_gradient`).
     eig_min, eig_max : ndarray or None
         Min / max eigenvalue of ``J^T J`` at each iterate, aligned with
         ``grad_norm`` (length ``iterations + 1``), when requested.
