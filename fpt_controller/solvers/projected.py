@@ -16,30 +16,33 @@ iteration (:class:`ProjectedSolver`):
 
 1. holds the controls a bound stops (on a bound, with the gradient pointing out
    of the box; :meth:`~fpt_controller.problem.HorizonProblem.held_controls`);
-2. solves the banded KKT system of the newton solver with the held rows made
-   identity rows and the positions' and controls' diagonal shifted by
-   ``mu / A_x^2`` and ``mu / A_u^2``: the Newton step of the reduced problem
-   for ``mu = 0``, a Levenberg-Marquardt step in a trust region measured in
-   units of ``A_x`` and ``A_u`` for ``mu > 0``;
+2. solves the banded KKT system of the newton solver, scaled to the units of
+   the unknowns (``D J D``, ``D`` = ``A_x``, ``A_u``, ``1/A_x``), with the held
+   rows made identity rows and the free positions' and controls' diagonal
+   shifted by ``mu``: the Newton step of the reduced problem for ``mu = 0``, a
+   Levenberg-Marquardt step in a trust region measured in units of ``A_x`` and
+   ``A_u`` for ``mu > 0``; controls on a bound that the step pushes out of the
+   box are held as well and the system solved again;
 3. takes the step clipped to the box, with the positions propagated anew (the
-   plan obeys the dynamics at every iterate), if the cost falls by at least
-   ``ACCEPT`` of what the quadratic model predicts; ``mu`` falls after a step
-   the model predicted well and rises after a failed one (then the system is
+   plan obeys the dynamics at every iterate), if the cost falls by more than
+   ``accept`` times what the quadratic model predicts; ``mu`` falls after a
+   taken step (Nielsen's rule) and rises after a failed one (then the system is
    solved again with the larger shift);
 4. where a full step lowered the cost by more than the model predicted (the
    cost's high powers: near an optimum that is flat to high order, Newton's
    step covers only ``1/(alpha - 1)`` of the way), doubles the step while the
    cost keeps falling.
 
-It stops ("converged") once a full Newton step (``mu = 0``) moves no planned
-position by more than ``tol A_x`` and no control by more than ``tol A_u``,
-or predicts a fall of the cost of less than ``tol`` times the cost.  Every
-quantity it compares is either in the units of ``A_x`` and ``A_u`` or
-relative to the cost, so its steps and stopping do not depend on the units of
-``x`` and ``u``.  ``HorizonResult.grad_norm`` is the 2-norm of
+It stops ("converged") once a full step (``mu`` at most its first shift)
+moves no planned position by more than ``tol A_x`` and no control by more than
+``tol A_u``, or predicts a fall of the cost of less than ``tol`` times the
+cost.  Every quantity it compares is either in the units of ``A_x`` and
+``A_u`` or relative to the cost, so its steps and stopping do not depend on
+the units of ``x`` and ``u``.  ``HorizonResult.grad_norm`` is the 2-norm of
 :meth:`~fpt_controller.problem.HorizonProblem.projected_gradient` (``grad
 Psi`` without bounds) after each iteration, and ``iterations`` counts the KKT
-systems solved, steps taken or not.
+systems solved, steps taken or not.  The start's positions and multipliers
+are not used: its controls, clipped to the box, are the first iterate.
 
 The numpy code below is the reference; the compiled core (``solvers.c``) runs
 the same steps for the model family.
@@ -47,7 +50,6 @@ the same steps for the model family.
 
 from __future__ import annotations
 
-import ctypes
 import math
 from dataclasses import dataclass, field
 

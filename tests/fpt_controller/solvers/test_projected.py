@@ -311,3 +311,25 @@ def test_the_inertia_runs_converge_with_limits_active_or_not(limit):
         assert err <= free_err * (1.0 + 1e-6)
     else:                                       # the limit acts: the plans run on the bound
         assert r.summary["peak_planned_u"] == limit
+
+
+def test_a_stiff_spring_converges_where_newton_does_not():
+    """A stiff, lightly damped spring (16 Hz, damping ratio 0.05; m, N) tracking a 1 cm
+    sine, limits acting: every horizon of the projected run converges; the newton run of
+    the same scenario without limits leaves some at max_iter."""
+    spring = {"f": {"x": -1e4, "v": -10.0}, "g": {"1": 1.0}, "name": "spring"}
+
+    def scenario(solver, limit):
+        return scenario_from_dict({
+            "plant": {"kind": "model"}, "models": {"plant": spring, "approx": spring},
+            "nominal": {"shape": "sine", "amplitude": 0.01, "period": 0.5},
+            "horizon": {"solver": solver, "G": 100, "a_x": 0.0005, "a_u": 100.0,
+                        "start": "measured"},
+            "limits": {"u_min": -limit, "u_max": limit}, "timing": {"t_end": 1.0},
+            "output": {"plots": False, "progress": "off"}})
+
+    r = run(scenario("projected", 60.0))
+    assert r.ok and np.all(r.horizons["status"] == "converged")
+    assert r.summary["peak_planned_u"] == 60.0              # the limit acts
+    free = run(scenario("newton", math.inf))
+    assert np.any(free.horizons["status"] == "max_iter")
