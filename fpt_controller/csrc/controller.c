@@ -32,7 +32,7 @@ static double vdp_inverse(const double p[], double x, double xd, double xdd)
 static double model_f(const FptcController *c, double x, double xd, double u)
 {
     if (c->model == FPTC_MODEL_EQ9) return vdp_f(c->vdp, x, xd, u);
-    return family_f(&c->problem.model, x, xd, u);
+    return family_value(&c->problem.model, x, xd, u, FAMILY_ALL);
 }
 
 static double model_inverse(const FptcController *c, double x, double xd, double xdd)

@@ -1,11 +1,12 @@
 /*
  * The horizon solvers of the core: eq. (10a) on one horizon solved by the
- * paper's fixed point iteration (eq. (8a) on h = J^T grad Psi) or by damped
+ * paper's fixed point iteration (eq. (8a) on h = J^T grad Psi), by damped
  * Newton on grad Psi = 0 (semismooth, on the natural residual, with control
- * bounds). The readable specification and the tests' oracle is the numpy
- * code: fpt_controller.problem.HorizonProblem and the _solve_impl of
- * fpt_controller.solvers.fpt / .newton; the operations here follow it in
- * the same order, so both agree to round-off.
+ * bounds) or by projected Newton on the controls with the dynamics eliminated
+ * (a trust region in units of A_x and A_u). The readable specification and the
+ * tests' oracle is the numpy code: fpt_controller.problem.HorizonProblem and
+ * the _solve_impl of fpt_controller.solvers.fpt / .newton / .projected; the
+ * operations here follow it in the same order, so both agree to round-off.
  *
  * The unknowns X use the block layout (x_3..x_G, u_1..u_{G-2},
  * lambda_1..lambda_{G-2}), n = 3 m, m = G - 2. Newton's KKT matrix is banded
@@ -222,6 +223,116 @@ static int band_solve(double Bm[], int n, double rhs[], double x[])
 }
 
 
+/* ------------------------------------------------------------------ projected: mask-free parts */
+
+/* What a computed cost cannot resolve near X (the reference's _Run.cost_floor). */
+static double cost_floor(const FptcProblem *p, const double X[], int m, const double xn[],
+                         double cost)
+{
+    const double ax = p->a_x, au = p->a_u, alx = p->alpha_x, alu = p->alpha_u;
+    double dx = 0.0, du = 0.0;
+    int j;
+    for (j = 0; j < m; j++) {
+        const double w = j == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        const double e = (xn[j + 2] - X[j]) / ax, s = X[m + j] / au;
+        dx += (((w * alx) / ax) * pow(fabs(e), alx - 1.0)) * (fabs(X[j]) + fabs(xn[j + 2]));
+        du += (((p->b_u * alu) / au) * pow(fabs(s), alu - 1.0)) * fabs(X[m + j]);
+    }
+    return (2.220446049250313e-16 * (m + 2)) * ((fabs(cost) + dx) + du);
+}
+
+
+/* The units of the unknowns in the per-grid-point order into units (n doubles): A_u
+ * (u_j), 1 / A_x (lambda_j), A_x (x_{j+2}). */
+static void unknown_units(const FptcProblem *p, int m, double units[])
+{
+    const double ax = p->a_x, au = p->a_u, inv = 1.0 / ax;
+    int j;
+    for (j = 0; j < m; j++) {
+        units[3 * j] = au;
+        units[3 * j + 1] = inv;
+        units[3 * j + 2] = ax;
+    }
+}
+
+
+/* The projected solver's KKT matrix into Bw, in units of A_x and A_u (D H D, D = units):
+ * the held rows identity rows and the trust-region shift mu on the free positions' and
+ * controls' diagonal. Returns the largest diagonal entry there (before the shift). */
+static double projected_system(const double co[], int m, const double units[],
+                               const char held[], double mu, double Bw[])
+{
+    const int n = 3 * m;
+    double scale = 0.0;
+    int j, q, r;
+    assemble(co, m, Bw);
+    for (r = 0; r < n; r++) {
+        const double dr = units[r];
+        const int q0 = r - KL > 0 ? r - KL : 0, q1 = n - 1 < r + KL ? n - 1 : r + KL;
+        for (q = q0; q <= q1; q++) Bw[r * BW + q - r + KL] *= dr * units[q];
+    }
+    for (j = 0; j < m; j++) {
+        const int pu = 3 * j, pc = 3 * j + 2;
+        double d;
+        if (held[j]) {
+            const int q0 = pu - KL > 0 ? pu - KL : 0, q1 = n < pu + KL + 1 ? n : pu + KL + 1;
+            for (q = q0; q < q1; q++) Bw[pu * BW + q - pu + KL] = 0.0;
+            Bw[pu * BW + KL] = 1.0;
+        } else {
+            d = fabs(Bw[pu * BW + KL]);
+            scale = d > scale ? d : scale;
+            Bw[pu * BW + KL] += mu;
+        }
+        d = fabs(Bw[pc * BW + KL]);
+        scale = d > scale ? d : scale;
+        Bw[pc * BW + KL] += mu;
+    }
+    return scale > 0.0 ? scale : 1.0;
+}
+
+
+/* One trial of the projected solver (the reference's _Run.trial and judge). */
+typedef struct {
+    double cost, predicted, rho;
+    int clipped, small;
+} Trial;
+
+
+enum { TRIAL_REJECTED, TRIAL_TAKEN, TRIAL_CONVERGED, TRIAL_FLOOR };
+
+
+/* What to do with a trial (the reference's _Run.judge); sets t->rho. */
+static int projected_judge(const FptcProjectedOptions *o, Trial *t, double cost, int full,
+                           double floor)
+{
+    const double pr = t->predicted;
+    if (full && (t->small || (!t->clipped && pr <= o->tol * fabs(cost)))) {
+        t->rho = 1.0;
+        return TRIAL_CONVERGED;
+    }
+    if (fabs(pr) <= floor) {
+        t->rho = 1.0;
+        if (t->small) return TRIAL_FLOOR;
+        return t->cost <= cost + floor ? TRIAL_TAKEN : TRIAL_REJECTED;
+    }
+    t->rho = (cost - t->cost) / pr;
+    if (isfinite(t->cost) && pr > 0.0 && t->rho > o->accept) return TRIAL_TAKEN;
+    t->rho = 0.0;
+    return TRIAL_REJECTED;
+}
+
+
+/* The relative shift after a taken step (the reference's _shrunk). */
+static double shrunk(double rel, double rho, double smallest)
+{
+    double f, r;
+    if (rel == 0.0) return 0.0;
+    f = 1.0 - ((2.0 * rho - 1.0) * (2.0 * rho - 1.0)) * (2.0 * rho - 1.0);
+    r = rel * (f > 1.0 / 3.0 ? f : 1.0 / 3.0);
+    return r > smallest ? r : smallest;
+}
+
+
 /* ------------------------------------------------------------------ the solvers, per term mask */
 
 #define MASK FAMILY_EQ9
@@ -241,8 +352,9 @@ static int band_solve(double Bm[], int n, double rhs[], double x[])
 int64_t fptc_work_size(int32_t G)
 {
     const int64_t m = G - 2, n = 3 * m;
-    /* the tick's working copy of X, then the larger solver's work (newton's) */
-    return n + 8 * n + N_COEFFICIENTS * m + n * BW + m;
+    /* the tick's working copy of X, then the largest solver's work (projected's; newton's
+     * is 8 n + 10 m + n BW + m) */
+    return n + 11 * n + N_COEFFICIENTS * m + n * BW + m;
 }
 
 void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1, double x2,
@@ -254,12 +366,16 @@ void fptc_solve(const FptcProblem *p, const FptcSolver *s, int32_t G, double x1,
     if (family_is_eq9(&p->model)) {
         if (s->kind == FPTC_SOLVER_FPT)
             fpt_eq9(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out);
+        else if (s->kind == FPTC_SOLVER_PROJECTED)
+            projected_eq9(p, &s->projected, X, n, x1, x2, xn, work, hist, xhist, out);
         else
             newton_eq9(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out);
         finish_eq9(p, X, n, x1, x2, xn, res, out);
     } else {
         if (s->kind == FPTC_SOLVER_FPT)
             fpt_all(p, &s->fpt, X, n, x1, x2, xn, work, hist, xhist, out);
+        else if (s->kind == FPTC_SOLVER_PROJECTED)
+            projected_all(p, &s->projected, X, n, x1, x2, xn, work, hist, xhist, out);
         else
             newton_all(p, &s->newton, X, n, x1, x2, xn, work, hist, xhist, out);
         finish_all(p, X, n, x1, x2, xn, res, out);
