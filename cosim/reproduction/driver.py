@@ -19,9 +19,10 @@ The co-simulations of a stage run on the sweep's local executor
 environment and crash handling as ``fpt-cosim sweep``), other work of a stage
 on its pool (:func:`cosim.sweep.executors.map_local`).
 
-For tests of the interruption, the environment variable :data:`SIGNAL_AT`
-(``SIGNAME@POINT``, e.g. ``SIGTERM@g_study:result``) makes the process
-send itself that signal at a named point: ``STAGE:start`` before a stage
+For tests of the interruption, the project's hook :data:`SIGNAL_AT`
+(:data:`cosim.errors.SIGNAL_AT`; ``SIGNAME@POINT``, e.g.
+``SIGTERM@g_study:result``) makes the process send itself that signal at a
+named point: ``STAGE:start`` before a stage
 runs, ``STAGE:result`` after each co-simulation of a stage has been recorded
 (in the stages that run co-simulations; the others may still be running in the
 workers).
@@ -31,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import signal
 import tempfile
 import threading
@@ -41,16 +41,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import Interrupted, UserError
+from .. import errors
+from ..errors import Interrupted, UserError, checkpoint, signal_points
 
 __all__ = ["Stage", "Pool", "Signals", "ReproductionInterrupted", "prepare_out", "run_stages",
            "save_manifest", "checkpoint", "check_signal_at", "SIGNAL_AT", "EVENTS", "MANIFEST"]
 
 #: The file in the output folder that records what the reproduction did.
 MANIFEST = "reproduce.json"
-#: Environment variable naming a signal and the point at which the process sends
-#: it to itself (``SIGNAME@POINT``); for the tests of the interruption.
-SIGNAL_AT = "FPT_COSIM_REPRODUCE_SIGNAL_AT"
+#: The project's test hook (:data:`cosim.errors.SIGNAL_AT`): a signal the process
+#: sends itself at a named point (``SIGNAME@POINT``).
+SIGNAL_AT = errors.SIGNAL_AT
 #: The signals that interrupt a reproduction.
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -139,36 +140,10 @@ class Signals:
 EVENTS = ("start", "result")
 
 
-def _signal_at() -> tuple[signal.Signals, str] | None:
-    """The signal and point :data:`SIGNAL_AT` names (None when unset; a
-    :class:`UserError` when it names no signal)."""
-    spec = os.environ.get(SIGNAL_AT, "")
-    if not spec:
-        return None
-    name, _, point = spec.partition("@")
-    try:
-        return signal.Signals[name], point
-    except KeyError:
-        raise UserError(f"{SIGNAL_AT}={spec!r}: {name!r} is not a signal (SIGINT, "
-                        "SIGTERM, ...)") from None
-
-
 def check_signal_at(stages: Sequence[Stage]) -> None:
     """A :class:`UserError` when :data:`SIGNAL_AT` is set but names no signal or
     no point of ``stages`` (a misspelt test hook would never fire)."""
-    at = _signal_at()
-    points = [f"{stage.name}:{event}" for stage in stages for event in EVENTS]
-    if at is not None and at[1] not in points:
-        raise UserError(f"{SIGNAL_AT}: no point {at[1]!r}; the points are "
-                        + ", ".join(points))
-
-
-def checkpoint(point: str) -> None:
-    """A named point of the reproduction: sends the signal :data:`SIGNAL_AT`
-    names when it names this point."""
-    at = _signal_at()
-    if at is not None and at[1] == point:
-        signal.raise_signal(at[0])
+    signal_points([f"{stage.name}:{event}" for stage in stages for event in EVENTS])
 
 
 # --------------------------------------------------------------------------- pool
