@@ -32,7 +32,7 @@ run's comparison with the exact solution of its horizons
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,6 +182,208 @@ def _max_abs(a) -> float:
     return finite_stat(lambda v: np.max(np.abs(v)), a)
 
 
+# ------------------------------------------------------------------ long columns
+#: Rows of a column taken at a time. A column of at most this many rows is one
+#: block, and its metrics are the numpy reductions of the whole column; a
+#: longer one (the columns of a long run, memory-mapped or read from a file)
+#: is summed block by block (the sums of the blocks added exactly, math.fsum)
+#: and its medians and percentiles are found exactly without holding it.
+BLOCK = 65536
+
+
+class _Series:
+    """A sequence of samples read a block at a time, as often as asked:
+    ``blocks()`` yields float arrays (every block of :data:`BLOCK` samples or
+    fewer), ``single`` says whether there is one block at most."""
+
+    def __init__(self, blocks: Callable[[], Iterator[np.ndarray]], single: bool):
+        self.blocks, self.single = blocks, single
+
+    def finite(self) -> Iterator[np.ndarray]:
+        for b in self.blocks():
+            yield b[np.isfinite(b)]
+
+
+def _get(table: Mapping, name: str):
+    """Column ``name`` of ``table``: an array (or anything sliced into arrays,
+    such as a file-backed column), a list made an array; empty when absent."""
+    if name not in table:
+        return np.zeros(0)
+    v = table[name]
+    return np.asarray(v, dtype=float) if isinstance(v, (list, tuple)) else v
+
+
+def _series(table: Mapping, *names: str, fn: Callable | None = None) -> _Series:
+    """The rows of the columns ``names`` of ``table`` (``fn`` of their blocks,
+    or the one column), :data:`BLOCK` rows at a time."""
+    cols = [_get(table, n) for n in names]
+    n = min(len(c) for c in cols)
+
+    def blocks():
+        for a in range(0, n, BLOCK):
+            parts = [np.asarray(c[a:min(n, a + BLOCK)], dtype=float) for c in cols]
+            yield fn(*parts) if fn is not None else parts[0]
+    return _Series(blocks, n <= BLOCK)
+
+
+def _executed(plans, replan_every: int | None) -> _Series:
+    """:func:`executed` of ``plans`` (rows of plans, an array or file-backed) as a
+    series: whole rows at a time, :data:`BLOCK` samples at most."""
+    shape = getattr(plans, "shape", np.shape(plans))
+    if len(shape) != 2 or not shape[0] or not shape[1]:
+        return _Series(lambda: iter(()), True)
+    r = shape[1] if replan_every is None else max(1, min(int(replan_every), shape[1]))
+    rows = max(1, BLOCK // r)
+
+    def blocks():
+        for a in range(0, shape[0], rows):
+            yield np.asarray(plans[a:min(shape[0], a + rows)], dtype=float)[:, :r].reshape(-1)
+    return _Series(blocks, shape[0] <= rows)
+
+
+def _flat(a) -> _Series:
+    """Every entry of the array ``a`` (rows of a 2-D array a block at a time)."""
+    shape = getattr(a, "shape", np.shape(a))
+    width = max(1, math.prod(shape[1:]))
+    rows = max(1, BLOCK // width)
+    n = shape[0] if shape else 0
+
+    def blocks():
+        for i in range(0, n, rows):
+            yield np.asarray(a[i:min(n, i + rows)], dtype=float).reshape(-1)
+    return _Series(blocks, n <= rows)
+
+
+def _error_stats(s: _Series) -> tuple[float, float]:
+    """(RMS, max) of :func:`abs_error` of the samples (the NaN rule)."""
+    if s.single:
+        e = next(iter(s.blocks()), np.zeros(0))
+        e = abs_error(e)
+        return rms(e), peak(e)
+    parts, top, n = [], -math.inf, 0
+    for b in s.blocks():
+        e = abs_error(b)
+        parts.append(float(np.sum(np.square(e))))
+        top = max(top, float(np.max(e)))
+        n += e.size
+    return (math.sqrt(math.fsum(parts) / n), top) if n else (math.nan, math.nan)
+
+
+def _count(s: _Series, test: Callable[[np.ndarray], np.ndarray]) -> int:
+    return int(sum(int(np.sum(test(b))) for b in s.blocks()))
+
+
+def _sortable(v: np.ndarray) -> np.ndarray:
+    """Keys of the finite floats ``v`` as unsigned integers in the order of the values."""
+    u = (np.asarray(v, dtype=np.float64) + 0.0).view(np.uint64)   # -0.0 as 0.0
+    top = np.uint64(1 << 63)
+    return np.where(u & top, ~u, u | top)
+
+
+def _kth(s: _Series, rank: int) -> float:
+    """The ``rank``-th smallest (from 0) finite sample: the bits of its key found
+    16 at a time, a histogram of the samples that agree so far per pass."""
+    prefix = 0
+    for shift in (48, 32, 16, 0):
+        hist = np.zeros(1 << 16, dtype=np.int64)
+        for b in s.finite():
+            k = _sortable(b)
+            if shift < 48:
+                k = k[(k >> np.uint64(shift + 16)) == np.uint64(prefix)]
+            hist += np.bincount(((k >> np.uint64(shift)) & np.uint64(0xFFFF)).astype(np.intp),
+                                minlength=1 << 16)
+        below = np.cumsum(hist)
+        digit = int(np.searchsorted(below, rank, side="right"))
+        rank -= int(below[digit - 1]) if digit else 0
+        prefix = (prefix << 16) | digit
+    top = 1 << 63
+    bits = prefix ^ top if prefix & top else ~prefix & ((1 << 64) - 1)
+    return float(np.array(bits, dtype=np.uint64).view(np.float64))
+
+
+def _n_finite(s: _Series) -> int:
+    return int(sum(int(np.sum(np.isfinite(b))) for b in s.blocks()))
+
+
+def _median(s: _Series) -> float:
+    """np.median of the finite samples (NaN when none), exact for any length."""
+    if s.single:
+        return finite_stat(np.median, next(iter(s.blocks()), np.zeros(0)))
+    n = _n_finite(s)
+    if not n:
+        return math.nan
+    if n % 2:
+        return _kth(s, n // 2)
+    return (_kth(s, n // 2 - 1) + _kth(s, n // 2)) / 2
+
+
+def _percentile(s: _Series, q: float) -> float:
+    """np.percentile(..., q) (linear) of the finite samples, exact for any length:
+    the two order statistics around (n - 1) q / 100 and numpy's interpolation."""
+    if s.single:
+        return finite_stat(lambda a: np.percentile(a, q), next(iter(s.blocks()), np.zeros(0)))
+    n = _n_finite(s)
+    if not n:
+        return math.nan
+    at = (n - 1) * (q / 100)
+    if at >= n - 1:
+        return _kth(s, n - 1)
+    below = math.floor(at)
+    gamma = at - below
+    a, b = _kth(s, below), _kth(s, below + 1)
+    return b - (b - a) * (1 - gamma) if gamma >= 0.5 else a + (b - a) * gamma
+
+
+def _extreme(s: _Series, f: Callable) -> float:
+    """``f`` (np.max or np.min) of the finite samples; NaN when none."""
+    best = [float(f(b)) for b in s.finite() if b.size]
+    return float(f(best)) if best else math.nan
+
+
+def _first(col) -> float:
+    return float(np.asarray(col[0:1], dtype=float)[0]) if len(col) else math.nan
+
+
+def _last(col) -> float:
+    n = len(col)
+    return float(np.asarray(col[n - 1:n], dtype=float)[0]) if n else math.nan
+
+
+def _roughness(s: _Series) -> float:
+    """:func:`roughness` of the samples, over blocks: the mean first, then the
+    spread and the step-to-step change (across block boundaries too)."""
+    if s.single:
+        return roughness(next(iter(s.blocks()), np.zeros(0)))
+    n = _n_finite(s)
+    if n < 3:
+        return math.nan
+    mean = math.fsum(float(np.sum(b)) for b in s.finite()) / n
+    spread_parts, diff_parts, last = [], [], None
+    for b in s.finite():
+        if not b.size:
+            continue
+        spread_parts.append(float(np.sum(np.square(b - mean))))
+        d = np.diff(b) if last is None else np.diff(np.concatenate(([last], b)))
+        diff_parts.append(float(np.sum(np.square(d))))
+        last = b[-1]
+    spread = math.sqrt(math.fsum(spread_parts) / n)
+    if spread == 0.0:
+        return 0.0
+    return math.sqrt(math.fsum(diff_parts) / (n - 1)) / spread
+
+
+def _statuses(horizons: Mapping) -> tuple[int, dict[str, int]]:
+    """(the number of horizons, how many ended with each status)."""
+    col = horizons.get("status", ())
+    counts: dict[str, int] = {}
+    n = len(col)
+    for a in range(0, n, BLOCK):
+        for v in (col[a:min(n, a + BLOCK)] if not isinstance(col, (list, tuple))
+                  else col[a:a + BLOCK]):
+            counts[str(v)] = counts.get(str(v), 0) + 1
+    return n, counts
+
+
 # ------------------------------------------------------------------ the metrics
 def run_metrics(steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarray],
                 detail: Mapping[str, np.ndarray], *, dt: float, wall_time: float = math.nan,
@@ -189,79 +391,98 @@ def run_metrics(steps: Mapping[str, np.ndarray], horizons: Mapping[str, np.ndarr
     """Every metric of :data:`METRICS` of one run (NaN rule: module docstring).
 
     ``steps`` and ``horizons`` are the columns of steps.csv and horizons.csv
-    (:class:`cosim.results.Recorder` or :func:`cosim.results.load_run`),
-    ``detail`` the arrays of horizons_detail.npz; ``dt`` the communication
-    step (s), ``wall_time`` the run's wall-clock time (s), ``replan_every`` the
-    steps executed per plan (for the roughness of the planned signals),
-    ``realtime`` the run's ``master.realtime`` (0: not paced; the slot of a
-    step is dt / realtime of wall-clock time).
+    (:class:`cosim.results.Recorder` or :func:`cosim.results.load_run`; arrays
+    or file-backed columns, read :data:`BLOCK` rows at a time), ``detail`` the
+    arrays of horizons_detail.npz; ``dt`` the communication step (s),
+    ``wall_time`` the run's wall-clock time (s), ``replan_every`` the steps
+    executed per plan (for the roughness of the planned signals), ``realtime``
+    the run's ``master.realtime`` (0: not paced; the slot of a step is dt /
+    realtime of wall-clock time).
     """
     # the samples of a diverging run overflow on squaring: inf, by the NaN rule
     with np.errstate(over="ignore", invalid="ignore"):
         return _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime)
 
 
-def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime) -> dict:
-    x, x_opt, x_nom = column(steps, "x"), column(steps, "x_opt"), column(steps, "x_nom")
-    track, plan, nominal = abs_error(x, x_opt), abs_error(x_opt, x_nom), abs_error(x, x_nom)
-    force = column(steps, "u")
-    ct = column(steps, "controller_time")
-    late = column(steps, "lateness")
+def _closed_loop(steps: Mapping) -> dict:
+    rms_t, max_t = _error_stats(_series(steps, "x", "x_opt", fn=np.subtract))
+    rms_p, max_p = _error_stats(_series(steps, "x_opt", "x_nom", fn=np.subtract))
+    rms_n, max_n = _error_stats(_series(steps, "x", "x_nom", fn=np.subtract))
+    rms_u, peak_u = _error_stats(_series(steps, "u"))
+    return {"rms_track_err": rms_t, "max_track_err": max_t, "rms_plan_err": rms_p,
+            "max_plan_err": max_p, "rms_nominal_err": rms_n, "max_nominal_err": max_n,
+            "peak_force": peak_u, "rms_force": rms_u}
+
+
+def _plans(detail: Mapping, steps: Mapping, replan_every) -> dict:
+    u_plan = detail.get("u", np.zeros((0, 0)))
+    lam_plan = detail.get("lambda_", np.zeros((0, 0)))
+    return {
+        "peak_planned_u": _extreme(_series_abs(_flat(u_plan)), np.max),
+        "peak_lambda": _extreme(_series_abs(_flat(lam_plan)), np.max),
+        "saturated_steps": _count(_series(steps, "saturated"), lambda b: b > 0),
+        "roughness_force": _roughness(_series(steps, "u")),
+        "roughness_u_plan": _roughness(_executed(u_plan, replan_every)),
+        "roughness_lambda_plan": _roughness(_executed(lam_plan, replan_every)),
+    }
+
+
+def _series_abs(s: _Series) -> _Series:
+    return _Series(lambda: (np.abs(b) for b in s.blocks()), s.single)
+
+
+def _optimiser(horizons: Mapping) -> dict:
+    g0c, g1c = _get(horizons, "grad_norm_first"), _get(horizons, "grad_norm_last")
+    g0, g1 = _series(horizons, "grad_norm_first"), _series(horizons, "grad_norm_last")
+    eig_min, eig_max = _series(horizons, "eig_min"), _series(horizons, "eig_max")
+    solve = _series(horizons, "solve_time")
+    return {
+        "grad_norm_first_h1": _first(g0c), "grad_norm_last_h1": _first(g1c),
+        "grad_norm_first_median": _median(g0), "grad_norm_last_median": _median(g1),
+        "grad_first_max": _extreme(g0, np.max), "grad_last_max": _extreme(g1, np.max),
+        "grad_ratio_median": _median(_series(horizons, "grad_norm_last", "grad_norm_first",
+                                             fn=_ratio)),
+        "grad_reduction_median": _median(_series(horizons, "grad_norm_first", "grad_norm_last",
+                                                 fn=_ratio)),
+        "residual_max": _extreme(_series(horizons, "residual_max"), np.max),
+        "eig_min_min": _extreme(eig_min, np.min), "eig_min_median": _median(eig_min),
+        "eig_max_max": _extreme(eig_max, np.max),
+        "eig_rel_median": _median(_series(horizons, "eig_min", "eig_max", fn=_ratio)),
+        "solve_time_median": _median(solve), "solve_time_max": _extreme(solve, np.max),
+    }
+
+
+def _timing(steps: Mapping, dt: float, wall_time: float, realtime: float) -> dict:
+    ct, late = _series(steps, "controller_time"), _series(steps, "lateness")
     slot = dt / realtime if realtime > 0 else math.inf
-    t = column(steps, "time")
-    g0, g1 = column(horizons, "grad_norm_first"), column(horizons, "grad_norm_last")
-    eig_min, eig_max = column(horizons, "eig_min"), column(horizons, "eig_max")
-    solve = column(horizons, "solve_time")
-    status = [str(v) for v in horizons.get("status", ())]
-    u_plan, lam_plan = detail.get("u", np.zeros((0, 0))), detail.get("lambda_", np.zeros((0, 0)))
-    n_steps = int(x.size)
+    n_steps = len(_get(steps, "x"))
     simulated = n_steps * dt
-    m = {
-        "rms_track_err": rms(track), "max_track_err": peak(track),
-        "rms_plan_err": rms(plan), "max_plan_err": peak(plan),
-        "rms_nominal_err": rms(nominal), "max_nominal_err": peak(nominal),
-        "peak_force": peak(abs_error(force)),
-        "rms_force": rms(abs_error(force)),
-        "peak_planned_u": _max_abs(u_plan),
-        "peak_lambda": _max_abs(lam_plan),
-        "saturated_steps": int(np.sum(column(steps, "saturated") > 0)),
-        "roughness_force": roughness(force),
-        "roughness_u_plan": roughness(executed(u_plan, replan_every)),
-        "roughness_lambda_plan": roughness(executed(lam_plan, replan_every)),
-        "grad_norm_first_h1": float(g0[0]) if g0.size else math.nan,
-        "grad_norm_last_h1": float(g1[0]) if g1.size else math.nan,
-        "grad_norm_first_median": finite_stat(np.median, g0),
-        "grad_norm_last_median": finite_stat(np.median, g1),
-        "grad_first_max": finite_stat(np.max, g0),
-        "grad_last_max": finite_stat(np.max, g1),
-        "grad_ratio_median": finite_stat(np.median, _ratio(g1, g0)),
-        "grad_reduction_median": finite_stat(np.median, _ratio(g0, g1)),
-        "residual_max": finite_stat(np.max, column(horizons, "residual_max")),
-        "eig_min_min": finite_stat(np.min, eig_min),
-        "eig_min_median": finite_stat(np.median, eig_min),
-        "eig_max_max": finite_stat(np.max, eig_max),
-        "eig_rel_median": finite_stat(np.median, _ratio(eig_min, eig_max)),
-        "solve_time_median": finite_stat(np.median, solve),
-        "solve_time_max": finite_stat(np.max, solve),
-        "controller_time_median": finite_stat(np.median, ct),
-        "controller_time_p99": finite_stat(lambda a: np.percentile(a, 99), ct),
-        "controller_time_max": finite_stat(np.max, ct),
-        "deadline_misses": int(np.sum(ct > dt)),
+    return {
+        "controller_time_median": _median(ct),
+        "controller_time_p99": _percentile(ct, 99),
+        "controller_time_max": _extreme(ct, np.max),
+        "deadline_misses": _count(ct, lambda b: b > dt),
         "real_time_factor": simulated / wall_time if wall_time > 0 else math.nan,
-        "lateness_median": finite_stat(np.median, late),
-        "lateness_p99": finite_stat(lambda a: np.percentile(a, 99), late),
-        "lateness_max": finite_stat(np.max, late),
-        "realtime_misses": int(np.sum(late >= slot)),
+        "lateness_median": _median(late),
+        "lateness_p99": _percentile(late, 99),
+        "lateness_max": _extreme(late, np.max),
+        "realtime_misses": _count(late, lambda b: b >= slot),
         "wall_time": float(wall_time),
         "simulated_time": simulated,
-        "t_end": float(t[-1]) if t.size else math.nan,
+        "t_end": _last(_get(steps, "time")),
         "dt": dt,
         "n_steps": n_steps,
-        "n_horizons": len(status),
     }
+
+
+def _run_metrics(steps, horizons, detail, dt, wall_time, replan_every, realtime) -> dict:
+    m = {**_closed_loop(steps), **_plans(detail, steps, replan_every), **_optimiser(horizons),
+         **_timing(steps, dt, wall_time, realtime)}
+    n, counts = _statuses(horizons)
+    m["n_horizons"] = n
     for s in _STATUSES:
-        m[f"horizons_{s}"] = status.count(s)
-    return m
+        m[f"horizons_{s}"] = counts.get(s, 0)
+    return {k.name: m[k.name] for k in METRICS}
 
 
 # ------------------------------------------------------------ the cost of eq. (10a)
