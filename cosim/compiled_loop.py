@@ -23,7 +23,11 @@ FMU calls, the run's struct) is ``cosim/csrc/layout.toml``.
 
 The loop runs in chunks of up to :data:`CHUNK` steps: between two chunks the
 interpreter runs, so the progress bar moves, Ctrl-C stops the run within a
-chunk's time, and the recorder's counters are brought up to date. A chunk
+chunk's time, and the recorder's counters are brought up to date. The loop
+writes its rows into the recorder's buffers (row ``k - steps_k0`` of
+``steps``, ``h - h0`` of the horizon records) and ends a chunk early when one
+is full; the recorder then writes them out and the rows start again at the
+buffers' first row. A chunk
 stops early at anything that ends the run; the Python side then raises or
 reports it exactly as the Python loop does: an FMI call's status through the
 plant (:meth:`~cosim.plants.FMUPlant.raise_status`, the same FMUError), a
@@ -39,13 +43,16 @@ import math
 import numpy as np
 
 from .core import LAYOUT, library
+from .errors import checkpoint
 from .plants import FMUPlant
+from .results import LOOP_POINT
 from .signals import STEP_COLUMNS
 
 __all__ = ["compiled_loop", "CompiledLoop"]
 
 #: Steps per chunk (between two chunks the interpreter runs: progress, Ctrl-C).
 CHUNK = 256
+
 
 _END = LAYOUT.names("end")
 _CALLS = LAYOUT.names("call")
@@ -106,8 +113,8 @@ class CompiledLoop:
             problem, solver, tracker, R=h.replan_every, chained=h.start == "chained",
             warm_shift=h.warm_shift, dt=tm.dt, t0=tm.t0)
         self.calls = calls = plant.step_calls()
-        self._codes = np.zeros(rec.n_horizons, dtype=np.int64)
-        self._steps = rec.steps.view(np.float64).reshape(rec.n_steps, len(STEP_COLUMNS))
+        self._codes = np.zeros(rec.horizon_rows, dtype=np.int64)
+        self._steps = rec.steps.view(np.float64).reshape(rec.step_rows, len(STEP_COLUMNS))
         self._lib = library()
         L = self.L = Loop()
         lib = core.library()
@@ -129,8 +136,8 @@ class CompiledLoop:
         L.vr_u = calls.u_vr
         L.vr_a = calls.a_vr or 0
         L.vr_out[:len(calls.out_vrs)] = calls.out_vrs
-        L.n_steps, L.steps_k0, L.steps_rows = s.n_steps, 0, rec.n_steps
-        L.h_rows, L.h0 = rec.n_horizons, 0
+        L.n_steps, L.steps_k0, L.steps_rows = s.n_steps, rec.k0, rec.step_rows
+        L.h_rows, L.h0 = rec.horizon_rows, rec.h0
         L.n_cols, L.hist_len = len(STEP_COLUMNS), rec.grad_norm.shape[1]
         L.fmi3, L.has_v, L.has_a, L.n_out = calls.fmi3, calls.has_v, calls.has_a, \
             len(calls.out_vrs)
@@ -158,33 +165,48 @@ class CompiledLoop:
         n_steps = self.s.n_steps
         go = LAYOUT.code("end", "go")
         end = 1                 # chunks end after the steps the progress bar is drawn at: 0, 256, ...
+        drawing = False
         try:
             while True:
                 code = chunk(address, end)
-                self._sync()
+                self._sync(flush=code == go)
                 if code != go:
                     return self._ended(_END[code])
-                if bar is not None and not (self.k - 1) & 255:
-                    self.at = self.k - 1         # the step the Python loop draws it after
-                    bar(self.at, n_steps)
-                    self.at = self.k
+                if not (self.k - 1) & 255:
+                    drawing, self.at = True, self.k - 1   # the step the Python loop draws it after
+                    if bar is not None:
+                        bar(self.at, n_steps)
+                    if self.at:
+                        checkpoint(LOOP_POINT)
+                    drawing, self.at = False, self.k
                 if self.k >= n_steps:
                     return "ok", "completed"
                 end = self.k + CHUNK
         finally:
-            self._sync()
+            self._sync(flush=False)
+            if not drawing:   # a signal in a chunk: the loop stopped before step k
+                self.at = self.k
 
-    def _sync(self) -> None:
-        """The recorder's counters and statuses, the plant's state, from the loop's."""
+    def _sync(self, flush: bool) -> None:
+        """The recorder's counters and statuses, the plant's state, from the loop's;
+        with ``flush``, a full buffer of the recorder written out and the loop's
+        rows moved to the buffer's new start (the C loop stops a chunk when a
+        buffer is full)."""
         from fpt_controller.core import reported_status
 
         rec, L = self.rec, self.L
         for i in range(rec.h, L.h):
-            rec.h_status[i] = reported_status(int(self._codes[i]))
+            rec.h_status[i - rec.h0] = reported_status(int(self._codes[i - rec.h0]))
         rec.h = L.h
-        rec.k = self.k = self.at = L.k
+        rec.k = self.k = L.k
         warnings, L.warnings = L.warnings, 0
         self.plant.resume(L.plant_x, L.plant_v, L.plant_a, L.plant_t, warnings)
+        if flush:
+            if rec.k - rec.k0 >= rec.step_rows and rec.k < rec.n_steps:
+                rec.flush_steps()
+            if rec.h - rec.h0 >= rec.horizon_rows and rec.h < rec.n_horizons:
+                rec.flush_horizons()
+            L.steps_k0, L.h0 = rec.k0, rec.h0
 
     def _ended(self, end: str) -> tuple[str, str]:
         L, s, k = self.L, self.s, self.k
@@ -193,7 +215,7 @@ class CompiledLoop:
             return self._plan_failed(s.timing.t0 + k * dt)
         if end == "force_nan":
             t = s.timing.t0 + (k - 1) * dt
-            u = float(self.rec.steps["u"][k - 1])
+            u = float(self.rec.steps["u"][k - 1 - self.rec.k0])
             return ("controller_diverged",
                     f"the controller's force is not finite (u = {u}) at t = {t:.6g} s")
         if end == "plant_nan":

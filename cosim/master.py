@@ -17,11 +17,18 @@ A run ends with a status: "ok"; "controller_diverged" (a horizon solve
 diverged or the force is not finite); "plant_diverged" (the plant's outputs are
 not finite); "fmu_discard", "fmu_error", "fmu_fatal", "fmu_terminated",
 "fmu_init_failed" (an FMU call failed); "fmu_crashed" (the process of an
-isolated FMU died); "interrupted" (Ctrl-C, or SIGTERM for
-the command line); "setup_error"; "output_error" (the run folder could not be
-written); "internal_error" (an unexpected exception, re-raised after writing).
-Whatever was recorded is written to the run folder in every case: its run.json
-says "running" from the start of the run until every other file is in place.
+isolated FMU died); "interrupted" (SIGINT or SIGTERM); "output_error" (the
+run folder could not be written); "internal_error" (an unexpected exception,
+re-raised after writing). A setup error (settings, sizes, the FMU, the
+mapping, an output folder that cannot take the run) raises UserError before
+the run folder is touched; from then on whatever was recorded is in the run
+folder in every case: the recorder streams its rows there as the run goes,
+and run.json says "running" from the start of the loop until every other file
+is in place.
+
+A run is a sequence of named steps (:func:`_run`): check, set up, start the
+folder, loop, finish; SIGINT and SIGTERM end it the same way in any of them
+(:class:`cosim.errors.Interruptions`; docs/cosim.md has the table).
 """
 
 from __future__ import annotations
@@ -39,16 +46,20 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import Interrupted, UserError
+from .errors import Interruptions, UserError, check_memory, checkpoint, format_bytes, how
 from .metrics import run_metrics
 from .plants import FMUError, FMUPlant, ModelPlant
 from .results import (
-    RunFolderError,
+    LOOP_POINT,
+    SETUP_POINT,
+    WRITE_POINT,
     Recorder,
+    RunFolder,
+    RunFolderError,
+    check_run_folder,
+    mapped,
     package_versions,
-    start_run_folder,
     write_meta,
-    write_run,
 )
 from .scenario import (
     PAPER_SCENARIO,
@@ -62,7 +73,7 @@ from .signals import plant_units
 from .summary import format_summary  # noqa: F401 - its home is cosim.summary
 
 __all__ = ["run", "RunResult", "resolve_model", "make_plant", "make_controller", "make_nominal",
-           "EXIT_CODES", "ProgressBar", "Pacer"]
+           "EXIT_CODES", "ProgressBar", "Pacer", "check_run_size"]
 
 #: Process exit code of ``fpt-cosim run`` per run status.
 EXIT_CODES = {
@@ -108,13 +119,6 @@ class RunResult:
         if self.status == "interrupted" and self.signum:
             return 128 + self.signum
         return EXIT_CODES.get(self.status, 1)
-
-
-def _interruption(exc: KeyboardInterrupt) -> tuple[str, int]:
-    """How the run was interrupted (for its message) and the signal's number."""
-    if isinstance(exc, Interrupted):
-        return f"interrupted ({exc.name})", exc.signum
-    return "interrupted (Ctrl-C)", 0
 
 
 # --- building the parts -----------------------------------------------------------
@@ -307,6 +311,10 @@ def _step_notes(fmu_info: dict, dt: float) -> list[str]:
             "and the FMU does not declare canHandleVariableCommunicationStepSize"]
 
 
+#: Forces estimated at a time by :func:`check_feasibility`.
+FEASIBILITY_BLOCK = 65536
+
+
 def check_feasibility(s: Scenario, model, positions) -> list[str]:
     """Warnings about a nominal that needs more force (or force rate) than
     ``[limits]`` allow, estimated from ``model``; with ``limits.strict`` a
@@ -314,22 +322,105 @@ def check_feasibility(s: Scenario, model, positions) -> list[str]:
     from fpt_controller import required_force
 
     lim = s.limits
-    need = required_force(model, positions, s.timing.dt)
-    if not need.size or not np.all(np.isfinite(need)):
+    lo, hi, step, last = math.inf, -math.inf, 0.0, None
+    # a window of positions at a time (two more than the forces it gives): the
+    # same forces as the whole nominal at once, without its temporaries
+    for start in range(0, max(0, len(positions) - 2), FEASIBILITY_BLOCK):
+        need = required_force(model, positions[start:start + FEASIBILITY_BLOCK + 2],
+                              s.timing.dt)
+        if not np.all(np.isfinite(need)):
+            return []
+        lo, hi = min(lo, float(need.min())), max(hi, float(need.max()))
+        edges = need if last is None else np.concatenate(([last], need))
+        if edges.size > 1:
+            step = max(step, float(np.max(np.abs(np.diff(edges)))))
+        last = need[-1]
+    if last is None:
         return []
     out = []
-    lo, hi = float(need.min()), float(need.max())
     if lo < lim.u_min or hi > lim.u_max:
         out.append(f"the nominal needs forces from {lo:.4g} to {hi:.4g} N (estimated with the "
                    f"controller's model), beyond the limits [{lim.u_min:g}, {lim.u_max:g}] N: "
                    "the force will saturate and the plant fall behind the nominal")
-    rate = float(np.max(np.abs(np.diff(need)))) / s.timing.dt if need.size > 1 else 0.0
+    rate = step / s.timing.dt
     if rate > lim.du_max:
         out.append(f"the nominal needs the force to change by up to {rate:.4g} N/s, beyond "
                    f"limits.du_max = {lim.du_max:g} N/s")
     if out and lim.strict:
         raise UserError(out[0] + " (refused: limits.strict = true)")
     return out
+
+
+# --- sizes ---------------------------------------------------------------------------
+
+#: Bytes per grid point of a horizon that the controller's problem and solver hold
+#: at most (arrays of G, banded matrices of a few bands): an estimate from above
+#: (about 190 were measured at G = 1e8).
+GRID_POINT_BYTES = 512
+#: Bytes per entry of a solve's iteration history (||grad Psi||, eigenvalues when
+#: asked) held by the solver and the recorder together: an estimate from above.
+HISTORY_BYTES = 64
+#: Bytes per step a run holds besides the recorder's buffers: the nominal's
+#: position, and per-step lists of a disturbed run.
+STEP_BYTES, DISTURBED_STEP_BYTES = 8, 3 * 32
+#: Bytes of the run folder per step (steps.csv, the spool) and per entry of a
+#: horizon's row in the detail (spool and npz): estimates from above.
+FOLDER_STEP_BYTES, FOLDER_ENTRY_BYTES = 400, 16
+
+
+def _iteration_setting(s: Scenario, history_length: int) -> str:
+    """The scenario key that sets the length of the iteration history."""
+    from .scenario import solver_settings
+
+    name = s.horizon.solver
+    values = s.solvers.get(name, {})
+    return next((st.key for st in solver_settings(name) if st.base_type is int
+                 and values.get(st.name) == history_length - 1), f"the {name} iterations")
+
+
+def run_sizes(s: Scenario, history_length: int) -> dict[str, tuple[str, float, float]]:
+    """What a run of ``s`` takes beyond the interpreter, by the setting it grows
+    with: ``{key: (what, memory bytes, folder bytes)}``, estimates from above."""
+    h = s.horizon
+    n = float(s.n_steps)
+    n_h = math.ceil(n / h.replan_every)
+    per_step = STEP_BYTES + (DISTURBED_STEP_BYTES if s.disturbance.active else 0)
+    entries = (1 + (2 if h.eigenvalues else 0)) * history_length
+    return {
+        "timing.t_end": (f"{s.n_steps} steps of dt = {s.timing.dt:g} s", per_step * n,
+                         FOLDER_STEP_BYTES * n),
+        "horizon.G": (f"horizons of {h.G} grid points", GRID_POINT_BYTES * float(h.G),
+                      FOLDER_ENTRY_BYTES * 4.0 * h.G * n_h),
+        _iteration_setting(s, history_length): (f"an iteration history of {history_length} "
+                                                "entries per horizon",
+                                                HISTORY_BYTES * float(history_length),
+                                                FOLDER_ENTRY_BYTES * float(entries) * n_h),
+    }
+
+
+def check_run_size(s: Scenario, history_length: int, out_dir: Path | None = None) -> None:
+    """Refuse a run whose memory (or, with ``out_dir``, run folder) would not fit
+    in what is available, naming the setting it grows with; before anything is
+    allocated."""
+    sizes = run_sizes(s, history_length)
+    key, (what, _, _) = max(sizes.items(), key=lambda kv: kv[1][1])
+    check_memory(sum(m for _, m, _ in sizes.values()), f"{key} ({what})")
+    if out_dir is None:
+        return
+    import shutil
+
+    disk = sum(d for _, _, d in sizes.values())
+    folder = Path(out_dir).absolute()
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return
+    if disk > free:
+        key, (what, _, _) = max(sizes.items(), key=lambda kv: kv[1][2])
+        raise UserError(f"{key} ({what}) would write about {format_bytes(disk)} into the run "
+                        f"folder, more than the {format_bytes(free)} free on its disk")
 
 
 def _read_time_series(path: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -472,9 +563,13 @@ def _choose_loop(s: Scenario, plant, solver, problem, tracker, positions, rec):
     return fast, ""
 
 
+#: The phases of a run as :class:`cosim.errors.Interruptions` names them.
+SETUP, LOOP, WRITE = "setup", "loop", "final write"
+
+
 def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
         progress: bool | str | Callable[[int, int], None] | None = None,
-        keep=None) -> RunResult:
+        keep=None, force: bool = False) -> RunResult:
     """Run ``scenario`` and return its :class:`RunResult`.
 
     Warnings raised while it runs (numpy's overflow in a diverging run, an
@@ -486,226 +581,456 @@ def run(scenario: Scenario, *, plant=None, out_dir: str | Path | None = None,
     scenario : the resolved scenario.
     plant : a :class:`~cosim.plants.Plant` to drive instead of the scenario's own
         (the caller keeps ownership; it is reset, not closed).
-    out_dir : write the run folder here (also after a failure).
+    out_dir : write the run folder here (also after a failure): a new folder,
+        or one holding an earlier run, which the run replaces.
     progress : True / False / "auto" (a bar on stderr after ~1 s, on a terminal
         only), a callable ``progress(k, n_steps)``, or None for
         ``scenario.output.progress``.
     keep : the data files of the run folder to write (names of
         :data:`cosim.results.RESULT_FILES`; None: all); run.json is always written.
+    force : write into ``out_dir`` even when it holds files that are not a run's
+        (they stay; the run's files replace those of the same names).
 
-    Setup problems (bad FMU, mapping, settings) raise UserError after writing a
-    run folder with status "setup_error"; failures during the run (FMU status,
-    divergence, Ctrl-C) are returned as the result's status.
+    Setup problems (bad FMU, mapping, settings, sizes, an output folder that
+    cannot take the run) raise UserError and change nothing on disk; failures
+    during the run (FMU status, divergence, a signal) are returned as the
+    result's status. SIGINT and SIGTERM (:class:`cosim.errors.Interruptions`)
+    end the loop with status "interrupted"; while the folder is written a first
+    signal waits for the end of the writing, a second stops it.
     """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        return _run(scenario, plant, out_dir, progress, caught, keep)
+        with Interruptions().installed() as ints:
+            return _run(_Run(scenario, plant, out_dir, progress, caught, keep, force, ints))
 
 
-def _run(scenario, plant, out_dir, progress, caught: list, keep=None) -> RunResult:
-    from fpt_controller import SOLVERS, initial_guess, warm_start
+class _Run:
+    """One run as it goes, through the steps of :func:`_run`: :meth:`check`
+    (before anything), :meth:`set_up` (plant, controller, nominal, the first
+    plan, the loop), :meth:`start_folder`, :meth:`loop` and :meth:`finish`."""
 
-    s = absolute_paths(scenario)
-    h, tm = s.horizon, s.timing
-    dt, t0, G, R = tm.dt, tm.t0, h.G, h.replan_every
-    n_steps = s.n_steps
-    n_h = -(-n_steps // R)
-    try:
-        solver = SOLVERS[h.solver](s.solver_options())
-    except UserError as exc:
-        _finish(s, Recorder(n_steps, n_h, G, 1), "setup_error", str(exc), {}, 0.0, out_dir,
-                caught=caught, keep=keep)
-        raise
-    rec = Recorder(n_steps, n_h, G, solver.history_length)
-    own_plant = plant is None
-    fmu_info: dict[str, Any] = {"path": s.plant.fmu or None, "guid": None, "fmi_version": None}
-    status, message = "ok", "completed"
-    wall = 0.0
-    bar = None
+    def __init__(self, scenario, plant, out_dir, progress, caught: list, keep, force: bool,
+                 ints: Interruptions):
+        self.s = absolute_paths(scenario)
+        self.plant = plant
+        self.own_plant = plant is None
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self.progress, self.caught, self.keep, self.force = progress, caught, keep, force
+        self.ints = ints
+        self.fmu_info: dict[str, Any] = {"path": self.s.plant.fmu or None, "guid": None,
+                                         "fmi_version": None}
+        self.notes: list[str] = []
+        self.fast = None
+        """The compiled loop (:class:`cosim.compiled_loop.CompiledLoop`), or None."""
+        self.loop_note = ""
+        self.rec: Recorder | None = None
+        self.folder: RunFolder | None = None
+        self.wall = 0.0
+        self.at = 0
+        """The step the loop was at when it stopped."""
+        self.solver = self.approx = self.problem = self.tracker = self.nominal = None
 
-    notes: list[str] = []
-    fast, loop_note = None, ""
-    signum = 0
+    # --- before anything ----------------------------------------------------------
+    def check(self) -> None:
+        """Refuse what cannot run before anything is made: sizes beyond the
+        memory, a run folder that cannot take the run. Nothing is written."""
+        from fpt_controller import SOLVERS
 
-    def finish(status: str, message: str) -> RunResult:
-        return _finish(s, rec, status, message, fmu_info, wall, out_dir, notes, caught, signum,
-                       ("compiled" if fast is not None else "python", loop_note), keep)
+        s = self.s
+        self.solver = SOLVERS[s.horizon.solver](s.solver_options())
+        if self.out_dir is not None:
+            check_run_folder(self.out_dir, force=self.force)
+        check_run_size(s, self.solver.history_length, self.out_dir)
 
-    if out_dir is not None:  # a folder that cannot be written is refused before the run
-        start_run_folder(out_dir, {"scenario": scenario_to_dict(s), "message": "started",
-                                   "fmu": fmu_info, "versions": package_versions()})
-
-    try:
-        # --- setup -----------------------------------------------------------------
-        try:
-            approx, problem, tracker = make_controller(s)
-            if plant is None:
-                plant = make_plant(s)
-            fmu_info = dict(getattr(plant, "fmu_info", fmu_info))
-            if own_plant and s.plant.ssp and s.plant.kind == "fmu":
-                fmu_info["ssp"] = s.plant.ssp  # the FMU's path is where it was extracted to
-            if s.output.variables:
-                rec.record_outputs(_recorded_units(plant, s.output.variables))
-            # the run starts from where the plant is: its state after initialisation
-            # starts the generated nominal and the first plan
+    # --- set up -------------------------------------------------------------------
+    def set_up(self) -> None:
+        """The plant, the controller, the nominal, the first plan and the loop."""
+        s = self.s
+        h, t0 = s.horizon, s.timing.t0
+        n_steps = s.n_steps
+        self.rec = rec = Recorder(n_steps, -(-n_steps // h.replan_every), h.G,
+                                  self.solver.history_length)
+        self.approx, self.problem, self.tracker = make_controller(s)
+        if self.plant is None:
+            self.plant = make_plant(s)
+        plant = self.plant
+        self.fmu_info = dict(getattr(plant, "fmu_info", self.fmu_info))
+        if self.own_plant and s.plant.ssp and s.plant.kind == "fmu":
+            self.fmu_info["ssp"] = s.plant.ssp  # the FMU's path is where it was extracted to
+        if s.output.variables:
+            rec.record_outputs(_recorded_units(plant, s.output.variables))
+        # the run starts from where the plant is: its state after initialisation
+        # starts the generated nominal and the first plan
+        plant.reset(t0)
+        checkpoint(SETUP_POINT)
+        x_start, xd_start, _ = plant.outputs()
+        if self.own_plant and s.plant.kind == "fmu" and s.plant.probe \
+                and _probe(s, self.approx, plant, x_start, xd_start, self.fmu_info):
             plant.reset(t0)
-            x_start, xd_start, _ = plant.outputs()
-            if own_plant and s.plant.kind == "fmu" and s.plant.probe \
-                    and _probe(s, approx, plant, x_start, xd_start, fmu_info):
-                plant.reset(t0)
-            notes += _step_notes(fmu_info, dt)
-            user_fmu = s.plant.fmu or s.plant.ssp
-            if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx \
-                    and not _builtin_plant(fmu_info):
-                notes.append(f"the controller's model is the paper's van der Pol set "
-                             f"'{s.models.approx}' (eq. 9), not a model of "
-                             f"{Path(user_fmu).name}: 'fpt-cosim identify' fits one and "
-                             "writes a scenario to run with --config")
-            nominal = make_nominal(s, n_steps + G, x_start, xd_start)
-            notes += check_feasibility(s, approx, nominal.positions[:n_steps + 2])
-            # one re-plan before the clock starts, on the run's own first nominal window:
-            # the compiled core is built (on first use) or loaded here, not in the loop
-            first = solver.solve(problem, 0.0, 0.0, nominal.positions[:G],
-                                 initial_guess(problem, 0.0, 0.0), eigenvalues=h.eigenvalues)
-            warm_start(problem, first, float(first.x[R]), float(first.x[R + 1]), h.warm_shift)
-            fast, loop_note = _choose_loop(s, plant, solver, problem, tracker, nominal.positions,
-                                           rec)
-        except FMUError as exc:
-            return finish(exc.status, str(exc))
-        except UserError as exc:
-            finish("setup_error", str(exc))
-            raise
+        self.notes += _step_notes(self.fmu_info, s.timing.dt) + self._model_note()
+        self.nominal = make_nominal(s, n_steps + h.G, x_start, xd_start)
+        self.notes += check_feasibility(s, self.approx, self.nominal.positions[:n_steps + 2])
+        self._first_plan()
+        self.fast, self.loop_note = _choose_loop(s, plant, self.solver, self.problem,
+                                                 self.tracker, self.nominal.positions, rec)
 
-        # --- loop --------------------------------------------------------------------
-        bar = _progress(progress, s)
-        x_nom_all = nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
-        x_nom = x_nom_all.tolist()
-        solve_time = math.nan
-        # the step's signals carry the names of cosim.signals (the CSV columns)
-        x, xd, _ = plant.outputs()
-        xdd_prev = None
-        plan = None
-        solve, eig = solver.solve, h.eigenvalues
-        chained = h.start == "chained"
-        set_input, step, outputs = plant.set_input, plant.step, plant.outputs
-        if rec.output_units and fast is None:
-            step = _recording_step(plant, rec)
-        tracker_step = tracker.step
-        record = rec.step
-        clock = time.perf_counter
-        isfinite = math.isfinite
-        inv_dt, inv_dt2 = 1.0 / dt, 1.0 / (dt * dt)
-        plan_x = plan_xd = plan_xdd = ()
-        # [disturbance]: noise on what the controller measures, a force it does not see
-        noise_x, noise_v, force_d = _disturbances(s, n_steps)
-        disturbed = s.disturbance.active
-        xm, xdm = x, xd
-        # master.realtime: each step waits for its start time on the wall clock
-        pacer = Pacer(dt / s.master.realtime, clock) if s.master.realtime > 0 else None
-        pace = pacer.wait if pacer is not None else None
-        lateness = math.nan
-        hz = -1
-        k = 0
+    def _model_note(self) -> list[str]:
+        s = self.s
+        user_fmu = s.plant.fmu or s.plant.ssp
+        if user_fmu and s.models.approx == PAPER_SCENARIO.models.approx \
+                and not _builtin_plant(self.fmu_info):
+            return [f"the controller's model is the paper's van der Pol set "
+                    f"'{s.models.approx}' (eq. 9), not a model of "
+                    f"{Path(user_fmu).name}: 'fpt-cosim identify' fits one and "
+                    "writes a scenario to run with --config"]
+        return []
+
+    def _first_plan(self) -> None:
+        """One re-plan before the clock starts, on the run's own first nominal
+        window: the compiled core is built (on first use) or loaded here, not in
+        the loop."""
+        from fpt_controller import initial_guess, warm_start
+
+        h, problem = self.s.horizon, self.problem
+        first = self.solver.solve(problem, 0.0, 0.0, self.nominal.positions[:h.G],
+                                  initial_guess(problem, 0.0, 0.0), eigenvalues=h.eigenvalues)
+        warm_start(problem, first, float(first.x[h.replan_every]),
+                   float(first.x[h.replan_every + 1]), h.warm_shift)
+
+    # --- the folder and the loop -----------------------------------------------------
+    def start_folder(self) -> None:
+        """Mark the run folder (run.json "running"), remove an earlier run's
+        files, and stream the recorder's rows into it."""
+        if self.out_dir is None:
+            return
+        s = self.s
+        self.folder = RunFolder(self.out_dir, s.output.format, self.keep)
+        self.folder.start({"scenario": scenario_to_dict(s), "message": "started",
+                           "fmu": self.fmu_info, "versions": package_versions()}, self.rec)
+
+    def loop(self) -> tuple[str, str]:
+        """Run the steps (the compiled loop or the Python loop); ``(status,
+        message)`` of how they ended. An FMU's failure, a signal, a run folder
+        that cannot take the rows end the loop with their status; any other
+        exception is a bug: the folder is written, then it propagates."""
+        s, rec = self.s, self.rec
+        t0, dt = s.timing.t0, s.timing.dt
+        bar = _progress(self.progress, s)
         gc_was_enabled = gc.isenabled()
         gc.disable()  # no collector pauses inside the fixed-rate loop (it allocates little)
-        wall_start = clock()
-        if pacer is not None:
-            pacer.begin(wall_start)
+        start, flushed = time.perf_counter(), rec.flush_time
         try:
-            if fast is not None:  # the compiled loop (cosim.compiled_loop): the same steps
-                status, message = fast.run(bar)
-            for k in range(0 if fast is not None else n_steps):  # the Python loop
-                t = t0 + k * dt
-                if pace is not None:
-                    lateness = pace(k)
-                c0 = clock()
-                if disturbed:
-                    xm, xdm = x + noise_x[k], xd + noise_v[k]
-                else:
-                    xm, xdm = x, xd
-                j = k % R
-                if j == 0:
-                    # re-plan from grid index k
-                    if plan is None:  # the first plan starts from the plant's state
-                        x1, x2 = xm, xm + dt * xdm
-                        X0 = initial_guess(problem, x1, x2)
-                    else:
-                        if chained:
-                            x1, x2 = float(plan.x[R]), float(plan.x[R + 1])
-                        else:
-                            x1, x2 = xm, xm + dt * xdm
-                        X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
-                    ts = clock()
-                    res = solve(problem, x1, x2, x_nom_all[k:k + G], X0, eigenvalues=eig)
-                    solve_time = clock() - ts
-                    hz += 1
-                    if not res.success:
-                        rec.horizon(t, res, solve_time)
-                        status = "controller_diverged"
-                        message = (f"the horizon solve diverged at t = {t:.6g} s "
-                                   f"(horizon {hz}, {res.status}: {res.message})")
-                        break
-                    plan = res
-                    px = res.x.tolist()
-                    plan_x = px[:R]
-                    plan_xd = [(px[i + 1] - px[i]) * inv_dt for i in range(R)]
-                    plan_xdd = [(px[i + 2] - 2.0 * px[i + 1] + px[i]) * inv_dt2 for i in range(R)]
-                x_opt, xd_opt, xdd_opt = plan_x[j], plan_xd[j], plan_xdd[j]
-                u = tracker_step(t, xm, xdm, x_opt, xd_opt, xdd_opt, xdd_prev)
-                controller_time = clock() - c0
-                if j == 0:
-                    rec.horizon(t, plan, solve_time)  # recording is not the controller's time
-                if not isfinite(u):
-                    record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, math.nan,
-                            tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
-                            lateness))
-                    status = "controller_diverged"
-                    message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
-                    break
-                set_input(u + force_d[k] if disturbed else u)
-                step(t, dt)
-                x_next, xd_next, xdd = outputs()
-                record((t, x_nom[k], x_opt, xd_opt, xdd_opt, x, xd, xdd,
-                        tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
-                        lateness))
-                if not (isfinite(x_next) and isfinite(xd_next)):
-                    status = "plant_diverged"
-                    message = (f"the plant's outputs are not finite (x = {x_next}, xd = {xd_next}) "
-                               f"at t = {t + dt:.6g} s")
-                    break
-                xdd_prev, x, xd = xdd, x_next, xd_next
-                if bar is not None and not (k & 255):
-                    bar(k, n_steps)
-            else:
-                if pace is not None:  # a paced run ends when its last step's slot does
-                    pace(n_steps)
+            ended = self.fast.run(bar) if self.fast is not None else _python_loop(self, bar)
+            if bar is not None:
+                bar(rec.k, s.n_steps)
+            return ended
         except FMUError as exc:
-            status, message = exc.status, str(exc)
+            return exc.status, str(exc)
         except KeyboardInterrupt as exc:
-            k = k if fast is None else fast.at
-            status = "interrupted"
-            how, signum = _interruption(exc)
-            message = f"{how} at t = {t0 + k * dt:.6g} s after {rec.k} steps"
+            return "interrupted", (f"interrupted ({how(exc)}) at t = {t0 + self._at() * dt:.6g} s "
+                                   f"after {rec.k} steps")
+        except RunFolderError as exc:
+            return "output_error", (f"{exc}; the run stopped at t = {t0 + self._at() * dt:.6g} s "
+                                    f"after {rec.k} steps")
         except Exception as exc:  # a bug: keep what was recorded, then let it surface
-            k = k if fast is None else fast.at
-            wall = clock() - wall_start
-            finish("internal_error", f"{type(exc).__name__} at t = {t0 + k * dt:.6g} s: {exc}")
+            self.wall = time.perf_counter() - start - (rec.flush_time - flushed)
+            self.finish("internal_error", f"{type(exc).__name__} at t = "
+                        f"{t0 + self._at() * dt:.6g} s: {exc}")
             raise
         finally:
             if gc_was_enabled:
                 gc.enable()
-        wall = clock() - wall_start
-        if bar is not None:
-            bar(rec.k, n_steps)
+            self.wall = time.perf_counter() - start - (rec.flush_time - flushed)
             if hasattr(bar, "close"):
                 bar.close()
-        return finish(status, message)
-    except KeyboardInterrupt as exc:
-        how, signum = _interruption(exc)
-        return finish("interrupted", f"{how} during setup")
+
+    def _at(self) -> int:
+        return self.fast.at if self.fast is not None else self.at
+
+    # --- the end ------------------------------------------------------------------------
+    def finish(self, status: str, message: str) -> RunResult:
+        """Metrics, the rest of the run folder and run.json last; the result. A
+        first signal while this runs is kept for its end (the folder is then
+        complete, the status "interrupted"); a second one stops the writing and
+        marks the folder incomplete."""
+        ints = self.ints
+        with ints.entered(WRITE, defer=True):
+            try:
+                return self._finish(status, message)
+            except KeyboardInterrupt as exc:
+                with ints.stopping():
+                    return self._stopped_writing(exc, status, message)
+
+    def _result(self, status: str, message: str) -> RunResult:
+        s, rec = self.s, self.rec
+        summary = run_metrics(rec.step_columns(), rec.horizon_columns(), rec.detail(),
+                              dt=s.timing.dt, wall_time=self.wall,
+                              replan_every=s.horizon.replan_every, realtime=s.master.realtime)
+        diagnostics = list(dict.fromkeys(
+            f"{w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno})"
+            for w in self.caught))
+        return RunResult(status, message, {}, {}, {}, summary, s, self.fmu_info,
+                         warnings=list(self.notes), diagnostics=diagnostics,
+                         signum=self.ints.first if status == "interrupted" else 0,
+                         loop="compiled" if self.fast is not None else "python",
+                         loop_note=self.loop_note)
+
+    def _meta(self, result: RunResult) -> dict[str, Any]:
+        s, rec = self.s, self.rec
+        meta = {"scenario": scenario_to_dict(s), "status": result.status,
+                "message": result.message, "warnings": result.warnings,
+                "diagnostics": result.diagnostics, "fmu": self.fmu_info,
+                "master": {"loop": result.loop, "note": result.loop_note},
+                "units": plant_units(self.fmu_info.get("units")),
+                "versions": package_versions(), "summary": result.summary}
+        if rec.output_units:
+            meta["outputs"] = {"file": "outputs.csv", "units": rec.output_units}
+        return meta
+
+    def _finish(self, status: str, message: str) -> RunResult:
+        rec = self.rec
+        written = None
+        try:
+            rec.flush()
+        except RunFolderError as exc:
+            written = exc
+        result = self._result(status, message)
+        self._arrays(result)
+        checkpoint(WRITE_POINT)
+        if self.folder is None and self.out_dir is not None:
+            self.start_folder()   # an FMU that failed in the setup: its folder
+            rec.flush()
+        if self.folder is not None:
+            if written is None:
+                try:
+                    toml = scenario_to_toml(self.s) if self.keep is None \
+                        or "scenario.toml" in self.keep else None
+                    meta = self.folder.finish_files(rec, self._meta(result), toml)
+                    self._deferred(result)
+                    meta.update(status=result.status, message=result.message)
+                    write_meta(self.out_dir, meta)
+                    result.out_dir = self.out_dir
+                except RunFolderError as exc:
+                    written = exc
+            if written is not None:
+                self._unwritten(result, written)
+        if self._deferred(result) and result.out_dir is not None:
+            write_meta(self.out_dir, {**self._meta(result), "horizon_status_codes": {
+                str(c): n for n, c in rec.status_legend().items()}})
+        return result
+
+    def _arrays(self, result: RunResult) -> None:
+        """The result's columns: the recorder's arrays, memory-mapped from the
+        spool for a long run."""
+        rec = self.rec
+        result.steps = mapped(rec.step_columns())
+        result.horizons = mapped(rec.horizon_columns())
+        result.detail = mapped(rec.detail())
+        result.outputs = mapped(rec.output_columns())
+
+    def _deferred(self, result: RunResult) -> bool:
+        """A first signal that came while the folder was written: the result
+        says so (True when it changed it)."""
+        ints = self.ints
+        if result.status == "interrupted" or not ints.received \
+                or ints.received[0][1] != WRITE:
+            return False
+        result.message = (f"the run ended ({result.status}: {result.message}), then was "
+                          f"interrupted ({how(ints.first)}) while its folder was written; "
+                          "the folder is complete")
+        result.status, result.signum = "interrupted", ints.first
+        return True
+
+    def _unwritten(self, result: RunResult, exc: RunFolderError) -> None:
+        """The folder could not be written: status "output_error" with the run's
+        own in the message, run.json marked incomplete (if it can still be)."""
+        result.message = (f"{exc}; the run's results are not all on disk (the run itself "
+                          f"ended with status {result.status}: {result.message})")
+        result.status = "output_error"
+        try:
+            write_meta(self.out_dir, {**self._meta(result), "incomplete": True})
+        except RunFolderError:
+            pass
+
+    def _stopped_writing(self, exc: KeyboardInterrupt, status: str, message: str) -> RunResult:
+        """A second signal stopped the final write: the folder marked incomplete."""
+        try:
+            result = self._result("interrupted", "")
+        except Exception:
+            result = RunResult("interrupted", "", {}, {}, {}, {}, self.s, self.fmu_info)
+        first = self.ints.first
+        result.signum = first
+        if status != "interrupted":
+            message = (f"the run ended ({status}: {message}), then was interrupted "
+                       f"({how(first)}) while its folder was written")
+        result.message = (f"{message}; interrupted again ({how(exc)}) while the run folder "
+                          "was written: the folder is incomplete")
+        try:
+            self._arrays(result)
+        except Exception:
+            pass
+        if self.out_dir is not None and (self.out_dir / "run.json").exists():
+            try:
+                write_meta(self.out_dir, {**self._meta(result), "incomplete": True})
+            except RunFolderError:
+                pass
+        return result
+
+    def close(self) -> None:
+        """Close the plant this run made."""
+        if self.own_plant and self.plant is not None:
+            self.plant.close()
+
+
+def _run(r: _Run) -> RunResult:
+    """The steps of one run: check, set up, start the folder, loop, finish."""
+    r.check()
+    try:
+        try:
+            with r.ints.entered(SETUP):
+                r.set_up()
+        except FMUError as exc:
+            return r.finish(exc.status, str(exc))
+        except KeyboardInterrupt as exc:
+            with r.ints.stopping():
+                r.close()
+            return _interrupted_setup(r, exc)
+        with r.ints.entered(LOOP):
+            try:
+                r.start_folder()
+            except KeyboardInterrupt as exc:
+                return r.finish("interrupted", f"interrupted ({how(exc)}) before the first step")
+            status, message = r.loop()
+        return r.finish(status, message)
     finally:
-        if own_plant and plant is not None:
-            plant.close()
+        with r.ints.stopping():
+            r.close()
+            if r.rec is not None:
+                r.rec.close()
+
+
+def _interrupted_setup(r: _Run, exc: KeyboardInterrupt) -> RunResult:
+    """A signal during the setup: nothing was written (a folder holding an
+    earlier run keeps it)."""
+    where = f"; {r.out_dir} is as it was" if r.out_dir is not None and r.out_dir.exists() \
+        else ""
+    return RunResult("interrupted", f"interrupted ({how(exc)}) during setup: nothing was "
+                     f"written{where}", {}, {}, {}, {}, r.s, r.fmu_info,
+                     signum=getattr(exc, "signum", 2))
+
+
+def _python_loop(r: _Run, bar) -> tuple[str, str]:
+    """The steps of the run in Python (the reference loop: any plant, model and
+    solver); ``(status, message)``. ``r.at`` is the step it stopped at."""
+    from fpt_controller import initial_guess, warm_start
+
+    s, rec, plant, problem, tracker = r.s, r.rec, r.plant, r.problem, r.tracker
+    h, tm = s.horizon, s.timing
+    dt, t0, G, R = tm.dt, tm.t0, h.G, h.replan_every
+    n_steps = s.n_steps
+    status, message = "ok", "completed"
+    x_nom_all = r.nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
+    x_nom = x_nom_all  # read by index: one float per step
+    solve_time = math.nan
+    # the step's signals carry the names of cosim.signals (the CSV columns)
+    x, xd, _ = plant.outputs()
+    xdd_prev = None
+    plan = None
+    solve, eig = r.solver.solve, h.eigenvalues
+    chained = h.start == "chained"
+    set_input, step, outputs = plant.set_input, plant.step, plant.outputs
+    if rec.output_units:
+        step = _recording_step(plant, rec)
+    tracker_step = tracker.step
+    record = rec.step
+    clock = time.perf_counter
+    isfinite = math.isfinite
+    inv_dt, inv_dt2 = 1.0 / dt, 1.0 / (dt * dt)
+    plan_x = plan_xd = plan_xdd = ()
+    # [disturbance]: noise on what the controller measures, a force it does not see
+    noise_x, noise_v, force_d = _disturbances(s, n_steps)
+    disturbed = s.disturbance.active
+    xm, xdm = x, xd
+    # master.realtime: each step waits for its start time on the wall clock
+    pacer = Pacer(dt / s.master.realtime, clock) if s.master.realtime > 0 else None
+    pace = pacer.wait if pacer is not None else None
+    lateness = math.nan
+    hz = -1
+    k = 0
+    if pacer is not None:
+        pacer.begin(clock())
+    try:
+        for k in range(n_steps):
+            t = t0 + k * dt
+            if pace is not None:
+                lateness = pace(k)
+            c0 = clock()
+            if disturbed:
+                xm, xdm = x + noise_x[k], xd + noise_v[k]
+            else:
+                xm, xdm = x, xd
+            j = k % R
+            if j == 0:
+                # re-plan from grid index k
+                if plan is None:  # the first plan starts from the plant's state
+                    x1, x2 = xm, xm + dt * xdm
+                    X0 = initial_guess(problem, x1, x2)
+                else:
+                    if chained:
+                        x1, x2 = float(plan.x[R]), float(plan.x[R + 1])
+                    else:
+                        x1, x2 = xm, xm + dt * xdm
+                    X0 = warm_start(problem, plan, x1, x2, h.warm_shift)
+                ts = clock()
+                res = solve(problem, x1, x2, x_nom_all[k:k + G], X0, eigenvalues=eig)
+                solve_time = clock() - ts
+                hz += 1
+                if not res.success:
+                    rec.horizon(t, res, solve_time)
+                    status = "controller_diverged"
+                    message = (f"the horizon solve diverged at t = {t:.6g} s "
+                               f"(horizon {hz}, {res.status}: {res.message})")
+                    break
+                plan = res
+                px = res.x.tolist()
+                plan_x = px[:R]
+                plan_xd = [(px[i + 1] - px[i]) * inv_dt for i in range(R)]
+                plan_xdd = [(px[i + 2] - 2.0 * px[i + 1] + px[i]) * inv_dt2 for i in range(R)]
+            x_opt, xd_opt, xdd_opt = plan_x[j], plan_xd[j], plan_xdd[j]
+            u = tracker_step(t, xm, xdm, x_opt, xd_opt, xdd_opt, xdd_prev)
+            controller_time = clock() - c0
+            if j == 0:
+                rec.horizon(t, plan, solve_time)  # recording is not the controller's time
+            if not isfinite(u):
+                record((t, float(x_nom[k]), x_opt, xd_opt, xdd_opt, x, xd, math.nan,
+                        tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
+                        lateness))
+                status = "controller_diverged"
+                message = f"the controller's force is not finite (u = {u}) at t = {t:.6g} s"
+                break
+            set_input(u + force_d[k] if disturbed else u)
+            step(t, dt)
+            x_next, xd_next, xdd = outputs()
+            record((t, float(x_nom[k]), x_opt, xd_opt, xdd_opt, x, xd, xdd,
+                    tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
+                    lateness))
+            if not (isfinite(x_next) and isfinite(xd_next)):
+                status = "plant_diverged"
+                message = (f"the plant's outputs are not finite (x = {x_next}, xd = {xd_next}) "
+                           f"at t = {t + dt:.6g} s")
+                break
+            xdd_prev, x, xd = xdd, x_next, xd_next
+            if not (k & 255):
+                if bar is not None:
+                    bar(k, n_steps)
+                if k:
+                    checkpoint(LOOP_POINT)
+        else:
+            if pace is not None:  # a paced run ends when its last step's slot does
+                pace(n_steps)
+    finally:
+        r.at = k
+    return status, message
 
 
 def _recorded_units(plant, names: list[str]) -> dict[str, str]:
@@ -720,14 +1045,15 @@ def _recorded_units(plant, names: list[str]) -> dict[str, str]:
 
 def _recording_step(plant, rec: Recorder):
     """``plant.step`` that then reads the recorded FMU variables into the row of
-    the next step (row 0, the values after initialisation, read now): row k
-    holds the values at t_k, the same instant as the step's x."""
-    read, inner, rows = plant.recorded_values, plant.step, rec.outputs
-    rows[rec.k] = read()
+    the next step (row 0, the values after initialisation, read now): the
+    buffer's row ``k - k0`` holds the values at t_k, the same instant as the
+    step's x."""
+    read, inner = plant.recorded_values, plant.step
+    rec.outputs[rec.k - rec.k0] = read()
 
     def step(t: float, dt: float) -> None:
         inner(t, dt)
-        rows[rec.k + 1] = read()
+        rec.outputs[rec.k - rec.k0 + 1] = read()
     return step
 
 
@@ -743,52 +1069,3 @@ def _disturbances(s: Scenario, n_steps: int) -> tuple[list[float], list[float], 
     force = (d.force_step * (t >= d.force_step_time - 1e-12)
              + d.force_sine * np.sin(2.0 * np.pi * d.force_sine_hz * t))
     return (d.noise_x * noise[0]).tolist(), (d.noise_v * noise[1]).tolist(), force.tolist()
-
-
-def _finish(s: Scenario, rec: Recorder, status: str, message: str, fmu_info: dict,
-            wall: float, out_dir, notes: list[str] = (), caught: list = (),
-            signum: int = 0, loop: tuple[str, str] = ("python", ""), keep=None) -> RunResult:
-    steps, horizons, detail = rec.step_columns(), rec.horizon_columns(), rec.detail()
-    summary = run_metrics(steps, horizons, detail, dt=s.timing.dt, wall_time=wall,
-                          replan_every=s.horizon.replan_every, realtime=s.master.realtime)
-    diagnostics = list(dict.fromkeys(f"{w.category.__name__}: {w.message} ({Path(w.filename).name}"
-                                     f":{w.lineno})" for w in caught))
-    result = RunResult(status, message, steps, horizons, detail, summary, s, fmu_info,
-                       warnings=list(notes), diagnostics=diagnostics, signum=signum,
-                       loop=loop[0], loop_note=loop[1], outputs=rec.output_columns())
-    if out_dir is not None:
-        meta = {"scenario": scenario_to_dict(s), "status": status, "message": message,
-                "warnings": list(notes), "diagnostics": diagnostics, "fmu": fmu_info,
-                "master": {"loop": loop[0], "note": loop[1]},
-                "units": plant_units(fmu_info.get("units")), "versions": package_versions(),
-                "summary": summary}
-        if rec.output_units:
-            meta["outputs"] = {"file": "outputs.csv", "units": rec.output_units}
-        toml = scenario_to_toml(s) if keep is None or "scenario.toml" in keep else None
-        _write_folder(result, out_dir, rec, meta, toml, keep)
-    return result
-
-
-def _write_folder(result: RunResult, out_dir, rec: Recorder, meta: dict, toml: str | None,
-                  keep=None) -> None:
-    """Write the run folder of ``result``. When that fails (a full disk, a
-    read-only folder) the result becomes "output_error", with the run's own
-    status in its message; when a second Ctrl-C stops the writing, the run stays
-    "interrupted". Either way run.json marks the folder ``incomplete`` if it
-    can still be written, and otherwise keeps saying "running"."""
-    try:
-        result.out_dir = write_run(out_dir, rec, meta, toml, result.scenario.output.format,
-                                   keep=keep)
-        return
-    except RunFolderError as exc:
-        result.message = (f"{exc}; the run's results are not all on disk (the run itself "
-                          f"ended with status {result.status}: {result.message})")
-        result.status = "output_error"
-    except KeyboardInterrupt:
-        result.message += ("; interrupted again while the run folder was written: "
-                           "the folder is incomplete")
-    try:
-        write_meta(out_dir, {**meta, "status": result.status, "message": result.message,
-                             "incomplete": True})
-    except (RunFolderError, KeyboardInterrupt):
-        pass

@@ -165,13 +165,21 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None, *,
     ``jobs=2`` draws half of the figures in a forked process at the same time
     (where ``fork`` exists; a figure that process did not write is drawn here
     afterwards, so the outcome is the same either way)."""
+    from .errors import output_folder
+
+    if out_dir is not None:
+        output_folder(out_dir, "the figures into")
     data = run if isinstance(run, RunData) else load_run(run)
-    if not data.steps.get("time", np.empty(0)).size:
+    if not len(data.steps.get("time", ())):
         raise UserError(f"{str(data.path)!r} holds no recorded step (status "
                         f"{data.meta.get('status', 'unknown')}: {data.meta.get('message', '')}): "
                         "nothing to plot")
     out = Path(out_dir) if out_dir is not None else data.path
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot write the figures into {str(out)!r}: "
+                        f"{exc.strerror or exc}") from None
     title = _title(data)
     paths = [out / name for name in FIGURES]
     todo = list(range(len(FIGURES)))
@@ -223,25 +231,46 @@ class FigureProcess:
             return [Path(p) for p in reply]
         return plot_run(data, out_dir, jobs=jobs)
 
-    def close(self) -> None:
-        """End the process (without drawing, if it has not drawn)."""
-        if self._conn.closed:
+    def close(self, kill: bool = False) -> None:
+        """End the process (without drawing, if it has not drawn); with ``kill``,
+        at once, with the process it forked to draw (a signal stops the run)."""
+        if self._conn.closed and not kill:
             return
-        try:
-            self._conn.send(None)
-        except (OSError, ValueError):
-            pass
-        self._conn.close()
+        if not self._conn.closed:
+            try:
+                if not kill:
+                    self._conn.send(None)
+            except (OSError, ValueError):
+                pass
+            self._conn.close()
+        if kill:
+            _kill_group(self._proc.pid)
         self._proc.join(5.0)
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join()
 
 
+def _kill_group(pid: int | None) -> None:
+    """Kill the process group ``pid`` leads (a figure process and the process
+    it forked)."""
+    import os
+    import signal
+
+    if pid is None or not hasattr(os, "killpg"):
+        return
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except OSError:
+        pass
+
+
 def _figure_process(conn) -> None:
     import os
 
     try:
+        if hasattr(os, "setpgid"):
+            os.setpgid(0, 0)   # its own group: killed with the process it forks
         from matplotlib.figure import Figure
 
         fig = Figure(figsize=(2, 2), dpi=DPI)   # fonts and the mathtext parser, loaded now
@@ -292,9 +321,25 @@ def _draw_some(data: RunData, jobs, title: str) -> None:
 
 
 def _save(fig, path: Path, title: str) -> Path:
+    """Save ``fig`` as ``path``, whole or not at all (written beside it, then renamed)."""
+    import os
+
     fig.suptitle(title, fontsize=9)
-    # zlib level 1: a third of the default level's time for files about 20 % larger
-    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": 1})
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        try:
+            # zlib level 1: a third of the default level's time for files about 20 % larger
+            fig.savefig(tmp, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            raise
+    except OSError as exc:
+        raise UserError(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}") \
+            from None
     return path
 
 

@@ -14,7 +14,9 @@ import importlib
 import os
 import sys
 
-from ..errors import Interrupted, UserError
+import signal
+
+from ..errors import Interruptions, UserError, how, signal_points
 
 #: The sub-commands as the top-level help groups them: (group title, the modules
 #: that contribute its commands), in the order ``--help`` lists them.
@@ -119,15 +121,25 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 
 
 def _main(argv: list[str] | None) -> int:
-    args = _parse(argv)
+    """The command's exit code. SIGINT and SIGTERM interrupt it the same way
+    from the first line on (:class:`cosim.errors.Interruptions`, whose phases
+    the command names); a command declares the points of
+    :data:`cosim.errors.SIGNAL_AT` it has as ``signal_points``."""
+    ints = Interruptions()
     try:
-        return int(args.func(args) or 0)
+        with ints.installed() as ints:
+            args = _parse(argv)
+            if getattr(args, "signal_points", None) is not None:
+                signal_points(args.signal_points)   # a misspelt test hook is refused
+            return int(args.func(args) or 0)
     except UserError as exc:
         print(f"fpt-cosim: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:
-        print("fpt-cosim: interrupted", file=sys.stderr)
-        return 128 + exc.signum if isinstance(exc, Interrupted) else 130
+        first = ints.first or getattr(exc, "signum", signal.SIGINT)
+        later = "".join(f"; {how(n)} again during {phase}" for n, phase in ints.later())
+        print(f"fpt-cosim: interrupted ({how(first)}){later}", file=sys.stderr)
+        return 128 + first
     except BrokenPipeError:
         # The reader of stdout went away (`fpt-cosim run | head`): whatever the
         # command wrote to disk is complete; say nothing more on the closed

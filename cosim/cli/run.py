@@ -76,7 +76,15 @@ def register(subparsers) -> None:
     g.add_argument("--progress", action="store_true", help="always show the progress bar")
     g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     p.add_quiet("print only errors (no summary, no progress bar)")
-    p.set_defaults(func=cmd_run)
+    p.add_force("write into an output folder that holds files other than a run's (they stay; "
+                "an earlier run in it is replaced without --force)")
+    p.set_defaults(func=cmd_run, signal_points=(*_run_points(), FIGURES_POINT))
+
+
+def _run_points() -> tuple[str, ...]:
+    from ..results import RUN_POINTS
+
+    return RUN_POINTS
 
 
 def split_names(text: str) -> list[str]:
@@ -125,11 +133,14 @@ def _overrides(args) -> list:
     return ov
 
 
+#: The point of :data:`cosim.errors.SIGNAL_AT` while the figures are drawn.
+FIGURES_POINT = "run:figures"
+
+
 def cmd_run(args) -> int:
-    from ..errors import sigterm_interrupts
     from ..master import run
-    from ..summary import format_summary
     from ..scenario import load_scenario
+    from ..summary import format_summary
 
     scenario = load_scenario(args.config, _overrides(args))
     out = Path(scenario.output.dir)
@@ -139,43 +150,71 @@ def cmd_run(args) -> int:
 
         figures = FigureProcess.start()  # imports matplotlib while the run runs
     try:
-        with sigterm_interrupts():  # SIGTERM: as Ctrl-C, exit code 143
-            result = run(scenario, out_dir=out)
+        result = run(scenario, out_dir=out, force=args.force)
     except BaseException:
         if figures is not None:
-            figures.close()
+            figures.close(kill=True)
         raise
     for note in result.warnings:
         print(f"fpt-cosim: warning: {note}", file=sys.stderr)
     if not args.quiet:
         print(format_summary(result))
     if result.ok and scenario.output.plots:
-        import os
-
-        from ..plots import plot_run
-
-        # drawn from the run in memory (no reading back of what was just written)
-        jobs = min(2, os.cpu_count() or 1)
-        data = _run_data(result, out)
-        figs = figures.draw(data, out, jobs=jobs) if figures else plot_run(data, out, jobs=jobs)
-        if not args.quiet:
-            print(f"figures             {len(figs)} PNG files in {out}")
-    elif figures is not None:
+        return _figures(result, out, figures, args.quiet)
+    if figures is not None:
         figures.close()
     if not result.ok:
-        kept = "what could be written is" if result.out_dir is None else "the partial run is"
-        print(f"fpt-cosim: error: {result.message} (status {result.status}; {kept} in {out})",
+        where = "" if result.out_dir is None and not (out / "run.json").is_file() else \
+            f"; {'the run folder' if result.out_dir is not None else 'what could be written'} " \
+            f"is in {out}"
+        print(f"fpt-cosim: error: {result.message} (status {result.status}{where})",
               file=sys.stderr)
+    return result.exit_code
+
+
+def _figures(result, out: Path, figures, quiet: bool) -> int:
+    """Draw the figures of the run just written; a signal stops the drawing
+    (its processes killed), the run folder staying complete."""
+    import os
+
+    from ..errors import checkpoint, how, interruptions
+    from ..plots import FIGURES, plot_run
+
+    ints = interruptions()
+    try:
+        with ints.entered("figures"):
+            checkpoint(FIGURES_POINT)
+            # drawn from the run in memory (no reading back of what was just written),
+            # or, for a long run, from the folder (its columns memory-mapped there)
+            jobs = min(2, os.cpu_count() or 1)
+            data = _run_data(result, out)
+            figs = figures.draw(data, out, jobs=jobs) if figures else plot_run(data, out,
+                                                                               jobs=jobs)
+    except KeyboardInterrupt as exc:
+        with ints.stopping():
+            if figures is not None:
+                figures.close(kill=True)
+            drawn = sum((out / name).is_file() for name in FIGURES)
+        print(f"fpt-cosim: error: interrupted ({how(exc)}) while the figures were drawn: the "
+              f"run folder {out} is complete (status {result.status}), {drawn} of "
+              f"{len(FIGURES)} figures were drawn ('fpt-cosim plot {out}' draws them)",
+              file=sys.stderr)
+        return 128 + getattr(exc, "signum", 2)
+    if not quiet:
+        print(f"figures             {len(figs)} PNG files in {out}")
     return result.exit_code
 
 
 def _run_data(result, out: Path):
     """The run folder ``out`` just written for ``result``, as :func:`cosim.results.load_run`
-    would read it back (the fields the figures use)."""
-    from ..results import RunData
+    would read it back (the fields the figures use): the result's own arrays, or
+    for a long run the folder itself (read there, memory-mapped)."""
+    from ..results import RunData, STEP_ROWS
     from ..scenario import scenario_to_dict
     from ..signals import plant_units
 
+    if result.summary.get("n_steps", 0) > STEP_ROWS:
+        return str(out)
     meta = {"scenario": scenario_to_dict(result.scenario), "status": result.status,
             "message": result.message, "summary": result.summary, "fmu": result.fmu,
             "units": plant_units(result.fmu.get("units"))}

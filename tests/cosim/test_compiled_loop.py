@@ -159,7 +159,7 @@ def test_auto_falls_back_to_the_python_loop_and_compiled_refuses(overrides, why,
     assert r.ok and r.loop == "python" and why in r.loop_note
     with pytest.raises(UserError, match=f"master.loop = compiled, but .*{why}"):
         run(load_scenario(None, base + ["master.loop=compiled"]), out_dir=tmp_path)
-    assert json.loads((tmp_path / "run.json").read_text())["status"] == "setup_error"
+    assert list(tmp_path.iterdir()) == []      # a setup error writes nothing
 
 
 def test_a_registered_solver_runs_in_the_python_loop(toy, vdp_fmu):

@@ -176,11 +176,16 @@ def test_plant_runaway_is_reported(tmp_path):
     assert m["status"] == r.status and 0 < m["summary"]["n_steps"] < 500
 
 
-def test_setup_errors_raise_and_still_write(tmp_path):
+def test_a_setup_error_raises_and_changes_nothing_on_disk(tmp_path):
     with pytest.raises(UserError, match="does not exist"):
         run(scenario(f"plant.fmu={tmp_path / 'nope.fmu'}"), out_dir=tmp_path / "out")
-    m = _meta(tmp_path / "out")
-    assert m["status"] == "setup_error" and "does not exist" in m["message"]
+    assert not (tmp_path / "out").exists()
+    earlier = tmp_path / "earlier"
+    run(scenario("plant.kind=model", "timing.t_end=0.02"), out_dir=earlier)
+    before = {f.name: f.read_bytes() for f in earlier.iterdir()}
+    with pytest.raises(UserError, match="does not exist"):
+        run(scenario(f"plant.fmu={tmp_path / 'nope.fmu'}"), out_dir=earlier)
+    assert {f.name: f.read_bytes() for f in earlier.iterdir()} == before
 
 
 def test_fmu_plant_reused_across_runs(vdp_fmu):

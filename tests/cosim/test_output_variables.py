@@ -111,10 +111,7 @@ def test_a_name_the_fmu_lacks_is_refused_before_the_run(names, needle, build_fmu
     err = capsys.readouterr().err
     assert rc == 2 and needle in err and "Traceback" not in err
     assert err.count("\n") == 1
-    meta = json.loads((out / "run.json").read_text())
-    assert meta["status"] == "setup_error" and needle in meta["message"]
-    assert not (out / "outputs.csv").exists()
-    assert (out / "steps.csv").read_text().count("\n") == 1  # the header: no step ran
+    assert not out.exists()      # refused in the setup: nothing is written
 
 
 def test_an_array_element_out_of_range_is_refused(typed3_fmu):
@@ -128,7 +125,7 @@ def test_a_model_plant_is_refused(tmp_path):
                        r"this run's plant \(ModelPlant\) does not offer"):
         run(load_scenario(None, ["plant.kind=model", 'output.variables=["k"]',
                                  "timing.t_end=0.01"]), out_dir=tmp_path)
-    assert json.loads((tmp_path / "run.json").read_text())["status"] == "setup_error"
+    assert list(tmp_path.iterdir()) == []        # refused in the setup: nothing written
 
 
 def test_an_isolated_plant_records_the_same_values(build_fmu, tmp_path):

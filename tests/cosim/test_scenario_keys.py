@@ -159,6 +159,9 @@ def test_a_key_set_from_the_cli_changes_the_run(key, runner):
     base = runner(extra, refused=effect == "accepted")
     out = runner((*extra, f"{key}={value}"),
                  refused=None if effect == "accepted" else effect == "refused")
+    if effect == "refused":         # refused in the setup: nothing written
+        assert not out.exists() and base.is_dir()
+        return
     meta = json.loads((out / "run.json").read_text())
     section, name = key.split(".")
     expected = parse_override(f"{key}={_fill(value, runner.subst)}")[1]
@@ -167,10 +170,8 @@ def test_a_key_set_from_the_cli_changes_the_run(key, runner):
         assert recorded.items() >= expected.items()
     else:
         assert recorded == expected
-    if effect == "refused":
-        assert meta["status"] == "setup_error" and "limits.strict" in meta["message"]
-    elif effect == "accepted":
-        assert json.loads((base / "run.json").read_text())["status"] == "setup_error"
+    if effect == "accepted":
+        assert not base.exists()   # the refused run wrote nothing
         assert meta["status"] != "setup_error"
     elif isinstance(effect, tuple):
         section, name, kind = effect

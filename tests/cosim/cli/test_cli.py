@@ -196,6 +196,9 @@ def test_bad_input_and_faults(case, needle, status, code, n_steps, build_fmu, tm
     assert rc == code
     assert err.startswith("fpt-cosim: error:") and err.count("fpt-cosim: error:") == 1
     assert needle in err and "Traceback" not in err
+    if status == "setup_error":      # refused in the setup: nothing written
+        assert not out.exists()
+        return
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == status and needle in meta["message"]
     assert meta["summary"]["n_steps"] == n_steps
@@ -223,10 +226,11 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"fpt-cosim {metadata.version('fpt-cosim')}"
 
 
-def test_a_run_without_steps_has_no_nan_in_its_summary_and_nothing_to_plot(tmp_path, capsys):
+def test_a_run_without_steps_has_no_nan_in_its_summary_and_nothing_to_plot(build_fmu,
+                                                                          tmp_path, capsys):
     out = tmp_path / "o"
-    assert main(["run", "--plant", str(tmp_path / "missing.fmu"), "--out", str(out),
-                 "--quiet"]) == 2
+    assert main(["run", "--plant", str(build_fmu("faulty", 3)), "--param", "fail_init=true",
+                 "--out", str(out), "--quiet"]) == 3
     from cosim.master import format_summary, run
     from cosim.scenario import load_scenario
 
@@ -236,7 +240,7 @@ def test_a_run_without_steps_has_no_nan_in_its_summary_and_nothing_to_plot(tmp_p
     capsys.readouterr()
     assert main(["plot", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "holds no recorded step" in err and "setup_error" in err
+    assert "holds no recorded step" in err and "fmu_init_failed" in err
     assert not list(out.glob("*.png"))
 
 

@@ -189,9 +189,7 @@ def test_a_bad_ssp_is_one_message_exit_2_before_any_step(tmp_path, paper_ssp, ca
     assert rc == 2
     assert err.startswith("fpt-cosim: error: ") and len(err.splitlines()) == 1, err
     assert message in err and "Traceback" not in err
-    meta = json.loads((out / "run.json").read_text())
-    assert meta["status"] == "setup_error"
-    assert not (out / "steps.csv").exists() or len(_steps(out)["time"]) == 0
+    assert not out.exists()        # refused in the setup: nothing written
 
 
 def test_export_refuses_an_array_element_as_a_role(tmp_path, typed3_fmu, controller_fmu,

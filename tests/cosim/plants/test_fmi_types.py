@@ -103,9 +103,7 @@ def test_a_whole_array_mapping_ends_the_run_before_the_first_step(typed3_fmu, tm
     assert rc == 2
     err = capsys.readouterr().err
     assert "array of shape (3,)" in err and "Traceback" not in err
-    info = json.loads((out / "run.json").read_text())
-    assert info["status"] == "setup_error"
-    assert len((out / "steps.csv").read_text().strip().splitlines()) == 1  # the header only
+    assert not out.exists()        # refused in the setup: nothing written
 
 
 # --- Float32 and integer variables ----------------------------------------------------

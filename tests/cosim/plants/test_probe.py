@@ -51,9 +51,7 @@ def test_undrivable_fmus_are_refused_before_the_first_step(model, mapping, needl
     code, out = _run(build_fmu(model, fmi_version), mapping, tmp_path)
     err = capsys.readouterr().err
     assert code == 2 and needle in err and "Traceback" not in err
-    meta = json.loads((out / "run.json").read_text())
-    assert meta["status"] == "setup_error" and needle in meta["message"]
-    assert (out / "steps.csv").read_text().count("\n") == 1        # header only: no step made
+    assert not out.exists()        # refused in the setup: nothing written
 
 
 def test_drivable_fmus_pass_and_the_paper_model_is_named(build_fmu, tmp_path, capsys):
