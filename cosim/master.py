@@ -799,7 +799,10 @@ class _Run:
         checkpoint(WRITE_POINT)
         if self.folder is None and self.out_dir is not None:
             self.start_folder()   # an FMU that failed in the setup: its folder
-            rec.flush()
+            try:
+                rec.flush()
+            except RunFolderError as exc:
+                written = exc
         if self.folder is not None:
             if written is None:
                 try:

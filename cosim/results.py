@@ -846,8 +846,11 @@ class RunFolder:
             if table is None:
                 table = np.column_stack([block[c] for c in STEP_COLUMNS])
             buf = io.StringIO()
-            _write_rows(buf, table[skip:] if name == "steps.csv" else
-                        np.column_stack([block["time"], outputs])[skip:])
+            try:
+                _write_rows(buf, table[skip:] if name == "steps.csv" else
+                            np.column_stack([block["time"], outputs])[skip:])
+            except OSError as exc:
+                raise RunFolderError(f.path, exc) from None
             f.append(buf.getvalue(), len(block) - skip)
 
     def write_horizons(self, h: int, table: Mapping[str, np.ndarray], n: int) -> None:
@@ -1312,9 +1315,10 @@ def _mapped_columns(f, names: list[str], rows: int) -> dict[str, np.ndarray]:
         whole = FileArray(tmp.fileno(), None, 0, (len(names) * rows,))
         at = 0
         while True:
-            data = _numbers(list(itertools.islice(f, BLOCK_ROWS)), len(names))
-            if not data.size:
+            lines = [line for line in itertools.islice(f, BLOCK_ROWS) if line.strip()]
+            if not lines:
                 break
+            data = _numbers(lines, len(names))
             if at + len(data) > rows:
                 raise ValueError("more rows than lines")
             for i in range(len(names)):

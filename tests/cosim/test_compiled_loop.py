@@ -214,3 +214,45 @@ def test_an_integer_force_runs_in_the_python_loop(build_fmu, fmi_version, tmp_pa
     assert r.ok and r.loop == "python" and "scalar Float64" in r.loop_note
     with pytest.raises(UserError, match="master.loop = compiled, but .*scalar Float64"):
         run(load_scenario(None, base + ["master.loop=compiled"]), out_dir=tmp_path)
+
+
+#: Buffers far smaller than the runs: many flushes, at boundaries that fall
+#: anywhere in a chunk of the compiled loop and inside a horizon.
+SMALL_BUFFERS = {"STEP_ROWS": 97, "HORIZON_ROWS": 5}
+
+
+@pytest.mark.parametrize("case", ["fpt", "newton-limits", "failing"])
+def test_streamed_rows_are_the_rows_held_in_memory(case, vdp_fmu, build_fmu, tmp_path,
+                                                   monkeypatch):
+    """A run whose rows go out in many chunks (to the CSV files and the spool)
+    writes the folder a run held in memory writes, in both loops, and its
+    result's arrays (memory-mapped from the spool) are the same."""
+    import cosim.results as results
+
+    extra = {"fpt": (f"plant.fmu={vdp_fmu}", "timing.t_end=0.6"),
+             "newton-limits": (f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", *CASES[
+                 "newton-limits"]),
+             "failing": (f"plant.fmu={build_fmu('faulty', 2)}", "timing.t_end=0.6",
+                         "plant.parameters={error_at=0.333}")}[case]
+    held = both(tmp_path / "held", *extra)
+    for name, rows in SMALL_BUFFERS.items():
+        monkeypatch.setattr(results, name, rows)
+    streamed = both(tmp_path / "streamed", *extra)
+    for loop, a, b in zip(("python", "compiled"), held, streamed):
+        assert (a.status, a.message) == (b.status, b.message)
+        assert isinstance(b.steps["x"], np.memmap)        # from the spool
+        for c in a.steps:
+            if c != "controller_time":
+                np.testing.assert_array_equal(a.steps[c], b.steps[c], err_msg=c)
+        for c in a.detail:
+            np.testing.assert_array_equal(a.detail[c], b.detail[c], err_msg=c)
+        assert list(a.horizons["status"]) == list(b.horizons["status"])
+        for name in ("steps.csv", "horizons.csv"):
+            assert _rows(tmp_path / "held" / loop / name) == \
+                _rows(tmp_path / "streamed" / loop / name), (loop, name)
+        da = np.load(tmp_path / "held" / loop / "horizons_detail.npz")
+        db = np.load(tmp_path / "streamed" / loop / "horizons_detail.npz")
+        for key in da.files:
+            np.testing.assert_array_equal(da[key], db[key], err_msg=key)
+        assert not (tmp_path / "streamed" / loop / ".spool").exists()
+    assert_same_folder(tmp_path / "streamed")

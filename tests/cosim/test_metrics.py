@@ -200,3 +200,46 @@ def test_comparison_metrics_of_zero_costs_and_of_nothing():
     none = metrics.comparison_metrics(_comparison(cost_plan=[]))
     assert none["horizons_compared"] == 0 and none["nlp_horizons"] == 0
     assert math.isnan(none["plan_distance_max"]) and math.isnan(none["nlp_cost_rel_diff_max"])
+
+
+# --- columns longer than one block -----------------------------------------------------
+
+@pytest.mark.parametrize("n, seed", [(7, 0), (8, 1), (1000, 2), (1001, 3), (4097, 4)])
+def test_order_statistics_over_blocks_are_numpys(n, seed, monkeypatch):
+    """The median and the 99th percentile of a column longer than a block
+    (found block by block) are np.median's and np.percentile's to the bit,
+    with ties, negative values, zeros of both signs and NaN among them."""
+    monkeypatch.setattr(metrics, "BLOCK", 64)
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal(n) * 10.0 ** rng.integers(-5, 5, n)
+    a[rng.integers(0, n, n // 5)] = 0.5                      # ties
+    a[rng.integers(0, n, max(1, n // 9))] = np.nan
+    a[0] = -0.0
+    s = metrics._series({"c": a}, "c")
+    assert not s.single or n <= 64
+    finite = a[np.isfinite(a)]
+    assert metrics._median(s) == np.median(finite)
+    assert metrics._percentile(s, 99) == np.percentile(finite, 99)
+    for q in (0, 37.5, 50, 100):
+        assert metrics._percentile(s, q) == np.percentile(finite, q), q
+    assert metrics._extreme(s, np.max) == finite.max()
+
+
+def test_a_long_run_has_the_metrics_of_its_columns_held_whole(monkeypatch):
+    """The same columns give the same metrics as one block and in blocks of
+    64 rows: counts, extremes and order statistics equal, sums to rounding."""
+    rng = np.random.default_rng(5)
+    n, n_h = 3000, 375
+    steps = _steps(x=rng.standard_normal(n), x_opt=rng.standard_normal(n),
+                   x_nom=rng.standard_normal(n), u=rng.standard_normal(n) * 100,
+                   controller_time=rng.random(n) * 2e-3, saturated=rng.random(n) > 0.9)
+    horizons = _horizons(rng.random(n_h) + 1, rng.random(n_h), solve_time=rng.random(n_h))
+    detail = {"u": rng.standard_normal((n_h, 8)), "lambda_": rng.standard_normal((n_h, 8))}
+    whole = run_metrics(steps, horizons, detail, dt=DT, wall_time=1.0, replan_every=8)
+    monkeypatch.setattr(metrics, "BLOCK", 64)
+    blocks = run_metrics(steps, horizons, detail, dt=DT, wall_time=1.0, replan_every=8)
+    for k, v in whole.items():
+        if isinstance(v, int) or "median" in k or "max" in k or "p99" in k or "peak" in k:
+            assert blocks[k] == v or (math.isnan(v) and math.isnan(blocks[k])), k
+        else:
+            assert blocks[k] == pytest.approx(v, rel=1e-12, nan_ok=True), k

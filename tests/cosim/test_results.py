@@ -249,3 +249,62 @@ def test_horizons_csv_cells_are_repr_of_floats_and_integers(model_run):
             else:
                 expected.append(repr(float(v)))
         assert line == ",".join(expected)
+
+
+def test_a_run_longer_than_the_buffers_streams_them_and_reads_back(tmp_path, monkeypatch):
+    """Buffers of 50 steps and 3 horizons: the folder equals the one of a run
+    held in memory, CSV files, npz and run.mat; load_run reads it back."""
+    import cosim.results as results
+    from scipy.io import loadmat
+
+    s = load_scenario(None, ["plant.kind=model", "timing.t_end=0.4", "horizon.eigenvalues=true",
+                             "output.format=both"])
+    held = run(s, out_dir=tmp_path / "held", progress=False)
+    monkeypatch.setattr(results, "STEP_ROWS", 50)
+    monkeypatch.setattr(results, "HORIZON_ROWS", 3)
+    streamed = run(s, out_dir=tmp_path / "streamed", progress=False)
+    a, b = load_run(tmp_path / "held"), load_run(tmp_path / "streamed")
+    for c in STEP_COLUMNS:
+        if c != "controller_time":
+            np.testing.assert_array_equal(a.steps[c], b.steps[c], err_msg=c)
+            np.testing.assert_array_equal(streamed.steps[c], b.steps[c], err_msg=c)
+    for c in HORIZON_COLUMNS:
+        if c != "solve_time":
+            np.testing.assert_array_equal(a.horizons[c], b.horizons[c], err_msg=c)
+    for key in a.detail:
+        np.testing.assert_array_equal(a.detail[key], b.detail[key], err_msg=key)
+    ma = loadmat(tmp_path / "held" / "run.mat", simplify_cells=True)
+    mb = loadmat(tmp_path / "streamed" / "run.mat", simplify_cells=True)
+    assert sorted(ma) == sorted(mb) and ma["units"] == mb["units"]
+    assert list(ma["status"]) == list(mb["status"])
+    np.testing.assert_array_equal(ma["x"], mb["x"])
+    assert held.summary["n_horizons"] == streamed.summary["n_horizons"] == 50
+    assert not (tmp_path / "streamed" / ".spool").exists()
+
+
+def test_the_recorder_streams_into_a_spool_without_a_folder(monkeypatch):
+    """A long run without a run folder keeps its rows in a temporary spool,
+    removed when the run ends; its arrays stay readable (memory-mapped)."""
+    import cosim.results as results
+
+    monkeypatch.setattr(results, "STEP_ROWS", 16)
+    s = load_scenario(None, ["plant.kind=model", "timing.t_end=0.1"])
+    r = run(s, progress=False)
+    assert isinstance(r.steps["x"], np.memmap) and r.steps["x"].shape == (100,)
+    assert np.isfinite(r.steps["x"]).all() and r.summary["n_steps"] == 100
+
+
+def test_a_file_array_reads_the_rows_it_was_given(tmp_path):
+    from cosim.results import FileArray
+
+    with open(tmp_path / "f", "w+b") as f:
+        f.truncate(8 * 30)
+        a = FileArray(f.fileno(), tmp_path / "f", 8 * 6, (4, 3))
+        rows = np.arange(12.0).reshape(4, 3)
+        a.write(1, rows[1:3])
+        a.write(0, rows[:1])
+        np.testing.assert_array_equal(a[0:3], rows[:3])
+        np.testing.assert_array_equal(a.head(2)[0:10], rows[:2])
+        np.testing.assert_array_equal(a.memmap()[:3], rows[:3])
+        with pytest.raises(TypeError):
+            a[::2]
