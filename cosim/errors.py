@@ -241,10 +241,11 @@ def format_bytes(n: float) -> str:
     return f"{n:.3g} TB"
 
 
-def input_file(path: str | Path, what: str) -> Path:
+def input_file(path: str | Path, what: str, limit: int | None = None) -> Path:
     """``path`` as a file to read, or a UserError naming ``what`` when it is
-    empty, missing, a folder or not a regular file (a device such as
-    ``/dev/zero``, a pipe), which would never end or never be a file."""
+    empty, missing, a folder, not a regular file (a device such as
+    ``/dev/zero``, a pipe: it would never end, or never be a file) or larger
+    than ``limit`` bytes."""
     if not str(path).strip():
         raise UserError(f"{what}: the file name is empty")
     p = Path(path)
@@ -252,19 +253,23 @@ def input_file(path: str | Path, what: str) -> Path:
         st = p.stat()
     except FileNotFoundError:
         raise UserError(f"{what} {str(p)!r} does not exist") from None
-    except OSError as exc:
-        raise UserError(f"cannot read {what} {str(p)!r}: {exc.strerror or exc}") from None
+    except (OSError, ValueError) as exc:
+        raise UserError(f"cannot read {what} {str(p)!r}: "
+                        f"{getattr(exc, 'strerror', None) or exc}") from None
     if stat.S_ISDIR(st.st_mode):
         raise UserError(f"{what} {str(p)!r} is a folder, not a file")
     if not stat.S_ISREG(st.st_mode):
         raise UserError(f"{what} {str(p)!r} is not a regular file (a device or a pipe)")
+    if limit is not None and st.st_size > limit:
+        raise UserError(f"{what} {str(p)!r} is larger than {format_bytes(limit)}: not a "
+                        "file of settings")
     return p
 
 
 def read_text(path: str | Path, what: str, limit: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of the file ``path`` (:func:`input_file`), at most ``limit``
     bytes; a UserError naming ``what`` for anything else."""
-    p = input_file(path, what)
+    p = input_file(path, what, limit)
     try:
         with open(p, "rb") as f:
             data = f.read(limit + 1)
@@ -324,6 +329,13 @@ def output_file(path: str | Path, what: str, *, force: bool = False,
         raise UserError(f"{what}: the file name is empty: name the file to write")
     p = Path(path)
     where = f"cannot write {what} {str(p)!r}"
+    try:
+        return _output_file(p, what, where, force, parents)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{where}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def _output_file(p: Path, what: str, where: str, force: bool, parents: bool) -> Path:
     if p.is_dir():
         raise UserError(f"{where}: it is a folder")
     if p.exists() or p.is_symlink():
@@ -348,6 +360,13 @@ def output_folder(path: str | Path, what: str) -> Path:
         raise UserError(f"{what}: the folder name is empty: name the folder to write")
     p = Path(path)
     where = f"cannot write {what} {str(p)!r}"
+    try:
+        return _output_folder(p, where)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{where}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def _output_folder(p: Path, where: str) -> Path:
     if p.exists() and not p.is_dir():
         raise UserError(f"{where}: it is a file, not a folder")
     folder = p.absolute()
@@ -378,7 +397,8 @@ def check_memory(need: float, what: str) -> None:
     """A UserError when ``need`` bytes (an estimate) do not fit in the memory
     available now; ``what`` names the setting and the number that need them."""
     have = available_memory()
-    if not math.isfinite(need) or (have is not None and need > have):
-        shown = format_bytes(need) if math.isfinite(need) else "more memory than exists"
-        room = f", more than the {format_bytes(have)} available" if have is not None else ""
-        raise UserError(f"{what} needs about {shown} of memory{room}")
+    if not math.isfinite(need):
+        raise UserError(f"{what} needs more memory than any machine has")
+    if have is not None and need > have:
+        raise UserError(f"{what} needs about {format_bytes(need)} of memory, more than the "
+                        f"{format_bytes(have)} available")

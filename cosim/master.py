@@ -46,7 +46,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import Interruptions, UserError, check_memory, checkpoint, format_bytes, how
+from .errors import (Interruptions, UserError, check_memory, checkpoint, format_bytes, how,
+                     input_file)
 from .metrics import run_metrics
 from .plants import FMUError, FMUPlant, ModelPlant
 from .results import (
@@ -146,7 +147,7 @@ def plant_arguments(s: Scenario) -> tuple[dict[str, str], dict[str, Any], dict[s
     if p.ssp:
         from .export.ssp import read_ssp
 
-        system = read_ssp(p.ssp)
+        system = read_ssp(input_file(p.ssp, "plant.ssp"))
         mapping = {**system.mapping, **p.map}
         params = {**system.parameters, **p.parameters}
     elif p.fmu:
@@ -166,7 +167,7 @@ def plant_path(s: Scenario) -> Path:
     if p.ssp:
         from .export.ssp import read_ssp
 
-        return read_ssp(p.ssp).fmu
+        return read_ssp(input_file(p.ssp, "plant.ssp")).fmu
     return Path(p.fmu) if p.fmu else builtin_fmu(p.fmi_version)
 
 
@@ -280,11 +281,20 @@ def _probe(s: Scenario, model, plant, x: float, xd: float, fmu_info: dict) -> bo
     """Refuse a plant this controller cannot drive (:mod:`cosim.plants.probe`), found
     by a short experiment on the plant itself (reset before each part); True
     when it ran, and the caller must reset the plant again before the run."""
-    from .plants.probe import probe_plant
+    from .plants.probe import RESOLUTION, probe_plant
 
     lim = s.limits
     du = min(1.0, 0.25 * (lim.u_max - lim.u_min))
-    sign = math.copysign(1.0, float(model.f_u(x, xd, 0.0)))
+    gain = float(model.f_u(x, xd, 0.0))
+    sign = math.copysign(1.0, gain)
+    dt = s.timing.dt
+    expected = abs(gain) * du * (2.0 * dt) ** 2 / 2.0   # d_2 by the controller's model
+    if math.isfinite(expected) and expected <= 10.0 * RESOLUTION * max(1.0, abs(x)):
+        raise UserError(f"timing.dt = {dt:g} s is too short for this plant: by the controller's "
+                        f"model a force of +-{du:g} N moves the position by about "
+                        f"{expected:.2g} m in two steps, which the check of the plant before "
+                        "the run cannot tell from no response (nor can a controller whose "
+                        "finite differences divide by dt^2); use a longer timing.dt")
     names = fmu_info.get("mapping") or {}
     path = Path(fmu_info.get("path") or "")
     stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
@@ -378,6 +388,11 @@ def _iteration_setting(s: Scenario, history_length: int) -> str:
                  and values.get(st.name) == history_length - 1), f"the {name} iterations")
 
 
+def _count(n: int) -> str:
+    """A count as a message shows it: in full up to 10^12, else to 3 digits."""
+    return str(n) if n < 10**12 else f"{float(n):.3g}"
+
+
 def run_sizes(s: Scenario, history_length: int) -> dict[str, tuple[str, float, float]]:
     """What a run of ``s`` takes beyond the interpreter, by the setting it grows
     with: ``{key: (what, memory bytes, folder bytes)}``, estimates from above."""
@@ -387,12 +402,12 @@ def run_sizes(s: Scenario, history_length: int) -> dict[str, tuple[str, float, f
     per_step = STEP_BYTES + (DISTURBED_STEP_BYTES if s.disturbance.active else 0)
     entries = (1 + (2 if h.eigenvalues else 0)) * history_length
     return {
-        "timing.t_end": (f"{s.n_steps} steps of dt = {s.timing.dt:g} s", per_step * n,
+        "timing.t_end": (f"{_count(s.n_steps)} steps of dt = {s.timing.dt:g} s", per_step * n,
                          FOLDER_STEP_BYTES * n),
-        "horizon.G": (f"horizons of {h.G} grid points", GRID_POINT_BYTES * float(h.G),
+        "horizon.G": (f"horizons of {_count(h.G)} grid points", GRID_POINT_BYTES * float(h.G),
                       FOLDER_ENTRY_BYTES * 4.0 * h.G * n_h),
-        _iteration_setting(s, history_length): (f"an iteration history of {history_length} "
-                                                "entries per horizon",
+        _iteration_setting(s, history_length): (f"an iteration history of "
+                                                f"{_count(history_length)} entries per horizon",
                                                 HISTORY_BYTES * float(history_length),
                                                 FOLDER_ENTRY_BYTES * float(entries) * n_h),
     }
@@ -426,6 +441,7 @@ def check_run_size(s: Scenario, history_length: int, out_dir: Path | None = None
 def _read_time_series(path: Path, column: str) -> tuple[np.ndarray, np.ndarray]:
     """(time, positions) from a CSV file with a header line (``nominal.file``)."""
     where = f"nominal.file {str(path)!r}"
+    input_file(path, "nominal.file")
     try:
         with open(path, encoding="utf-8-sig") as f:  # a byte-order mark is no column name
             names = [n.strip().strip('"') for n in f.readline().strip().split(",")]

@@ -32,7 +32,7 @@ from fpt_controller import (
 )
 from plant_fmu import FMI_VERSIONS
 
-from .errors import UserError
+from .errors import MAX_TEXT_BYTES, UserError, input_file, read_toml
 from .signals import ROLES
 
 __all__ = [
@@ -376,6 +376,8 @@ class Scenario:
 # --- the solvers' sections, derived from the registry -------------------------
 
 _SCALARS = (bool, int, float, str)
+#: The most steps a run counts (so that step numbers and times stay exact).
+MAX_STEPS = 1e15
 
 
 @dataclass(frozen=True)
@@ -640,6 +642,10 @@ def _validate(s: Scenario) -> Scenario:
         raise UserError(f"setting 'timing.dt' must be positive, got {t.dt}")
     if t.t_end <= t.t0:
         raise UserError(f"setting 'timing.t_end' must exceed timing.t0 = {t.t0}, got {t.t_end}")
+    steps = (t.t_end - t.t0) / t.dt
+    if not steps <= MAX_STEPS:
+        raise UserError(f"settings 'timing.t_end' = {t.t_end:g} and 'timing.dt' = {t.dt:g} s give "
+                        f"{steps:.3g} steps, more than a run counts ({MAX_STEPS:.0e})")
     if s.n_steps < 1:
         raise UserError(f"setting 'timing.t_end' = {t.t_end} gives no step of dt = {t.dt} s "
                         f"after t0 = {t.t0}")
@@ -696,7 +702,8 @@ def resolve_model(spec: Any, role: str):
     try:
         if isinstance(spec, str):
             if spec.endswith(".toml"):
-                return AffineModel.from_toml(Path(spec))
+                return AffineModel.from_toml(input_file(spec, f"the model file of {key}",
+                                                        MAX_TEXT_BYTES))
             if ":" in spec:
                 return load_model(spec)
             return preset(spec)
@@ -715,6 +722,8 @@ def resolve_model(spec: Any, role: str):
         return dataclasses.replace(base, **{k: float(v) for k, v in table.items()})
     except (ValueError, TypeError, OSError) as exc:
         raise UserError(f"setting '{key}': {exc}") from None
+    except RecursionError:
+        raise UserError(f"setting '{key}': the model file nests tables too deeply") from None
 
 
 #: The preset a van der Pol table starts from when it names none.
@@ -812,6 +821,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise UserError(f"override {key}: the value nests arrays or tables too deeply") from None
     return key, value
 
 
@@ -824,6 +835,9 @@ def parse_map(text: str) -> dict[str, str]:
         if not sep or not role or (not name and role not in ("v", "a")):
             raise UserError(f"--map entry {item!r} is not ROLE=VARIABLE (e.g. --map u=F,x=pos; "
                             "v= or a= with no name: estimate it)")
+        if role in out:
+            raise UserError(f"--map maps the role {role!r} twice ({role}={out[role]} and "
+                            f"{item}): map each role once")
         out[role] = name
     return out
 
@@ -903,16 +917,7 @@ def load_scenario(path: str | Path | None = None,
     scenario = PAPER_SCENARIO
     if path is not None:
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise UserError(f"scenario file {str(p)!r} does not exist") from None
-        except OSError as exc:
-            raise UserError(f"cannot read scenario file {str(p)!r}: {exc.strerror}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"scenario file {str(p)!r} is not valid TOML: {exc}") from None
+        data = read_toml(p, "scenario file")
         resolve_paths(data, p.parent)  # relative paths in a file: relative to it
         scenario = scenario_from_dict(data)
     return apply_overrides(scenario, overrides)

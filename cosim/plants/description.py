@@ -83,6 +83,8 @@ def _read_description(path: Path):
         raise _fail(f"FMU {str(path)!r} does not exist")
     if path.is_dir():
         raise _fail(f"{str(path)!r} is a folder, not an FMU file")
+    if not path.is_file():   # a device (/dev/zero) or a pipe: reading it would not end
+        raise _fail(f"{str(path)!r} is not an FMU file: it is not a regular file")
     if not zipfile.is_zipfile(path):
         raise _fail(f"{str(path)!r} is not an FMU: it is not a zip archive")
     try:

@@ -26,6 +26,8 @@ from ..errors import UserError
 
 __all__ = ["Response", "measure_response", "check_drivable", "probe_plant", "DEGREE_2_RATIO"]
 
+#: The smallest response the experiment tells from none, per metre of the positions' size.
+RESOLUTION = 1e-12
 #: d_2 / d_1 at or above this counts as relative degree 2 (4 in theory; 2 for degree 1).
 DEGREE_2_RATIO = 3.0
 #: |d_0| above this fraction of |d_2| counts as direct feedthrough (0 in theory) ...
@@ -72,7 +74,7 @@ def check_drivable(r: Response, gain_sign: float, position: str, force: str) -> 
     controller cannot drive; ``gain_sign`` is the sign of ``g`` in the
     controller's model at the plant's initial state."""
     where = f"the position output {position!r} (force input {force!r})"
-    floor = 1e-12 * r.scale
+    floor = RESOLUTION * r.scale
     if not all(math.isfinite(v) for v in (r.d0, r.d1, r.d2)):
         raise UserError(f"{where}: the plant's response to a force of +-{r.du:g} N is not finite")
     if abs(r.d2) <= floor:
