@@ -343,6 +343,18 @@ def _save(fig, path: Path, title: str) -> Path:
     return path
 
 
+def _write_figure(fig, path: Path, dpi: int) -> None:
+    """``fig`` saved as ``path`` (its format from the name's suffix, PNG without
+    one), the folders above it made; a UserError naming the cause otherwise."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi, format=None if path.suffix else "png")
+    except (OSError, ValueError) as exc:
+        raise UserError(f"cannot write the figure {str(path)!r}: "
+                        f"{getattr(exc, 'strerror', None) or exc}") from None
+
+
 def _axes_title(ax, text: str) -> None:
     # at a fixed height: a title placed automatically measures every tick label first
     ax.set_title(text, fontsize=10, y=1.0, pad=6.0)
@@ -569,7 +581,7 @@ def plot_tradeoff(series, out_path, xlabel: str, ylabel: str, title: str,
     renderer = fig.canvas.get_renderer()
     _place_labels(fig, ax, labels, [legend.get_window_extent(renderer)] if legend else [])
     out_path = Path(out_path)
-    fig.savefig(out_path, dpi=110)
+    _write_figure(fig, out_path, 110)
     plt.close(fig)
     return out_path
 
@@ -609,7 +621,7 @@ def plot_exact_comparison(series, out_path) -> Path:
                  "(dotted)", fontsize=10)
     fig.tight_layout()
     out_path = Path(out_path)
-    fig.savefig(out_path, dpi=100)
+    _write_figure(fig, out_path, 100)
     plt.close(fig)
     return out_path
 
@@ -653,7 +665,7 @@ def plot_robustness(rows, out_path) -> Path:
                  fontsize=10)
     fig.tight_layout()
     out_path = Path(out_path)
-    fig.savefig(out_path, dpi=100)
+    _write_figure(fig, out_path, 100)
     plt.close(fig)
     return out_path
 
@@ -668,8 +680,7 @@ def plot_sweep(rows, *, metric, x, by=None, y=None, out_path, logx=False, logy=F
     :func:`sweep_figure` written to ``out_path``; returns the path written."""
     out_path = Path(out_path)
     fig = sweep_figure(rows, metric=metric, x=x, by=by, y=y, logx=logx, logy=logy)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=120)
+    _write_figure(fig, out_path, 120)
     return out_path
 
 
@@ -824,5 +835,5 @@ def plot_identification(t, a_measured, a_model, x_measured, x_free, out_path, ti
         ax.grid(True, alpha=0.3)
     if title:
         ax1.set_title(title)
-    fig.savefig(out_path, dpi=110)
+    _write_figure(fig, out_path, 110)
     return out_path

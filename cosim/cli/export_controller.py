@@ -16,6 +16,7 @@ def register(subparsers) -> None:
     p.add_set()
     p.add_out("CONTROLLER.fmu", "the FMU to write", default="controller.fmu")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    p.add_force("replace an existing file of that name")
     p.add_quiet("print only errors (not the path written)")
     p.set_defaults(func=cmd_export_controller)
 
@@ -25,7 +26,7 @@ def cmd_export_controller(args) -> int:
     from ..scenario import absolute_paths, load_scenario
 
     s = absolute_paths(load_scenario(args.config, args.sets))
-    path = export_controller(s, args.out, args.fmi)
+    path = export_controller(s, args.out, args.fmi, force=args.force)
     if not args.quiet:
         print(f"controller FMU (FMI {args.fmi}.0)  {path}")
     return 0

@@ -23,6 +23,7 @@ def register(subparsers) -> None:
                    "(default: plant.fmi_version; fmpy.ssp and libcosim run FMI 2 only)")
     p.add_argument("--controller", metavar="CONTROLLER.fmu",
                    help="put this controller FMU in the archive instead of building one")
+    p.add_force("replace an existing file of that name")
     p.add_quiet("print only errors (not the path written)")
     p.set_defaults(func=cmd_export_ssp)
 
@@ -33,7 +34,8 @@ def cmd_export_ssp(args) -> int:
     from .run import plant_overrides
 
     scenario = load_scenario(args.config, list(args.sets) + plant_overrides(args))
-    out = export_ssp(scenario, args.out, fmi_version=args.fmi, controller_fmu=args.controller)
+    out = export_ssp(scenario, args.out, fmi_version=args.fmi, controller_fmu=args.controller,
+                     force=args.force)
     if not args.quiet:
         print(f"wrote {out}")
     return 0

@@ -34,18 +34,48 @@ def register(subparsers) -> None:
                    help="FMU interface (default auto: Co-Simulation if offered)")
     p.add_no_plots("do not draw the fit figure")
     p.add_deprecated("--no-plot", "--no-plots")
+    p.add_force("replace the files of those names (the scenario, the model, the figure)")
     p.add_quiet("print only errors (not the identified model)")
     p.set_defaults(func=cmd_identify)
 
 
-def cmd_identify(args) -> int:
+#: Memory per sample of the excitation (the recorded signals, their derivatives
+#: and the regression's matrices; 710 bytes measured at 1 ms, taken from above).
+SAMPLE_BYTES = 1000
+
+
+def _checked(args) -> str:
+    """The scenario file to write, after the checks that come before any
+    experiment: the FMU a regular file, the memory the excitation needs, and
+    every file identify writes new, or replaced with --force."""
+    import inspect
     from pathlib import Path
 
+    from ..errors import check_memory, input_file, output_file
+    from ..identify import identify
+
+    input_file(args.fmu, "plant FMU")
+    dt = inspect.signature(identify).parameters["dt"].default   # identify's sampling step
+    if args.duration > 0:
+        check_memory(args.duration / dt * SAMPLE_BYTES,
+                     f"--duration {args.duration:g} s ({args.duration / dt:.3g} samples of "
+                     f"{dt:g} s)")
+    out = args.out or Path(args.fmu).with_suffix(".toml").name
+    stem = Path(out).with_suffix("")
+    names = [(out, "the scenario"), (stem.parent / f"{stem.name}_model.toml", "the model")]
+    if not args.no_plots:
+        names.append((stem.parent / f"{stem.name}_fit.png", "the fit figure"))
+    for path, what in names:
+        output_file(path, what, force=args.force, parents=True)
+    return out
+
+
+def cmd_identify(args) -> int:
     from ..identify import identify, parse_u_range, report
     from ..scenario import parse_map, parse_override
 
     params = dict(parse_override(p) for p in args.param)
-    out = args.out or Path(args.fmu).with_suffix(".toml").name
+    out = _checked(args)
     result = identify(args.fmu, parse_map(args.map), out=out,
                       u_range=parse_u_range(args.u_range), duration=args.duration, seed=args.seed,
                       parameters=params, interface=args.fmi_interface, plot=not args.no_plots)

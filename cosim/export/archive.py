@@ -15,7 +15,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import UserError, input_file, output_file
 from ..master import builtin_fmu, plant_arguments, plant_path
 from ..plants import resolve_roles
 from ..scenario import Scenario
@@ -25,11 +25,15 @@ __all__ = ["export_ssp"]
 
 
 def export_ssp(scenario: Scenario, out: str | Path, *, fmi_version: int | None = None,
-               controller_fmu: str | Path | None = None) -> Path:
+               controller_fmu: str | Path | None = None, force: bool = False) -> Path:
     """Write the SSP archive ``out`` of ``scenario``'s closed loop and return its
     path. ``fmi_version`` (default ``plant.fmi_version``) is the FMI version of
     the built-in plant FMU and of the controller FMU; ``controller_fmu`` puts
-    that FMU in the archive instead of building one."""
+    that FMU in the archive instead of building one. An existing ``out`` is a
+    UserError unless ``force``."""
+    out = output_file(out, "the SSP archive", force=force, parents=True)
+    if controller_fmu is not None:
+        input_file(controller_fmu, "controller FMU")
     if scenario.plant.kind != "fmu":
         raise UserError("export-ssp needs an FMU plant (plant.kind = \"fmu\"), not the "
                         "in-process model")

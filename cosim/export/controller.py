@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError
+from ..errors import UserError, output_file
 
 __all__ = ["export_controller", "controller_folder", "controller_variables", "EXPORT_SOURCES",
            "UNBOUNDED"]
@@ -288,11 +288,12 @@ def _prune(cache: Path, keep: Path) -> None:
         pass
 
 
-def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) -> Path:
+def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None, *,
+                      force: bool = False) -> Path:
     """Build the controller FMU of the resolved scenario ``s`` (FMI ``fmi_version``) and
     write it to ``out``; returns ``out``. The build is cached in ``build_dir``
     (default: ``controllers/`` in :func:`plant_fmu.default_cache_dir`). UserError for
-    what cannot be exported."""
+    what cannot be exported, and for an existing ``out`` unless ``force``."""
     import tempfile
 
     import plant_fmu
@@ -300,7 +301,7 @@ def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) 
     if fmi_version not in plant_fmu.FMI_VERSIONS:
         raise UserError(f"--fmi must be one of {', '.join(map(str, plant_fmu.FMI_VERSIONS))}, "
                         f"not {fmi_version!r}")
-    out = Path(out)
+    out = output_file(out, "the controller FMU", force=force, parents=True)
     cache = Path(build_dir) if build_dir is not None else \
         plant_fmu.default_cache_dir() / "controllers"
     with tempfile.TemporaryDirectory(prefix="fpt-controller-") as tmp:
@@ -310,10 +311,17 @@ def export_controller(s, out: str | Path, fmi_version: int = 2, build_dir=None) 
         except plant_fmu.BuildError as exc:
             raise UserError(f"cannot build the controller FMU: {exc}") from None
     _prune(cache, keep=built)
+    tmp = out.with_name(f".{out.name}.part")
     try:
         if out.parent != Path(""):
             out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(built, out)
+        shutil.copyfile(built, tmp)     # whole or not at all
+        os.replace(tmp, out)
     except OSError as exc:
-        raise UserError(f"cannot write the controller FMU to {out}: {exc}") from None
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise UserError(f"cannot write the controller FMU to {out}: "
+                        f"{exc.strerror or exc}") from None
     return out
