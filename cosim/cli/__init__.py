@@ -138,7 +138,8 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt as exc:
         first = ints.first or getattr(exc, "signum", signal.SIGINT)
         later = "".join(f"; {how(n)} again during {phase}" for n, phase in ints.later())
-        print(f"fpt-cosim: interrupted ({how(first)}){later}", file=sys.stderr)
+        said = getattr(exc, "message", "") or f"interrupted ({how(first)})"
+        print(f"fpt-cosim: {said}{later}", file=sys.stderr)
         return 128 + first
     except BrokenPipeError:
         # The reader of stdout went away (`fpt-cosim run | head`): whatever the

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import UserError, output_file
 from ._common import PLACEHOLDERS
 
 __all__ = ["register"]
@@ -40,8 +40,11 @@ def register(subparsers) -> None:
                    help="seed of the random samples (default: the file's)")
     p.add_argument("--dry-run", action="store_true",
                    help="list the runs and their ids, run nothing")
+    p.add_argument("--yes", action="store_true",
+                   help=f"run a sweep of more than {_confirm_runs()} runs (each is set up before "
+                   "the first one runs)")
     p.add_quiet("no progress line")
-    p.set_defaults(func=_cmd_sweep)
+    p.set_defaults(func=_cmd_sweep, signal_points=_sweep_points())
 
     q = subparsers.add_parser(
         "plot-sweep", help="plot a metric of a sweep against one or two swept fields",
@@ -63,6 +66,19 @@ def register(subparsers) -> None:
     q.set_defaults(func=_cmd_plot_sweep)
 
 
+def _confirm_runs() -> int:
+    from ..sweep.runner import CONFIRM_RUNS
+
+    return CONFIRM_RUNS
+
+
+def _sweep_points() -> tuple[str, ...]:
+    from ..results import RUN_POINTS
+    from ..sweep.runner import SWEEP_POINTS
+
+    return (*SWEEP_POINTS, *RUN_POINTS)     # the runs of a sweep in this process too
+
+
 def _cmd_sweep(args) -> int:
     if args.file is None and not args.grid:
         raise UserError("sweep: give a sweep file or at least one --grid FIELD=V1,V2")
@@ -72,7 +88,8 @@ def _cmd_sweep(args) -> int:
         raise UserError("--retry-failed goes with --resume")
     from ..sweep.runner import load_sweep, run_sweep
 
-    sweep = load_sweep(args.file, grid=args.grid, sets=args.sets, seed=args.seed)
+    sweep = load_sweep(args.file, grid=args.grid, sets=args.sets, seed=args.seed,
+                       yes=args.yes or args.dry_run)
     if args.dry_run:
         for run in sweep.runs:
             print(run.index, run.run_id, run.overrides)
@@ -145,6 +162,7 @@ def _cmd_plot_sweep(args) -> int:
     if args.by and args.y:
         raise UserError("plot-sweep: give --by or --y, not both")
     out = Path(args.out) if args.out else Path(args.dir) / f"{args.metric}.png"
+    output_file(out, "the image", force=True)
     path = plots.plot_sweep(rows, metric=args.metric, x=x, by=args.by, y=args.y,
                             out_path=out, logx=args.logx, logy=args.logy)
     print(path)
@@ -155,6 +173,6 @@ def _swept_fields(out_dir: Path) -> list[str]:
     from ..sweep.store import MANIFEST
 
     try:
-        return list(json.loads((out_dir / MANIFEST).read_text())["fields"])
-    except (OSError, ValueError, KeyError):
+        return [str(f) for f in json.loads((out_dir / MANIFEST).read_text())["fields"]]
+    except (OSError, ValueError, KeyError, TypeError, RecursionError):
         return []

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import tempfile
 import uuid
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -72,6 +73,22 @@ def _worker_environment(warmup_fmu: str = ""):
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+@contextlib.contextmanager
+def _scratch_folder():
+    """A folder for the scratch folders of a pool's workers, removed with
+    everything in it when the pool has ended (workers killed by a signal, or
+    ended without running their exit handlers, leave nothing behind)."""
+    import shutil
+
+    from .worker import scratch_base
+
+    folder = tempfile.mkdtemp(prefix="fpt-cosim-sweep-", dir=scratch_base())
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _builtin_fmu(tasks: Sequence[RunTask]) -> str:
@@ -157,6 +174,14 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
         for task in tasks:
             deliver(*runner(task))
         return
+    with _scratch_folder() as scratch:
+        _execute_pool(tasks, fmus, deliver, workers, runner, scratch)
+
+
+def _execute_pool(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: Deliver,
+                  workers: int, runner: Runner, scratch: str) -> None:
+    """:func:`execute_local` on a pool of ``workers`` processes, their scratch
+    folders in ``scratch``."""
     pending = deque(_batches(tasks, workers))
     suspects: deque[RunTask] = deque()
     ctx = _pool_context()
@@ -167,7 +192,7 @@ def execute_local(tasks: Sequence[RunTask], fmus: Mapping[str, bytes], deliver: 
             pool = ProcessPoolExecutor(max_workers=min(workers, sum(map(len, pending))
                                                        + len(suspects)),
                                        mp_context=ctx, initializer=install_fmus,
-                                       initargs=(dict(fmus),))
+                                       initargs=(dict(fmus), scratch))
             inflight: dict[Any, tuple[list[RunTask], bool]] = {}
             broken = False
             finished = 0

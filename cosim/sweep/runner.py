@@ -15,13 +15,13 @@ import dataclasses
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import UserError, sigterm_interrupts
+from ..errors import (Interrupted, UserError, check_memory, checkpoint, format_bytes, how,
+                      output_folder, read_toml, sigterm_interrupts)
 from .executors import Runner, execute_dask, execute_local
 from .spec import RunSpec, SweepSpec, expand, grid_from_strings, parse_sweep_table
 from .store import SweepStore
@@ -30,10 +30,32 @@ from .worker import RunTask, execute, fmu_digest
 __all__ = [
     "Sweep",
     "SweepOutcome",
+    "SweepInterrupted",
     "load_sweep",
     "run_sweep",
     "Progress",
+    "check_sweep_size",
+    "CONFIRM_RUNS",
+    "SWEEP_POINTS",
 ]
+
+#: Sweeps of more runs than this run only when asked explicitly (``yes``, ``--yes``):
+#: every run is expanded and checked before the first one runs.
+CONFIRM_RUNS = 10_000
+#: Memory and time it takes to expand and check one run before the sweep starts
+#: (measured: 4.5 kB and 1.8 ms per run on the 2-core development machine; taken
+#: from above).
+RUN_SETUP_BYTES, RUN_SETUP_SECONDS = 6_000, 2e-3
+#: The point of :data:`cosim.errors.SIGNAL_AT` in a sweep: after a run's record is stored.
+SWEEP_POINTS = ("sweep:result",)
+
+
+class SweepInterrupted(Interrupted):
+    """A sweep stopped by a signal; ``message`` says what is kept."""
+
+    def __init__(self, signum: int, message: str):
+        super().__init__(signum)
+        self.message = message
 
 
 @dataclass(frozen=True)
@@ -71,14 +93,15 @@ class SweepOutcome:
 # loading
 # --------------------------------------------------------------------------
 def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
-               sets: Sequence[str] = (), seed: int | None = None) -> Sweep:
+               sets: Sequence[str] = (), seed: int | None = None, yes: bool = False) -> Sweep:
     """Read a sweep file and add the command line's ``--grid FIELD=V1,V2`` and
     ``--set FIELD=V``.
 
     The sweep file is a scenario file (the base of every run; entries it lacks
     take the paper's values) with a ``[sweep]`` table, or holds only the
     ``[sweep]`` table with ``base = "scenario.toml"`` (relative to the sweep
-    file). Without ``path`` the base is the paper's scenario.
+    file). Without ``path`` the base is the paper's scenario. A sweep of more
+    than :data:`CONFIRM_RUNS` runs needs ``yes`` (:func:`check_sweep_size`).
     """
     from ..scenario import (PAPER_SCENARIO, apply_overrides, load_scenario, resolve_paths,
                             scenario_from_dict)
@@ -87,12 +110,7 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
     base = PAPER_SCENARIO
     if path is not None:
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise UserError(f"sweep file {path} does not exist") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise UserError(f"cannot read sweep file {path}: {exc}") from None
+        data = read_toml(path, "sweep file")
         table = data.pop("sweep", {})
         if not isinstance(table, dict):
             raise UserError(f"{path}: [sweep] must be a table")
@@ -109,29 +127,58 @@ def load_sweep(path: str | Path | None = None, *, grid: Sequence[str] = (),
                 raise UserError(f"{path}: {exc}") from None
     table = dict(table)
     if grid:
-        merged = dict(table.get("grid", {}))
-        merged.update(grid_from_strings(grid))
+        merged = dict(table.get("grid", {})) if isinstance(table.get("grid", {}), dict) else {}
+        extra = grid_from_strings(grid)
+        again = [name for name in extra if name in merged]
+        if again:
+            raise UserError(f"--grid {again[0]}: the sweep file sweeps it already ([sweep.grid]); "
+                            "give its values in one place")
+        merged.update(extra)
         table["grid"] = merged
     if seed is not None:
         table["seed"] = seed
     spec = parse_sweep_table(table)
+    check_sweep_size(spec, yes)
     if sets:
         base = apply_overrides(base, list(sets))
     return Sweep(base, spec, tuple(expand(spec)), str(path or ""))
 
 
-def _resolve_tasks(sweep: Sweep, *, keep_files: bool
+def check_sweep_size(spec: SweepSpec, yes: bool = False) -> None:
+    """Refuse, before anything is expanded, a sweep whose runs cannot be set up
+    in the memory available, and one of more than :data:`CONFIRM_RUNS` runs
+    unless ``yes``; both messages give the number and its factors."""
+    n = len(spec)
+    if n <= CONFIRM_RUNS and n * RUN_SETUP_BYTES < (64 << 20):
+        return
+    factors = " x ".join(f"{len(f.rows)} {'/'.join(f.fields)}" for f in spec.factors)
+    what = f"the sweep's {n} runs ({factors})"
+    check_memory(n * RUN_SETUP_BYTES, what + " to set up")
+    if n > CONFIRM_RUNS and not yes:
+        raise UserError(f"{what} are more than {CONFIRM_RUNS}: setting them up takes about "
+                        f"{format_bytes(n * RUN_SETUP_BYTES)} and "
+                        f"{_clock(n * RUN_SETUP_SECONDS)} before the first run; pass --yes to "
+                        "run them, or sweep fewer values")
+
+
+def _resolve_tasks(sweep: Sweep, *, keep_files: bool, stream=None
                    ) -> tuple[list[RunTask], dict[str, bytes]]:
     """Scenarios of every run (checked here, before anything runs) and the
     bytes of the files they need on a worker (plant FMUs, nominal time
-    series), by content hash."""
+    series), by content hash. With ``stream``, a long sweep says every few
+    seconds how far the checking is."""
     from ..scenario import apply_overrides
 
     fmus: dict[str, bytes] = {}
     digests: dict[tuple[str, int], tuple[str, str]] = {}
     series: dict[str, str] = {}
     tasks = []
+    shown = time.perf_counter()
     for run in sweep.runs:
+        if stream is not None and time.perf_counter() - shown > 2.0:
+            shown = time.perf_counter()
+            stream.write(f"sweep: checked {run.index} of {len(sweep.runs)} runs\n")
+            stream.flush()
         try:
             scenario = apply_overrides(sweep.base, run.overrides)
         except UserError as exc:
@@ -179,10 +226,9 @@ def _without_ssp(scenario):
 
 def _fmu_path(fmu: str, fmi_version: int) -> Path:
     if fmu:
-        path = Path(fmu)
-        if not path.is_file():
-            raise UserError(f"plant FMU {path} does not exist")
-        return path
+        from ..errors import input_file
+
+        return input_file(fmu, "plant FMU")
     import plant_fmu
 
     try:
@@ -266,11 +312,16 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
     ``workers``: local pool size (default: the number of cores; 0 runs in this
     process). ``scheduler``: run on a Dask cluster instead (address, scheduler
     file or ``distributed.Client``). ``runner`` is the worker-side function
-    (replaceable for tests of the bookkeeping).
+    (replaceable for tests of the bookkeeping). sweep.json's ``status`` says
+    "running", then "done" or "interrupted". The first SIGINT or SIGTERM stops
+    the workers, writes summary.csv of the runs done and raises
+    :class:`SweepInterrupted`.
     """
     # every run's scenario is checked before the output folder is touched
+    output_folder(out_dir, "the sweep")
     summary_only = summary_only or sweep.spec.keep == ()
-    all_tasks, all_fmus = _resolve_tasks(sweep, keep_files=not summary_only)
+    all_tasks, all_fmus = _resolve_tasks(sweep, keep_files=not summary_only,
+                                         stream=(stream or sys.stderr) if progress else None)
     store = SweepStore(out_dir, manifest_of(sweep), resume=resume)
     try:
         store.clean_stages()
@@ -281,45 +332,75 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, workers: int | None = None,
             store.runs_dir.mkdir(exist_ok=True)
             tasks = [dataclasses.replace(t, stage_dir=str(store.stage_dir(t.run_id)))
                      for t in tasks]
-        skipped = len(all_tasks) - len(tasks)
         used = {t.fmu_digest for t in tasks} | {t.nominal_digest for t in tasks}
         fmus = {d: data for d, data in all_fmus.items() if d in used}
         before_failed = sum(1 for t in all_tasks if t.run_id in skip
                             and store.records[t.run_id].get("status") != "ok")
-        bar = Progress(len(sweep.runs), skipped, stream, enabled=progress,
+        bar = Progress(len(sweep.runs), len(all_tasks) - len(tasks), stream, enabled=progress,
                        already_failed=before_failed)
-        last_summary = [time.perf_counter()]
-        task_time = [0.0]
-
-        def deliver(record: dict[str, Any], files: dict[str, bytes]) -> None:
-            if record.get("status") == "interrupted":
-                return  # stopped by Ctrl-C, not a result: runs again on --resume
-            if store.add(record, files):
-                bt = record.get("task_time")
-                task_time[0] += bt if isinstance(bt, float) and bt == bt else 0.0
-                bar.update(record.get("status") == "ok")
-                now = time.perf_counter()
-                if now - last_summary[0] > 2.0:
-                    store.write_summary()
-                    last_summary[0] = now
-
-        start = time.perf_counter()
-        try:
-            # SIGTERM stops a sweep like Ctrl-C: records kept, summary written,
-            # workers stopped
-            with sigterm_interrupts():
-                if tasks:
-                    if scheduler is not None:
-                        execute_dask(tasks, fmus, deliver, scheduler=scheduler, runner=runner)
-                    else:
-                        n = (os.cpu_count() or 1) if workers is None else workers
-                        execute_local(tasks, fmus, deliver, workers=n, runner=runner)
-        finally:
-            wall = time.perf_counter() - start
-            store.write_summary()
-            bar.close()
+        run = _SweepRun(store, bar)
+        with sigterm_interrupts() as ints:
+            _execute(run, tasks, fmus, ints, scheduler=scheduler, workers=workers,
+                     runner=runner)
         failed = sum(1 for r in store.rows() if r.get("status") != "ok")
-        return SweepOutcome(Path(out_dir), len(sweep.runs), skipped, bar.new, failed,
-                            wall, task_time[0])
+        return SweepOutcome(Path(out_dir), len(sweep.runs), len(all_tasks) - len(tasks),
+                            bar.new, failed, run.wall, run.task_time)
     finally:
         store.close()
+
+
+class _SweepRun:
+    """The bookkeeping of one call of :func:`run_sweep`: each finished run's
+    record into the store, the progress line, summary.csv every few seconds."""
+
+    def __init__(self, store: SweepStore, bar: Progress):
+        self.store, self.bar = store, bar
+        self.task_time = 0.0
+        self.wall = 0.0
+        self._last_summary = time.perf_counter()
+
+    def deliver(self, record: dict[str, Any], files: dict[str, bytes]) -> None:
+        if record.get("status") == "interrupted":
+            return  # stopped by Ctrl-C, not a result: runs again on --resume
+        if self.store.add(record, files):
+            bt = record.get("task_time")
+            self.task_time += bt if isinstance(bt, float) and bt == bt else 0.0
+            self.bar.update(record.get("status") == "ok")
+            now = time.perf_counter()
+            if now - self._last_summary > 2.0:
+                self.store.write_summary()
+                self._last_summary = now
+            checkpoint(SWEEP_POINTS[0])
+
+
+def _execute(run: _SweepRun, tasks, fmus, ints, *, scheduler, workers, runner) -> None:
+    """Run ``tasks`` on the cluster or the local pool; a signal stops the workers
+    (they are killed), summary.csv and sweep.json are written, and
+    :class:`SweepInterrupted` says what is kept."""
+    store, bar = run.store, run.bar
+    start = time.perf_counter()
+    store.set_status("running")
+    try:
+        if tasks:
+            if scheduler is not None:
+                execute_dask(tasks, fmus, run.deliver, scheduler=scheduler, runner=runner)
+            else:
+                n = (os.cpu_count() or 1) if workers is None else workers
+                execute_local(tasks, fmus, run.deliver, workers=n, runner=runner)
+    except KeyboardInterrupt as exc:
+        with ints.stopping():
+            run.wall = time.perf_counter() - start
+            signum = ints.first or getattr(exc, "signum", 2)
+            message = (f"interrupted ({how(signum)}) after {bar.new} run(s) of this sweep "
+                       f"({bar.done} of {bar.total} recorded): they are kept in "
+                       f"{store.out_dir} (summary.csv; sweep.json says \"interrupted\"), and "
+                       "--resume runs the others")
+            store.write_summary()
+            store.clean_stages()     # the folders of the runs the workers were in
+            bar.close()
+            store.set_status("interrupted", message)
+        raise SweepInterrupted(signum, message) from None
+    run.wall = time.perf_counter() - start
+    store.write_summary()
+    bar.close()
+    store.set_status("done")

@@ -61,6 +61,8 @@ __all__ = [
 RUN_ID_LENGTH = 12
 
 _RANDOM_KINDS = ("uniform", "log_uniform", "around", "choice")
+#: The most samples a random group draws (each drawn before the sweep starts).
+MAX_SAMPLES = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,22 @@ def _check_list(name: str, values: object, where: str) -> list[Any]:
     if not isinstance(values, list) or not values:
         raise UserError(f"sweep: {where}: {name!r} needs a non-empty list of values, "
                         f"got {values!r}")
+    for v in values:
+        if not _finite_value(v):
+            raise UserError(f"sweep: {where}: {name!r} takes {v!r}, which is not a finite "
+                            "number (a run's id and its summary need finite values)")
     return values
+
+
+def _finite_value(v: object) -> bool:
+    """Whether ``v`` (a swept value: a number, string, list, table) holds no NaN or inf."""
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, (list, tuple)):
+        return all(_finite_value(x) for x in v)
+    if isinstance(v, Mapping):
+        return all(_finite_value(x) for x in v.values())
+    return True
 
 
 def _number(value: object, what: str) -> float:
@@ -215,6 +232,9 @@ def _random_factor(table: object, group: int, seed: int) -> Factor:
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise UserError("sweep: [sweep.random] needs samples = a positive integer, "
                         f"got {samples!r}")
+    if samples > MAX_SAMPLES:
+        raise UserError(f"sweep: [sweep.random] samples = {samples}: at most {MAX_SAMPLES} "
+                        "(every sample is drawn before the sweep starts)")
     names = [_check_name(k, "random") for k in table if k != "samples"]
     if not names:
         raise UserError("sweep: [sweep.random] names no fields to sample")
@@ -325,7 +345,10 @@ def grid_from_strings(items: Sequence[str]) -> dict[str, list[Any]]:
         if not sep or not text.strip():
             raise UserError(f"--grid {item!r}: expected FIELD=V1,V2,...")
         _check_name(name, "--grid")
-        grid[name] = [parse_value(v) for v in _split_top(text)]
+        if name in grid:
+            raise UserError(f"--grid {name} is given twice: give its values once, "
+                            f"--grid {name}=V1,V2,...")
+        grid[name] = _check_list(name, [parse_value(v) for v in _split_top(text)], "--grid")
     return grid
 
 
@@ -356,5 +379,5 @@ def parse_value(text: str) -> Any:
     text = text.strip()
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text

@@ -70,7 +70,12 @@ class SweepStore:
         self._order = {r["run_id"]: r["index"] for r in manifest["runs"]}
         self._overrides = {r["run_id"]: r["overrides"] for r in manifest["runs"]}
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot write the sweep {str(self.out_dir)!r}: "
+                            f"{exc.strerror or exc}") from None
+        self._manifest = dict(manifest)
         self.records: dict[str, dict[str, Any]] = {}
         self._added: set[str] = set()
         self._fd = -1
@@ -100,7 +105,13 @@ class SweepStore:
             self.records[record["run_id"]] = record
         _atomic_write(old_manifest, json.dumps(manifest, indent=1, allow_nan=True))
         self._repair_journal_tail()
-        self._fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._fd = os.open(self.journal_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+
+    def set_status(self, status: str, message: str = "") -> None:
+        """sweep.json's ``status`` (and ``message``): "running", "done", "interrupted"."""
+        self._manifest.update(status=status, message=message)
+        _atomic_write(self.out_dir / MANIFEST, json.dumps(self._manifest, indent=1,
+                                                          allow_nan=True))
 
 
     # -- journal -----------------------------------------------------------
@@ -109,7 +120,7 @@ class SweepStore:
         if not self.journal_path.exists():
             return []
         out = []
-        with open(self.journal_path, encoding="utf-8") as fh:
+        with open(self.journal_path, encoding="utf-8", errors="replace") as fh:
             for line in fh:
                 if not line.endswith("\n"):
                     break  # a torn last line from a killed sweep
@@ -289,8 +300,11 @@ def _canonical(value: Any) -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """``path`` written whole or not at all (beside it, then renamed), with the
+    mode a new file gets (the umask's, not the temporary file's 0600)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
         os.replace(tmp, path)
@@ -299,15 +313,29 @@ def _atomic_write(path: Path, text: str) -> None:
         raise
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def read_summary(path: str | Path) -> list[dict[str, Any]]:
     """The rows of a summary.csv, with numbers and booleans converted back."""
+    from ..errors import input_file
+
     path = Path(path)
     if path.is_dir():
         path = path / SUMMARY
     if not path.exists():
         raise UserError(f"{path} does not exist (is it a sweep folder?)")
-    with open(path, newline="", encoding="utf-8") as fh:
-        return [{k: _parse_cell(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    input_file(path, "the sweep's summary")
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return [{k: _parse_cell(v if isinstance(v, str) else "") for k, v in row.items()
+                     if k is not None} for row in csv.DictReader(fh)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise UserError(f"cannot read {str(path)!r}: it is not a sweep's summary ({exc})") \
+            from None
 
 
 def _parse_cell(text: str) -> Any:

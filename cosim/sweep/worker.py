@@ -67,29 +67,45 @@ _counter = [0]
 MAX_PLANTS = 4
 _local = threading.local()
 _scratch: Path | None = None
+_scratch_base = ""
 
 
-def install_fmus(fmus: dict[str, bytes]) -> None:
+def install_fmus(fmus: dict[str, bytes], scratch: str = "") -> None:
     """Give this process the FMUs' bytes (pool initializer); extraction
-    happens on first use."""
+    happens on first use. ``scratch``: the folder its scratch folder goes into
+    (the sweep removes it when the pool has ended)."""
+    global _scratch_base
     with _lock:
         for digest, data in fmus.items():
             _fmu_bytes.setdefault(digest, data)
+        if scratch:
+            _scratch_base = scratch
+
+
+#: The environment variable naming the folder a worker's scratch folder goes into.
+SCRATCH = "FPT_COSIM_SCRATCH"
+
+
+def scratch_base() -> str | None:
+    """Where scratch folders go: :data:`SCRATCH` if set, else in memory
+    (``/dev/shm``) where there is one, since each run's folder is written there,
+    read back and deleted (on a disk, that traffic from several workers made
+    them wait for each other), else the temporary folder (None)."""
+    base = _scratch_base or os.environ.get(SCRATCH) or None
+    shm = Path("/dev/shm")
+    if base is None and shm.is_dir() and os.access(shm, os.W_OK | os.X_OK):
+        base = str(shm)
+    return base
 
 
 def _scratch_dir() -> Path:
-    """This worker's scratch folder: in memory (``/dev/shm``) where there is
-    one, since each run's folder is written there, read back and deleted (on
-    a disk, that traffic from several workers made them wait for each other),
-    else in the temporary folder. ``FPT_COSIM_SCRATCH`` chooses another place."""
+    """This worker's scratch folder (in :func:`scratch_base`), removed when the
+    process ends (the local pool's workers, which end without their exit
+    handlers, have theirs in a folder the sweep removes)."""
     global _scratch
-    if _scratch is None:
-        base = os.environ.get("FPT_COSIM_SCRATCH") or None
-        shm = Path("/dev/shm")
-        if base is None and shm.is_dir() and os.access(shm, os.W_OK | os.X_OK):
-            base = str(shm)
+    if _scratch is None or not _scratch.is_dir():
         try:
-            _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-", dir=base))
+            _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-", dir=scratch_base()))
         except OSError:
             _scratch = Path(tempfile.mkdtemp(prefix="fpt-cosim-worker-"))
         import atexit

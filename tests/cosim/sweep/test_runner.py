@@ -342,3 +342,89 @@ def test_a_bad_field_is_refused_before_anything_runs(tmp_path):
     p = cli("sweep", tmp_path / "bad.toml", "--out", tmp_path / "out")
     assert p.returncode == 2 and "no_such_field" in p.stderr
     assert not (tmp_path / "out" / "sweep.json").exists()
+
+
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_a_signal_after_a_run_ends_the_sweep_with_what_it_recorded(tmp_path, fmu_path, signame):
+    """The signal raised in the sweep's process after its first record: exit
+    128 + the signal, one message, sweep.json "interrupted", summary.csv of the
+    runs recorded, no half-written run folder, no process and no scratch
+    folder left; --resume runs the others."""
+    from cosim.errors import SIGNAL_AT
+    from cosim.sweep.store import MANIFEST
+
+    (tmp_path / "resume.toml").write_text(RESUME)
+    out = tmp_path / "out"
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "sweep", tmp_path / "resume.toml", "--out", out,
+         "--jobs", "2", "--quiet"], cwd=ROOT, start_new_session=True,
+        env={**env(), SIGNAL_AT: f"{signame}@sweep:result", "FPT_COSIM_SCRATCH": str(scratch)},
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        rc = proc.wait(timeout=180)
+        wait_for_group_gone(proc.pid, "processes of the stopped sweep are")
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    err = proc.stderr.read()
+    assert rc == 128 + signal.Signals[signame], err
+    lines = [ln for ln in err.splitlines() if ln.startswith("fpt-cosim:")]
+    assert len(lines) == 1 and "Traceback" not in err
+    assert "after 1 run(s) of this sweep" in lines[0] and "--resume runs the others" in lines[0]
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["status"] == "interrupted" and manifest["message"] in lines[0]
+    rows = read_summary(out)
+    assert len(rows) == 1 and (out / "runs" / rows[0]["run_id"] / "run.json").is_file()
+    assert sorted(p.name for p in (out / "runs").iterdir()) == [rows[0]["run_id"]]
+    assert list(scratch.iterdir()) == []        # the workers' scratch folders went with them
+    p = cli("sweep", tmp_path / "resume.toml", "--out", out, "--jobs", "0", "--resume")
+    assert p.returncode in (0, 1), p.stderr
+    assert json.loads((out / MANIFEST).read_text())["status"] == "done"
+    assert len(read_summary(out)) == len(load_sweep(tmp_path / "resume.toml").runs)
+
+
+def test_a_sweep_of_many_runs_needs_yes_and_memory(tmp_path, monkeypatch):
+    from cosim import errors
+    from cosim.errors import UserError
+
+    grid = ["fpt.a_opt=" + ",".join(str(-1e-3 * (i + 1)) for i in range(200)),
+            "fpt.iterations=" + ",".join(str(i + 1) for i in range(100))]
+    with pytest.raises(UserError, match=r"the sweep's 20000 runs \(200 fpt.a_opt x 100 "
+                       r"fpt.iterations\) are more than 10000: .*pass --yes"):
+        load_sweep(None, grid=grid)
+    monkeypatch.setattr(errors, "available_memory", lambda: 50 << 20)
+    with pytest.raises(UserError, match=r"to set up needs about 120 MB of memory, more than "
+                       r"the 52.4 MB available"):
+        load_sweep(None, grid=grid, yes=True)
+    monkeypatch.undo()
+    p = cli("sweep", *(f"--grid={g}" for g in grid), "--out", tmp_path / "o", "--dry-run")
+    assert p.returncode == 0 and len(p.stdout.splitlines()) == 20000   # a dry run lists them
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_sweep_files_have_the_mode_of_new_files(tmp_path):
+    from cosim.sweep.store import MANIFEST, SUMMARY
+
+    old = os.umask(0o027)
+    try:
+        run_sweep(load_sweep(None, grid=["fpt.a_opt=-1e-2"], sets=["plant.kind=model",
+                                                                   "timing.t_end=0.01"]),
+                  tmp_path / "out", workers=0, progress=False)
+    finally:
+        os.umask(old)
+    for name in (MANIFEST, SUMMARY, "results.jsonl"):
+        assert (tmp_path / "out" / name).stat().st_mode & 0o777 == 0o640, name
+
+
+@pytest.mark.parametrize("where, cause", [("file", "it is a file, not a folder"),
+                                          ("in_a_file", "is not a folder")])
+def test_an_output_folder_it_cannot_write_is_one_message(tmp_path, where, cause):
+    (tmp_path / "a_file").write_text("keep me")
+    target = tmp_path / "a_file" if where == "file" else tmp_path / "a_file" / "sweep"
+    p = cli("sweep", "--grid", "fpt.a_opt=-1e-2", "--set", "timing.t_end=0.01", "--out", target)
+    assert p.returncode == 2 and cause in p.stderr and "Traceback" not in p.stderr
+    assert (tmp_path / "a_file").read_text() == "keep me"

@@ -179,6 +179,10 @@ def test_no_factors_is_one_run_of_the_base():
     ('[sweep.random]\nsamples = 2\n"a.b" = { normal = [0, 1] }', "exactly one"),
     ('[sweep.random]\nsamples = 2\n"a.b" = { around = 1.0 }', "exactly one"),
     ('[sweep.grid]\n"bad..name" = [1]', "dotted"),
+    ('[sweep.grid]\n"a.b" = [1.0, nan]', "not a finite number"),
+    ('[sweep.grid]\n"a.b" = [[1.0, inf]]', "not a finite number"),
+    ('[[sweep.zip]]\n"a.b" = [-inf]', "not a finite number"),
+    ('[sweep.random]\nsamples = 100000000\n"a.b" = { uniform = [0, 1] }', "at most"),
 ])
 def test_bad_tables_are_user_errors(text, message):
     with pytest.raises(UserError, match=message):
@@ -196,3 +200,17 @@ def test_command_line_grid_values():
     assert parse_value("10") == 10 and parse_value("1e-3") == 1e-3
     with pytest.raises(UserError):
         grid_from_strings(["fpt.a_opt"])
+
+
+@pytest.mark.parametrize("items, message", [
+    (["fpt.a_opt=-1e-2,-1e-3", "fpt.a_opt=-1e-4"], "is given twice"),
+    (["fpt.a_opt=nan,1"], "not a finite number"),
+    (["fpt.a_opt=inf"], "not a finite number"),
+    (["fpt.a_opt=" + "[" * 3000], None),                 # too deep for TOML: a plain string
+])
+def test_command_line_grids_that_are_refused(items, message):
+    if message is None:
+        assert grid_from_strings(items) == {"fpt.a_opt": ["[" * 3000]}
+        return
+    with pytest.raises(UserError, match=message):
+        grid_from_strings(items)
