@@ -31,7 +31,7 @@ from typing import Any
 __all__ = ["UserError", "Interrupted", "Interruptions", "interruptions", "held", "sigterm_interrupts",
            "SIGNAL_AT", "checkpoint", "signal_points", "how", "input_file", "read_text",
            "toml_loads", "read_toml", "output_file", "output_folder", "available_memory",
-           "check_memory", "MAX_TEXT_BYTES", "format_bytes"]
+           "check_memory", "MAX_TEXT_BYTES", "format_bytes", "named"]
 
 
 class UserError(Exception):
@@ -241,14 +241,22 @@ def format_bytes(n: float) -> str:
     return f"{n:.3g} TB"
 
 
+def named(path: str | Path, what: str, thing: str = "file") -> Path:
+    """``path`` as a Path, or a UserError for an empty name or one no system
+    takes (a NUL character)."""
+    if not str(path).strip():
+        raise UserError(f"{what}: the {thing} name is empty: name the {thing}")
+    if "\x00" in str(path):
+        raise UserError(f"{what}: the {thing} name {str(path)!r} holds a NUL character")
+    return Path(path)
+
+
 def input_file(path: str | Path, what: str, limit: int | None = None) -> Path:
     """``path`` as a file to read, or a UserError naming ``what`` when it is
     empty, missing, a folder, not a regular file (a device such as
     ``/dev/zero``, a pipe: it would never end, or never be a file) or larger
     than ``limit`` bytes."""
-    if not str(path).strip():
-        raise UserError(f"{what}: the file name is empty")
-    p = Path(path)
+    p = named(path, what)
     try:
         st = p.stat()
     except FileNotFoundError:
@@ -325,9 +333,7 @@ def output_file(path: str | Path, what: str, *, force: bool = False,
     not a folder, in a folder one can write to (with ``parents``, the first
     existing folder above it), and, unless ``force``, not an existing file
     (a UserError saying ``--force`` replaces it). Nothing is created."""
-    if not str(path).strip():
-        raise UserError(f"{what}: the file name is empty: name the file to write")
-    p = Path(path)
+    p = named(path, what)
     where = f"cannot write {what} {str(p)!r}"
     try:
         return _output_file(p, what, where, force, parents)
@@ -356,9 +362,7 @@ def output_folder(path: str | Path, what: str) -> Path:
     empty, not a file, and either an existing folder one can write to or a new
     one whose nearest existing parent folder one can write to. Nothing is
     created."""
-    if not str(path).strip():
-        raise UserError(f"{what}: the folder name is empty: name the folder to write")
-    p = Path(path)
+    p = named(path, what, "folder")
     where = f"cannot write {what} {str(p)!r}"
     try:
         return _output_folder(p, where)

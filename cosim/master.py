@@ -876,7 +876,8 @@ class _Run:
         try:
             result = self._result("interrupted", "")
         except Exception:
-            result = RunResult("interrupted", "", {}, {}, {}, {}, self.s, self.fmu_info)
+            result = RunResult("interrupted", "", {}, {}, {}, _no_steps(self.s), self.s,
+                               self.fmu_info)
         first = self.ints.first
         result.signum = first
         if status != "interrupted":
@@ -934,8 +935,13 @@ def _interrupted_setup(r: _Run, exc: KeyboardInterrupt) -> RunResult:
     where = f"; {r.out_dir} is as it was" if r.out_dir is not None and r.out_dir.exists() \
         else ""
     return RunResult("interrupted", f"interrupted ({how(exc)}) during setup: nothing was "
-                     f"written{where}", {}, {}, {}, {}, r.s, r.fmu_info,
+                     f"written{where}", {}, {}, {}, _no_steps(r.s), r.s, r.fmu_info,
                      signum=getattr(exc, "signum", 2))
+
+
+def _no_steps(s: Scenario) -> dict[str, Any]:
+    """The summary of a run that recorded nothing."""
+    return run_metrics({}, {}, {}, dt=s.timing.dt, replan_every=s.horizon.replan_every)
 
 
 def _python_loop(r: _Run, bar) -> tuple[str, str]:

@@ -81,7 +81,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import UserError, checkpoint, held
+from .errors import UserError, checkpoint, held, named
 from .signals import HORIZON_COLUMNS, STEP_COLUMNS, STEP_DTYPE, UNITS
 
 __all__ = [
@@ -759,9 +759,7 @@ def check_run_folder(out_dir: str | Path, *, force: bool = False) -> Path:
     those of the same names, the other files stay). A folder holding other
     files is a UserError naming them; a folder that cannot be written a
     :class:`RunFolderError`."""
-    if not str(out_dir).strip():
-        raise UserError("the run folder is empty: name the folder to write the run into")
-    p = Path(out_dir)
+    p = named(out_dir, "the run folder", "folder")
     if p.exists() and not p.is_dir():
         raise RunFolderError(p, OSError(errno.EEXIST, "it is a file, not a folder"))
     if p.is_dir():
@@ -1244,10 +1242,13 @@ def load_run(path: str | Path) -> RunData:
         if from_mat:
             steps, horizons, outputs = _read_mat(p / "run.mat")
         else:
-            steps = _read_numeric_csv(p / "steps.csv")
+            steps = _columns_of(_read_numeric_csv(p / "steps.csv"), STEP_COLUMNS, "steps.csv")
             horizons: dict[str, np.ndarray] = {c: np.empty(0) for c in HORIZON_COLUMNS}
+            horizons["status"] = np.empty(0, dtype=str)
             if (p / "horizons.csv").is_file():
-                horizons = _read_horizons(p / "horizons.csv", meta.get(STATUS_LEGEND))
+                horizons = _columns_of(_read_horizons(p / "horizons.csv",
+                                                      meta.get(STATUS_LEGEND)),
+                                       HORIZON_COLUMNS, "horizons.csv")
             outputs = _read_numeric_csv(p / "outputs.csv") if (p / "outputs.csv").is_file() \
                 else {}
         detail: Mapping[str, np.ndarray] = {}
@@ -1260,6 +1261,20 @@ def load_run(path: str | Path) -> RunData:
     if isinstance(summary, dict):  # null = not available: NaN again for arithmetic
         meta["summary"] = {k: math.nan if v is None else v for k, v in summary.items()}
     return RunData(p, steps, horizons, detail, meta, outputs)
+
+
+def _columns_of(table: dict[str, np.ndarray], names, what: str) -> dict[str, np.ndarray]:
+    """``table`` with every column of ``names``: its first one must be there (else
+    the file is damaged); the others a folder written before they existed lacks
+    are NaN ("" for a status)."""
+    if names[0] not in table:
+        raise ValueError(f"{what} has no column {names[0]!r} (its header: "
+                         f"{', '.join(map(str, table)) or 'none'})")
+    n = len(table[names[0]])
+    for c in names:
+        if c not in table:
+            table[c] = np.full(n, "", dtype=str) if c == "status" else np.full(n, np.nan)
+    return table
 
 
 def _read_meta(p: Path) -> dict[str, Any]:

@@ -320,3 +320,28 @@ def test_no_figure_of_an_earlier_run_stays(tmp_path):
     assert _meta(out)["status"] == "running"
     assert sorted(f.name for f in out.iterdir() if not f.name.startswith(".")) == \
         ["horizons.csv", "run.json", "steps.csv"]
+
+
+#: SIGINT arrives while the compiled core generates the nominal (in C, through
+#: ctypes): the signal is handled when the call returns, in the setup.
+SIGNAL_IN_THE_GENERATOR = """
+    import os, signal, threading
+    from fpt_controller import core
+    generate = core.vdp_positions
+    def interrupted(*args, **kwargs):
+        threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
+        return generate(*args, **kwargs)
+    core.vdp_positions = interrupted
+"""
+
+
+def test_a_signal_while_the_core_generates_the_nominal_is_a_setup_interruption(tmp_path):
+    """The generator runs in C for a long run (3000 s: 3 million points, about a
+    second): Ctrl-C then ends the command as in any other part of the setup."""
+    out = tmp_path / "o"
+    p = _start(["run", "--t-end", "3000", "--no-plots", "--out", str(out)], tmp_path,
+               prelude=SIGNAL_IN_THE_GENERATOR)
+    _, err = _finish(p)
+    assert p.returncode == 130
+    assert "interrupted (Ctrl-C) during setup: nothing was written" in _one_error_line(err)
+    assert not out.exists()
