@@ -258,3 +258,80 @@ def test_a_closed_stdout_ends_quietly_with_the_results_on_disk(vdp_fmu, tmp_path
     assert "Traceback" not in err, err
     assert json.loads((out / "run.json").read_text())["status"] == "ok"
     assert len(pd.read_csv(out / "steps.csv")) == 50
+
+
+# --- sizes checked before they bite, nothing overwritten without asking ---------------------
+
+@pytest.mark.parametrize("args, needle", [
+    (["--set", "horizon.G=100000000"], r"horizon.G \(horizons of 100000000 grid points\) needs "
+                                       r"about 51.2 GB of memory, more than the"),
+    (["--t-end", "1e9"], r"timing.t_end \(1e\+12 steps of dt = 0.001 s\) needs about "
+                         r"8 TB of memory"),
+    (["--t-end", "1e308"], r"give inf steps, more than a run counts"),
+    (["--set", "fpt.iterations=1000000000"], r"fpt.iterations \(an iteration history of "
+                                             r"1000000001 entries per horizon\) needs about"),
+    (["--set", "fpt.iterations=1e308"], r"needs more memory than any machine has"),
+    (["--set", "timing.dt=1e-9", "--t-end", "1e-5"], r"timing.dt = 1e-09 s is too short for this "
+                                                     r"plant"),
+    (["--map", "u=u,x=x,u=v"], r"--map maps the role 'u' twice \(u=u and u=v\)"),
+])
+def test_what_cannot_run_is_refused_before_anything_is_made(args, needle, tmp_path, capsys,
+                                                            monkeypatch):
+    import re
+
+    from cosim import errors
+
+    monkeypatch.setattr(errors, "available_memory", lambda: 32 << 30)   # a 34 GB machine
+    out = tmp_path / "o"
+    rc = main(["run", "--no-plots", "--quiet", "--out", str(out), *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and re.search(needle, err) and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_a_run_folder_beyond_the_free_disk_is_refused(tmp_path, capsys, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(1 << 40, 1 << 40, 10 << 20))
+    rc = main(["run", "--model-plant", "--t-end", "100", "--no-plots", "--quiet", "--out",
+               str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "would write about" in err and "more than the 10.5 MB free" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_setup_error_leaves_an_earlier_run_byte_for_byte(vdp_fmu, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", "--plant", str(vdp_fmu), "--t-end", "0.05", "--quiet", "--out",
+                 str(out)]) == 0
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    assert main(["run", "--plant", str(vdp_fmu), "--map", "u=uu,x=x", "--t-end", "0.05",
+                 "--quiet", "--out", str(out)]) == 2          # a typo in --map
+    assert "no variable 'uu'" in capsys.readouterr().err
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("command", ["export-controller", "export-ssp", "identify"])
+def test_an_existing_file_is_replaced_only_with_force(command, vdp_fmu, tmp_path, capsys):
+    target = tmp_path / {"export-controller": "c.fmu", "export-ssp": "s.ssp",
+                         "identify": "i.toml"}[command]
+    target.write_text("keep me")
+    args = {"export-controller": ["export-controller"], "export-ssp": ["export-ssp"],
+            "identify": ["identify", str(vdp_fmu), "--map", "u=u,x=x,v=v,a=a", "--duration",
+                         "0.8", "--no-plots"]}[command] + ["--quiet", "--out", str(target)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"{str(target)!r} exists; pass --force to replace it" in err and err.count("\n") == 1
+    assert target.read_text() == "keep me"
+    assert main([*args, "--force"]) == 0
+    assert target.read_bytes() != b"keep me"
+
+
+def test_identify_refuses_a_duration_beyond_the_memory(vdp_fmu, tmp_path, capsys):
+    rc = main(["identify", str(vdp_fmu), "--map", "u=u,x=x,v=v,a=a", "--duration", "1e6",
+               "--quiet", "--out", str(tmp_path / "i.toml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--duration 1e+06 s (1e+09 samples of 0.001 s) needs about 1 TB" in err
+    assert list(tmp_path.iterdir()) == []
