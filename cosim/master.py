@@ -897,9 +897,10 @@ class _Run:
         return result
 
     def close(self) -> None:
-        """Close the plant this run made."""
+        """Close the plant this run made (once)."""
         if self.own_plant and self.plant is not None:
-            self.plant.close()
+            plant, self.plant = self.plant, None
+            plant.close()
 
 
 def _run(r: _Run) -> RunResult:

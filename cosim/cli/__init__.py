@@ -16,7 +16,7 @@ import sys
 
 import signal
 
-from ..errors import Interruptions, UserError, how, signal_points
+from ..errors import SIGNAL_AT, Interruptions, UserError, how, signal_points
 
 #: The sub-commands as the top-level help groups them: (group title, the modules
 #: that contribute its commands), in the order ``--help`` lists them.
@@ -124,13 +124,15 @@ def _main(argv: list[str] | None) -> int:
     """The command's exit code. SIGINT and SIGTERM interrupt it the same way
     from the first line on (:class:`cosim.errors.Interruptions`, whose phases
     the command names); a command declares the points of
-    :data:`cosim.errors.SIGNAL_AT` it has as ``signal_points``."""
+    :data:`cosim.errors.SIGNAL_AT` it has as ``signal_points`` (a function
+    giving them, called only when the hook is set)."""
     ints = Interruptions()
     try:
         with ints.installed() as ints:
             args = _parse(argv)
-            if getattr(args, "signal_points", None) is not None:
-                signal_points(args.signal_points)   # a misspelt test hook is refused
+            points = getattr(args, "signal_points", None)
+            if points is not None and os.environ.get(SIGNAL_AT):   # a misspelt hook is refused
+                signal_points(points() if callable(points) else points)
             return int(args.func(args) or 0)
     except UserError as exc:
         print(f"fpt-cosim: error: {exc}", file=sys.stderr)

@@ -78,13 +78,14 @@ def register(subparsers) -> None:
     p.add_quiet("print only errors (no summary, no progress bar)")
     p.add_force("write into an output folder that holds files other than a run's (they stay; "
                 "an earlier run in it is replaced without --force)")
-    p.set_defaults(func=cmd_run, signal_points=(*_run_points(), FIGURES_POINT))
+    p.set_defaults(func=cmd_run, signal_points=_run_points)
 
 
 def _run_points() -> tuple[str, ...]:
+    """The points of :data:`cosim.errors.SIGNAL_AT` in ``run``."""
     from ..results import RUN_POINTS
 
-    return RUN_POINTS
+    return (*RUN_POINTS, FIGURES_POINT)
 
 
 def split_names(text: str) -> list[str]:
@@ -165,7 +166,7 @@ def cmd_run(args) -> int:
         figures.close()
     if not result.ok:
         where = "" if result.out_dir is None and not (out / "run.json").is_file() else \
-            f"; {'the run folder' if result.out_dir is not None else 'what could be written'} " \
+            f"; {'the partial run' if result.out_dir is not None else 'what could be written'} " \
             f"is in {out}"
         print(f"fpt-cosim: error: {result.message} (status {result.status}{where})",
               file=sys.stderr)

@@ -41,10 +41,10 @@ def register(subparsers) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="list the runs and their ids, run nothing")
     p.add_argument("--yes", action="store_true",
-                   help=f"run a sweep of more than {_confirm_runs()} runs (each is set up before "
-                   "the first one runs)")
+                   help="run a sweep too large to start without asking (every run is set up "
+                   "before the first one runs; docs/sweep.md gives the limit)")
     p.add_quiet("no progress line")
-    p.set_defaults(func=_cmd_sweep, signal_points=_sweep_points())
+    p.set_defaults(func=_cmd_sweep, signal_points=_sweep_points)
 
     q = subparsers.add_parser(
         "plot-sweep", help="plot a metric of a sweep against one or two swept fields",
@@ -64,12 +64,6 @@ def register(subparsers) -> None:
     q.add_out("IMAGE.png", "image file", default_text="SWEEP_DIR/<metric>.png")
     q.add_quiet("do not print the path written")
     q.set_defaults(func=_cmd_plot_sweep)
-
-
-def _confirm_runs() -> int:
-    from ..sweep.runner import CONFIRM_RUNS
-
-    return CONFIRM_RUNS
 
 
 def _sweep_points() -> tuple[str, ...]:

@@ -174,7 +174,8 @@ def test_models_of_the_family_from_a_table_a_file_or_an_entry_point(tmp_path):
     assert isinstance(resolve_model({"preset": "approx", "k": 120}, "approx"), VanDerPol)
     with pytest.raises(UserError, match="unknown term 'zz'"):
         load_scenario(None, ['models.approx={f={zz=1.0},g={"1"=1.0}}'])
-    with pytest.raises(UserError, match="missing.toml: cannot read the model file"):
+    with pytest.raises(UserError, match="the model file of models.approx 'missing.toml' does "
+                       "not exist"):
         load_scenario(None, ['models.approx="missing.toml"'])
     with pytest.raises(UserError, match="cannot import"):
         load_scenario(None, ['models.approx="no_such_module:Model"'])

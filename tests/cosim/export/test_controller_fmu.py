@@ -36,7 +36,7 @@ class OwnModel(VanDerPol):
 def _export(tmp_path, version, *overrides):
     s = load_scenario(None, [*SHORT, *overrides])
     return export_controller(s, tmp_path / f"controller{version}.fmu", version,
-                             build_dir=tmp_path / "build")
+                             build_dir=tmp_path / "build", force=True)
 
 
 def closed_loop(controller, plant, n, dt=1e-3, use_a=True, parameters=None, x_ref=None):
