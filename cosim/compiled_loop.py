@@ -181,7 +181,9 @@ class CompiledLoop:
                     drawing, self.at = False, self.k
                 if self.k >= n_steps:
                     return "ok", "completed"
-                end = self.k + CHUNK
+                # the next step the bar is drawn after (a chunk a full buffer ended early
+                # is followed by one that ends there)
+                end = ((self.k - 1) // CHUNK + 1) * CHUNK + 1
         finally:
             self._sync(flush=False)
             if not drawing:   # a signal in a chunk: the loop stopped before step k

@@ -109,13 +109,20 @@ def test_a_diverging_horizon_is_reported_the_same_way(vdp_fmu, tmp_path):
     assert_same_folder(tmp_path)
 
 
-def test_the_progress_callback_sees_the_same_steps(vdp_fmu):
+@pytest.mark.parametrize("step_rows", [None, 300])
+def test_the_progress_callback_sees_the_same_steps(vdp_fmu, step_rows, monkeypatch):
+    """Every 256 steps in both loops, also when full buffers end chunks between."""
+    import cosim.results as results
+
+    if step_rows:
+        monkeypatch.setattr(results, "STEP_ROWS", step_rows)
     calls = {}
     for loop in ("python", "compiled"):
         seen = calls[loop] = []
-        s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", f"master.loop={loop}"])
+        s = load_scenario(None, [f"plant.fmu={vdp_fmu}", "timing.t_end=1.1", f"master.loop={loop}"])
         run(s, progress=lambda k, n, seen=seen: seen.append((k, n)))
-    assert calls["python"] == calls["compiled"] == [(0, 600), (256, 600), (512, 600), (600, 600)]
+    assert calls["python"] == calls["compiled"] == [(0, 1100), (256, 1100), (512, 1100),
+                                                    (768, 1100), (1024, 1100), (1100, 1100)]
 
 
 def test_an_interrupt_between_chunks_keeps_what_was_recorded(vdp_fmu, tmp_path):
