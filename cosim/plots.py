@@ -17,6 +17,7 @@ fig7_multipliers_controls    planned Lagrange multipliers and controls, applied 
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ from .signals import SIGNALS, UNITS, plant_units
 
 __all__ = ["plot_run", "plot_tradeoff", "plot_exact_comparison", "plot_robustness", "plot_sweep",
            "sweep_figure", "plot_identification", "run_figure", "FIGURES", "FigureProcess",
-           "decimate"]
+           "decimate", "thin_dots"]
 
 FIGURES = FIGURE_FILES
 
@@ -94,13 +95,29 @@ def _symbol(solver: str, option: str) -> str:
     return meta.get(option, {}).get("symbol", option)
 
 
-def _plan_times(run: RunData) -> tuple[np.ndarray, np.ndarray]:
-    """Grid times of every planned point: (n_horizons x n) times for u/lambda."""
+class PlanTimes:
+    """Grid times of every planned point: (n_horizons x n) times for u/lambda,
+    computed a block of horizons at a time."""
+
+    def __init__(self, t_start, dt: float, n: int):
+        self.t_start, self.dt, self.n = t_start, dt, n
+        self.shape = (len(t_start), n)
+
+    def __getitem__(self, key) -> np.ndarray:
+        return np.asarray(self.t_start[key], dtype=float)[:, None] \
+            + self.dt * np.arange(self.n)[None, :]
+
+    def __array__(self, dtype=None, copy=None):
+        return self[0:self.shape[0]]
+
+
+def _plan_times(run: RunData) -> tuple[PlanTimes, np.ndarray]:
+    """Grid times of every planned point, and the planned u."""
     t_start = run.horizons["t_start"]
     dt = float(run.meta.get("scenario", {}).get("timing", {}).get("dt", 1e-3))
     u = run.detail.get("u", np.empty((0, 0)))
     n = u.shape[1] if u.ndim == 2 else 0
-    return t_start[:, None] + dt * np.arange(n)[None, :], u
+    return PlanTimes(t_start, dt, n), u
 
 
 #: Resolution of the run figures (dots per inch).
@@ -124,37 +141,140 @@ def _figure(size, rows=1, cols=1, *, sharex=False):
     return fig, axes
 
 
-def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+#: Pixel columns :func:`decimate` handles at a time (its memory is theirs, not the line's).
+DECIMATE_COLUMNS = 64
+
+
+class Difference:
+    """``a - b`` of two columns, computed a slice at a time (a line of the
+    figures that is the difference of two recorded signals)."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+        self.size = min(len(a), len(b))
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, key):
+        return np.asarray(self.a[key], dtype=float) - np.asarray(self.b[key], dtype=float)
+
+
+def decimate(t: np.ndarray, y, columns: int) -> tuple[np.ndarray, np.ndarray]:
     """``(t, y)`` thinned to at most 4 points per pixel column of a line ``columns``
     pixels wide: in each of ``columns`` equal runs of samples the first, the
     smallest, the largest and the last, in time order, so every peak and the
     line's extent in each column stay exactly where the full line puts them. A
     series short enough to draw whole (at most 4 ``columns`` points) is returned
     as it is; NaN samples are never chosen as a minimum or maximum unless a whole
-    run is NaN."""
+    run is NaN. ``y`` may be a :class:`Difference`; the runs are read
+    :data:`DECIMATE_COLUMNS` pixel columns at a time."""
     n = y.size
     if columns < 1 or n <= 4 * columns:
-        return t, y
+        return t, (y if isinstance(y, np.ndarray) else np.asarray(y[0:n], dtype=float))
     edges = np.linspace(0, n, columns + 1).astype(np.intp)
+    picks = [_picks(y, edges[c:c + DECIMATE_COLUMNS + 1])
+             for c in range(0, columns, DECIMATE_COLUMNS)]
+    keep = np.concatenate(picks)
+    keep = keep[np.concatenate(([True], keep[1:] != keep[:-1]))]
+    return np.asarray(t[keep]), np.asarray(y[keep], dtype=float)
+
+
+def _picks(y, edges: np.ndarray) -> np.ndarray:
+    """The first, smallest, largest and last sample of each run between ``edges``
+    (indices into ``y``, in order)."""
+    start = int(edges[0])
+    ys = np.asarray(y[start:int(edges[-1])], dtype=float)
     lengths = np.diff(edges)
     # every run has the same length (or one more): index into a padded block
     width = int(lengths.max())
-    idx = edges[:-1, None] + np.minimum(np.arange(width)[None, :], lengths[:, None] - 1)
-    block = y[idx]
+    idx = (edges[:-1, None] - start) + np.minimum(np.arange(width)[None, :],
+                                                  lengths[:, None] - 1)
+    block = ys[idx]
     lo = np.where(np.isnan(block), np.inf, block).argmin(axis=1)
     hi = np.where(np.isnan(block), -np.inf, block).argmax(axis=1)
-    rows = np.arange(columns)
-    pick = np.stack([idx[rows, 0], idx[rows, lo], idx[rows, hi], edges[1:] - 1], axis=1)
+    rows = np.arange(len(lengths))
+    pick = np.stack([idx[rows, 0], idx[rows, lo], idx[rows, hi], edges[1:] - 1 - start],
+                    axis=1)
     pick.sort(axis=1)
-    keep = pick.ravel()
-    keep = keep[np.concatenate(([True], keep[1:] != keep[:-1]))]
-    return t[keep], y[keep]
+    return pick.ravel() + start
+
+
+#: Dots :func:`thin_dots` handles at a time.
+DOT_BLOCK = 65536
+
+
+def thin_dots(x, y, columns: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` of a cloud of dots (arrays of one shape, read by blocks of
+    rows) thinned to one dot per pixel of a ``columns`` x ``rows`` pixel box
+    spanning their finite extent: the first dot in each pixel, in their order,
+    so every pixel the cloud covers keeps a dot (a dot moves by less than a
+    pixel). A cloud of at most 4 ``columns`` dots, or a box without pixels, is
+    returned as it is; dots that are not finite (which draw nothing) are left
+    out."""
+    n = int(np.size(y))
+    if columns < 1 or rows < 1 or n <= 4 * columns:
+        return np.asarray(x, dtype=float).ravel(), np.asarray(y, dtype=float).ravel()
+    box = [[math.inf, -math.inf], [math.inf, -math.inf]]   # the finite extent, a first pass
+    for bx, by in _dot_blocks(x, y):
+        for v, e in ((bx, box[0]), (by, box[1])):
+            if v.size:
+                e[0], e[1] = min(e[0], float(v.min())), max(e[1], float(v.max()))
+    if not box[0][0] <= box[0][1]:
+        return np.zeros(0), np.zeros(0)
+    seen = np.zeros(columns * rows, dtype=bool)
+    kept_x, kept_y = [np.zeros(0)], [np.zeros(0)]
+    for bx, by in _dot_blocks(x, y):
+        cell = _cells(bx, box[0], columns) * rows + _cells(by, box[1], rows)
+        _, first = np.unique(cell, return_index=True)
+        first = first[~seen[cell[first]]]
+        first.sort()
+        seen[cell[first]] = True
+        kept_x.append(bx[first])
+        kept_y.append(by[first])
+    return np.concatenate(kept_x), np.concatenate(kept_y)
+
+
+def _dot_blocks(x, y):
+    """The finite dots of ``(x, y)``, flattened, :data:`DOT_BLOCK` dots at a time
+    (whole rows of 2-D arrays)."""
+    shape = np.shape(y)
+    width = max(1, int(np.prod(shape[1:]))) if len(shape) > 1 else 1
+    step = max(1, DOT_BLOCK // width)
+    for i in range(0, shape[0] if shape else 0, step):
+        bx = np.asarray(x[i:i + step], dtype=float).ravel()
+        by = np.asarray(y[i:i + step], dtype=float).ravel()
+        keep = np.isfinite(bx) & np.isfinite(by)
+        yield bx[keep], by[keep]
+
+
+def _cells(v: np.ndarray, extent: tuple[float, float], n: int) -> np.ndarray:
+    lo, hi = extent
+    span = hi - lo if hi > lo else 1.0
+    return np.minimum(((v - lo) / span * n).astype(np.int64), n - 1)
+
+
+def _dots(ax, x, y, *args, **kwargs):
+    """``ax.plot`` of a cloud of dots (linear axes), thinned to the axes' pixels."""
+    fig = ax.figure
+    pos = ax.get_position()
+    w = int(pos.width * fig.get_figwidth() * fig.dpi)
+    h = int(pos.height * fig.get_figheight() * fig.dpi)
+    return ax.plot(*thin_dots(x, y, w, h), *args, **kwargs)
 
 
 def _line(ax, t, y, *args, **kwargs):
-    """``ax.plot`` of a time series, decimated to the axes' width in pixels."""
+    """``ax.plot`` of a time series (``y`` an array or a :class:`Difference`),
+    decimated to the axes' width in pixels."""
+    from .results import release
+
     w = ax.get_position().width * ax.figure.get_figwidth() * ax.figure.dpi
-    return ax.plot(*decimate(np.asarray(t), np.asarray(y), int(w)), *args, **kwargs)
+    if not isinstance(y, Difference):
+        y = np.asarray(y)
+    lines = ax.plot(*decimate(np.asarray(t), y, int(w)), *args, **kwargs)
+    for a in (t, y, getattr(y, "a", None), getattr(y, "b", None)):
+        release(a)      # a long run's pages read for this line, given back
+    return lines
 
 
 def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None, *,
@@ -187,12 +307,12 @@ def plot_run(run: str | Path | RunData, out_dir: str | Path | None = None, *,
     if jobs > 1:
         child, todo = _draw_forked(data, paths, title, _SPLIT)
     for i in todo:
-        _save(_DRAW[i](data), paths[i], title)
+        _save(_DRAW[i](data), paths[i], title, data)
     if child is not None:
         child.join()
         for i in _SPLIT:  # what the other process did not finish
             if child.exitcode != 0 or not paths[i].is_file():
-                _save(_DRAW[i](data), paths[i], title)
+                _save(_DRAW[i](data), paths[i], title, data)
     return paths
 
 
@@ -313,15 +433,16 @@ def _draw_forked(data: RunData, paths: list[Path], title: str, which) -> tuple:
 def _draw_some(data: RunData, jobs, title: str) -> None:
     try:
         for i, path in jobs:
-            _save(_DRAW[i](data), path, title)
+            _save(_DRAW[i](data), path, title, data)
     except BaseException:  # the parent draws what is missing, and reports its own error
         import os
 
         os._exit(1)
 
 
-def _save(fig, path: Path, title: str) -> Path:
-    """Save ``fig`` as ``path``, whole or not at all (written beside it, then renamed)."""
+def _save(fig, path: Path, title: str, data: RunData | None = None) -> Path:
+    """Save ``fig`` as ``path``, whole or not at all (written beside it, then renamed);
+    the memory-mapped pages of ``data`` the figure read are given back."""
     import os
 
     fig.suptitle(title, fontsize=9)
@@ -340,6 +461,8 @@ def _save(fig, path: Path, title: str) -> Path:
     except OSError as exc:
         raise UserError(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}") \
             from None
+    if data is not None:
+        data.release()
     return path
 
 
@@ -386,8 +509,8 @@ def _fig2(data: RunData):
     ax1.set_ylabel(f"position ({units['x']})")
     _legend(ax1)
     _axes_title(ax1, "Fig. 2/3: nominal, optimised and realised trajectories")
-    _line(ax2, t, st["x_opt"] - st["x_nom"], "b-", lw=1.0, label="$x^{opt} - x^N$")
-    _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0, label="$x - x^{opt}$")
+    _line(ax2, t, Difference(st["x_opt"], st["x_nom"]), "b-", lw=1.0, label="$x^{opt} - x^N$")
+    _line(ax2, t, Difference(st["x"], st["x_opt"]), "r-", lw=1.0, label="$x - x^{opt}$")
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel(f"error ({units['x']})")
     _legend(ax2)
@@ -431,7 +554,7 @@ def _fig4(data: RunData):
     ax1.set_ylabel(f"position ({units['x']})")
     _legend(ax1)
     _axes_title(ax1, "Fig. 4: realised vs optimised trajectory")
-    _line(ax2, t, st["x"] - st["x_opt"], "r-", lw=1.0)
+    _line(ax2, t, Difference(st["x"], st["x_opt"]), "r-", lw=1.0)
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel(f"$x - x^{{opt}}$ ({units['x']})")
     return fig
@@ -486,8 +609,8 @@ def _fig7(data: RunData):
     lam = det.get("lambda_", np.empty((0, 0)))
     _axes_title(ax1, "Fig. 7: Lagrange multipliers and control signals")
     if u.size:
-        ax1.plot(tp.ravel(), lam.ravel(), "m.", ms=2)
-        ax2.plot(tp.ravel(), u.ravel(), "b.", ms=2)
+        _dots(ax1, tp, lam, "m.", ms=2)
+        _dots(ax2, tp, u, "b.", ms=2)
         ax1.set_ylabel(r"$\lambda_j$ (1)")
         ax2.set_ylabel(f"planned $u_j$ ({units['u']})")
     else:

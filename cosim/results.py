@@ -961,11 +961,17 @@ def _write_rows(f, table: np.ndarray) -> None:
 
 
 # ------------------------------------------------------------------ horizons_detail.npz
+#: zlib level of horizons_detail.npz (1: the 300 s of a paper run interrupted half
+#: way wrote it in about half the default level's time, 35.07 MB against 34.81; the
+#: archive np.load reads either way).
+NPZ_LEVEL = 1
+
 def _write_npz(f, arrays: Mapping[str, Any], rows: int) -> None:
     """``arrays`` (their first ``rows`` rows) as a compressed ``.npz`` archive into
     the binary file ``f``, each member written a block of rows at a time (the
     archive ``np.savez_compressed`` writes and ``np.load`` reads)."""
-    with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED, allowZip64=True,
+                         compresslevel=NPZ_LEVEL) as zf:
         for name, a in arrays.items():
             shape = (rows,) + tuple(a.shape[1:])
             with zf.open(name + ".npy", "w", force_zip64=True) as member:
@@ -1215,6 +1221,28 @@ class RunData:
     def summary(self) -> dict[str, Any]:
         return self.meta.get("summary", {})
 
+    def release(self) -> None:
+        """Give back the pages of the memory-mapped columns read so far (they are
+        read again from the file when next used): a long run drawn figure by
+        figure holds one figure's columns at a time."""
+        tables = (self.steps, self.horizons, self.outputs,
+                  getattr(self.detail, "_cache", self.detail))
+        for table in tables:
+            for a in table.values():
+                release(a)
+
+
+def release(a) -> None:
+    """Drop the resident pages of the memory map under the array ``a`` (none: nothing)."""
+    import mmap
+
+    m = getattr(a, "_mmap", None)
+    if m is not None and hasattr(m, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            m.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
+
 
 #: Errors that say a file of a run folder is damaged.
 _DAMAGED = (OSError, ValueError, IndexError, KeyError, TypeError, EOFError,
@@ -1330,7 +1358,7 @@ def _mapped_columns(f, names: list[str], rows: int) -> dict[str, np.ndarray]:
         whole = FileArray(tmp.fileno(), None, 0, (len(names) * rows,))
         at = 0
         while True:
-            lines = [line for line in itertools.islice(f, BLOCK_ROWS) if line.strip()]
+            lines = [line for line in itertools.islice(f, STEP_ROWS) if line.strip()]
             if not lines:
                 break
             data = _numbers(lines, len(names))
@@ -1421,15 +1449,12 @@ def _read_horizons(path: Path, legend: Mapping[str, str] | None = None) -> dict[
     written before the status was a code) as it is."""
     if legend is None:
         legend = {str(code): name for name, code in status_codes().items()}
-    with open(path, encoding="ascii") as f:
-        names = f.readline().strip().split(",")
-        body = f.read()
     try:
-        data = _numbers(body.splitlines(), len(names)) if body.strip() else \
-            np.empty((0, len(names)))
-    except ValueError:   # a status written as its name
-        return _read_horizon_cells(names, body, legend)
-    out = {n: data[:, i].copy() for i, n in enumerate(names)}
+        out = _read_numeric_csv(path)
+    except ValueError:   # a status written as its name (a folder written before the code)
+        with open(path, encoding="ascii") as f:
+            names = f.readline().strip().split(",")
+            return _read_horizon_cells(names, f.read(), legend)
     if "status" in out:
         out["status"] = np.array([legend.get(str(int(v)) if math.isfinite(v) else "nan",
                                              str(v)) for v in out["status"].tolist()], dtype=str)

@@ -106,3 +106,47 @@ def test_figure_process_ends_without_drawing_and_its_loss_is_drawn_here(run_fold
     lost._proc.join()
     paths = lost.draw(load_run(run_folder), tmp_path / "fallback")
     assert [p.name for p in paths] == list(FIGURES) and all(p.is_file() for p in paths)
+
+
+@pytest.mark.parametrize("n, columns", [(50_003, 300), (10_000, 64), (200_000, 700)])
+def test_decimation_by_groups_of_columns_picks_what_the_whole_line_picks(n, columns):
+    """A line read a group of pixel columns at a time (and a difference of two
+    columns computed a slice at a time) keeps exactly the samples of one pass
+    over the whole line."""
+    from cosim.plots import Difference, _picks
+
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * 1e-3
+    a, b = np.cumsum(rng.normal(size=n)), rng.normal(size=n)
+    a[rng.integers(0, n, 20)] = np.nan
+    edges = np.linspace(0, n, columns + 1).astype(np.intp)
+    whole = _picks(a - b, edges)
+    whole = whole[np.concatenate(([True], whole[1:] != whole[:-1]))]
+    td, yd = decimate(t, Difference(a, b), columns)
+    np.testing.assert_array_equal(td, t[whole])
+    np.testing.assert_array_equal(yd, (a - b)[whole])
+    np.testing.assert_array_equal(decimate(t, a - b, columns)[1], yd)
+
+
+def test_a_cloud_of_dots_keeps_one_dot_per_pixel_it_covers():
+    from cosim.plots import thin_dots
+
+    rng = np.random.default_rng(7)
+    x = rng.random((20_000, 8)) * 10
+    y = np.sin(x) + 0.01 * rng.normal(size=x.shape)
+    y[3, 4] = np.nan
+    columns, rows = 300, 200
+    xd, yd = thin_dots(x, y, columns, rows)
+    finite = np.isfinite(y.ravel())
+    fx, fy = x.ravel()[finite], y.ravel()[finite]
+
+    def cells(u, v):
+        cx = np.minimum(((u - fx.min()) / (fx.max() - fx.min()) * columns).astype(int),
+                        columns - 1)
+        cy = np.minimum(((v - fy.min()) / (fy.max() - fy.min()) * rows).astype(int), rows - 1)
+        return set(zip(cx.tolist(), cy.tolist()))
+
+    assert cells(xd, yd) == cells(fx, fy)           # every covered pixel, once
+    assert len(xd) == len(cells(fx, fy)) < fx.size
+    small = thin_dots(x[:10], y[:10], columns, rows)
+    assert small[0].size == 80                      # few dots: drawn whole
