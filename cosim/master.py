@@ -956,7 +956,7 @@ def _python_loop(r: _Run, bar) -> tuple[str, str]:
     n_steps = s.n_steps
     status, message = "ok", "completed"
     x_nom_all = r.nominal.positions  # n_steps + G points: every window k..k+G-1 is inside
-    x_nom = x_nom_all  # read by index: one float per step
+    x_nom = x_nom_all.item  # x_nom(k): the Python float of step k (no list of the run's length)
     solve_time = math.nan
     # the step's signals carry the names of cosim.signals (the CSV columns)
     x, xd, _ = plant.outputs()
@@ -1028,7 +1028,7 @@ def _python_loop(r: _Run, bar) -> tuple[str, str]:
             if j == 0:
                 rec.horizon(t, plan, solve_time)  # recording is not the controller's time
             if not isfinite(u):
-                record((t, float(x_nom[k]), x_opt, xd_opt, xdd_opt, x, xd, math.nan,
+                record((t, x_nom(k), x_opt, xd_opt, xdd_opt, x, xd, math.nan,
                         tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
                         lateness))
                 status = "controller_diverged"
@@ -1037,7 +1037,7 @@ def _python_loop(r: _Run, bar) -> tuple[str, str]:
             set_input(u + force_d[k] if disturbed else u)
             step(t, dt)
             x_next, xd_next, xdd = outputs()
-            record((t, float(x_nom[k]), x_opt, xd_opt, xdd_opt, x, xd, xdd,
+            record((t, x_nom(k), x_opt, xd_opt, xdd_opt, x, xd, xdd,
                     tracker.xdd_des, tracker.r, u, controller_time, hz, tracker.saturated,
                     lateness))
             if not (isfinite(x_next) and isfinite(xd_next)):
