@@ -184,6 +184,7 @@ class SweepStore:
         self.runs_dir.mkdir(exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{rid}-", dir=self.runs_dir))
         try:
+            os.chmod(tmp, 0o777 & ~_umask())     # a run folder, not a private temporary one
             for name, data in files.items():
                 target = tmp / name
                 if target.parent != tmp:
