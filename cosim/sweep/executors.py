@@ -75,20 +75,43 @@ def _worker_environment(warmup_fmu: str = ""):
             os.environ.pop(k, None)
 
 
+#: The start of the name of a sweep's scratch folder (then its process id and "-").
+SCRATCH_PREFIX = "fpt-cosim-sweep-"
+
+
 @contextlib.contextmanager
 def _scratch_folder():
     """A folder for the scratch folders of a pool's workers, removed with
     everything in it when the pool has ended (workers killed by a signal, or
-    ended without running their exit handlers, leave nothing behind)."""
+    ended without running their exit handlers, leave nothing behind). The
+    folders of sweeps whose process is gone (killed with -9) are removed first."""
     import shutil
 
     from .worker import scratch_base
 
-    folder = tempfile.mkdtemp(prefix="fpt-cosim-sweep-", dir=scratch_base())
+    base = scratch_base()
+    _remove_orphans(Path(base or tempfile.gettempdir()))
+    folder = tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-", dir=base)
     try:
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _remove_orphans(base: Path) -> None:
+    """Remove the scratch folders in ``base`` of sweeps whose process is gone."""
+    import shutil
+
+    for folder in base.glob(f"{SCRATCH_PREFIX}*-*"):
+        pid = folder.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except OSError:     # alive, another user's
+            pass
 
 
 def _builtin_fmu(tasks: Sequence[RunTask]) -> str:

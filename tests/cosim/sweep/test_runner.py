@@ -428,3 +428,21 @@ def test_an_output_folder_it_cannot_write_is_one_message(tmp_path, where, cause)
     p = cli("sweep", "--grid", "fpt.a_opt=-1e-2", "--set", "timing.t_end=0.01", "--out", target)
     assert p.returncode == 2 and cause in p.stderr and "Traceback" not in p.stderr
     assert (tmp_path / "a_file").read_text() == "keep me"
+
+
+def test_a_killed_sweeps_scratch_folder_is_removed_by_the_next(tmp_path, monkeypatch):
+    """kill -9 leaves the pool's scratch folder; the next sweep there removes
+    the folders of sweeps whose process is gone (and keeps a live one's)."""
+    from cosim.sweep import executors
+
+    monkeypatch.setenv("FPT_COSIM_SCRATCH", str(tmp_path))
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    orphan = tmp_path / f"{executors.SCRATCH_PREFIX}{dead}-x1"
+    alive = tmp_path / f"{executors.SCRATCH_PREFIX}{os.getppid()}-x2"
+    for folder in (orphan, alive):
+        (folder / "worker").mkdir(parents=True)
+    with executors._scratch_folder() as folder:
+        assert Path(folder).parent == tmp_path and Path(folder).is_dir()
+    assert not orphan.exists() and alive.is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [alive.name]
