@@ -335,7 +335,7 @@ class HorizonProblem:
         """The change of the free positions ``x_3..x_G`` (m) the dynamics, linearised at
         ``X``, give a change ``du`` (N) of the controls: ``dc_j = 0`` forward in ``j``."""
         X = self._check_X(X)
-        m, dt = self.m, self.dt
+        dt = self.dt
         _xs, _u, _lam, (f, fx, fxd, fu, *_rest) = self._local(X, float(x1), float(x2))
         ca = ((1.0 - dt * dt * fx) + dt * fxd).tolist()
         cb = (-2.0 - dt * fxd).tolist()

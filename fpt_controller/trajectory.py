@@ -481,14 +481,6 @@ def _refined_minima(excess, grid: np.ndarray, ex: np.ndarray) -> np.ndarray:
         if excess(np.array([z]))[0] <= 0.0:
             found.append(z)
     return np.array(found)
-    inside, outside = float(grid[k]), float(x_want)
-    for _ in range(60):
-        mid = 0.5 * (inside + outside)
-        if excess(np.array([mid]))[0] <= 0.0:
-            inside = mid
-        else:
-            outside = mid
-    return inside
 
 
 def _join(model, r: np.ndarray, dt: float, x0: float, v0: float, clip: tuple[float, float],
