@@ -417,3 +417,291 @@ static double NAMED(pieces)(const FptcProblem *p, int G, double x1, double x2, c
     NAMED(finish)(p, X, n, x1, x2, xn, res, costs);
     return gn;
 }
+
+/* The free positions of X from its controls by the discrete model (HorizonProblem.propagate)
+ * and the cost J = tracking + control at them (HorizonProblem.cost_terms). */
+static double NAMED(propagate_cost)(const FptcProblem *p, double X[], int m, double x1, double x2,
+                                    const double xn[])
+{
+    const double dt = p->dt, dt2 = dt * dt, ax = p->a_x, au = p->a_u;
+    double a = x1, b = x2, tr = 0.0, ct = 0.0;
+    int j;
+    for (j = 0; j < m; j++) {
+        const double u = X[m + j];
+        const double next =
+            (b + (b - a)) + dt2 * family_value(&p->model, a, (b - a) / dt, u, MASK);
+        const double w = j == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        X[j] = next;
+        a = b;
+        b = next;
+        tr += w * pow(fabs((xn[j + 2] - next) / ax), p->alpha_x);
+        ct += pow(fabs(u / au), p->alpha_u);
+    }
+    return tr + p->b_u * ct;
+}
+
+
+/* dc_j/dx_j and dc_j/dx_{j+1} of the constraints at X into ca, cb (m each). */
+static void NAMED(constraint_slopes)(const FptcProblem *p, int gvar, const double X[], int m,
+                                     double x1, double x2, double ca[], double cb[])
+{
+    const double dt = p->dt, dt2 = dt * dt;
+    double a = x1, b = x2;
+    int j;
+    for (j = 0; j < m; j++) {
+        const Model md = family_model(&p->model, gvar, a, (b - a) / dt, X[m + j], MASK);
+        ca[j] = (1.0 - dt2 * md.fx) + dt * md.fxd;
+        cb[j] = -2.0 - dt * md.fxd;
+        a = b;
+        b = X[j];
+    }
+}
+
+
+/* The multipliers that zero the position rows of grad Psi at X's positions and controls
+ * into X (HorizonProblem.multipliers); ca, cb: m doubles of work each. */
+static void NAMED(multipliers)(const FptcProblem *p, int gvar, double X[], int m, double x1,
+                               double x2, const double xn[], double ca[], double cb[])
+{
+    const double ax = p->a_x, alx = p->alpha_x;
+    double *lam = X + 2 * m;
+    int k;
+    NAMED(constraint_slopes)(p, gvar, X, m, x1, x2, ca, cb);
+    for (k = m - 1; k >= 0; k--) {
+        const double w = k == m - 1 ? 1.0 + p->terminal_weight : 1.0;
+        double acc = (((-w) * alx) / ax) * spow((xn[k + 2] - X[k]) / ax, alx - 1.0);
+        if (k + 1 < m) acc += lam[k + 1] * cb[k + 1];
+        if (k + 2 < m) acc += lam[k + 2] * ca[k + 2];
+        lam[k] = -acc;
+    }
+}
+
+
+/* The projected solver's iterate: its point's gradient g (held control rows 0), the
+ * Hessian's coefficients co, the held controls; returns the gradient's norm. */
+static double NAMED(projected_point)(const FptcProblem *p, int gvar, double X[], int n, double x1,
+                                     double x2, const double xn[], double g[], double scratch[],
+                                     double co[], char held[])
+{
+    const int m = n / 3;
+    double acc = 0.0;
+    int i, j;
+    NAMED(multipliers)(p, gvar, X, m, x1, x2, xn, scratch, scratch + m);
+    NAMED(gradient_coefficients)(p, gvar, X, n, x1, x2, xn, scratch, co, 0);
+    NAMED(gradient)(p, gvar, X, n, x1, x2, xn, g);
+    for (j = 0; j < m; j++) {
+        const double u = X[m + j], gu = g[m + j];
+        held[j] = (char)((u <= p->u_min && gu > 0.0) || (u >= p->u_max && gu < 0.0));
+        if (held[j]) g[m + j] = 0.0;
+    }
+    for (i = 0; i < n; i++) acc += g[i] * g[i];
+    return sqrt(acc);
+}
+
+
+/* The control step du clipped to the box from X into Xt (positions propagated), its cost,
+ * predicted fall and size; y and hy: n doubles of work each. */
+static Trial NAMED(projected_trial)(const FptcProblem *p, const FptcProjectedOptions *o,
+                                    const double X[], const double g[], const double co[],
+                                    const double du[], double slope, double dmd, double mu, int m,
+                                    double x1, double x2, const double xn[], double Xt[],
+                                    double y[], double hy[])
+{
+    const int n = 3 * m;
+    const double lo = p->u_min, hi = p->u_max;
+    Trial t;
+    int j;
+    t.clipped = 0;
+    for (j = 0; j < m; j++) {
+        const double free = X[m + j] + du[j];
+        double c = free >= lo ? free : lo;
+        c = c <= hi ? c : hi;
+        if (c != free) t.clipped = 1;
+        Xt[m + j] = c;
+        Xt[2 * m + j] = 0.0;
+    }
+    t.cost = NAMED(propagate_cost)(p, Xt, m, x1, x2, xn);
+    t.small = 1;
+    for (j = 0; j < m; j++) {
+        if (!(fabs(Xt[m + j] - X[m + j]) <= o->tol * p->a_u)) t.small = 0;
+        if (!(fabs(Xt[j] - X[j]) <= o->tol * p->a_x)) t.small = 0;
+    }
+    if (t.clipped) { /* the model along the clipped step: the linearised positions */
+        double gs = 0.0, q = 0.0, d0 = 0.0, d1 = 0.0;
+        for (j = 0; j < m; j++) {
+            const double s = Xt[m + j] - X[m + j];
+            const double d2 = -((CO(2, j) * d0 + CO(3, j) * d1) + CO(6, j) * s);
+            y[j] = d2;
+            y[m + j] = s;
+            y[2 * m + j] = 0.0;
+            gs += g[m + j] * s;
+            d0 = d1;
+            d1 = d2;
+        }
+        hess_vec(m, co, y, hy);
+        for (j = 0; j < n; j++) q += y[j] * hy[j];
+        t.predicted = -(gs + 0.5 * q);
+    } else {
+        t.predicted = -0.5 * slope + 0.5 * mu * dmd;
+    }
+    t.rho = 0.0;
+    return t;
+}
+
+
+/* The trial Xt (cost *cost) doubled while the cost falls (the reference's
+ * _Run.extrapolated); Xc: n doubles of work. */
+static void NAMED(extrapolate)(const FptcProblem *p, const FptcProjectedOptions *o,
+                               const double X[], const double du[], int m, double x1, double x2,
+                               const double xn[], double Xt[], double *cost, double Xc[])
+{
+    const double lo = p->u_min, hi = p->u_max;
+    double t = 1.0;
+    int d, j;
+    for (d = 0; d < o->max_doublings; d++) {
+        int clipped = 0;
+        double c;
+        t *= 2.0;
+        for (j = 0; j < m; j++) {
+            const double free = X[m + j] + t * du[j];
+            double v = free >= lo ? free : lo;
+            v = v <= hi ? v : hi;
+            if (v != free) clipped = 1;
+            Xc[m + j] = v;
+            Xc[2 * m + j] = 0.0;
+        }
+        c = NAMED(propagate_cost)(p, Xc, m, x1, x2, xn);
+        if (!(c < *cost)) break;
+        memcpy(Xt, Xc, (size_t)(3 * m) * sizeof(double));
+        *cost = c;
+        if (clipped) break;
+    }
+}
+
+
+/* Projected Newton on the controls, the dynamics eliminated, in place on X (the reference:
+ * fpt_controller.solvers.projected). Work: 11 n + 10 m + n (3 KL + 1) + m chars. */
+static void NAMED(projected)(const FptcProblem *p, const FptcProjectedOptions *o, double X[],
+                             int n, double x1, double x2, const double xn[], double work[],
+                             double hist[], double xhist[], FptcSolve *out)
+{
+    const int m = n / 3, gvar = family_g_varies(&p->model);
+    const double lo = p->u_min, hi = p->u_max, ax = p->a_x, au = p->a_u;
+    double *g = work, *scratch = work + n, *rhs = work + 2 * n, *dp = work + 3 * n,
+           *Xt = work + 4 * n, *Xc = work + 5 * n, *y = work + 6 * n, *hy = work + 7 * n,
+           *du = work + 8 * n, *units = work + 9 * n, *co = work + 10 * n,
+           *Bw = co + N_COEFFICIENTS * m;
+    char *held = (char *)(Bw + (size_t)n * BW);
+    double cost, gn, rel = 0.0, nu = 2.0;
+    int k = 0, code = FPTC_STATUS_MAX_ITER, i, j;
+    unknown_units(p, m, units);
+    for (j = 0; j < m; j++) {
+        double c = X[m + j] >= lo ? X[m + j] : lo;
+        X[m + j] = c <= hi ? c : hi;
+    }
+    cost = NAMED(propagate_cost)(p, X, m, x1, x2, xn);
+    gn = NAMED(projected_point)(p, gvar, X, n, x1, x2, xn, g, scratch, co, held);
+    out->grad_norm0 = gn;
+    record(hist, xhist, 0, gn, X, n);
+    if (!(isfinite(cost) && isfinite(gn))) {
+        code = FPTC_STATUS_DIVERGED;
+    } else {
+        while (k < o->max_iter) {
+            int any = 0, outcome = TRIAL_REJECTED;
+            double floor, scale;
+            for (j = 0; j < m; j++)
+                if (g[m + j] != 0.0) any = 1;
+            if (!any) {
+                code = FPTC_STATUS_CONVERGED;
+                break;
+            }
+            floor = cost_floor(p, X, m, xn, cost);
+            scale = projected_system(co, m, units, held, 0.0, Bw);
+            while (k < o->max_iter) { /* solves until a step is taken or the solve ends */
+                const double mu = rel * scale;
+                const int full = rel <= o->shift;
+                int found = 1;
+                double slope = 0.0, dmd = 0.0;
+                Trial t = {0.0, 0.0, 0.0, 0, 0};
+                k += 1;
+                projected_system(co, m, units, held, mu, Bw);
+                for (i = 0; i < m; i++) { /* -g in units of A_x and A_u */
+                    rhs[3 * i] = units[3 * i] * -g[m + i];
+                    rhs[3 * i + 1] = 0.0;
+                    rhs[3 * i + 2] = 0.0;
+                }
+                if (!band_solve(Bw, n, rhs, dp)) found = 0;
+                for (i = 0; found && i < n; i++) {
+                    dp[i] = units[i] * dp[i];
+                    if (!isfinite(dp[i])) found = 0;
+                }
+                if (found) { /* controls on a bound the step pushes out: held, solved again */
+                    int out = 0;
+                    for (j = 0; j < m; j++) {
+                        const double u = X[m + j], d = dp[3 * j];
+                        if (!held[j] && ((u <= lo && d < 0.0) || (u >= hi && d > 0.0))) {
+                            held[j] = 1;
+                            g[m + j] = 0.0;
+                            out = 1;
+                        }
+                    }
+                    if (out) {
+                        scale = projected_system(co, m, units, held, 0.0, Bw);
+                        record(hist, xhist, k, gn, X, n);
+                        continue;
+                    }
+                }
+                if (found) {
+                    for (j = 0; j < m; j++) {
+                        const double dxj = dp[3 * j + 2] / ax, duj = dp[3 * j] / au;
+                        du[j] = dp[3 * j];
+                        slope += g[m + j] * dp[3 * j];
+                        dmd += dxj * dxj + duj * duj;
+                    }
+                    if (!(slope < 0.0)) found = 0;
+                }
+                if (found) {
+                    t = NAMED(projected_trial)(p, o, X, g, co, du, slope, dmd, mu, m, x1, x2,
+                                               xn, Xt, y, hy);
+                    outcome = projected_judge(o, &t, cost, full, floor);
+                } else {
+                    outcome = TRIAL_REJECTED;
+                }
+                if (outcome == TRIAL_REJECTED) {
+                    rel = rel * nu > o->shift ? rel * nu : o->shift;
+                    nu *= 2.0;
+                    record(hist, xhist, k, gn, X, n);
+                    if (!(rel <= FPTC_PROJECTED_MAX_SHIFT)) {
+                        code = FPTC_STATUS_SINGULAR;
+                        goto done;
+                    }
+                    continue;
+                }
+                if (outcome == TRIAL_CONVERGED || outcome == TRIAL_FLOOR) {
+                    if (t.cost <= cost + floor) {
+                        memcpy(X, Xt, (size_t)n * sizeof(double));
+                        cost = t.cost;
+                        gn = NAMED(projected_point)(p, gvar, X, n, x1, x2, xn, g, scratch, co,
+                                                    held);
+                    }
+                    record(hist, xhist, k, gn, X, n);
+                    code = outcome == TRIAL_CONVERGED ? FPTC_STATUS_CONVERGED : FPTC_STATUS_FLOOR;
+                    goto done;
+                }
+                if (t.rho > FPTC_PROJECTED_EXTRAPOLATE && o->extrapolate && !t.clipped && full)
+                    NAMED(extrapolate)(p, o, X, du, m, x1, x2, xn, Xt, &t.cost, Xc);
+                rel = shrunk(rel, t.rho, o->shift);
+                nu = 2.0;
+                memcpy(X, Xt, (size_t)n * sizeof(double));
+                cost = t.cost;
+                gn = NAMED(projected_point)(p, gvar, X, n, x1, x2, xn, g, scratch, co, held);
+                record(hist, xhist, k, gn, X, n);
+                break;
+            }
+        }
+    }
+done:
+    out->iterations = k;
+    out->status = code;
+    out->grad_norm = gn;
+}

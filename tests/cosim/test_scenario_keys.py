@@ -16,6 +16,14 @@ from cosim.scenario import PAPER_SCENARIO, parse_override, scenario_to_dict
 
 NEWTON = ("horizon.solver=newton",)
 LONG_NEWTON = ("horizon.solver=newton", "horizon.G=200", "timing.t_end=0.3")
+PROJECTED = ("horizon.solver=projected",)
+#: An inertia xdd = -0.5 v + 500 u tracking a small sine, whose first plan the projected
+#: solver's extrapolation shortens.
+PROJECTED_INERTIA = (*PROJECTED, "plant.kind=model",
+                     'models.approx={f = {v = -0.5}, g = {"1" = 500.0}}',
+                     'models.plant={f = {v = -0.5}, g = {"1" = 500.0}}', "nominal.shape=sine",
+                     "nominal.amplitude=0.0713", "nominal.period=2.0", "horizon.G=100",
+                     "horizon.a_x=0.00143", "horizon.a_u=0.01")
 NOMINAL_CSV = "time,x,pos\n0,0,0\n1,1,2\n"
 
 #: key -> (value, other settings of both runs, what differs: "steps", "horizons",
@@ -82,6 +90,9 @@ CASES = {
     "newton.polish": ("false", LONG_NEWTON, "horizons"),
     "newton.polish_residual_cap": ("0.0", LONG_NEWTON, "horizons"),
     "newton.roundoff_floor": ("false", LONG_NEWTON, "horizons"),
+    "projected.tol": ("1e-3", PROJECTED, "horizons"),
+    "projected.max_iter": ("1", PROJECTED, "horizons"),
+    "projected.extrapolate": ("false", PROJECTED_INERTIA, "horizons"),
     "tracker.adaptive": ("false", (), "steps"),
     "tracker.lambda_": ("5.0", (), "steps"),
     "tracker.a_dc": ("-0.3", (), "steps"),
@@ -162,6 +173,9 @@ def test_a_key_set_from_the_cli_changes_the_run(key, runner):
     base = runner(extra, refused=effect == "accepted")
     out = runner((*extra, f"{key}={value}"),
                  refused=None if effect == "accepted" else effect == "refused")
+    if effect == "refused":         # refused in the setup: nothing written
+        assert not out.exists() and base.is_dir()
+        return
     meta = json.loads((out / "run.json").read_text())
     section, name = key.split(".")
     expected = parse_override(f"{key}={_fill(value, runner.subst)}")[1]
@@ -170,10 +184,8 @@ def test_a_key_set_from_the_cli_changes_the_run(key, runner):
         assert recorded.items() >= expected.items()
     else:
         assert recorded == expected
-    if effect == "refused":
-        assert meta["status"] == "setup_error" and "limits.strict" in meta["message"]
-    elif effect == "accepted":
-        assert json.loads((base / "run.json").read_text())["status"] == "setup_error"
+    if effect == "accepted":
+        assert not base.exists()   # the refused run wrote nothing
         assert meta["status"] != "setup_error"
     elif isinstance(effect, tuple):
         section, name, kind = effect
