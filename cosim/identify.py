@@ -47,8 +47,10 @@ JOIN_TIME = 0.1
 #: A model whose free run misses the held-back experiment's positions by more
 #: than this NRMSE is refused.
 MAX_FREE_RUN_ERROR = 0.05
-#: The horizon solver of the written scenario.
-SOLVER = "newton"
+#: The horizon solver of the written scenario: the projected Newton method,
+#: whose steps and stopping rule are in the plant's units (A_x, A_u), so that
+#: active or inactive force limits do not stall it (docs/controller.md).
+SOLVER = "projected"
 #: The force range of the experiments and of the scenario's limits when none
 #: is given (``--u-range``; ``run --plant`` then widens it to the ranges its
 #: refusals name, docs/identify.md).

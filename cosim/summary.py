@@ -93,7 +93,7 @@ def optimiser_lines(r: "RunResult") -> list[str]:
     m, s = r.summary, r.scenario
     solver = s.horizon.solver
     pos = plant_units(r.fmu.get("units"))["x"]
-    head = f"{'optimiser (' + solver + ')':<20}"
+    head = f"{'optimiser (' + solver + ')':<19} "   # a space also after a long name
     n = m["n_horizons"]
     iterations = np.asarray(r.horizons.get("iterations", ()), dtype=float)[:n]
     iterations = iterations[np.isfinite(iterations)]

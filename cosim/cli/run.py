@@ -194,8 +194,13 @@ def _with_identified_plant(scenario, args, overrides: list):
         plant = make_plant(scenario)
     except UserError:       # a plant the run cannot make: the run reports it
         return scenario
-    info = dict(plant.fmu_info)
-    plant.close()
+    try:
+        plant.reset(scenario.timing.t0)
+        info = dict(plant.fmu_info)
+    except UserError:       # nor one that fails to initialise (FMUError): its run folder says so
+        return scenario
+    finally:
+        plant.close()
     if not unidentified_plant(scenario, info):
         return scenario
     from ..identify import identified

@@ -245,7 +245,8 @@ def test_streamed_rows_are_the_rows_held_in_memory(case, vdp_fmu, build_fmu, tmp
              "newton-limits": (f"plant.fmu={vdp_fmu}", "timing.t_end=0.6", *CASES[
                  "newton-limits"]),
              "failing": (f"plant.fmu={build_fmu('faulty', 2)}", "timing.t_end=0.6",
-                         "plant.parameters={error_at=0.333}")}[case]
+                         "plant.parameters={error_at=0.333}",
+                         "models.approx=exact")}[case]   # named: the paper's default is refused
     held = both(tmp_path / "held", *extra)
     for name, rows in SMALL_BUFFERS.items():
         monkeypatch.setattr(results, name, rows)

@@ -91,10 +91,6 @@ KINDS = {
     "pythonfmu, position only": ("pythonfmu", "u=F,x=x,v=", "-5,5", HARD, ("--isolate",)),
 }
 
-#: The bounded newton solver (horizon.solver = "newton" with finite [limits])
-#: ends most horizons of these kinds' runs at max_iter; the same runs without
-#: the limits converge (docs/identify.md, "Measured").
-STALLS = {"moving start off equilibrium": "about 190 of 625 horizons at max_iter"}
 #: The kinds whose written scenario is run here (identified with the horizon
 #: sized to the step; the others with the fixed settings, --no-sizing).
 RUN = ("pendulum, angle and velocity", "stiff spring, position only, 20 kN",
@@ -177,9 +173,7 @@ def test_the_written_scenario_tracks(kind, ran):
     assert nominal <= NOMINAL_TARGET
 
 
-@pytest.mark.parametrize("kind", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=f"bounded newton: {STALLS[k]}"))
-    if k in STALLS else k for k in RUN])
+@pytest.mark.parametrize("kind", RUN)
 def test_the_written_scenarios_horizons_converge(kind, ran):
     _, run = ran(kind)
     meta = run.meta["summary"]

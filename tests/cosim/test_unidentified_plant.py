@@ -5,7 +5,6 @@ tests/models through FMPy)."""
 
 from __future__ import annotations
 
-import json
 import shlex
 
 import pytest
@@ -30,9 +29,7 @@ def test_the_run_refuses_before_the_first_step_with_the_identify_command(build_f
     with pytest.raises(UserError) as refused:
         run(_scenario(fmu, "limits.u_min=-0.01", "limits.u_max=0.01"), out_dir=out)
     message = str(refused.value)
-    meta = json.loads((out / "run.json").read_text())
-    assert meta["status"] == "setup_error" and meta["message"] == message
-    assert (out / "steps.csv").read_text().count("\n") == 1        # header only: no step
+    assert not out.exists()                     # a refusal before the first step writes nothing
     command = message.split("identify one first, ", 1)[1].split(", then run", 1)[0]
     words = shlex.split(command)
     assert words[:3] == ["fpt-cosim", "identify", str(fmu.resolve())]
