@@ -15,7 +15,6 @@ last, and writes the model TOML, a complete scenario and a figure of the fit.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -385,11 +384,11 @@ def identify(fmu: str | Path, mapping: Mapping[str, str], *, out: str | Path,
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file beside it, so that a
-    reader finds the whole file or none (the cache of ``run --plant``)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    """Write ``text`` to ``path`` whole or not at all, so that a reader finds the
+    whole file or none (the cache of ``run --plant``; :func:`cosim.results.write_whole`)."""
+    from .results import write_whole
+
+    write_whole(Path(path), lambda f: f.write(text), text=True)
 
 
 def _poor_fit_message(fit, design, u_range) -> str:
@@ -470,7 +469,7 @@ def report(result: IdentifyResult) -> str:
 STEP_SHARE = 0.5
 #: Horizon lengths tried (grid points), the longest first; the longest is also
 #: the scenario's without sizing.
-HORIZONS = (100, 50, 25)
+HORIZONS = (100, 50, 25, 16)
 #: Steps per plan, unless the trial's re-plans exceed the step so often that
 #: more than :data:`MISS_SHARE` of the steps would miss their deadline.
 REPLAN_EVERY = 8

@@ -93,6 +93,7 @@ __all__ = [
     "RunData",
     "write_run",
     "write_meta",
+    "write_whole",
     "start_run_folder",
     "check_run_folder",
     "RunFolderError",
@@ -877,16 +878,16 @@ class RunFolder:
         meta = {**meta, STATUS_LEGEND: {str(code): name for name, code in codes.items()}}
         if "horizons_detail.npz" in self.keep:
             detail = recorder.detail()
-            _replace(out / "horizons_detail.npz",
+            write_whole(out / "horizons_detail.npz",
                      lambda f: _write_npz(f, detail, recorder.h))
         if scenario_toml is not None and "scenario.toml" in self.keep:
-            _replace(out / "scenario.toml", lambda f: f.write(scenario_toml), text=True)
+            write_whole(out / "scenario.toml", lambda f: f.write(scenario_toml), text=True)
         if not (recorder.output_units and "outputs.csv" in self.keep):
             _guarded(out / "outputs.csv", lambda p: p.unlink(missing_ok=True))
         if self.fmt in MAT_FORMATS and "run.mat" in self.keep:
             steps, outputs = recorder.step_columns(), recorder.output_columns()
             hz = recorder.horizon_columns()
-            _replace(out / "run.mat", lambda f: _write_mat(
+            write_whole(out / "run.mat", lambda f: _write_mat(
                 f, steps, hz, outputs, recorder, meta.get("units") or {}))
         return meta
 
@@ -1103,7 +1104,7 @@ def write_meta(out_dir: str | Path, meta: Mapping[str, Any], *, indent: int | No
     path = Path(out_dir) / "run.json"
     text = json.dumps(_strict(dict(meta)), indent=indent, default=_json_default,
                       allow_nan=False)
-    _replace(path, lambda f: f.write(text + "\n"), text=True)
+    write_whole(path, lambda f: f.write(text + "\n"), text=True)
     return path
 
 
@@ -1155,7 +1156,7 @@ def _guarded(path: Path, action) -> None:
         raise RunFolderError(path, exc) from None
 
 
-def _replace(path: Path, write, text: bool = False) -> None:
+def write_whole(path: Path, write, text: bool = False) -> None:
     """Write ``path`` whole or not at all: ``write(f)`` fills a temporary file
     next to it (``.NAME.part``), which then replaces ``path`` in one rename. A
     reader never sees a file cut off mid-row, whatever stops the writing (a
