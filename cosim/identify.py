@@ -840,7 +840,11 @@ def identified(fmu: str | Path, mapping: Mapping[str, str], *,
 
         lim = load_scenario(scenario).limits
         return Identified(scenario, True, (lim.u_min, lim.u_max), time.perf_counter() - t0)
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot make the identification cache {str(folder)!r}: "
+                        f"{exc.strerror or exc} (FPT_COSIM_CACHE names another)") from None
     _write_atomic(folder / CACHE_KEY, json.dumps(key, indent=1, sort_keys=True) + "\n")
     asked = DEFAULT_U_RANGE if u_range is None else tuple(u_range)
     common = dict(out=scenario, parameters=parameters, interface=interface, plot=False, dt=dt,

@@ -114,3 +114,14 @@ def test_a_plant_that_cannot_be_identified_is_refused_before_the_first_step(
     assert err.count("fpt-cosim: error:") == 1 and "Traceback" not in err
     assert "may be of first order" in err and "the force range [-1, 1] (the default)" in err
     assert not out.exists()
+
+
+def test_a_cache_that_cannot_be_written_is_one_message(build_fmu, tmp_path, cache, capsys):
+    cache.mkdir()
+    (cache / CACHE_FOLDER).write_text("a file where the cache's folder goes")
+    out = tmp_path / "run"
+    assert _run(build_fmu("swing", 2), SWING_MAP, out) == 2
+    err = capsys.readouterr().err
+    assert err.count("fpt-cosim: error:") == 1 and "Traceback" not in err
+    assert "cannot make the identification cache" in err and "FPT_COSIM_CACHE" in err
+    assert not out.exists()
