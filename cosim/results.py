@@ -879,7 +879,7 @@ class RunFolder:
         if "horizons_detail.npz" in self.keep:
             detail = recorder.detail()
             write_whole(out / "horizons_detail.npz",
-                     lambda f: _write_npz(f, detail, recorder.h))
+                        lambda f: _write_npz(f, detail, recorder.h))
         if scenario_toml is not None and "scenario.toml" in self.keep:
             write_whole(out / "scenario.toml", lambda f: f.write(scenario_toml), text=True)
         if not (recorder.output_units and "outputs.csv" in self.keep):

@@ -333,8 +333,8 @@ class MasterSettings:
     """How the master runs the loop (not what it computes: both loops give the same steps)."""
 
     loop: str = setting("auto", 'The master loop: "compiled" (C, Co-Simulation FMUs with the '
-                        "fpt, newton or projected solver and a controller model of the family; see "
-                        'docs/cosim.md), "python" (any plant, model and solver) or "auto" '
+                        "fpt, newton or projected solver and a controller model of the family; "
+                        'see docs/cosim.md), "python" (any plant, model and solver) or "auto" '
                         "(compiled when the run allows it, else python).",
                         choices=("auto", "compiled", "python"))
     realtime: float = setting(0.0, "Pace the steps against the wall clock: 0 runs them as "

@@ -8,10 +8,10 @@ __all__ = ["register"]
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "export-controller", help="write the controller as a Co-Simulation FMU",
-        description="Build the scenario's controller (the horizon solver, fpt, newton or projected, and the "
-        "adaptive tracker, with its model, settings and nominal trajectory) into an FMI 2.0 or 3.0 "
-        "Co-Simulation FMU that runs in any master without Python: inputs x, v, a, x_ref, "
-        "output the force u (docs/export.md).")
+        description="Build the scenario's controller (the horizon solver, fpt, newton or "
+        "projected, and the adaptive tracker, with its model, settings and nominal trajectory) "
+        "into an FMI 2.0 or 3.0 Co-Simulation FMU that runs in any master without Python: "
+        "inputs x, v, a, x_ref, output the force u (docs/export.md).")
     p.add_config()
     p.add_set()
     p.add_out("CONTROLLER.fmu", "the FMU to write", default="controller.fmu")
