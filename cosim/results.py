@@ -182,15 +182,10 @@ def _pwrite(fd: int, data: bytes, offset: int) -> None:
         view, offset = view[n:], offset + n
 
 
-class FileArray:
-    """A float64 array (n rows, and a row of ``shape[1:]``) in a region of a
-    file, read and written a block of rows at a time at their places
-    (``os.pread``/``os.pwrite``): none of it is held in memory, and reading it
-    maps nothing into the process. ``a[i:j]`` gives those rows as an array."""
+class _Rows:
+    """What an array read by slices of rows tells of its ``shape``."""
 
-    def __init__(self, fd: int, path: Path, offset: int, shape: tuple[int, ...]):
-        self.fd, self.path, self.offset, self.shape = fd, path, offset, tuple(shape)
-        self.row_bytes = 8 * math.prod(self.shape[1:])
+    shape: tuple[int, ...]
 
     def __len__(self) -> int:
         return self.shape[0]
@@ -202,6 +197,17 @@ class FileArray:
     @property
     def size(self) -> int:
         return math.prod(self.shape)
+
+
+class FileArray(_Rows):
+    """A float64 array (n rows, and a row of ``shape[1:]``) in a region of a
+    file, read and written a block of rows at a time at their places
+    (``os.pread``/``os.pwrite``): none of it is held in memory, and reading it
+    maps nothing into the process. ``a[i:j]`` gives those rows as an array."""
+
+    def __init__(self, fd: int, path: Path, offset: int, shape: tuple[int, ...]):
+        self.fd, self.path, self.offset, self.shape = fd, path, offset, tuple(shape)
+        self.row_bytes = 8 * math.prod(self.shape[1:])
 
     def head(self, n: int) -> "FileArray":
         """The first ``n`` rows."""
@@ -227,23 +233,12 @@ class FileArray:
                          shape=self.shape)
 
 
-class _NaNArray:
+class _NaNArray(_Rows):
     """An array of NaN of a fixed shape, read by slices of rows like a
     :class:`FileArray` (the eigenvalues of a run that computed none)."""
 
     def __init__(self, shape: tuple[int, ...]):
         self.shape = tuple(shape)
-
-    def __len__(self) -> int:
-        return self.shape[0]
-
-    @property
-    def ndim(self) -> int:
-        return len(self.shape)
-
-    @property
-    def size(self) -> int:
-        return math.prod(self.shape)
 
     def __getitem__(self, key) -> np.ndarray:
         start, stop, _ = key.indices(self.shape[0])
