@@ -178,10 +178,6 @@ def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
         return np.where(den > 0, num / den, np.nan)
 
 
-def _max_abs(a) -> float:
-    return finite_stat(lambda v: np.max(np.abs(v)), a)
-
-
 # ------------------------------------------------------------------ long columns
 #: Rows of a column taken at a time. A column of at most this many rows is one
 #: block, and its metrics are the numpy reductions of the whole column; a

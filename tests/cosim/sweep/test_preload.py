@@ -9,8 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from cosim.scenario import PAPER_SCENARIO, apply_overrides
 from cosim.sweep.executors import WARMUP_FMU, _builtin_fmu, _worker_environment
 from cosim.sweep.worker import RunTask
