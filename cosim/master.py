@@ -582,6 +582,14 @@ def _builtin_plant(fmu_info: dict) -> bool:
         and fmu_info.get("generation_tool") == GENERATION_TOOL
 
 
+def paper_model_on_user_fmu(s: Scenario) -> bool:
+    """Whether the scenario drives an FMU of its own (``plant.fmu`` or
+    ``plant.ssp``) with the paper's van der Pol set: the case
+    :func:`unidentified_plant` judges from the FMU's description."""
+    return s.plant.kind == "fmu" and bool(s.plant.fmu or s.plant.ssp) \
+        and s.models.approx == PAPER_SCENARIO.models.approx
+
+
 def unidentified_plant(s: Scenario, fmu_info: dict) -> str:
     """Why the controller cannot drive the scenario's plant FMU, with the command
     that identifies a model of it, or "": the paper's van der Pol set
@@ -591,10 +599,9 @@ def unidentified_plant(s: Scenario, fmu_info: dict) -> str:
 
     import tomli_w
 
-    user_fmu = s.plant.fmu or s.plant.ssp
-    if s.plant.kind != "fmu" or not user_fmu or s.models.approx != PAPER_SCENARIO.models.approx \
-            or _builtin_plant(fmu_info):
+    if not paper_model_on_user_fmu(s) or _builtin_plant(fmu_info):
         return ""
+    user_fmu = s.plant.fmu or s.plant.ssp
     mapping, params, _ = plant_arguments(s)
     fmu = Path(fmu_info.get("path") or user_fmu)
     out = f"{fmu.stem}.toml"

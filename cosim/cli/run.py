@@ -185,11 +185,11 @@ def _with_identified_plant(scenario, args, overrides: list):
     import math
 
     from ..errors import UserError
-    from ..master import make_plant, unidentified_plant
+    from ..master import make_plant, paper_model_on_user_fmu, unidentified_plant
 
     p, lim = scenario.plant, scenario.limits
-    if p.kind != "fmu" or not p.fmu or p.ssp:
-        return scenario
+    if p.ssp or not paper_model_on_user_fmu(scenario):
+        return scenario         # a model named, or an SSP's plant: no FMU made here
     try:
         plant = make_plant(scenario)
     except UserError:       # a plant the run cannot make: the run reports it
