@@ -231,13 +231,12 @@ def _user_settings(config, overrides: list) -> list:
     (its relative paths made absolute against its folder) and ``overrides``, as
     ``(key, value)``; ``models.approx`` left out (the identified model replaces
     the paper's)."""
-    import tomllib
-
+    from ..errors import read_toml
     from ..scenario import parse_override, resolve_paths
 
     items: list = []
     if config:
-        data = tomllib.loads(Path(config).read_text(encoding="utf-8"))
+        data = read_toml(config, "scenario file")
         resolve_paths(data, Path(config).parent)
         items += [(f"{section}.{key}", value) for section, table in data.items()
                   if isinstance(table, dict) for key, value in table.items()]
