@@ -27,7 +27,7 @@ from fpt_controller import AffineModel, preset
 COEF_TOL = 0.01
 #: The written scenario's run: RMS(x - x_opt) <= TRACK_TARGET range(x_opt),
 #: RMS(x - x_nom) <= NOMINAL_TARGET range(x_nom), CONVERGED_SHARE of the horizons
-#: converged (the share the sizing prefers in its trials).
+#: converged (also the share the sizing prefers in its trials).
 TRACK_TARGET = 0.02
 NOMINAL_TARGET = 0.05
 #: Total excitation time of the tests' identifications (s; 4 experiments of 2 s).
@@ -91,8 +91,10 @@ KINDS = {
     "pythonfmu, position only": ("pythonfmu", "u=F,x=x,v=", "-5,5", HARD, ("--isolate",)),
 }
 
-#: The kinds whose written scenario is run here (identified with the horizon
-#: sized to the step; the others with the fixed settings, --no-sizing).
+#: The kinds whose written scenario is run here. Every kind is identified with
+#: the fixed horizon settings (--no-sizing): the sized ones follow CPU times
+#: measured on the machine, so a run's convergence would follow its load (the
+#: sizing itself: test_the_written_horizon_settings_are_those_of_the_trial_chosen).
 RUN = ("pendulum, angle and velocity", "stiff spring, position only, 20 kN",
        "pythonfmu, position only", "moving start off equilibrium")
 
@@ -119,10 +121,9 @@ def identified(tmp_path_factory, build_fmu, request):
             path = request.getfixturevalue("pythonfmu_fmu") if fmu == "pythonfmu" \
                 else build_fmu(*fmu)
             out = tmp_path_factory.mktemp("identify") / "ident.toml"
-            sizing = () if kind in RUN else ("--no-sizing",)     # only the runs need it
             code = main(["identify", str(path), "--map", mapping, "--out", str(out),
                          f"--u-range={u_range}", "--duration", DURATION, "--no-plots", *extra,
-                         *sizing])
+                         "--no-sizing"])
             assert code == 0
             done[kind] = (out, AffineModel.from_toml(out.with_name("ident_model.toml")))
         return done[kind]
